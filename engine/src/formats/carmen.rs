@@ -1,0 +1,1 @@
+//! CARMEN laser logs (`FLASER`, `ROBOTLASER1`, `ODOM` lines).

@@ -1,0 +1,1 @@
+//! Moving AI grid benchmark maps (`.map`) and scenarios (`.scen`).

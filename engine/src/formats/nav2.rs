@@ -1,0 +1,1 @@
+//! Nav2 map_server maps: a PGM image plus a YAML description.

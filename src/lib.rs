@@ -1,0 +1,3 @@
+//! rove facade.
+pub use rove_engine as engine;
+pub use rove_systems as systems;

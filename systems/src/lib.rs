@@ -1,0 +1,6 @@
+//! rove systems: plain algorithm cores (kinematics, LiDAR, Hector SLAM, A*, exploration) and the
+//! thin bevy_ecs systems that adapt them to the simulation tick. Every algorithm is usable without
+//! the ECS, by the offline tools and the benchmarks.
+
+pub mod planning;
+pub mod slam;
