@@ -5,3 +5,8 @@ pub mod formats;
 pub mod grid;
 pub mod math;
 pub mod scan;
+pub mod components;
+pub mod rng;
+pub mod scene;
+pub mod sim;
+pub mod world;

@@ -2,5 +2,10 @@
 //! thin bevy_ecs systems that adapt them to the simulation tick. Every algorithm is usable without
 //! the ECS, by the offline tools and the benchmarks.
 
+pub mod control;
+pub mod kinematics;
+pub mod lidar;
+pub mod odometry;
 pub mod planning;
+pub mod setup;
 pub mod slam;

@@ -1,0 +1,512 @@
+//! Scenes: a human-writable RON description of a world, its robots and the run's limits.
+//!
+//! See `scenes/README.md` for the format with examples. Unknown fields are errors; every field
+//! with a default may be left out. Paths inside a scene are relative to the scene file.
+
+use crate::formats::nav2;
+use crate::grid::OccupancyGrid;
+use crate::math::{Pose2, Real, Vec2};
+use crate::world::{Segment, StaticWorld, grid_boundary_segments, rectangle_segments};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The scene `rove run` uses when given none (embedded in the binary).
+pub const DEFAULT_SCENE_NAME: &str = "office";
+
+/// Why a scene could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    /// The scene file could not be read.
+    #[error("{path}: cannot read the scene: {source}")]
+    Io {
+        /// The scene file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The RON text does not parse or has an unknown or ill-typed field.
+    #[error("{path}:{line}:{column}: {message}")]
+    Parse {
+        /// The scene file.
+        path: PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// The parser's message.
+        message: String,
+    },
+    /// The scene parses but describes something impossible.
+    #[error("{path}{}: {message}", line.map(|l| format!(":{l}")).unwrap_or_default())]
+    Invalid {
+        /// The scene file.
+        path: PathBuf,
+        /// 1-based line of the offending item, where it can be found.
+        line: Option<usize>,
+        /// What is wrong and how to fix it.
+        message: String,
+    },
+    /// A referenced map could not be loaded.
+    #[error("{path}: world map: {source}")]
+    Map {
+        /// The scene file.
+        path: PathBuf,
+        /// The map reader's error (it names the map file and line).
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+}
+
+/// A whole scene.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// Short name, used for run folders.
+    pub name: String,
+    /// Free text.
+    #[serde(default)]
+    pub description: String,
+    /// Seed of every random stream of the run. Default 1.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// Simulated time after which the run ends, seconds. Default 300.
+    #[serde(default = "default_duration")]
+    pub duration_secs: f64,
+    /// Simulation step, seconds. Default 0.025 (the LiDAR's 40 Hz).
+    #[serde(default = "default_dt")]
+    pub dt_secs: f64,
+    /// The static world.
+    pub world: WorldSpec,
+    /// The robots, in index order.
+    pub robots: Vec<RobotSpec>,
+    /// What the robots do when they have no waypoints. Default `Explore`.
+    #[serde(default)]
+    pub behaviour: Behaviour,
+    /// Ends the run once this fraction (0..1) of the reachable free area is mapped. Default none.
+    #[serde(default)]
+    pub stop_at_coverage: Option<f64>,
+}
+
+fn default_seed() -> u64 {
+    1
+}
+fn default_duration() -> f64 {
+    300.0
+}
+fn default_dt() -> f64 {
+    0.025
+}
+
+/// What robots without a waypoint tour do.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Behaviour {
+    /// Explore autonomously (frontier exploration on their own SLAM map).
+    #[default]
+    Explore,
+    /// Stand still.
+    Idle,
+}
+
+/// Where the world geometry comes from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum WorldSpec {
+    /// Walls given as geometry.
+    Geometry {
+        /// The walls.
+        walls: Vec<WallSpec>,
+    },
+    /// A Nav2 map_server map (PGM + YAML); non-free cells are solid.
+    Nav2Map {
+        /// The YAML file, relative to the scene file.
+        yaml: PathBuf,
+    },
+    /// A Moving AI `.map`; blocked cells are solid.
+    MovingAiMap {
+        /// The `.map` file, relative to the scene file.
+        map: PathBuf,
+        /// Side of one map cell, metres.
+        cell_m: Real,
+    },
+}
+
+/// One piece of wall geometry.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum WallSpec {
+    /// A straight wall between two points, metres.
+    Segment((Real, Real), (Real, Real)),
+    /// Consecutive points joined by walls; `closed` joins the last to the first.
+    Polyline {
+        /// The points, metres.
+        points: Vec<(Real, Real)>,
+        /// Whether the last point joins the first. Default false.
+        #[serde(default)]
+        closed: bool,
+    },
+    /// A rectangle given by its centre, full size and rotation.
+    Box {
+        /// Centre, metres.
+        center: (Real, Real),
+        /// Full width and height, metres.
+        size: (Real, Real),
+        /// Rotation, degrees counter-clockwise. Default 0.
+        #[serde(default)]
+        angle_deg: Real,
+    },
+    /// A closed polygon.
+    Polygon(Vec<(Real, Real)>),
+}
+
+/// A start pose in a scene: metres and degrees.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename = "Pose", deny_unknown_fields)]
+pub struct PoseSpec {
+    /// x, metres.
+    pub x: Real,
+    /// y, metres.
+    pub y: Real,
+    /// Heading, degrees counter-clockwise from +x. Default 0.
+    #[serde(default)]
+    pub theta_deg: Real,
+}
+
+impl PoseSpec {
+    /// As a [`Pose2`] (radians).
+    pub fn to_pose(&self) -> Pose2 {
+        Pose2::new(self.x, self.y, self.theta_deg.to_radians())
+    }
+}
+
+/// One robot.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename = "Robot", deny_unknown_fields)]
+pub struct RobotSpec {
+    /// Unique name; it prefixes the robot's topics and entity paths.
+    pub name: String,
+    /// Start pose.
+    pub start: PoseSpec,
+    /// Body and motion limits. Default: Husky A200.
+    #[serde(default)]
+    pub model: RobotModel,
+    /// The planar LiDAR. Default: 270 degrees, 1081 beams, 0.1-30 m, 40 Hz, 0.01 m noise.
+    #[serde(default)]
+    pub lidar: LidarSpec,
+    /// Odometry drift. Default: 2% of distance, 2% of rotation.
+    #[serde(default)]
+    pub odometry: OdometryNoise,
+    /// A scripted tour of points (metres) driven in order before anything else. Default none.
+    #[serde(default)]
+    pub waypoints: Vec<(Real, Real)>,
+}
+
+/// A differential-drive robot's body and limits. Defaults are the Husky A200's.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename = "Model", deny_unknown_fields, default)]
+pub struct RobotModel {
+    /// Footprint length along the heading, metres. Default 0.987.
+    pub length_m: Real,
+    /// Footprint width, metres. Default 0.570.
+    pub width_m: Real,
+    /// Top forward speed, m/s. Default 1.0.
+    pub max_speed_mps: Real,
+    /// Top reverse speed, m/s. Default 0.5.
+    pub max_reverse_mps: Real,
+    /// Linear acceleration limit, m/s^2. Default 1.5.
+    pub max_accel_mps2: Real,
+    /// Top turn rate, rad/s. Default 2.0.
+    pub max_turn_rate_rps: Real,
+    /// Angular acceleration limit, rad/s^2. Default 6.0.
+    pub max_turn_accel_rps2: Real,
+}
+
+impl Default for RobotModel {
+    fn default() -> Self {
+        Self {
+            length_m: 0.987,
+            width_m: 0.570,
+            max_speed_mps: 1.0,
+            max_reverse_mps: 0.5,
+            max_accel_mps2: 1.5,
+            max_turn_rate_rps: 2.0,
+            max_turn_accel_rps2: 6.0,
+        }
+    }
+}
+
+impl RobotModel {
+    /// Half extents of the footprint rectangle (x along the heading), metres.
+    pub fn half_extents_m(&self) -> Vec2 {
+        Vec2::new(self.length_m * 0.5, self.width_m * 0.5)
+    }
+
+    /// Radius of the largest circle inside the footprint, metres.
+    pub fn inscribed_radius_m(&self) -> Real {
+        self.length_m.min(self.width_m) * 0.5
+    }
+
+    /// Radius of the smallest circle around the footprint, metres.
+    pub fn circumscribed_radius_m(&self) -> Real {
+        self.half_extents_m().length()
+    }
+}
+
+/// A planar LiDAR.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename = "Lidar", deny_unknown_fields, default)]
+pub struct LidarSpec {
+    /// First beam angle, degrees. Default -135.
+    pub angle_min_deg: Real,
+    /// Last beam angle, degrees. Default 135.
+    pub angle_max_deg: Real,
+    /// Number of beams. Default 1081.
+    pub beams: u32,
+    /// Shortest range, metres. Default 0.1.
+    pub range_min_m: Real,
+    /// Longest range, metres. Default 30.
+    pub range_max_m: Real,
+    /// Scan rate, Hz. Default 40.
+    pub rate_hz: Real,
+    /// Standard deviation of Gaussian range noise, metres. Default 0.01.
+    pub noise_std_m: Real,
+}
+
+impl Default for LidarSpec {
+    fn default() -> Self {
+        Self {
+            angle_min_deg: -135.0,
+            angle_max_deg: 135.0,
+            beams: 1081,
+            range_min_m: 0.1,
+            range_max_m: 30.0,
+            rate_hz: 40.0,
+            noise_std_m: 0.01,
+        }
+    }
+}
+
+/// Odometry drift, proportional to motion (the odometry motion model of Thrun et al.).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename = "Odometry", deny_unknown_fields, default)]
+pub struct OdometryNoise {
+    /// Translation error std per metre travelled. Default 0.02.
+    pub trans_per_m: Real,
+    /// Translation error std per radian turned, metres. Default 0.0.
+    pub trans_per_rad: Real,
+    /// Rotation error std per radian turned. Default 0.02.
+    pub rot_per_rad: Real,
+    /// Rotation error std per metre travelled, radians. Default 0.01.
+    pub rot_per_m: Real,
+}
+
+impl Default for OdometryNoise {
+    fn default() -> Self {
+        Self { trans_per_m: 0.02, trans_per_rad: 0.0, rot_per_rad: 0.02, rot_per_m: 0.01 }
+    }
+}
+
+/// A scene loaded from a file (or the embedded default), with the folder its paths are
+/// relative to and its text (for error line lookup).
+#[derive(Clone, Debug)]
+pub struct LoadedScene {
+    /// The parsed scene.
+    pub scene: Scene,
+    /// Where it came from (`<embedded>/office.ron` for the default).
+    pub path: PathBuf,
+    /// The RON text.
+    pub text: String,
+}
+
+/// The 1-based line of the first occurrence of `needle` in `text`.
+pub fn line_of(text: &str, needle: &str) -> Option<usize> {
+    text.find(needle).map(|at| text[..at].lines().count().max(1) + usize::from(text[..at].ends_with('\n')))
+}
+
+impl LoadedScene {
+    /// Reads and parses a scene file, then validates its numbers.
+    pub fn from_file(path: &Path) -> Result<Self, SceneError> {
+        let text =
+            std::fs::read_to_string(path).map_err(|source| SceneError::Io { path: path.to_path_buf(), source })?;
+        Self::from_text(path, text)
+    }
+
+    /// Parses scene text that claims to come from `path`, then validates its numbers.
+    pub fn from_text(path: &Path, text: String) -> Result<Self, SceneError> {
+        let scene: Scene = ron::Options::default().from_str(&text).map_err(|e| SceneError::Parse {
+            path: path.to_path_buf(),
+            line: e.span.start.line,
+            column: e.span.start.col,
+            message: e.code.to_string(),
+        })?;
+        let loaded = Self { scene, path: path.to_path_buf(), text };
+        loaded.validate()?;
+        Ok(loaded)
+    }
+
+    fn invalid(&self, needle: Option<&str>, message: String) -> SceneError {
+        SceneError::Invalid { path: self.path.clone(), line: needle.and_then(|n| line_of(&self.text, n)), message }
+    }
+
+    /// Checks the numbers that serde cannot: positive steps and ranges, beams, unique names.
+    pub fn validate(&self) -> Result<(), SceneError> {
+        let s = &self.scene;
+        if !(s.dt_secs > 0.0 && s.dt_secs <= 1.0) {
+            return Err(self.invalid(Some("dt_secs"), format!("dt_secs must be in (0, 1], found {}", s.dt_secs)));
+        }
+        if !(s.duration_secs > 0.0 && s.duration_secs.is_finite()) {
+            return Err(self.invalid(
+                Some("duration_secs"),
+                format!("duration_secs must be positive, found {}", s.duration_secs),
+            ));
+        }
+        if let Some(c) = s.stop_at_coverage
+            && !(c > 0.0 && c <= 1.0)
+        {
+            return Err(self.invalid(Some("stop_at_coverage"), format!("stop_at_coverage is a fraction in (0, 1], found {c}")));
+        }
+        if let WorldSpec::MovingAiMap { cell_m, .. } = &s.world
+            && !(*cell_m > 0.0)
+        {
+            return Err(self.invalid(Some("cell_m"), format!("cell_m must be positive, found {cell_m}")));
+        }
+        for (i, r) in s.robots.iter().enumerate() {
+            let at = format!("\"{}\"", r.name);
+            let here = Some(at.as_str());
+            let who = format!("robot {i} \"{}\"", r.name);
+            if s.robots[..i].iter().any(|o| o.name == r.name) {
+                return Err(self.invalid(here, format!("{who}: the name is used twice; give each robot its own name")));
+            }
+            if r.name.is_empty() || !r.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
+                return Err(self.invalid(here, format!("{who}: names use letters, digits and _ only (they become topic names)")));
+            }
+            let l = &r.lidar;
+            if l.beams == 0 {
+                return Err(self.invalid(here, format!("{who}: lidar.beams is 0; a LiDAR needs at least one beam")));
+            }
+            if !(l.range_min_m >= 0.0) || !(l.range_max_m > l.range_min_m) {
+                return Err(self.invalid(here, format!(
+                    "{who}: lidar ranges must satisfy 0 <= range_min_m < range_max_m, found {} and {}",
+                    l.range_min_m, l.range_max_m
+                )));
+            }
+            if !(l.angle_max_deg >= l.angle_min_deg) || l.angle_max_deg - l.angle_min_deg > 360.0 {
+                return Err(self.invalid(here, format!(
+                    "{who}: lidar angles must satisfy angle_min_deg <= angle_max_deg within 360 degrees, found {} and {}",
+                    l.angle_min_deg, l.angle_max_deg
+                )));
+            }
+            if !(l.rate_hz > 0.0) || !(l.noise_std_m >= 0.0) {
+                return Err(self.invalid(here, format!("{who}: lidar.rate_hz must be positive and noise_std_m non-negative")));
+            }
+            let m = &r.model;
+            if !(m.length_m > 0.0 && m.width_m > 0.0 && m.max_speed_mps > 0.0 && m.max_turn_rate_rps > 0.0) {
+                return Err(self.invalid(here, format!("{who}: model sizes, speed and turn rate must be positive")));
+            }
+            if !(m.max_accel_mps2 > 0.0 && m.max_turn_accel_rps2 > 0.0 && m.max_reverse_mps >= 0.0) {
+                return Err(self.invalid(here, format!("{who}: model acceleration limits must be positive")));
+            }
+            let o = &r.odometry;
+            if [o.trans_per_m, o.trans_per_rad, o.rot_per_rad, o.rot_per_m].iter().any(|v| !(*v >= 0.0)) {
+                return Err(self.invalid(here, format!("{who}: odometry noise terms must be non-negative")));
+            }
+        }
+        Ok(())
+    }
+
+    /// Resolves a path written in the scene against the scene file's folder.
+    pub fn resolve(&self, relative: &Path) -> PathBuf {
+        if relative.is_absolute() {
+            relative.to_path_buf()
+        } else {
+            self.path.parent().unwrap_or(Path::new(".")).join(relative)
+        }
+    }
+
+    /// Builds the static world; checks that every robot starts clear of walls and of each other.
+    pub fn build_world(&self) -> Result<BuiltWorld, SceneError> {
+        let (segments, source_grid) = match &self.scene.world {
+            WorldSpec::Geometry { walls } => (walls.iter().flat_map(wall_segments).collect::<Vec<_>>(), None),
+            WorldSpec::Nav2Map { yaml } => {
+                let grid = nav2::read_map(&self.resolve(yaml))
+                    .map_err(|e| SceneError::Map { path: self.path.clone(), source: Box::new(e) })?;
+                (grid_boundary_segments(&grid), Some(grid))
+            }
+            WorldSpec::MovingAiMap { map, cell_m } => {
+                let grid = crate::formats::movingai::read_map_grid(&self.resolve(map), *cell_m)
+                    .map_err(|e| SceneError::Map { path: self.path.clone(), source: Box::new(e) })?;
+                (grid_boundary_segments(&grid), Some(grid))
+            }
+        };
+        if segments.is_empty() {
+            return Err(self.invalid(Some("world"), "the world has no walls; add walls or a map".into()));
+        }
+        let world = StaticWorld::new(segments);
+        let starts: Vec<Pose2> = self.scene.robots.iter().map(|r| r.start.to_pose()).collect();
+        for (i, r) in self.scene.robots.iter().enumerate() {
+            let at = format!("\"{}\"", r.name);
+            let pose = starts[i];
+            let half = r.model.half_extents_m();
+            if world.collides_rectangle(&pose, half) || !inside_bounds(&world, pose.translation()) {
+                return Err(self.invalid(Some(&at), format!(
+                    "robot \"{}\" starts inside or touching a wall at ({}, {}); move its start pose into free space",
+                    r.name, r.start.x, r.start.y
+                )));
+            }
+            if let Some(grid) = &source_grid
+                && grid.at_world(pose.translation()) != crate::grid::Occupancy::Free
+            {
+                return Err(self.invalid(Some(&at), format!(
+                    "robot \"{}\" starts on a cell of the map that is not free at ({}, {}); move its start pose",
+                    r.name, r.start.x, r.start.y
+                )));
+            }
+            for (j, other) in self.scene.robots[..i].iter().enumerate() {
+                if crate::world::rectangles_overlap(&pose, half, &starts[j], other.model.half_extents_m()) {
+                    return Err(self.invalid(Some(&at), format!(
+                        "robot \"{}\" starts overlapping robot \"{}\"; move one of them",
+                        r.name, other.name
+                    )));
+                }
+            }
+        }
+        Ok(BuiltWorld { world, source_grid })
+    }
+}
+
+fn inside_bounds(world: &StaticWorld, p: Vec2) -> bool {
+    p.x >= world.min_m.x && p.y >= world.min_m.y && p.x <= world.max_m.x && p.y <= world.max_m.y
+}
+
+/// The static world of a scene plus the grid it came from, when it came from a map.
+#[derive(Debug)]
+pub struct BuiltWorld {
+    /// Walls, index and collision shape.
+    pub world: StaticWorld,
+    /// The source map, for map-based worlds.
+    pub source_grid: Option<OccupancyGrid>,
+}
+
+fn v(p: (Real, Real)) -> Vec2 {
+    Vec2::new(p.0, p.1)
+}
+
+/// The segments of one wall item.
+pub fn wall_segments(wall: &WallSpec) -> Vec<Segment> {
+    match wall {
+        WallSpec::Segment(a, b) => vec![Segment::new(v(*a), v(*b))],
+        WallSpec::Polyline { points, closed } => {
+            let mut out: Vec<Segment> = points.windows(2).map(|w| Segment::new(v(w[0]), v(w[1]))).collect();
+            if *closed && points.len() > 2 {
+                out.push(Segment::new(v(points[points.len() - 1]), v(points[0])));
+            }
+            out
+        }
+        WallSpec::Box { center, size, angle_deg } => rectangle_segments(
+            &Pose2::new(center.0, center.1, angle_deg.to_radians()),
+            Vec2::new(size.0 * 0.5, size.1 * 0.5),
+        )
+        .to_vec(),
+        WallSpec::Polygon(points) => {
+            let n = points.len();
+            (0..n).map(|i| Segment::new(v(points[i]), v(points[(i + 1) % n]))).collect()
+        }
+    }
+}

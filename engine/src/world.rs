@@ -1,0 +1,570 @@
+//! Static world geometry, built once from the scene: wall segments for ray casting (an exact
+//! per-scan angular sweep into a 1D depth buffer) and a parry2d polyline with its BVH for
+//! collision queries, plus the ground-truth occupancy grid rasterised from the same segments.
+
+use crate::grid::{GridGeometry, Occupancy, OccupancyGrid};
+use crate::math::{Pose2, Real, Vec2};
+use parry2d::query::{Ray, RayCast};
+use parry2d::shape::{Cuboid, Polyline};
+
+/// A wall segment from `a` to `b`, world metres. Walls are two-sided.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Segment {
+    /// First end point.
+    pub a: Vec2,
+    /// Second end point.
+    pub b: Vec2,
+}
+
+impl Segment {
+    /// A segment from its end points.
+    pub fn new(a: Vec2, b: Vec2) -> Self {
+        Self { a, b }
+    }
+
+    /// Distance from `point` to the closest point of the segment.
+    #[inline]
+    pub fn distance_to(&self, point: Vec2) -> Real {
+        let e = self.b - self.a;
+        let len2 = e.length_squared();
+        let t = if len2 > 0.0 { ((point - self.a).dot(e) / len2).clamp(0.0, 1.0) } else { 0.0 };
+        (self.a + e * t - point).length()
+    }
+}
+
+/// The four edges of a rectangle of half extents `half_extents_m` placed at `pose`.
+pub fn rectangle_segments(pose: &Pose2, half_extents_m: Vec2) -> [Segment; 4] {
+    let h = half_extents_m;
+    let c = [
+        pose.transform_point(Vec2::new(h.x, h.y)),
+        pose.transform_point(Vec2::new(-h.x, h.y)),
+        pose.transform_point(Vec2::new(-h.x, -h.y)),
+        pose.transform_point(Vec2::new(h.x, -h.y)),
+    ];
+    [Segment::new(c[0], c[1]), Segment::new(c[1], c[2]), Segment::new(c[2], c[3]), Segment::new(c[3], c[0])]
+}
+
+/// True when two rectangles (half extents, poses) overlap or touch (parry2d's SAT test).
+pub fn rectangles_overlap(pose_a: &Pose2, half_a: Vec2, pose_b: &Pose2, half_b: Vec2) -> bool {
+    let pos_ab = pose_a.to_parry().inv_mul(&pose_b.to_parry());
+    parry2d::query::details::intersection_test_cuboid_cuboid(&pos_ab, &Cuboid::new(half_a), &Cuboid::new(half_b))
+}
+
+/// Converts the boundary between free and non-free cells of a grid into wall segments, merging
+/// collinear runs of cell edges. Cells that are not `Free` (occupied or unknown) are solid.
+pub fn grid_boundary_segments(grid: &OccupancyGrid) -> Vec<Segment> {
+    let g = grid.geometry;
+    let solid = |x: i64, y: i64| -> bool {
+        !g.contains(x, y) || grid.cells[g.index(x as u32, y as u32)] != Occupancy::Free
+    };
+    let corner = |x: i64, y: i64| g.origin_m + Vec2::new(x as Real, y as Real) * g.cell_m;
+    let mut segments = Vec::new();
+    // Horizontal edges: the edge at height y between rows y-1 and y.
+    for y in 0..=g.height as i64 {
+        let mut run_start: Option<(i64, bool)> = None;
+        for x in 0..=g.width as i64 {
+            let edge = if x < g.width as i64 {
+                let below = solid(x, y - 1);
+                let above = solid(x, y);
+                if below != above { Some(below) } else { None }
+            } else {
+                None
+            };
+            match (run_start, edge) {
+                (Some((_, side)), Some(s)) if s == side => {}
+                (Some((x0, _)), _) => {
+                    segments.push(Segment::new(corner(x0, y), corner(x, y)));
+                    run_start = edge.map(|s| (x, s));
+                }
+                (None, Some(s)) => run_start = Some((x, s)),
+                (None, None) => {}
+            }
+        }
+    }
+    // Vertical edges: the edge at x between columns x-1 and x.
+    for x in 0..=g.width as i64 {
+        let mut run_start: Option<(i64, bool)> = None;
+        for y in 0..=g.height as i64 {
+            let edge = if y < g.height as i64 {
+                let left = solid(x - 1, y);
+                let right = solid(x, y);
+                if left != right { Some(left) } else { None }
+            } else {
+                None
+            };
+            match (run_start, edge) {
+                (Some((_, side)), Some(s)) if s == side => {}
+                (Some((y0, _)), _) => {
+                    segments.push(Segment::new(corner(x, y0), corner(x, y)));
+                    run_start = edge.map(|s| (y, s));
+                }
+                (None, Some(s)) => run_start = Some((y, s)),
+                (None, None) => {}
+            }
+        }
+    }
+    segments
+}
+
+/// Side of the square bins of the segment index, metres.
+const BIN_M: Real = 2.0;
+
+/// The static world: wall segments with a uniform-bin index for culling, a parry2d polyline for
+/// collision, and the axis-aligned bounds.
+pub struct StaticWorld {
+    segments: Vec<Segment>,
+    polyline: Option<Polyline>,
+    bins_origin: Vec2,
+    bins_w: usize,
+    bins_h: usize,
+    bin_start: Vec<u32>,
+    bin_items: Vec<u32>,
+    /// Lower-left corner of the bounds of all walls, metres.
+    pub min_m: Vec2,
+    /// Upper-right corner of the bounds of all walls, metres.
+    pub max_m: Vec2,
+}
+
+impl std::fmt::Debug for StaticWorld {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("StaticWorld").field("segments", &self.segments.len()).finish()
+    }
+}
+
+impl StaticWorld {
+    /// Builds the world from wall segments (degenerate ones are dropped).
+    pub fn new(segments: Vec<Segment>) -> Self {
+        let segments: Vec<Segment> =
+            segments.into_iter().filter(|s| (s.b - s.a).length_squared() > 1e-12 && s.a.is_finite() && s.b.is_finite()).collect();
+        let (mut min_m, mut max_m) = (Vec2::splat(Real::MAX), Vec2::splat(Real::MIN));
+        for s in &segments {
+            min_m = min_m.min(s.a).min(s.b);
+            max_m = max_m.max(s.a).max(s.b);
+        }
+        if segments.is_empty() {
+            min_m = Vec2::ZERO;
+            max_m = Vec2::ZERO;
+        }
+        let polyline = if segments.is_empty() {
+            None
+        } else {
+            let mut vertices = Vec::with_capacity(segments.len() * 2);
+            let mut indices = Vec::with_capacity(segments.len());
+            for (i, s) in segments.iter().enumerate() {
+                vertices.push(s.a);
+                vertices.push(s.b);
+                indices.push([2 * i as u32, 2 * i as u32 + 1]);
+            }
+            Some(Polyline::new(vertices, Some(indices)))
+        };
+        let bins_origin = min_m - Vec2::splat(BIN_M);
+        let extent = max_m - bins_origin + Vec2::splat(BIN_M);
+        let bins_w = ((extent.x / BIN_M).ceil() as usize).max(1);
+        let bins_h = ((extent.y / BIN_M).ceil() as usize).max(1);
+        // Counting sort of segment indices into the bins they touch (by bounding box).
+        let bin_range = |s: &Segment| {
+            let lo = ((s.a.min(s.b) - bins_origin) / BIN_M).floor();
+            let hi = ((s.a.max(s.b) - bins_origin) / BIN_M).floor();
+            (lo.x as usize, lo.y as usize, (hi.x as usize).min(bins_w - 1), (hi.y as usize).min(bins_h - 1))
+        };
+        let mut counts = vec![0u32; bins_w * bins_h + 1];
+        for s in &segments {
+            let (x0, y0, x1, y1) = bin_range(s);
+            for by in y0..=y1 {
+                for bx in x0..=x1 {
+                    counts[by * bins_w + bx + 1] += 1;
+                }
+            }
+        }
+        for i in 1..counts.len() {
+            counts[i] += counts[i - 1];
+        }
+        let bin_start = counts.clone();
+        let mut fill = counts;
+        let mut bin_items = vec![0u32; *bin_start.last().unwrap_or(&0) as usize];
+        for (i, s) in segments.iter().enumerate() {
+            let (x0, y0, x1, y1) = bin_range(s);
+            for by in y0..=y1 {
+                for bx in x0..=x1 {
+                    let b = by * bins_w + bx;
+                    bin_items[fill[b] as usize] = i as u32;
+                    fill[b] += 1;
+                }
+            }
+        }
+        Self { segments, polyline, bins_origin, bins_w, bins_h, bin_start, bin_items, min_m, max_m }
+    }
+
+    /// The wall segments.
+    pub fn segments(&self) -> &[Segment] {
+        &self.segments
+    }
+
+    /// Indices of the segments whose bins overlap the square of half side `radius_m` around
+    /// `center`, sorted and without duplicates, appended to `out` (which is cleared first).
+    pub fn segments_near(&self, center: Vec2, radius_m: Real, out: &mut Vec<u32>) {
+        out.clear();
+        let lo = ((center - Vec2::splat(radius_m) - self.bins_origin) / BIN_M).floor();
+        let hi = ((center + Vec2::splat(radius_m) - self.bins_origin) / BIN_M).floor();
+        let x0 = lo.x.max(0.0) as usize;
+        let y0 = lo.y.max(0.0) as usize;
+        if hi.x < 0.0 || hi.y < 0.0 {
+            return;
+        }
+        let x1 = (hi.x as usize).min(self.bins_w - 1);
+        let y1 = (hi.y as usize).min(self.bins_h - 1);
+        if x0 > x1 || y0 > y1 {
+            return;
+        }
+        if (x1 - x0 + 1) * (y1 - y0 + 1) >= self.bins_w * self.bins_h {
+            out.extend(0..self.segments.len() as u32);
+            return;
+        }
+        for by in y0..=y1 {
+            let row = by * self.bins_w;
+            let start = self.bin_start[row + x0] as usize;
+            let end = self.bin_start[row + x1 + 1] as usize;
+            out.extend_from_slice(&self.bin_items[start..end]);
+        }
+        out.sort_unstable();
+        out.dedup();
+    }
+
+    /// True when a rectangle of half extents `half_extents_m` at `pose` touches a wall.
+    pub fn collides_rectangle(&self, pose: &Pose2, half_extents_m: Vec2) -> bool {
+        let Some(polyline) = &self.polyline else { return false };
+        let cuboid = Cuboid::new(half_extents_m);
+        parry2d::query::intersection_test(&pose.to_parry(), &cuboid, &parry2d::math::Pose::IDENTITY, polyline)
+            .map(|hit| hit.intersecting)
+            .unwrap_or(true)
+    }
+
+    /// Distance to the first wall along a ray with parry2d's BVH ray cast (the reference the
+    /// angular sweep is benchmarked against), or `None` within `max_m`.
+    pub fn cast_ray_parry(&self, origin: Vec2, dir: Vec2, max_m: Real) -> Option<Real> {
+        let polyline = self.polyline.as_ref()?;
+        polyline.cast_local_ray(&Ray::new(origin, dir), max_m, true)
+    }
+
+    /// Rasterises the walls into a grid of `cell_m` covering the bounds plus a margin: cells a
+    /// wall passes through are occupied, the others free. (Reachability is the caller's business:
+    /// see [`reachable_free`].)
+    pub fn rasterize(&self, cell_m: Real, margin_m: Real) -> OccupancyGrid {
+        let origin = (self.min_m - Vec2::splat(margin_m)) / cell_m;
+        let origin_m = origin.floor() * cell_m;
+        let size = ((self.max_m + Vec2::splat(margin_m) - origin_m) / cell_m).ceil();
+        let geometry = GridGeometry::new(origin_m, cell_m, size.x.max(1.0) as u32, size.y.max(1.0) as u32);
+        let mut grid = OccupancyGrid::filled(geometry, Occupancy::Free);
+        for s in &self.segments {
+            mark_segment(&mut grid, s);
+        }
+        grid
+    }
+}
+
+/// Marks every cell a segment passes through as occupied (a supercover walk).
+fn mark_segment(grid: &mut OccupancyGrid, s: &Segment) {
+    let g = grid.geometry;
+    let pa = g.world_to_grid(s.a);
+    let pb = g.world_to_grid(s.b);
+    let len = (pb - pa).length();
+    let steps = (len * 4.0).ceil().max(1.0) as usize;
+    for k in 0..=steps {
+        let p = pa + (pb - pa) * (k as Real / steps as Real);
+        let (x, y) = (p.x.floor() as i64, p.y.floor() as i64);
+        grid.set(x, y, Occupancy::Occupied);
+        // A point on a cell boundary belongs to both sides: mark the neighbour too so that a
+        // wall exactly on a grid line still separates the rooms.
+        if (p.x - p.x.round()).abs() < 1e-4 {
+            grid.set(p.x.round() as i64 - 1, y, Occupancy::Occupied);
+        }
+        if (p.y - p.y.round()).abs() < 1e-4 {
+            grid.set(x, p.y.round() as i64 - 1, Occupancy::Occupied);
+        }
+    }
+}
+
+/// The free cells reachable (4-connected, through free cells) from any of `seeds_in_world`;
+/// every other cell becomes `Occupied` (solid or unreachable) or stays as it was if occupied.
+/// Returns the grid of reachable free space and the number of reachable free cells.
+pub fn reachable_free(grid: &OccupancyGrid, seeds_in_world: &[Vec2]) -> (OccupancyGrid, usize) {
+    let g = grid.geometry;
+    let mut reached = vec![false; g.len()];
+    let mut stack = Vec::new();
+    for seed in seeds_in_world {
+        if let Some((x, y)) = g.cell_of(*seed) {
+            let i = g.index(x, y);
+            if grid.cells[i] == Occupancy::Free && !reached[i] {
+                reached[i] = true;
+                stack.push(i);
+            }
+        }
+    }
+    let w = g.width as usize;
+    while let Some(i) = stack.pop() {
+        let (x, y) = (i % w, i / w);
+        let mut visit = |j: usize| {
+            if !reached[j] && grid.cells[j] == Occupancy::Free {
+                reached[j] = true;
+                stack.push(j);
+            }
+        };
+        if x > 0 {
+            visit(i - 1);
+        }
+        if x + 1 < w {
+            visit(i + 1);
+        }
+        if y > 0 {
+            visit(i - w);
+        }
+        if y + 1 < g.height as usize {
+            visit(i + w);
+        }
+    }
+    let mut out = OccupancyGrid::filled(g, Occupancy::Occupied);
+    let mut count = 0;
+    for (i, r) in reached.iter().enumerate() {
+        if *r {
+            out.cells[i] = Occupancy::Free;
+            count += 1;
+        }
+    }
+    (out, count)
+}
+
+/// A fixed beam pattern: the directions of every beam in the sensor frame.
+#[derive(Clone, Debug)]
+pub struct BeamPattern {
+    /// Angle of the first beam, radians.
+    pub angle_min_rad: Real,
+    /// Angle between beams, radians.
+    pub angle_increment_rad: Real,
+    /// Unit direction of each beam in the sensor frame.
+    pub dirs_in_sensor: Vec<Vec2>,
+}
+
+impl BeamPattern {
+    /// `beams` beams spread evenly from `angle_min_rad` to `angle_max_rad` inclusive.
+    pub fn new(angle_min_rad: Real, angle_max_rad: Real, beams: usize) -> Self {
+        let inc = if beams > 1 { (angle_max_rad - angle_min_rad) / (beams - 1) as Real } else { 0.0 };
+        let dirs = (0..beams)
+            .map(|i| {
+                let a = angle_min_rad as f64 + inc as f64 * i as f64;
+                Vec2::new(a.cos() as Real, a.sin() as Real)
+            })
+            .collect();
+        Self { angle_min_rad, angle_increment_rad: inc, dirs_in_sensor: dirs }
+    }
+
+    /// Number of beams.
+    pub fn len(&self) -> usize {
+        self.dirs_in_sensor.len()
+    }
+
+    /// True for a pattern with no beams.
+    pub fn is_empty(&self) -> bool {
+        self.dirs_in_sensor.is_empty()
+    }
+}
+
+/// Reusable buffers for [`cast_scan`], one per worker thread.
+#[derive(Default, Debug)]
+pub struct ScanScratch {
+    near: Vec<u32>,
+    dirs_in_world: Vec<Vec2>,
+}
+
+/// Casts every beam of `pattern` from `world_from_sensor` against the static walls plus
+/// `extra` segments (other robots), writing the range to the first hit into `ranges_m`
+/// (`INFINITY` when nothing lies within `range_max_m`). Exact, by an angular sweep: each
+/// segment in range is projected onto the beam angles it subtends and intersected with just
+/// those beams (a 1D depth buffer).
+pub fn cast_scan(
+    world: &StaticWorld,
+    extra: &[Segment],
+    world_from_sensor: &Pose2,
+    pattern: &BeamPattern,
+    range_max_m: Real,
+    scratch: &mut ScanScratch,
+    ranges_m: &mut Vec<Real>,
+) {
+    let n = pattern.len();
+    ranges_m.clear();
+    ranges_m.resize(n, Real::INFINITY);
+    if n == 0 {
+        return;
+    }
+    let origin = world_from_sensor.translation();
+    scratch.dirs_in_world.clear();
+    scratch.dirs_in_world.extend(pattern.dirs_in_sensor.iter().map(|d| world_from_sensor.rotate_vector(*d)));
+    world.segments_near(origin, range_max_m, &mut scratch.near);
+    let sweep = Sweep {
+        origin,
+        base_angle: world_from_sensor.theta + pattern.angle_min_rad,
+        inc: pattern.angle_increment_rad,
+        range_max_m,
+        dirs: &scratch.dirs_in_world,
+    };
+    let depth = &mut ranges_m[..];
+    for &i in &scratch.near {
+        sweep.add_segment(&world.segments[i as usize], depth);
+    }
+    for s in extra {
+        sweep.add_segment(s, depth);
+    }
+    for r in depth.iter_mut() {
+        if *r > range_max_m {
+            *r = Real::INFINITY;
+        }
+    }
+}
+
+struct Sweep<'a> {
+    origin: Vec2,
+    base_angle: Real,
+    inc: Real,
+    range_max_m: Real,
+    dirs: &'a [Vec2],
+}
+
+impl Sweep<'_> {
+    #[inline]
+    fn add_segment(&self, s: &Segment, depth: &mut [Real]) {
+        use core::f32::consts::TAU;
+        let ra = s.a - self.origin;
+        let rb = s.b - self.origin;
+        let e = rb - ra;
+        // Range culling: skip segments entirely out of range.
+        let len2 = e.length_squared();
+        let t = (-ra.dot(e) / len2).clamp(0.0, 1.0);
+        if (ra + e * t).length_squared() > self.range_max_m * self.range_max_m {
+            return;
+        }
+        let cross_ab = ra.perp_dot(rb);
+        if cross_ab.abs() < 1e-12 {
+            return; // The segment points at the sensor: it is seen edge-on.
+        }
+        let n = depth.len();
+        let mut ang_a = (ra.y.atan2(ra.x) - self.base_angle).rem_euclid(TAU);
+        let mut ang_b = (rb.y.atan2(rb.x) - self.base_angle).rem_euclid(TAU);
+        if cross_ab < 0.0 {
+            core::mem::swap(&mut ang_a, &mut ang_b);
+        }
+        // Now the segment spans counter-clockwise from ang_a to ang_b (less than half a turn).
+        let mut span = ang_b - ang_a;
+        if span < 0.0 {
+            span += TAU;
+        }
+        let mut visit = |lo: Real, hi: Real| {
+            if self.inc <= 0.0 {
+                if lo <= 0.0 && hi >= 0.0 {
+                    self.hit(0, ra, e, depth);
+                }
+                return;
+            }
+            // One beam of slack on both sides; the exact test below decides.
+            let i0 = ((lo / self.inc).floor() as i64 - 1).max(0);
+            let i1 = ((hi / self.inc).ceil() as i64 + 1).min(n as i64 - 1);
+            for i in i0..=i1 {
+                self.hit(i as usize, ra, e, depth);
+            }
+        };
+        let end = ang_a + span;
+        visit(ang_a, end.min(TAU));
+        if end > TAU {
+            visit(0.0, end - TAU);
+        } else if ang_a < self.inc {
+            // Near the seam the slack beam below zero wraps to the top of the circle.
+            visit(TAU - self.inc, TAU);
+        }
+    }
+
+    #[inline]
+    fn hit(&self, i: usize, ra: Vec2, e: Vec2, depth: &mut [Real]) {
+        let d = self.dirs[i];
+        let denom = d.perp_dot(e);
+        if denom.abs() < 1e-12 {
+            return;
+        }
+        // origin + t d = a + u e  =>  t = (ra x e) / (d x e), u = (ra x d) / (d x e)
+        let t = ra.perp_dot(e) / denom;
+        let u = ra.perp_dot(d) / denom;
+        if t > 0.0 && (-1e-6..=1.0 + 1e-6).contains(&u) && t < depth[i] {
+            depth[i] = t;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use core::f32::consts::PI;
+
+    fn square_room(half: Real) -> StaticWorld {
+        let c = [Vec2::new(-half, -half), Vec2::new(half, -half), Vec2::new(half, half), Vec2::new(-half, half)];
+        StaticWorld::new((0..4).map(|i| Segment::new(c[i], c[(i + 1) % 4])).collect())
+    }
+
+    #[test]
+    fn sweep_matches_parry_ray_cast_everywhere() {
+        // A room with an inner pillar and a diagonal wall.
+        let mut segs = square_room(5.0).segments().to_vec();
+        segs.extend(rectangle_segments(&Pose2::new(1.0, 1.5, 0.3), Vec2::new(0.5, 0.8)));
+        segs.push(Segment::new(Vec2::new(-4.0, -1.0), Vec2::new(-1.0, -4.0)));
+        let world = StaticWorld::new(segs);
+        let pattern = BeamPattern::new(-135f32.to_radians(), 135f32.to_radians(), 1081);
+        let mut scratch = ScanScratch::default();
+        let mut ranges = Vec::new();
+        for (k, pose) in [Pose2::new(0.1, 0.23, 0.05), Pose2::new(-2.0, 3.0, 2.0), Pose2::new(3.9, -4.2, -PI)].iter().enumerate() {
+            cast_scan(&world, &[], pose, &pattern, 30.0, &mut scratch, &mut ranges);
+            for (i, r) in ranges.iter().enumerate() {
+                let dir = pose.rotate_vector(pattern.dirs_in_sensor[i]);
+                let reference = world.cast_ray_parry(pose.translation(), dir, 30.0).unwrap_or(Real::INFINITY);
+                assert!((r - reference).abs() < 1e-3, "pose {k} beam {i}: sweep {r} parry {reference}");
+            }
+        }
+    }
+
+    #[test]
+    fn out_of_range_is_infinite_and_extra_segments_occlude() {
+        let world = square_room(5.0);
+        let pattern = BeamPattern::new(-0.1, 0.1, 3);
+        let mut scratch = ScanScratch::default();
+        let mut ranges = Vec::new();
+        cast_scan(&world, &[], &Pose2::IDENTITY, &pattern, 3.0, &mut scratch, &mut ranges);
+        assert!(ranges.iter().all(|r| r.is_infinite()), "{ranges:?}");
+        let blocker = [Segment::new(Vec2::new(1.0, -1.0), Vec2::new(1.0, 1.0))];
+        cast_scan(&world, &blocker, &Pose2::IDENTITY, &pattern, 3.0, &mut scratch, &mut ranges);
+        assert!((ranges[1] - 1.0).abs() < 1e-5, "{ranges:?}");
+    }
+
+    #[test]
+    fn collision_and_rasterization() {
+        let world = square_room(2.0);
+        let half = Vec2::new(0.4935, 0.285);
+        assert!(!world.collides_rectangle(&Pose2::IDENTITY, half));
+        assert!(world.collides_rectangle(&Pose2::new(1.7, 0.0, 0.0), half), "touches the east wall");
+        let grid = world.rasterize(0.1, 0.2);
+        let (free, count) = reachable_free(&grid, &[Vec2::ZERO]);
+        // Interior 4x4 m at 0.1 m minus the wall cells: about 38x38 cells.
+        assert!((1300..=1600).contains(&count), "reachable cells {count}");
+        assert_eq!(free.at_world(Vec2::new(2.1, 0.0)), Occupancy::Occupied, "outside is not reachable");
+    }
+
+    #[test]
+    fn grid_boundaries_enclose_free_cells() {
+        let geometry = GridGeometry::new(Vec2::ZERO, 1.0, 4, 3);
+        let mut grid = OccupancyGrid::filled(geometry, Occupancy::Occupied);
+        grid.set(1, 1, Occupancy::Free);
+        grid.set(2, 1, Occupancy::Free);
+        let segs = grid_boundary_segments(&grid);
+        // A 2x1 free block: top and bottom runs merged, two side edges.
+        assert_eq!(segs.len(), 4, "{segs:?}");
+        let world = StaticWorld::new(segs);
+        let pattern = BeamPattern::new(0.0, 0.0, 1);
+        let mut ranges = Vec::new();
+        cast_scan(&world, &[], &Pose2::new(1.5, 1.5, 0.0), &pattern, 10.0, &mut ScanScratch::default(), &mut ranges);
+        assert!((ranges[0] - 1.5).abs() < 1e-5, "{ranges:?}");
+    }
+}

@@ -1,0 +1,120 @@
+//! Going to points: a heading-first point controller within the robot's limits, and the
+//! scripted waypoint tour that drives it.
+
+use rove_engine::components::{Body, EstimatedPose, VelocityCommand};
+use rove_engine::math::{Pose2, Real, Vec2, wrap_angle};
+use rove_engine::scene::RobotModel;
+use bevy_ecs::prelude::*;
+
+/// Settings of the point controller.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PointControllerConfig {
+    /// Turn-rate gain on the heading error, 1/s. Default 2.5.
+    pub heading_gain: Real,
+    /// Heading error above which the robot turns in place, radians. Default 0.8.
+    pub turn_in_place_rad: Real,
+    /// Distance over which the robot slows down towards a final goal, metres. Default 0.6.
+    pub slowdown_m: Real,
+}
+
+impl Default for PointControllerConfig {
+    fn default() -> Self {
+        Self { heading_gain: 2.5, turn_in_place_rad: 0.8, slowdown_m: 0.6 }
+    }
+}
+
+/// The command that drives from `pose` towards `target`: turn towards it, drive faster the
+/// better aligned, slow down near the goal when `final_goal`.
+pub fn drive_towards(
+    config: &PointControllerConfig,
+    model: &RobotModel,
+    pose: &Pose2,
+    target: Vec2,
+    final_goal: bool,
+) -> VelocityCommand {
+    let to_target = target - pose.translation();
+    let dist = to_target.length();
+    if dist < 1e-6 {
+        return VelocityCommand::default();
+    }
+    let error = wrap_angle(to_target.y.atan2(to_target.x) - pose.theta);
+    let omega = (config.heading_gain * error).clamp(-model.max_turn_rate_rps, model.max_turn_rate_rps);
+    let mut v = if error.abs() > config.turn_in_place_rad {
+        0.0
+    } else {
+        model.max_speed_mps * (1.0 - error.abs() / config.turn_in_place_rad).max(0.0).powf(0.5)
+    };
+    if final_goal {
+        v = v.min(model.max_speed_mps * (dist / config.slowdown_m).min(1.0)).max(if error.abs() < 0.3 { 0.1 } else { 0.0 });
+    }
+    VelocityCommand { v_mps: v, omega_rps: omega }
+}
+
+/// A scripted tour: points driven to in order.
+#[derive(Component, Clone, Debug, Default, PartialEq)]
+pub struct WaypointTour {
+    /// The points, world metres.
+    pub points: Vec<Vec2>,
+    /// Index of the point being driven to; `points.len()` once done.
+    pub next: usize,
+    /// Distance at which a point counts as reached, metres. Default 0.3.
+    pub tolerance_m: Real,
+}
+
+impl WaypointTour {
+    /// A tour over `points`.
+    pub fn new(points: Vec<Vec2>) -> Self {
+        Self { points, next: 0, tolerance_m: 0.3 }
+    }
+
+    /// True once every point was reached.
+    pub fn is_done(&self) -> bool {
+        self.next >= self.points.len()
+    }
+}
+
+/// Drives every robot with an unfinished tour towards its next point (the `Act` phase),
+/// reading only the estimated pose.
+pub fn follow_waypoints(mut robots: Query<(&Body, &EstimatedPose, &mut WaypointTour, &mut VelocityCommand)>) {
+    let config = PointControllerConfig::default();
+    for (body, estimate, mut tour, mut command) in &mut robots {
+        if tour.is_done() {
+            continue;
+        }
+        let pose = estimate.0;
+        while !tour.is_done() && (tour.points[tour.next] - pose.translation()).length() < tour.tolerance_m {
+            tour.next += 1;
+        }
+        *command = if tour.is_done() {
+            VelocityCommand::default()
+        } else {
+            let last = tour.next + 1 == tour.points.len();
+            drive_towards(&config, &body.0, &pose, tour.points[tour.next], last)
+        };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::integrate_pose;
+
+    #[test]
+    fn controller_reaches_a_point_behind() {
+        let model = RobotModel::default();
+        let config = PointControllerConfig::default();
+        let mut pose = Pose2::new(0.0, 0.0, 0.0);
+        let target = Vec2::new(-3.0, 2.0);
+        let mut reached = false;
+        for _ in 0..2000 {
+            if (pose.translation() - target).length() < 0.1 {
+                reached = true;
+                break;
+            }
+            let cmd = drive_towards(&config, &model, &pose, target, true);
+            assert!(cmd.v_mps <= model.max_speed_mps && cmd.omega_rps.abs() <= model.max_turn_rate_rps);
+            pose = integrate_pose(&pose, cmd.v_mps, cmd.omega_rps, 0.025);
+        }
+        assert!(reached, "never reached the target, ended at {pose:?}");
+    }
+}

@@ -1,0 +1,230 @@
+//! Differential-drive kinematics: limits, exact arc integration, and collision-stopped motion.
+
+use rayon::prelude::*;
+use rove_engine::components::{
+    Body, BodyVelocity, GroundTruthPose, MotionStatus, Robot, SimClock, VelocityCommand, WorldGeometry,
+};
+use rove_engine::math::{Pose2, Real, Vec2};
+use rove_engine::scene::RobotModel;
+use rove_engine::world::{StaticWorld, rectangles_overlap};
+use bevy_ecs::prelude::*;
+
+/// Clamps a command to the model's speed limits and moves the current velocity towards it
+/// within the acceleration limits over `dt_secs`.
+pub fn limit_velocity(model: &RobotModel, current: BodyVelocity, command: VelocityCommand, dt_secs: Real) -> BodyVelocity {
+    let v_target = if command.v_mps.is_finite() { command.v_mps.clamp(-model.max_reverse_mps, model.max_speed_mps) } else { 0.0 };
+    let w_target = if command.omega_rps.is_finite() {
+        command.omega_rps.clamp(-model.max_turn_rate_rps, model.max_turn_rate_rps)
+    } else {
+        0.0
+    };
+    let dv = model.max_accel_mps2 * dt_secs;
+    let dw = model.max_turn_accel_rps2 * dt_secs;
+    BodyVelocity {
+        v_mps: current.v_mps + (v_target - current.v_mps).clamp(-dv, dv),
+        omega_rps: current.omega_rps + (w_target - current.omega_rps).clamp(-dw, dw),
+    }
+}
+
+/// Integrates constant `(v, omega)` over `dt_secs` exactly (a circular arc).
+pub fn integrate_pose(pose: &Pose2, v_mps: Real, omega_rps: Real, dt_secs: Real) -> Pose2 {
+    let dtheta = omega_rps * dt_secs;
+    let delta = if dtheta.abs() < 1e-6 {
+        Pose2::new(v_mps * dt_secs, 0.0, dtheta)
+    } else {
+        let r = v_mps / omega_rps;
+        Pose2::new(r * dtheta.sin(), r * (1.0 - dtheta.cos()), dtheta)
+    };
+    pose.compose(&delta)
+}
+
+/// The largest fraction of the step `from -> to` (0, 1/16, ..., 1) along which `free` holds,
+/// found by bisection; `free(from)` is assumed.
+fn free_fraction(from: &Pose2, to: &Pose2, free: impl Fn(&Pose2) -> bool) -> (Real, Pose2) {
+    if free(to) {
+        return (1.0, *to);
+    }
+    let lerp = |t: Real| {
+        Pose2::new(from.x + (to.x - from.x) * t, from.y + (to.y - from.y) * t, from.theta + rove_engine::math::wrap_angle(to.theta - from.theta) * t)
+    };
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..4 {
+        let mid = 0.5 * (lo + hi);
+        if free(&lerp(mid)) { lo = mid } else { hi = mid }
+    }
+    (lo, if lo > 0.0 { lerp(lo) } else { *from })
+}
+
+/// One robot's state for the motion step.
+#[derive(Clone, Copy, Debug)]
+pub struct MoverState {
+    /// Pose at the start of the step.
+    pub pose: Pose2,
+    /// Half extents of the footprint.
+    pub half_extents_m: Vec2,
+    /// Velocity after limits.
+    pub velocity: BodyVelocity,
+    /// Pose the velocity would reach.
+    pub candidate: Pose2,
+}
+
+/// The result of moving one robot.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MoveResult {
+    /// Pose after the step.
+    pub pose: Pose2,
+    /// False when a wall or robot stopped the motion short.
+    pub completed: bool,
+}
+
+/// Side of the bins of the robot index, metres.
+const ROBOT_BIN_M: Real = 2.0;
+
+/// Moves every robot from `pose` towards `candidate`, stopping each short of walls and other
+/// robots, so that no two footprints and no footprint and wall ever overlap. Walls are checked
+/// in parallel; robot-robot contacts are resolved in index order (each robot against the final
+/// poses of lower indices and the start poses of higher ones), so the result does not depend
+/// on the thread count.
+pub fn move_robots(world: &StaticWorld, movers: &[MoverState]) -> Vec<MoveResult> {
+    let wall_limited: Vec<(Real, Pose2)> = movers
+        .par_iter()
+        .map(|m| {
+            if m.candidate == m.pose {
+                return (1.0, m.pose);
+            }
+            free_fraction(&m.pose, &m.candidate, |p| !world.collides_rectangle(p, m.half_extents_m))
+        })
+        .collect();
+    let mut bins: std::collections::HashMap<(i32, i32), Vec<u32>> = std::collections::HashMap::new();
+    let bin_of = |p: Vec2| ((p.x / ROBOT_BIN_M).floor() as i32, (p.y / ROBOT_BIN_M).floor() as i32);
+    for (i, m) in movers.iter().enumerate() {
+        bins.entry(bin_of(m.pose.translation())).or_default().push(i as u32);
+    }
+    let max_reach = movers.iter().map(|m| m.half_extents_m.length()).fold(0.0, Real::max);
+    let mut results: Vec<MoveResult> = Vec::with_capacity(movers.len());
+    let mut neighbours = Vec::new();
+    for (i, m) in movers.iter().enumerate() {
+        let (frac, target) = wall_limited[i];
+        neighbours.clear();
+        let reach = m.half_extents_m.length() + max_reach + 0.5;
+        let lo = bin_of(target.translation() - Vec2::splat(reach));
+        let hi = bin_of(target.translation() + Vec2::splat(reach));
+        for bx in lo.0..=hi.0 {
+            for by in lo.1..=hi.1 {
+                if let Some(list) = bins.get(&(bx, by)) {
+                    neighbours.extend(list.iter().copied().filter(|&j| j as usize != i));
+                }
+            }
+        }
+        neighbours.sort_unstable();
+        let others: Vec<(Pose2, Vec2)> = neighbours
+            .iter()
+            .map(|&j| {
+                let j = j as usize;
+                let pose = if j < i { results[j].pose } else { movers[j].pose };
+                (pose, movers[j].half_extents_m)
+            })
+            .collect();
+        let clear = |p: &Pose2| others.iter().all(|(q, h)| !rectangles_overlap(p, m.half_extents_m, q, *h));
+        let (frac2, pose) = if target == m.pose || clear(&target) {
+            (1.0, target)
+        } else {
+            free_fraction(&m.pose, &target, |p| clear(p) && !world.collides_rectangle(p, m.half_extents_m))
+        };
+        results.push(MoveResult { pose, completed: frac >= 1.0 && frac2 >= 1.0 });
+    }
+    results
+}
+
+/// Applies the velocity commands: limits, integration, collisions (the `Integrate` phase).
+pub fn integrate_motion(
+    clock: Res<SimClock>,
+    world: Res<WorldGeometry>,
+    mut robots: Query<(&Robot, &Body, &VelocityCommand, &mut BodyVelocity, &mut GroundTruthPose, &mut MotionStatus)>,
+) {
+    let dt = clock.dt_secs as Real;
+    let mut rows: Vec<_> = robots.iter_mut().collect();
+    rows.sort_by_key(|r| r.0.index);
+    let movers: Vec<MoverState> = rows
+        .iter()
+        .map(|(_, body, cmd, vel, pose, _)| {
+            let velocity = limit_velocity(&body.0, **vel, **cmd, dt);
+            MoverState {
+                pose: pose.0,
+                half_extents_m: body.0.half_extents_m(),
+                velocity,
+                candidate: integrate_pose(&pose.0, velocity.v_mps, velocity.omega_rps, dt),
+            }
+        })
+        .collect();
+    let results = move_robots(&world.0, &movers);
+    for ((_, _, cmd, vel, pose, status), (mover, result)) in rows.iter_mut().zip(movers.iter().zip(&results)) {
+        let moved = (result.pose.translation() - pose.0.translation()).length();
+        status.distance_m += moved as f64;
+        let wants_to_move = cmd.v_mps.abs() > 1e-6 || cmd.omega_rps.abs() > 1e-6;
+        if result.completed {
+            status.blocked = false;
+            status.blocked_ticks = 0;
+            **vel = mover.velocity;
+        } else {
+            if !status.blocked {
+                status.contacts += 1;
+            }
+            status.blocked = wants_to_move;
+            status.blocked_ticks += 1;
+            **vel = BodyVelocity::default();
+        }
+        pose.0 = result.pose;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rove_engine::world::Segment;
+
+    #[test]
+    fn arc_integration_closes_a_circle() {
+        let mut p = Pose2::IDENTITY;
+        let steps = 400;
+        let omega = 1.0;
+        let dt = core::f32::consts::TAU / omega / steps as f32;
+        for _ in 0..steps {
+            p = integrate_pose(&p, 1.0, omega, dt);
+        }
+        assert!(p.translation().length() < 1e-3, "a full circle returns home: {p:?}");
+    }
+
+    #[test]
+    fn limits_clamp_speed_and_acceleration() {
+        let m = RobotModel::default();
+        let mut v = BodyVelocity::default();
+        for _ in 0..100 {
+            v = limit_velocity(&m, v, VelocityCommand { v_mps: 5.0, omega_rps: -9.0 }, 0.025);
+        }
+        assert_eq!(v.v_mps, 1.0, "top speed");
+        assert_eq!(v.omega_rps, -2.0, "top turn rate");
+        let v1 = limit_velocity(&m, BodyVelocity::default(), VelocityCommand { v_mps: 1.0, omega_rps: 0.0 }, 0.1);
+        assert!((v1.v_mps - 0.15).abs() < 1e-6, "acceleration limit: {v1:?}");
+    }
+
+    #[test]
+    fn robots_stop_at_walls_and_each_other() {
+        let world = StaticWorld::new(vec![Segment::new(Vec2::new(1.0, -5.0), Vec2::new(1.0, 5.0))]);
+        let half = RobotModel::default().half_extents_m();
+        let a = MoverState {
+            pose: Pose2::new(0.4, 0.0, 0.0),
+            half_extents_m: half,
+            velocity: BodyVelocity { v_mps: 1.0, omega_rps: 0.0 },
+            candidate: Pose2::new(0.6, 0.0, 0.0),
+        };
+        // b drives into a's start from below, a stays put (blocked by the wall).
+        let b = MoverState { pose: Pose2::new(0.0, -1.5, 0.0), half_extents_m: half, velocity: a.velocity, candidate: Pose2::new(0.0, -0.2, 0.0) };
+        let r = move_robots(&world, &[a, b]);
+        assert!(!r[0].completed, "the wall stops a");
+        assert!(!world.collides_rectangle(&r[0].pose, half));
+        assert!(!r[1].completed, "a stops b");
+        assert!(!rectangles_overlap(&r[0].pose, half, &r[1].pose, half), "{r:?}");
+        assert!(r[1].pose.y > -1.5, "b moved part of the way: {r:?}");
+    }
+}
