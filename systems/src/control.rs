@@ -118,3 +118,45 @@ mod tests {
         assert!(reached, "never reached the target, ended at {pose:?}");
     }
 }
+
+/// A reactive wanderer for benchmarks and crowds: drives ahead, and turns away (for a random
+/// while, from the robot's own stream) when its scan shows something close ahead or it is
+/// blocked. Reads only its own scan and status.
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
+pub struct Wander {
+    /// Ticks left in the current turn; 0 while driving.
+    pub turn_ticks: u32,
+    /// Direction of the current turn (+1 left, -1 right).
+    pub turn_sign: Real,
+}
+
+/// Drives the wanderers (the `Act` phase).
+pub fn wander(
+    mut robots: Query<(
+        &Body,
+        &rove_engine::scan::LaserScan,
+        &rove_engine::components::MotionStatus,
+        &mut rove_engine::components::RobotRngs,
+        &mut Wander,
+        &mut VelocityCommand,
+    )>,
+) {
+    for (body, scan, status, mut rngs, mut state, mut command) in &mut robots {
+        let front_clear = scan
+            .ranges_m
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| scan.beam_angle_rad(*i).abs() < 0.5)
+            .all(|(_, r)| !(r.is_finite() && *r < 0.6 + body.0.length_m * 0.5));
+        if state.turn_ticks == 0 && (!front_clear || status.blocked) {
+            state.turn_ticks = 10 + (rngs.behaviour.uniform() * 40.0) as u32;
+            state.turn_sign = if rngs.behaviour.uniform() < 0.5 { -1.0 } else { 1.0 };
+        }
+        *command = if state.turn_ticks > 0 {
+            state.turn_ticks -= 1;
+            VelocityCommand { v_mps: if status.blocked { -0.2 } else { 0.0 }, omega_rps: state.turn_sign * body.0.max_turn_rate_rps }
+        } else {
+            VelocityCommand { v_mps: body.0.max_speed_mps, omega_rps: 0.0 }
+        };
+    }
+}

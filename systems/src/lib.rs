@@ -5,6 +5,7 @@
 pub mod control;
 pub mod kinematics;
 pub mod lidar;
+pub mod metrics;
 pub mod odometry;
 pub mod planning;
 pub mod setup;

@@ -43,6 +43,26 @@ pub struct SimRun {
     pub max_ticks: u64,
 }
 
+impl SimRun {
+    /// True once the duration is used up or a system ended the run.
+    pub fn is_finished(&self) -> bool {
+        self.sim.clock().tick >= self.max_ticks || self.sim.outcome().is_some()
+    }
+
+    /// Steps until the run is finished, calling `on_tick` after every tick.
+    pub fn run_to_end(&mut self, mut on_tick: impl FnMut(&Simulation)) {
+        while !self.is_finished() {
+            self.sim.step();
+            on_tick(&self.sim);
+        }
+    }
+
+    /// The robots' names in index order.
+    pub fn robot_names(&self) -> Vec<String> {
+        self.robots.iter().map(|r| r.name.clone()).collect()
+    }
+}
+
 /// One recorded trajectory sample.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TrajectoryRow {

@@ -1,20 +1,18 @@
 //! The `rove` command-line tool.
 
-mod commands;
-
 use clap::Parser;
 
-/// rove: autonomous 2D robot exploration, simulated.
+/// rove: autonomous 2D robot exploration, simulated. No ROS, Gazebo or RViz needed.
 #[derive(Parser)]
 #[command(name = "rove", version, about)]
 struct Cli {
     #[command(subcommand)]
-    command: commands::Command,
+    command: rove_tools::commands::Command,
 }
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
-    match commands::dispatch(cli.command) {
+    match rove_tools::commands::dispatch(cli.command) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(err) => {
             eprintln!("error: {err:#}");
@@ -22,4 +20,3 @@ fn main() -> std::process::ExitCode {
         }
     }
 }
-

@@ -1,0 +1,41 @@
+//! `rove scene check FILE...`: validate scenes without running them.
+
+use crate::scene_arg::load_scene;
+use anyhow::Result;
+use clap::Subcommand;
+use rove_systems::setup::{RunOptions, build_simulation};
+use std::path::PathBuf;
+
+/// Scene subcommands.
+#[derive(Subcommand)]
+pub enum SceneCommand {
+    /// Parse a scene, build its world and check every robot's start; exit non-zero on the first problem.
+    Check {
+        /// Scene files.
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+    },
+}
+
+/// Runs a scene subcommand.
+pub fn run(cmd: SceneCommand) -> Result<()> {
+    match cmd {
+        SceneCommand::Check { files } => {
+            for file in files {
+                let loaded = load_scene(Some(&file))?;
+                let run = build_simulation(&loaded, &RunOptions::default())?;
+                let world = run.sim.world.resource::<rove_engine::components::WorldGeometry>();
+                let truth = run.sim.world.resource::<rove_engine::components::GroundTruthMap>();
+                println!(
+                    "{}: ok: scene \"{}\", {} robots, {} wall segments, {:.1} m^2 reachable free area",
+                    file.display(),
+                    loaded.scene.name,
+                    run.robots.len(),
+                    world.0.segments().len(),
+                    truth.free_cells as f64 * (truth.grid.geometry.cell_m as f64).powi(2)
+                );
+            }
+            Ok(())
+        }
+    }
+}
