@@ -62,10 +62,17 @@ pub struct Lidar {
 impl Lidar {
     /// A LiDAR from its spec for a simulation step of `dt_secs`.
     pub fn new(spec: LidarSpec, dt_secs: f64) -> Self {
-        let pattern =
-            BeamPattern::new(spec.angle_min_deg.to_radians(), spec.angle_max_deg.to_radians(), spec.beams as usize);
+        let pattern = BeamPattern::new(
+            spec.angle_min_deg.to_radians(),
+            spec.angle_max_deg.to_radians(),
+            spec.beams as usize,
+        );
         let period_ticks = ((1.0 / (spec.rate_hz as f64 * dt_secs)).round() as u32).max(1);
-        Self { spec, pattern, period_ticks }
+        Self {
+            spec,
+            pattern,
+            period_ticks,
+        }
     }
 }
 

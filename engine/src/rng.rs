@@ -39,8 +39,16 @@ impl RngStream {
     /// A stream from a raw 64-bit seed.
     pub fn from_seed(seed: u64) -> Self {
         let mut sm = seed;
-        let state = [splitmix64(&mut sm), splitmix64(&mut sm), splitmix64(&mut sm), splitmix64(&mut sm)];
-        Self { state, spare_normal: None }
+        let state = [
+            splitmix64(&mut sm),
+            splitmix64(&mut sm),
+            splitmix64(&mut sm),
+            splitmix64(&mut sm),
+        ];
+        Self {
+            state,
+            spare_normal: None,
+        }
     }
 
     /// The stream for one purpose of one robot of a scene run with `scene_seed`.

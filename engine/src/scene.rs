@@ -299,7 +299,12 @@ pub struct OdometryNoise {
 
 impl Default for OdometryNoise {
     fn default() -> Self {
-        Self { trans_per_m: 0.02, trans_per_rad: 0.0, rot_per_rad: 0.02, rot_per_m: 0.01 }
+        Self {
+            trans_per_m: 0.02,
+            trans_per_rad: 0.0,
+            rot_per_rad: 0.02,
+            rot_per_m: 0.01,
+        }
     }
 }
 
@@ -317,39 +322,56 @@ pub struct LoadedScene {
 
 /// The 1-based line of the first occurrence of `needle` in `text`.
 pub fn line_of(text: &str, needle: &str) -> Option<usize> {
-    text.find(needle).map(|at| text[..at].lines().count().max(1) + usize::from(text[..at].ends_with('\n')))
+    text.find(needle)
+        .map(|at| text[..at].lines().count().max(1) + usize::from(text[..at].ends_with('\n')))
 }
 
 impl LoadedScene {
     /// Reads and parses a scene file, then validates its numbers.
     pub fn from_file(path: &Path) -> Result<Self, SceneError> {
-        let text =
-            std::fs::read_to_string(path).map_err(|source| SceneError::Io { path: path.to_path_buf(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
         Self::from_text(path, text)
     }
 
     /// Parses scene text that claims to come from `path`, then validates its numbers.
     pub fn from_text(path: &Path, text: String) -> Result<Self, SceneError> {
-        let scene: Scene = ron::Options::default().from_str(&text).map_err(|e| SceneError::Parse {
+        let scene: Scene =
+            ron::Options::default()
+                .from_str(&text)
+                .map_err(|e| SceneError::Parse {
+                    path: path.to_path_buf(),
+                    line: e.span.start.line,
+                    column: e.span.start.col,
+                    message: e.code.to_string(),
+                })?;
+        let loaded = Self {
+            scene,
             path: path.to_path_buf(),
-            line: e.span.start.line,
-            column: e.span.start.col,
-            message: e.code.to_string(),
-        })?;
-        let loaded = Self { scene, path: path.to_path_buf(), text };
+            text,
+        };
         loaded.validate()?;
         Ok(loaded)
     }
 
     fn invalid(&self, needle: Option<&str>, message: String) -> SceneError {
-        SceneError::Invalid { path: self.path.clone(), line: needle.and_then(|n| line_of(&self.text, n)), message }
+        SceneError::Invalid {
+            path: self.path.clone(),
+            line: needle.and_then(|n| line_of(&self.text, n)),
+            message,
+        }
     }
 
     /// Checks the numbers that serde cannot: positive steps and ranges, beams, unique names.
     pub fn validate(&self) -> Result<(), SceneError> {
         let s = &self.scene;
         if !(s.dt_secs > 0.0 && s.dt_secs <= 1.0) {
-            return Err(self.invalid(Some("dt_secs"), format!("dt_secs must be in (0, 1], found {}", s.dt_secs)));
+            return Err(self.invalid(
+                Some("dt_secs"),
+                format!("dt_secs must be in (0, 1], found {}", s.dt_secs),
+            ));
         }
         if !(s.duration_secs > 0.0 && s.duration_secs.is_finite()) {
             return Err(self.invalid(
@@ -360,26 +382,48 @@ impl LoadedScene {
         if let Some(c) = s.stop_at_coverage
             && !(c > 0.0 && c <= 1.0)
         {
-            return Err(self.invalid(Some("stop_at_coverage"), format!("stop_at_coverage is a fraction in (0, 1], found {c}")));
+            return Err(self.invalid(
+                Some("stop_at_coverage"),
+                format!("stop_at_coverage is a fraction in (0, 1], found {c}"),
+            ));
         }
         if let WorldSpec::MovingAiMap { cell_m, .. } = &s.world
             && !(*cell_m > 0.0)
         {
-            return Err(self.invalid(Some("cell_m"), format!("cell_m must be positive, found {cell_m}")));
+            return Err(self.invalid(
+                Some("cell_m"),
+                format!("cell_m must be positive, found {cell_m}"),
+            ));
         }
         for (i, r) in s.robots.iter().enumerate() {
             let at = format!("\"{}\"", r.name);
             let here = Some(at.as_str());
             let who = format!("robot {i} \"{}\"", r.name);
             if s.robots[..i].iter().any(|o| o.name == r.name) {
-                return Err(self.invalid(here, format!("{who}: the name is used twice; give each robot its own name")));
+                return Err(self.invalid(
+                    here,
+                    format!("{who}: the name is used twice; give each robot its own name"),
+                ));
             }
-            if r.name.is_empty() || !r.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
-                return Err(self.invalid(here, format!("{who}: names use letters, digits and _ only (they become topic names)")));
+            if r.name.is_empty()
+                || !r
+                    .name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '_')
+            {
+                return Err(self.invalid(
+                    here,
+                    format!(
+                        "{who}: names use letters, digits and _ only (they become topic names)"
+                    ),
+                ));
             }
             let l = &r.lidar;
             if l.beams == 0 {
-                return Err(self.invalid(here, format!("{who}: lidar.beams is 0; a LiDAR needs at least one beam")));
+                return Err(self.invalid(
+                    here,
+                    format!("{who}: lidar.beams is 0; a LiDAR needs at least one beam"),
+                ));
             }
             if !(l.range_min_m >= 0.0) || !(l.range_max_m > l.range_min_m) {
                 return Err(self.invalid(here, format!(
@@ -394,18 +438,38 @@ impl LoadedScene {
                 )));
             }
             if !(l.rate_hz > 0.0) || !(l.noise_std_m >= 0.0) {
-                return Err(self.invalid(here, format!("{who}: lidar.rate_hz must be positive and noise_std_m non-negative")));
+                return Err(self.invalid(
+                    here,
+                    format!("{who}: lidar.rate_hz must be positive and noise_std_m non-negative"),
+                ));
             }
             let m = &r.model;
-            if !(m.length_m > 0.0 && m.width_m > 0.0 && m.max_speed_mps > 0.0 && m.max_turn_rate_rps > 0.0) {
-                return Err(self.invalid(here, format!("{who}: model sizes, speed and turn rate must be positive")));
+            if !(m.length_m > 0.0
+                && m.width_m > 0.0
+                && m.max_speed_mps > 0.0
+                && m.max_turn_rate_rps > 0.0)
+            {
+                return Err(self.invalid(
+                    here,
+                    format!("{who}: model sizes, speed and turn rate must be positive"),
+                ));
             }
-            if !(m.max_accel_mps2 > 0.0 && m.max_turn_accel_rps2 > 0.0 && m.max_reverse_mps >= 0.0) {
-                return Err(self.invalid(here, format!("{who}: model acceleration limits must be positive")));
+            if !(m.max_accel_mps2 > 0.0 && m.max_turn_accel_rps2 > 0.0 && m.max_reverse_mps >= 0.0)
+            {
+                return Err(self.invalid(
+                    here,
+                    format!("{who}: model acceleration limits must be positive"),
+                ));
             }
             let o = &r.odometry;
-            if [o.trans_per_m, o.trans_per_rad, o.rot_per_rad, o.rot_per_m].iter().any(|v| !(*v >= 0.0)) {
-                return Err(self.invalid(here, format!("{who}: odometry noise terms must be non-negative")));
+            if [o.trans_per_m, o.trans_per_rad, o.rot_per_rad, o.rot_per_m]
+                .iter()
+                .any(|v| !(*v >= 0.0))
+            {
+                return Err(self.invalid(
+                    here,
+                    format!("{who}: odometry noise terms must be non-negative"),
+                ));
             }
         }
         Ok(())
@@ -423,23 +487,39 @@ impl LoadedScene {
     /// Builds the static world; checks that every robot starts clear of walls and of each other.
     pub fn build_world(&self) -> Result<BuiltWorld, SceneError> {
         let (segments, source_grid) = match &self.scene.world {
-            WorldSpec::Geometry { walls } => (walls.iter().flat_map(wall_segments).collect::<Vec<_>>(), None),
+            WorldSpec::Geometry { walls } => (
+                walls.iter().flat_map(wall_segments).collect::<Vec<_>>(),
+                None,
+            ),
             WorldSpec::Nav2Map { yaml } => {
-                let grid = nav2::read_map(&self.resolve(yaml))
-                    .map_err(|e| SceneError::Map { path: self.path.clone(), source: Box::new(e) })?;
+                let grid = nav2::read_map(&self.resolve(yaml)).map_err(|e| SceneError::Map {
+                    path: self.path.clone(),
+                    source: Box::new(e),
+                })?;
                 (grid_boundary_segments(&grid), Some(grid))
             }
             WorldSpec::MovingAiMap { map, cell_m } => {
                 let grid = crate::formats::movingai::read_map_grid(&self.resolve(map), *cell_m)
-                    .map_err(|e| SceneError::Map { path: self.path.clone(), source: Box::new(e) })?;
+                    .map_err(|e| SceneError::Map {
+                        path: self.path.clone(),
+                        source: Box::new(e),
+                    })?;
                 (grid_boundary_segments(&grid), Some(grid))
             }
         };
         if segments.is_empty() {
-            return Err(self.invalid(Some("world"), "the world has no walls; add walls or a map".into()));
+            return Err(self.invalid(
+                Some("world"),
+                "the world has no walls; add walls or a map".into(),
+            ));
         }
         let world = StaticWorld::new(segments);
-        let starts: Vec<Pose2> = self.scene.robots.iter().map(|r| r.start.to_pose()).collect();
+        let starts: Vec<Pose2> = self
+            .scene
+            .robots
+            .iter()
+            .map(|r| r.start.to_pose())
+            .collect();
         for (i, r) in self.scene.robots.iter().enumerate() {
             let at = format!("\"{}\"", r.name);
             let pose = starts[i];
@@ -459,11 +539,19 @@ impl LoadedScene {
                 )));
             }
             for (j, other) in self.scene.robots[..i].iter().enumerate() {
-                if crate::world::rectangles_overlap(&pose, half, &starts[j], other.model.half_extents_m()) {
-                    return Err(self.invalid(Some(&at), format!(
-                        "robot \"{}\" starts overlapping robot \"{}\"; move one of them",
-                        r.name, other.name
-                    )));
+                if crate::world::rectangles_overlap(
+                    &pose,
+                    half,
+                    &starts[j],
+                    other.model.half_extents_m(),
+                ) {
+                    return Err(self.invalid(
+                        Some(&at),
+                        format!(
+                            "robot \"{}\" starts overlapping robot \"{}\"; move one of them",
+                            r.name, other.name
+                        ),
+                    ));
                 }
             }
         }
@@ -493,20 +581,29 @@ pub fn wall_segments(wall: &WallSpec) -> Vec<Segment> {
     match wall {
         WallSpec::Segment(a, b) => vec![Segment::new(v(*a), v(*b))],
         WallSpec::Polyline { points, closed } => {
-            let mut out: Vec<Segment> = points.windows(2).map(|w| Segment::new(v(w[0]), v(w[1]))).collect();
+            let mut out: Vec<Segment> = points
+                .windows(2)
+                .map(|w| Segment::new(v(w[0]), v(w[1])))
+                .collect();
             if *closed && points.len() > 2 {
                 out.push(Segment::new(v(points[points.len() - 1]), v(points[0])));
             }
             out
         }
-        WallSpec::Box { center, size, angle_deg } => rectangle_segments(
+        WallSpec::Box {
+            center,
+            size,
+            angle_deg,
+        } => rectangle_segments(
             &Pose2::new(center.0, center.1, angle_deg.to_radians()),
             Vec2::new(size.0 * 0.5, size.1 * 0.5),
         )
         .to_vec(),
         WallSpec::Polygon(points) => {
             let n = points.len();
-            (0..n).map(|i| Segment::new(v(points[i]), v(points[(i + 1) % n]))).collect()
+            (0..n)
+                .map(|i| Segment::new(v(points[i]), v(points[(i + 1) % n])))
+                .collect()
         }
     }
 }

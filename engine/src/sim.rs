@@ -66,7 +66,10 @@ impl Simulation {
         let mut world = World::new();
         world.insert_resource(SimClock { tick: 0, dt_secs });
         world.insert_resource(RunOutcome::default());
-        Self { world, schedule: new_tick_schedule() }
+        Self {
+            world,
+            schedule: new_tick_schedule(),
+        }
     }
 
     /// Runs one tick, then advances the clock.

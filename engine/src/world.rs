@@ -27,7 +27,11 @@ impl Segment {
     pub fn distance_to(&self, point: Vec2) -> Real {
         let e = self.b - self.a;
         let len2 = e.length_squared();
-        let t = if len2 > 0.0 { ((point - self.a).dot(e) / len2).clamp(0.0, 1.0) } else { 0.0 };
+        let t = if len2 > 0.0 {
+            ((point - self.a).dot(e) / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         (self.a + e * t - point).length()
     }
 }
@@ -41,13 +45,22 @@ pub fn rectangle_segments(pose: &Pose2, half_extents_m: Vec2) -> [Segment; 4] {
         pose.transform_point(Vec2::new(-h.x, -h.y)),
         pose.transform_point(Vec2::new(h.x, -h.y)),
     ];
-    [Segment::new(c[0], c[1]), Segment::new(c[1], c[2]), Segment::new(c[2], c[3]), Segment::new(c[3], c[0])]
+    [
+        Segment::new(c[0], c[1]),
+        Segment::new(c[1], c[2]),
+        Segment::new(c[2], c[3]),
+        Segment::new(c[3], c[0]),
+    ]
 }
 
 /// True when two rectangles (half extents, poses) overlap or touch (parry2d's SAT test).
 pub fn rectangles_overlap(pose_a: &Pose2, half_a: Vec2, pose_b: &Pose2, half_b: Vec2) -> bool {
     let pos_ab = pose_a.to_parry().inv_mul(&pose_b.to_parry());
-    parry2d::query::details::intersection_test_cuboid_cuboid(&pos_ab, &Cuboid::new(half_a), &Cuboid::new(half_b))
+    parry2d::query::details::intersection_test_cuboid_cuboid(
+        &pos_ab,
+        &Cuboid::new(half_a),
+        &Cuboid::new(half_b),
+    )
 }
 
 /// Converts the boundary between free and non-free cells of a grid into wall segments, merging
@@ -127,15 +140,19 @@ pub struct StaticWorld {
 
 impl std::fmt::Debug for StaticWorld {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("StaticWorld").field("segments", &self.segments.len()).finish()
+        f.debug_struct("StaticWorld")
+            .field("segments", &self.segments.len())
+            .finish()
     }
 }
 
 impl StaticWorld {
     /// Builds the world from wall segments (degenerate ones are dropped).
     pub fn new(segments: Vec<Segment>) -> Self {
-        let segments: Vec<Segment> =
-            segments.into_iter().filter(|s| (s.b - s.a).length_squared() > 1e-12 && s.a.is_finite() && s.b.is_finite()).collect();
+        let segments: Vec<Segment> = segments
+            .into_iter()
+            .filter(|s| (s.b - s.a).length_squared() > 1e-12 && s.a.is_finite() && s.b.is_finite())
+            .collect();
         let (mut min_m, mut max_m) = (Vec2::splat(Real::MAX), Vec2::splat(Real::MIN));
         for s in &segments {
             min_m = min_m.min(s.a).min(s.b);
@@ -165,7 +182,12 @@ impl StaticWorld {
         let bin_range = |s: &Segment| {
             let lo = ((s.a.min(s.b) - bins_origin) / BIN_M).floor();
             let hi = ((s.a.max(s.b) - bins_origin) / BIN_M).floor();
-            (lo.x as usize, lo.y as usize, (hi.x as usize).min(bins_w - 1), (hi.y as usize).min(bins_h - 1))
+            (
+                lo.x as usize,
+                lo.y as usize,
+                (hi.x as usize).min(bins_w - 1),
+                (hi.y as usize).min(bins_h - 1),
+            )
         };
         let mut counts = vec![0u32; bins_w * bins_h + 1];
         for s in &segments {
@@ -192,7 +214,17 @@ impl StaticWorld {
                 }
             }
         }
-        Self { segments, polyline, bins_origin, bins_w, bins_h, bin_start, bin_items, min_m, max_m }
+        Self {
+            segments,
+            polyline,
+            bins_origin,
+            bins_w,
+            bins_h,
+            bin_start,
+            bin_items,
+            min_m,
+            max_m,
+        }
     }
 
     /// The wall segments.
@@ -232,11 +264,18 @@ impl StaticWorld {
 
     /// True when a rectangle of half extents `half_extents_m` at `pose` touches a wall.
     pub fn collides_rectangle(&self, pose: &Pose2, half_extents_m: Vec2) -> bool {
-        let Some(polyline) = &self.polyline else { return false };
+        let Some(polyline) = &self.polyline else {
+            return false;
+        };
         let cuboid = Cuboid::new(half_extents_m);
-        parry2d::query::intersection_test(&pose.to_parry(), &cuboid, &parry2d::math::Pose::IDENTITY, polyline)
-            .map(|hit| hit.intersecting)
-            .unwrap_or(true)
+        parry2d::query::intersection_test(
+            &pose.to_parry(),
+            &cuboid,
+            &parry2d::math::Pose::IDENTITY,
+            polyline,
+        )
+        .map(|hit| hit.intersecting)
+        .unwrap_or(true)
     }
 
     /// Distance to the first wall along a ray with parry2d's BVH ray cast (the reference the
@@ -253,7 +292,12 @@ impl StaticWorld {
         let origin = (self.min_m - Vec2::splat(margin_m)) / cell_m;
         let origin_m = origin.floor() * cell_m;
         let size = ((self.max_m + Vec2::splat(margin_m) - origin_m) / cell_m).ceil();
-        let geometry = GridGeometry::new(origin_m, cell_m, size.x.max(1.0) as u32, size.y.max(1.0) as u32);
+        let geometry = GridGeometry::new(
+            origin_m,
+            cell_m,
+            size.x.max(1.0) as u32,
+            size.y.max(1.0) as u32,
+        );
         let mut grid = OccupancyGrid::filled(geometry, Occupancy::Free);
         for s in &self.segments {
             mark_segment(&mut grid, s);
@@ -347,14 +391,22 @@ pub struct BeamPattern {
 impl BeamPattern {
     /// `beams` beams spread evenly from `angle_min_rad` to `angle_max_rad` inclusive.
     pub fn new(angle_min_rad: Real, angle_max_rad: Real, beams: usize) -> Self {
-        let inc = if beams > 1 { (angle_max_rad - angle_min_rad) / (beams - 1) as Real } else { 0.0 };
+        let inc = if beams > 1 {
+            (angle_max_rad - angle_min_rad) / (beams - 1) as Real
+        } else {
+            0.0
+        };
         let dirs = (0..beams)
             .map(|i| {
                 let a = angle_min_rad as f64 + inc as f64 * i as f64;
                 Vec2::new(a.cos() as Real, a.sin() as Real)
             })
             .collect();
-        Self { angle_min_rad, angle_increment_rad: inc, dirs_in_sensor: dirs }
+        Self {
+            angle_min_rad,
+            angle_increment_rad: inc,
+            dirs_in_sensor: dirs,
+        }
     }
 
     /// Number of beams.
@@ -397,7 +449,12 @@ pub fn cast_scan(
     }
     let origin = world_from_sensor.translation();
     scratch.dirs_in_world.clear();
-    scratch.dirs_in_world.extend(pattern.dirs_in_sensor.iter().map(|d| world_from_sensor.rotate_vector(*d)));
+    scratch.dirs_in_world.extend(
+        pattern
+            .dirs_in_sensor
+            .iter()
+            .map(|d| world_from_sensor.rotate_vector(*d)),
+    );
     world.segments_near(origin, range_max_m, &mut scratch.near);
     let sweep = Sweep {
         origin,
@@ -502,7 +559,12 @@ mod tests {
     use core::f32::consts::PI;
 
     fn square_room(half: Real) -> StaticWorld {
-        let c = [Vec2::new(-half, -half), Vec2::new(half, -half), Vec2::new(half, half), Vec2::new(-half, half)];
+        let c = [
+            Vec2::new(-half, -half),
+            Vec2::new(half, -half),
+            Vec2::new(half, half),
+            Vec2::new(-half, half),
+        ];
         StaticWorld::new((0..4).map(|i| Segment::new(c[i], c[(i + 1) % 4])).collect())
     }
 
@@ -510,18 +572,33 @@ mod tests {
     fn sweep_matches_parry_ray_cast_everywhere() {
         // A room with an inner pillar and a diagonal wall.
         let mut segs = square_room(5.0).segments().to_vec();
-        segs.extend(rectangle_segments(&Pose2::new(1.0, 1.5, 0.3), Vec2::new(0.5, 0.8)));
+        segs.extend(rectangle_segments(
+            &Pose2::new(1.0, 1.5, 0.3),
+            Vec2::new(0.5, 0.8),
+        ));
         segs.push(Segment::new(Vec2::new(-4.0, -1.0), Vec2::new(-1.0, -4.0)));
         let world = StaticWorld::new(segs);
         let pattern = BeamPattern::new(-135f32.to_radians(), 135f32.to_radians(), 1081);
         let mut scratch = ScanScratch::default();
         let mut ranges = Vec::new();
-        for (k, pose) in [Pose2::new(0.1, 0.23, 0.05), Pose2::new(-2.0, 3.0, 2.0), Pose2::new(3.9, -4.2, -PI)].iter().enumerate() {
+        for (k, pose) in [
+            Pose2::new(0.1, 0.23, 0.05),
+            Pose2::new(-2.0, 3.0, 2.0),
+            Pose2::new(3.9, -4.2, -PI),
+        ]
+        .iter()
+        .enumerate()
+        {
             cast_scan(&world, &[], pose, &pattern, 30.0, &mut scratch, &mut ranges);
             for (i, r) in ranges.iter().enumerate() {
                 let dir = pose.rotate_vector(pattern.dirs_in_sensor[i]);
-                let reference = world.cast_ray_parry(pose.translation(), dir, 30.0).unwrap_or(Real::INFINITY);
-                assert!((r - reference).abs() < 1e-3, "pose {k} beam {i}: sweep {r} parry {reference}");
+                let reference = world
+                    .cast_ray_parry(pose.translation(), dir, 30.0)
+                    .unwrap_or(Real::INFINITY);
+                assert!(
+                    (r - reference).abs() < 1e-3,
+                    "pose {k} beam {i}: sweep {r} parry {reference}"
+                );
             }
         }
     }
@@ -532,10 +609,26 @@ mod tests {
         let pattern = BeamPattern::new(-0.1, 0.1, 3);
         let mut scratch = ScanScratch::default();
         let mut ranges = Vec::new();
-        cast_scan(&world, &[], &Pose2::IDENTITY, &pattern, 3.0, &mut scratch, &mut ranges);
+        cast_scan(
+            &world,
+            &[],
+            &Pose2::IDENTITY,
+            &pattern,
+            3.0,
+            &mut scratch,
+            &mut ranges,
+        );
         assert!(ranges.iter().all(|r| r.is_infinite()), "{ranges:?}");
         let blocker = [Segment::new(Vec2::new(1.0, -1.0), Vec2::new(1.0, 1.0))];
-        cast_scan(&world, &blocker, &Pose2::IDENTITY, &pattern, 3.0, &mut scratch, &mut ranges);
+        cast_scan(
+            &world,
+            &blocker,
+            &Pose2::IDENTITY,
+            &pattern,
+            3.0,
+            &mut scratch,
+            &mut ranges,
+        );
         assert!((ranges[1] - 1.0).abs() < 1e-5, "{ranges:?}");
     }
 
@@ -544,12 +637,19 @@ mod tests {
         let world = square_room(2.0);
         let half = Vec2::new(0.4935, 0.285);
         assert!(!world.collides_rectangle(&Pose2::IDENTITY, half));
-        assert!(world.collides_rectangle(&Pose2::new(1.7, 0.0, 0.0), half), "touches the east wall");
+        assert!(
+            world.collides_rectangle(&Pose2::new(1.7, 0.0, 0.0), half),
+            "touches the east wall"
+        );
         let grid = world.rasterize(0.1, 0.2);
         let (free, count) = reachable_free(&grid, &[Vec2::ZERO]);
         // Interior 4x4 m at 0.1 m minus the wall cells: about 38x38 cells.
         assert!((1300..=1600).contains(&count), "reachable cells {count}");
-        assert_eq!(free.at_world(Vec2::new(2.1, 0.0)), Occupancy::Occupied, "outside is not reachable");
+        assert_eq!(
+            free.at_world(Vec2::new(2.1, 0.0)),
+            Occupancy::Occupied,
+            "outside is not reachable"
+        );
     }
 
     #[test]
@@ -564,7 +664,15 @@ mod tests {
         let world = StaticWorld::new(segs);
         let pattern = BeamPattern::new(0.0, 0.0, 1);
         let mut ranges = Vec::new();
-        cast_scan(&world, &[], &Pose2::new(1.5, 1.5, 0.0), &pattern, 10.0, &mut ScanScratch::default(), &mut ranges);
+        cast_scan(
+            &world,
+            &[],
+            &Pose2::new(1.5, 1.5, 0.0),
+            &pattern,
+            10.0,
+            &mut ScanScratch::default(),
+            &mut ranges,
+        );
         assert!((ranges[0] - 1.5).abs() < 1e-5, "{ranges:?}");
     }
 }

@@ -1,10 +1,10 @@
 //! Going to points: a heading-first point controller within the robot's limits, and the
 //! scripted waypoint tour that drives it.
 
+use bevy_ecs::prelude::*;
 use rove_engine::components::{Body, EstimatedPose, VelocityCommand};
 use rove_engine::math::{Pose2, Real, Vec2, wrap_angle};
 use rove_engine::scene::RobotModel;
-use bevy_ecs::prelude::*;
 
 /// Settings of the point controller.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -19,7 +19,11 @@ pub struct PointControllerConfig {
 
 impl Default for PointControllerConfig {
     fn default() -> Self {
-        Self { heading_gain: 2.5, turn_in_place_rad: 0.8, slowdown_m: 0.6 }
+        Self {
+            heading_gain: 2.5,
+            turn_in_place_rad: 0.8,
+            slowdown_m: 0.6,
+        }
     }
 }
 
@@ -38,16 +42,25 @@ pub fn drive_towards(
         return VelocityCommand::default();
     }
     let error = wrap_angle(to_target.y.atan2(to_target.x) - pose.theta);
-    let omega = (config.heading_gain * error).clamp(-model.max_turn_rate_rps, model.max_turn_rate_rps);
+    let omega =
+        (config.heading_gain * error).clamp(-model.max_turn_rate_rps, model.max_turn_rate_rps);
     let mut v = if error.abs() > config.turn_in_place_rad {
         0.0
     } else {
-        model.max_speed_mps * (1.0 - error.abs() / config.turn_in_place_rad).max(0.0).powf(0.5)
+        model.max_speed_mps
+            * (1.0 - error.abs() / config.turn_in_place_rad)
+                .max(0.0)
+                .powf(0.5)
     };
     if final_goal {
-        v = v.min(model.max_speed_mps * (dist / config.slowdown_m).min(1.0)).max(if error.abs() < 0.3 { 0.1 } else { 0.0 });
+        v = v
+            .min(model.max_speed_mps * (dist / config.slowdown_m).min(1.0))
+            .max(if error.abs() < 0.3 { 0.1 } else { 0.0 });
     }
-    VelocityCommand { v_mps: v, omega_rps: omega }
+    VelocityCommand {
+        v_mps: v,
+        omega_rps: omega,
+    }
 }
 
 /// A scripted tour: points driven to in order.
@@ -64,7 +77,11 @@ pub struct WaypointTour {
 impl WaypointTour {
     /// A tour over `points`.
     pub fn new(points: Vec<Vec2>) -> Self {
-        Self { points, next: 0, tolerance_m: 0.3 }
+        Self {
+            points,
+            next: 0,
+            tolerance_m: 0.3,
+        }
     }
 
     /// True once every point was reached.
@@ -75,14 +92,23 @@ impl WaypointTour {
 
 /// Drives every robot with an unfinished tour towards its next point (the `Act` phase),
 /// reading only the estimated pose.
-pub fn follow_waypoints(mut robots: Query<(&Body, &EstimatedPose, &mut WaypointTour, &mut VelocityCommand)>) {
+pub fn follow_waypoints(
+    mut robots: Query<(
+        &Body,
+        &EstimatedPose,
+        &mut WaypointTour,
+        &mut VelocityCommand,
+    )>,
+) {
     let config = PointControllerConfig::default();
     for (body, estimate, mut tour, mut command) in &mut robots {
         if tour.is_done() {
             continue;
         }
         let pose = estimate.0;
-        while !tour.is_done() && (tour.points[tour.next] - pose.translation()).length() < tour.tolerance_m {
+        while !tour.is_done()
+            && (tour.points[tour.next] - pose.translation()).length() < tour.tolerance_m
+        {
             tour.next += 1;
         }
         *command = if tour.is_done() {
@@ -112,7 +138,9 @@ mod tests {
                 break;
             }
             let cmd = drive_towards(&config, &model, &pose, target, true);
-            assert!(cmd.v_mps <= model.max_speed_mps && cmd.omega_rps.abs() <= model.max_turn_rate_rps);
+            assert!(
+                cmd.v_mps <= model.max_speed_mps && cmd.omega_rps.abs() <= model.max_turn_rate_rps
+            );
             pose = integrate_pose(&pose, cmd.v_mps, cmd.omega_rps, 0.025);
         }
         assert!(reached, "never reached the target, ended at {pose:?}");
@@ -150,13 +178,23 @@ pub fn wander(
             .all(|(_, r)| !(r.is_finite() && *r < 0.6 + body.0.length_m * 0.5));
         if state.turn_ticks == 0 && (!front_clear || status.blocked) {
             state.turn_ticks = 10 + (rngs.behaviour.uniform() * 40.0) as u32;
-            state.turn_sign = if rngs.behaviour.uniform() < 0.5 { -1.0 } else { 1.0 };
+            state.turn_sign = if rngs.behaviour.uniform() < 0.5 {
+                -1.0
+            } else {
+                1.0
+            };
         }
         *command = if state.turn_ticks > 0 {
             state.turn_ticks -= 1;
-            VelocityCommand { v_mps: if status.blocked { -0.2 } else { 0.0 }, omega_rps: state.turn_sign * body.0.max_turn_rate_rps }
+            VelocityCommand {
+                v_mps: if status.blocked { -0.2 } else { 0.0 },
+                omega_rps: state.turn_sign * body.0.max_turn_rate_rps,
+            }
         } else {
-            VelocityCommand { v_mps: body.0.max_speed_mps, omega_rps: 0.0 }
+            VelocityCommand {
+                v_mps: body.0.max_speed_mps,
+                omega_rps: 0.0,
+            }
         };
     }
 }

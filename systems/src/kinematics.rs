@@ -1,20 +1,34 @@
 //! Differential-drive kinematics: limits, exact arc integration, and collision-stopped motion.
 
+use bevy_ecs::prelude::*;
 use rayon::prelude::*;
 use rove_engine::components::{
-    Body, BodyVelocity, GroundTruthPose, MotionStatus, Robot, SimClock, VelocityCommand, WorldGeometry,
+    Body, BodyVelocity, GroundTruthPose, MotionStatus, Robot, SimClock, VelocityCommand,
+    WorldGeometry,
 };
 use rove_engine::math::{Pose2, Real, Vec2};
 use rove_engine::scene::RobotModel;
 use rove_engine::world::{StaticWorld, rectangles_overlap};
-use bevy_ecs::prelude::*;
 
 /// Clamps a command to the model's speed limits and moves the current velocity towards it
 /// within the acceleration limits over `dt_secs`.
-pub fn limit_velocity(model: &RobotModel, current: BodyVelocity, command: VelocityCommand, dt_secs: Real) -> BodyVelocity {
-    let v_target = if command.v_mps.is_finite() { command.v_mps.clamp(-model.max_reverse_mps, model.max_speed_mps) } else { 0.0 };
+pub fn limit_velocity(
+    model: &RobotModel,
+    current: BodyVelocity,
+    command: VelocityCommand,
+    dt_secs: Real,
+) -> BodyVelocity {
+    let v_target = if command.v_mps.is_finite() {
+        command
+            .v_mps
+            .clamp(-model.max_reverse_mps, model.max_speed_mps)
+    } else {
+        0.0
+    };
     let w_target = if command.omega_rps.is_finite() {
-        command.omega_rps.clamp(-model.max_turn_rate_rps, model.max_turn_rate_rps)
+        command
+            .omega_rps
+            .clamp(-model.max_turn_rate_rps, model.max_turn_rate_rps)
     } else {
         0.0
     };
@@ -45,7 +59,11 @@ fn free_fraction(from: &Pose2, to: &Pose2, free: impl Fn(&Pose2) -> bool) -> (Re
         return (1.0, *to);
     }
     let lerp = |t: Real| {
-        Pose2::new(from.x + (to.x - from.x) * t, from.y + (to.y - from.y) * t, from.theta + rove_engine::math::wrap_angle(to.theta - from.theta) * t)
+        Pose2::new(
+            from.x + (to.x - from.x) * t,
+            from.y + (to.y - from.y) * t,
+            from.theta + rove_engine::math::wrap_angle(to.theta - from.theta) * t,
+        )
     };
     let (mut lo, mut hi) = (0.0, 1.0);
     for _ in 0..4 {
@@ -92,15 +110,28 @@ pub fn move_robots(world: &StaticWorld, movers: &[MoverState]) -> Vec<MoveResult
             if m.candidate == m.pose {
                 return (1.0, m.pose);
             }
-            free_fraction(&m.pose, &m.candidate, |p| !world.collides_rectangle(p, m.half_extents_m))
+            free_fraction(&m.pose, &m.candidate, |p| {
+                !world.collides_rectangle(p, m.half_extents_m)
+            })
         })
         .collect();
-    let mut bins: std::collections::HashMap<(i32, i32), Vec<u32>> = std::collections::HashMap::new();
-    let bin_of = |p: Vec2| ((p.x / ROBOT_BIN_M).floor() as i32, (p.y / ROBOT_BIN_M).floor() as i32);
+    let mut bins: std::collections::HashMap<(i32, i32), Vec<u32>> =
+        std::collections::HashMap::new();
+    let bin_of = |p: Vec2| {
+        (
+            (p.x / ROBOT_BIN_M).floor() as i32,
+            (p.y / ROBOT_BIN_M).floor() as i32,
+        )
+    };
     for (i, m) in movers.iter().enumerate() {
-        bins.entry(bin_of(m.pose.translation())).or_default().push(i as u32);
+        bins.entry(bin_of(m.pose.translation()))
+            .or_default()
+            .push(i as u32);
     }
-    let max_reach = movers.iter().map(|m| m.half_extents_m.length()).fold(0.0, Real::max);
+    let max_reach = movers
+        .iter()
+        .map(|m| m.half_extents_m.length())
+        .fold(0.0, Real::max);
     let mut results: Vec<MoveResult> = Vec::with_capacity(movers.len());
     let mut neighbours = Vec::new();
     for (i, m) in movers.iter().enumerate() {
@@ -121,17 +152,30 @@ pub fn move_robots(world: &StaticWorld, movers: &[MoverState]) -> Vec<MoveResult
             .iter()
             .map(|&j| {
                 let j = j as usize;
-                let pose = if j < i { results[j].pose } else { movers[j].pose };
+                let pose = if j < i {
+                    results[j].pose
+                } else {
+                    movers[j].pose
+                };
                 (pose, movers[j].half_extents_m)
             })
             .collect();
-        let clear = |p: &Pose2| others.iter().all(|(q, h)| !rectangles_overlap(p, m.half_extents_m, q, *h));
+        let clear = |p: &Pose2| {
+            others
+                .iter()
+                .all(|(q, h)| !rectangles_overlap(p, m.half_extents_m, q, *h))
+        };
         let (frac2, pose) = if target == m.pose || clear(&target) {
             (1.0, target)
         } else {
-            free_fraction(&m.pose, &target, |p| clear(p) && !world.collides_rectangle(p, m.half_extents_m))
+            free_fraction(&m.pose, &target, |p| {
+                clear(p) && !world.collides_rectangle(p, m.half_extents_m)
+            })
         };
-        results.push(MoveResult { pose, completed: frac >= 1.0 && frac2 >= 1.0 });
+        results.push(MoveResult {
+            pose,
+            completed: frac >= 1.0 && frac2 >= 1.0,
+        });
     }
     results
 }
@@ -140,7 +184,14 @@ pub fn move_robots(world: &StaticWorld, movers: &[MoverState]) -> Vec<MoveResult
 pub fn integrate_motion(
     clock: Res<SimClock>,
     world: Res<WorldGeometry>,
-    mut robots: Query<(&Robot, &Body, &VelocityCommand, &mut BodyVelocity, &mut GroundTruthPose, &mut MotionStatus)>,
+    mut robots: Query<(
+        &Robot,
+        &Body,
+        &VelocityCommand,
+        &mut BodyVelocity,
+        &mut GroundTruthPose,
+        &mut MotionStatus,
+    )>,
 ) {
     let dt = clock.dt_secs as Real;
     let mut rows: Vec<_> = robots.iter_mut().collect();
@@ -158,7 +209,9 @@ pub fn integrate_motion(
         })
         .collect();
     let results = move_robots(&world.0, &movers);
-    for ((_, _, cmd, vel, pose, status), (mover, result)) in rows.iter_mut().zip(movers.iter().zip(&results)) {
+    for ((_, _, cmd, vel, pose, status), (mover, result)) in
+        rows.iter_mut().zip(movers.iter().zip(&results))
+    {
         let moved = (result.pose.translation() - pose.0.translation()).length();
         status.distance_m += moved as f64;
         let wants_to_move = cmd.v_mps.abs() > 1e-6 || cmd.omega_rps.abs() > 1e-6;
@@ -192,7 +245,10 @@ mod tests {
         for _ in 0..steps {
             p = integrate_pose(&p, 1.0, omega, dt);
         }
-        assert!(p.translation().length() < 1e-3, "a full circle returns home: {p:?}");
+        assert!(
+            p.translation().length() < 1e-3,
+            "a full circle returns home: {p:?}"
+        );
     }
 
     #[test]
@@ -200,31 +256,61 @@ mod tests {
         let m = RobotModel::default();
         let mut v = BodyVelocity::default();
         for _ in 0..100 {
-            v = limit_velocity(&m, v, VelocityCommand { v_mps: 5.0, omega_rps: -9.0 }, 0.025);
+            v = limit_velocity(
+                &m,
+                v,
+                VelocityCommand {
+                    v_mps: 5.0,
+                    omega_rps: -9.0,
+                },
+                0.025,
+            );
         }
         assert_eq!(v.v_mps, 1.0, "top speed");
         assert_eq!(v.omega_rps, -2.0, "top turn rate");
-        let v1 = limit_velocity(&m, BodyVelocity::default(), VelocityCommand { v_mps: 1.0, omega_rps: 0.0 }, 0.1);
+        let v1 = limit_velocity(
+            &m,
+            BodyVelocity::default(),
+            VelocityCommand {
+                v_mps: 1.0,
+                omega_rps: 0.0,
+            },
+            0.1,
+        );
         assert!((v1.v_mps - 0.15).abs() < 1e-6, "acceleration limit: {v1:?}");
     }
 
     #[test]
     fn robots_stop_at_walls_and_each_other() {
-        let world = StaticWorld::new(vec![Segment::new(Vec2::new(1.0, -5.0), Vec2::new(1.0, 5.0))]);
+        let world = StaticWorld::new(vec![Segment::new(
+            Vec2::new(1.0, -5.0),
+            Vec2::new(1.0, 5.0),
+        )]);
         let half = RobotModel::default().half_extents_m();
         let a = MoverState {
             pose: Pose2::new(0.4, 0.0, 0.0),
             half_extents_m: half,
-            velocity: BodyVelocity { v_mps: 1.0, omega_rps: 0.0 },
+            velocity: BodyVelocity {
+                v_mps: 1.0,
+                omega_rps: 0.0,
+            },
             candidate: Pose2::new(0.6, 0.0, 0.0),
         };
         // b drives into a's start from below, a stays put (blocked by the wall).
-        let b = MoverState { pose: Pose2::new(0.0, -1.5, 0.0), half_extents_m: half, velocity: a.velocity, candidate: Pose2::new(0.0, -0.2, 0.0) };
+        let b = MoverState {
+            pose: Pose2::new(0.0, -1.5, 0.0),
+            half_extents_m: half,
+            velocity: a.velocity,
+            candidate: Pose2::new(0.0, -0.2, 0.0),
+        };
         let r = move_robots(&world, &[a, b]);
         assert!(!r[0].completed, "the wall stops a");
         assert!(!world.collides_rectangle(&r[0].pose, half));
         assert!(!r[1].completed, "a stops b");
-        assert!(!rectangles_overlap(&r[0].pose, half, &r[1].pose, half), "{r:?}");
+        assert!(
+            !rectangles_overlap(&r[0].pose, half, &r[1].pose, half),
+            "{r:?}"
+        );
         assert!(r[1].pose.y > -1.5, "b moved part of the way: {r:?}");
     }
 }

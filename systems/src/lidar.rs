@@ -1,12 +1,14 @@
 //! The LiDAR: every robot that fires this tick casts its beams against the walls and the other
 //! robots' footprints (in parallel across robots), then adds Gaussian range noise.
 
+use bevy_ecs::prelude::*;
 use rayon::prelude::*;
-use rove_engine::components::{Body, GroundTruthPose, Lidar, Robot, RobotRngs, SimClock, WorldGeometry};
+use rove_engine::components::{
+    Body, GroundTruthPose, Lidar, Robot, RobotRngs, SimClock, WorldGeometry,
+};
 use rove_engine::math::{Pose2, Real, Vec2};
 use rove_engine::scan::LaserScan;
 use rove_engine::world::{ScanScratch, Segment, StaticWorld, cast_scan, rectangle_segments};
-use bevy_ecs::prelude::*;
 use std::collections::HashMap;
 
 /// Side of the bins used to find robots near a sensor, metres.
@@ -23,7 +25,9 @@ impl RobotObstacles {
     pub fn new(footprints: Vec<(Pose2, Vec2)>) -> Self {
         let mut bins: HashMap<(i32, i32), Vec<u32>> = HashMap::new();
         for (i, (p, _)) in footprints.iter().enumerate() {
-            bins.entry(bin_of(p.translation())).or_default().push(i as u32);
+            bins.entry(bin_of(p.translation()))
+                .or_default()
+                .push(i as u32);
         }
         Self { footprints, bins }
     }
@@ -49,7 +53,9 @@ impl RobotObstacles {
         }
         for j in ids {
             let (pose, half) = self.footprints[j as usize];
-            if j as usize == skip || (pose.translation() - center).length() > range_m + half.length() {
+            if j as usize == skip
+                || (pose.translation() - center).length() > range_m + half.length()
+            {
                 continue;
             }
             out.extend(rectangle_segments(&pose, half));
@@ -72,12 +78,24 @@ pub fn simulate_scan(
     scratch: &mut ScanScratch,
     scan: &mut LaserScan,
 ) {
-    cast_scan(world, others, pose, &lidar.pattern, lidar.spec.range_max_m, scratch, &mut scan.ranges_m);
+    cast_scan(
+        world,
+        others,
+        pose,
+        &lidar.pattern,
+        lidar.spec.range_max_m,
+        scratch,
+        &mut scan.ranges_m,
+    );
     let noise = lidar.spec.noise_std_m as f64;
     for r in scan.ranges_m.iter_mut() {
         if r.is_finite() {
             let noisy = *r + (rng.normal() * noise) as Real;
-            *r = if noisy < lidar.spec.range_min_m || noisy >= lidar.spec.range_max_m { Real::INFINITY } else { noisy };
+            *r = if noisy < lidar.spec.range_min_m || noisy >= lidar.spec.range_max_m {
+                Real::INFINITY
+            } else {
+                noisy
+            };
         }
     }
     scan.angle_min_rad = lidar.pattern.angle_min_rad;
@@ -90,11 +108,22 @@ pub fn simulate_scan(
 pub fn cast_lidar_rays(
     clock: Res<SimClock>,
     world: Res<WorldGeometry>,
-    mut robots: Query<(&Robot, &GroundTruthPose, &Body, &Lidar, &mut LaserScan, &mut RobotRngs)>,
+    mut robots: Query<(
+        &Robot,
+        &GroundTruthPose,
+        &Body,
+        &Lidar,
+        &mut LaserScan,
+        &mut RobotRngs,
+    )>,
 ) {
     let mut rows: Vec<_> = robots.iter_mut().collect();
     rows.sort_by_key(|r| r.0.index);
-    let obstacles = RobotObstacles::new(rows.iter().map(|r| (r.1.0, r.2.0.half_extents_m())).collect());
+    let obstacles = RobotObstacles::new(
+        rows.iter()
+            .map(|r| (r.1.0, r.2.0.half_extents_m()))
+            .collect(),
+    );
     let tick = clock.tick;
     let stamp = clock.time_secs();
     rows.par_iter_mut().enumerate().for_each_init(
@@ -104,7 +133,15 @@ pub fn cast_lidar_rays(
                 return;
             }
             obstacles.segments_near(pose.0.translation(), lidar.spec.range_max_m, i, others);
-            simulate_scan(&world.0, others, &pose.0, lidar, &mut rngs.lidar, scratch, scan);
+            simulate_scan(
+                &world.0,
+                others,
+                &pose.0,
+                lidar,
+                &mut rngs.lidar,
+                scratch,
+                scan,
+            );
             scan.stamp_secs = stamp;
         },
     );
@@ -118,19 +155,45 @@ mod tests {
 
     #[test]
     fn other_robots_are_seen_and_noise_is_bounded() {
-        let world = StaticWorld::new(vec![Segment::new(Vec2::new(5.0, -5.0), Vec2::new(5.0, 5.0))]);
-        let spec = LidarSpec { angle_min_deg: -30.0, angle_max_deg: 30.0, beams: 21, ..LidarSpec::default() };
+        let world = StaticWorld::new(vec![Segment::new(
+            Vec2::new(5.0, -5.0),
+            Vec2::new(5.0, 5.0),
+        )]);
+        let spec = LidarSpec {
+            angle_min_deg: -30.0,
+            angle_max_deg: 30.0,
+            beams: 21,
+            ..LidarSpec::default()
+        };
         let lidar = Lidar::new(spec, 0.025);
         let half = Vec2::new(0.5, 0.3);
-        let obstacles = RobotObstacles::new(vec![(Pose2::IDENTITY, half), (Pose2::new(2.0, 0.0, 0.0), half)]);
+        let obstacles = RobotObstacles::new(vec![
+            (Pose2::IDENTITY, half),
+            (Pose2::new(2.0, 0.0, 0.0), half),
+        ]);
         let mut others = Vec::new();
         obstacles.segments_near(Vec2::ZERO, 30.0, 0, &mut others);
         assert_eq!(others.len(), 4, "one other robot, four edges");
         let mut scan = LaserScan::default();
         let mut rng = RngStream::from_seed(3);
-        simulate_scan(&world, &others, &Pose2::IDENTITY, &lidar, &mut rng, &mut ScanScratch::default(), &mut scan);
-        assert!((scan.ranges_m[10] - 1.5).abs() < 0.05, "centre beam hits the other robot's back: {}", scan.ranges_m[10]);
-        assert!((scan.ranges_m[0] - 5.0 / (30f32).to_radians().cos()).abs() < 0.05, "edge beam hits the wall");
+        simulate_scan(
+            &world,
+            &others,
+            &Pose2::IDENTITY,
+            &lidar,
+            &mut rng,
+            &mut ScanScratch::default(),
+            &mut scan,
+        );
+        assert!(
+            (scan.ranges_m[10] - 1.5).abs() < 0.05,
+            "centre beam hits the other robot's back: {}",
+            scan.ranges_m[10]
+        );
+        assert!(
+            (scan.ranges_m[0] - 5.0 / (30f32).to_radians().cos()).abs() < 0.05,
+            "edge beam hits the wall"
+        );
         assert_eq!(scan.ranges_m.len(), 21);
     }
 }

@@ -1,7 +1,7 @@
 //! What a run measured, gathered from the world at the end (and, for coverage, every tick).
 
 use crate::setup::SimRun;
-use rove_engine::components::{GroundTruthPose, MotionStatus, Odometry, EstimatedPose, Robot};
+use rove_engine::components::{EstimatedPose, GroundTruthPose, MotionStatus, Odometry, Robot};
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -23,7 +23,13 @@ pub struct RobotMetrics {
 /// Per-robot metrics in robot order, keyed by name.
 pub fn robot_metrics(run: &mut SimRun) -> BTreeMap<String, RobotMetrics> {
     let world = &mut run.sim.world;
-    let mut q = world.query::<(&Robot, &GroundTruthPose, &Odometry, &EstimatedPose, &MotionStatus)>();
+    let mut q = world.query::<(
+        &Robot,
+        &GroundTruthPose,
+        &Odometry,
+        &EstimatedPose,
+        &MotionStatus,
+    )>();
     let mut rows: Vec<_> = q.iter(world).collect();
     rows.sort_by_key(|r| r.0.index);
     rows.into_iter()
@@ -34,7 +40,8 @@ pub fn robot_metrics(run: &mut SimRun) -> BTreeMap<String, RobotMetrics> {
                     distance_m: status.distance_m,
                     contacts: status.contacts,
                     blocked_at_end: status.blocked,
-                    odometry_error_m: (odom.pose.translation() - truth.0.translation()).length() as f64,
+                    odometry_error_m: (odom.pose.translation() - truth.0.translation()).length()
+                        as f64,
                     estimate_error_m: (est.0.translation() - truth.0.translation()).length() as f64,
                 },
             )

@@ -1,11 +1,11 @@
 //! Wheel odometry: the true motion of each tick, corrupted by drift that grows with distance
 //! and rotation, integrated into a pose distinct from ground truth.
 
+use bevy_ecs::prelude::*;
 use rove_engine::components::{GroundTruthPose, Odometry, RobotRngs};
 use rove_engine::math::{Pose2, Real};
 use rove_engine::rng::RngStream;
 use rove_engine::scene::OdometryNoise;
-use bevy_ecs::prelude::*;
 
 /// The motion of one tick as the wheels report it. The error's variance grows linearly with
 /// the distance and angle moved (a random walk), so its spread after travelling `d` metres is
@@ -20,8 +20,16 @@ pub fn noisy_delta(true_delta: &Pose2, noise: &OdometryNoise, rng: &mut RngStrea
     let sigma_rot = noise.rot_per_rad * rot.sqrt() + noise.rot_per_m * trans.sqrt();
     let along = (rng.normal() as Real) * sigma_trans;
     let dtheta = (rng.normal() as Real) * sigma_rot;
-    let dir = if trans > 1e-9 { true_delta.translation() / trans } else { rove_engine::math::Vec2::X };
-    Pose2::new(true_delta.x + dir.x * along, true_delta.y + dir.y * along, true_delta.theta + dtheta)
+    let dir = if trans > 1e-9 {
+        true_delta.translation() / trans
+    } else {
+        rove_engine::math::Vec2::X
+    };
+    Pose2::new(
+        true_delta.x + dir.x * along,
+        true_delta.y + dir.y * along,
+        true_delta.theta + dtheta,
+    )
 }
 
 /// The ground-truth pose at the start of the tick, kept to measure the tick's true motion.
@@ -30,7 +38,14 @@ pub struct PreviousPose(pub Pose2);
 
 /// Integrates the tick's noisy motion into each robot's odometry (the `Integrate` phase,
 /// after `integrate_motion`).
-pub fn update_odometry(mut robots: Query<(&GroundTruthPose, &mut PreviousPose, &mut Odometry, &mut RobotRngs)>) {
+pub fn update_odometry(
+    mut robots: Query<(
+        &GroundTruthPose,
+        &mut PreviousPose,
+        &mut Odometry,
+        &mut RobotRngs,
+    )>,
+) {
     for (truth, mut previous, mut odom, mut rngs) in &mut robots {
         let true_delta = previous.0.between(&truth.0);
         let noise = odom.noise;
@@ -46,7 +61,12 @@ mod tests {
 
     #[test]
     fn drift_grows_like_the_square_root_of_distance() {
-        let noise = OdometryNoise { trans_per_m: 0.02, trans_per_rad: 0.0, rot_per_rad: 0.0, rot_per_m: 0.0 };
+        let noise = OdometryNoise {
+            trans_per_m: 0.02,
+            trans_per_rad: 0.0,
+            rot_per_rad: 0.0,
+            rot_per_m: 0.0,
+        };
         let mut errors = Vec::new();
         for seed in 0..400 {
             let mut rng = RngStream::from_seed(seed);
@@ -58,12 +78,18 @@ mod tests {
         }
         let rms = (errors.iter().map(|e| e * e).sum::<f32>() / errors.len() as f32).sqrt();
         let expected = 0.02 * 10f32.sqrt();
-        assert!((rms - expected).abs() < 0.2 * expected, "rms {rms} expected {expected}");
+        assert!(
+            (rms - expected).abs() < 0.2 * expected,
+            "rms {rms} expected {expected}"
+        );
     }
 
     #[test]
     fn no_motion_no_drift() {
         let mut rng = RngStream::from_seed(1);
-        assert_eq!(noisy_delta(&Pose2::IDENTITY, &OdometryNoise::default(), &mut rng), Pose2::IDENTITY);
+        assert_eq!(
+            noisy_delta(&Pose2::IDENTITY, &OdometryNoise::default(), &mut rng),
+            Pose2::IDENTITY
+        );
     }
 }

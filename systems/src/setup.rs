@@ -5,6 +5,7 @@ use crate::control::{WaypointTour, follow_waypoints};
 use crate::kinematics::integrate_motion;
 use crate::lidar::cast_lidar_rays;
 use crate::odometry::{PreviousPose, update_odometry};
+use bevy_ecs::prelude::*;
 use rove_engine::components::*;
 use rove_engine::grid::Occupancy;
 use rove_engine::math::{Pose2, Real, Vec2};
@@ -13,7 +14,6 @@ use rove_engine::scan::LaserScan;
 use rove_engine::scene::{LoadedScene, RobotSpec, SceneError};
 use rove_engine::sim::{SimSystems, Simulation};
 use rove_engine::world::{StaticWorld, reachable_free, rectangles_overlap};
-use bevy_ecs::prelude::*;
 
 /// Cell size of the ground-truth grid that coverage is measured on, metres.
 pub const GROUND_TRUTH_CELL_M: Real = 0.05;
@@ -90,9 +90,14 @@ pub struct TrajectoryLog {
 impl TrajectoryLog {
     /// CSV with a header; floats in shortest round-trip form, so equal runs give equal bytes.
     pub fn to_csv(&self, dt_secs: f64, names: &[String]) -> String {
-        let mut out = String::from("tick,time_secs,robot,gt_x,gt_y,gt_theta,odom_x,odom_y,odom_theta,est_x,est_y,est_theta\n");
+        let mut out = String::from(
+            "tick,time_secs,robot,gt_x,gt_y,gt_theta,odom_x,odom_y,odom_theta,est_x,est_y,est_theta\n",
+        );
         for r in &self.rows {
-            let name = names.get(r.robot as usize).map(String::as_str).unwrap_or("?");
+            let name = names
+                .get(r.robot as usize)
+                .map(String::as_str)
+                .unwrap_or("?");
             out.push_str(&format!(
                 "{},{},{},{},{},{},{},{},{},{},{},{}\n",
                 r.tick,
@@ -142,7 +147,9 @@ pub fn record_trajectories(
 pub struct HasPoseEstimator;
 
 /// Dead reckoning: robots without a pose estimator believe their odometry (the `Estimate` phase).
-pub fn estimate_pose_from_odometry(mut robots: Query<(&Odometry, &mut EstimatedPose), Without<HasPoseEstimator>>) {
+pub fn estimate_pose_from_odometry(
+    mut robots: Query<(&Odometry, &mut EstimatedPose), Without<HasPoseEstimator>>,
+) {
     for (odom, mut est) in &mut robots {
         est.0 = odom.pose;
     }
@@ -154,7 +161,11 @@ pub fn add_core_systems(schedule: &mut Schedule) {
     schedule.add_systems(cast_lidar_rays.in_set(SimSystems::Sense));
     schedule.add_systems(estimate_pose_from_odometry.in_set(SimSystems::Estimate));
     schedule.add_systems(follow_waypoints.in_set(SimSystems::Act));
-    schedule.add_systems((integrate_motion, update_odometry).chain().in_set(SimSystems::Integrate));
+    schedule.add_systems(
+        (integrate_motion, update_odometry)
+            .chain()
+            .in_set(SimSystems::Integrate),
+    );
     schedule.add_systems(record_trajectories.in_set(SimSystems::Record));
 }
 
@@ -193,7 +204,10 @@ pub fn extra_start_poses(
         if world.collides_rectangle(&pose, half_extents_m + margin) {
             continue;
         }
-        if placed.iter().any(|(q, h)| rectangles_overlap(&pose, half_extents_m + margin, q, *h + margin)) {
+        if placed
+            .iter()
+            .any(|(q, h)| rectangles_overlap(&pose, half_extents_m + margin, q, *h + margin))
+        {
             continue;
         }
         placed.push((pose, half_extents_m));
@@ -217,20 +231,37 @@ pub fn build_simulation(loaded: &LoadedScene, options: &RunOptions) -> Result<Si
             message: "the scene has no robots; add at least one to `robots: [...]`".into(),
         });
     }
-    let starts: Vec<Vec2> = robots.iter().map(|r| Vec2::new(r.start.x, r.start.y)).collect();
+    let starts: Vec<Vec2> = robots
+        .iter()
+        .map(|r| Vec2::new(r.start.x, r.start.y))
+        .collect();
     let raster = built.world.rasterize(GROUND_TRUTH_CELL_M, 1.0);
     let (free, free_cells) = reachable_free(&raster, &starts);
     if let Some(n) = options.robots
         && n > robots.len()
     {
         let template = robots[0].clone();
-        let placed: Vec<(Pose2, Vec2)> = robots.iter().map(|r| (r.start.to_pose(), r.model.half_extents_m())).collect();
-        let poses = extra_start_poses(&built.world, &free, &placed, template.start.to_pose(), template.model.half_extents_m(), n - robots.len());
+        let placed: Vec<(Pose2, Vec2)> = robots
+            .iter()
+            .map(|r| (r.start.to_pose(), r.model.half_extents_m()))
+            .collect();
+        let poses = extra_start_poses(
+            &built.world,
+            &free,
+            &placed,
+            template.start.to_pose(),
+            template.model.half_extents_m(),
+            n - robots.len(),
+        );
         if poses.len() < n - robots.len() {
             return Err(SceneError::Invalid {
                 path: loaded.path.clone(),
                 line: None,
-                message: format!("only {} free start poses found for {} robots; ask for fewer robots", robots.len() + poses.len(), n),
+                message: format!(
+                    "only {} free start poses found for {} robots; ask for fewer robots",
+                    robots.len() + poses.len(),
+                    n
+                ),
             });
         }
         for (k, pose) in poses.into_iter().enumerate() {
@@ -239,7 +270,11 @@ pub fn build_simulation(loaded: &LoadedScene, options: &RunOptions) -> Result<Si
             while robots.iter().any(|r| r.name == spec.name) {
                 spec.name.push('_');
             }
-            spec.start = rove_engine::scene::PoseSpec { x: pose.x, y: pose.y, theta_deg: pose.theta.to_degrees() };
+            spec.start = rove_engine::scene::PoseSpec {
+                x: pose.x,
+                y: pose.y,
+                theta_deg: pose.theta.to_degrees(),
+            };
             spec.waypoints.clear();
             robots.push(spec);
         }
@@ -248,15 +283,28 @@ pub fn build_simulation(loaded: &LoadedScene, options: &RunOptions) -> Result<Si
     }
     let mut sim = Simulation::new(scene.dt_secs);
     sim.world.insert_resource(WorldGeometry(built.world));
-    sim.world.insert_resource(GroundTruthMap { grid: free, free_cells });
+    sim.world.insert_resource(GroundTruthMap {
+        grid: free,
+        free_cells,
+    });
     sim.world.insert_resource(SceneSeed(seed));
-    let every = if options.trajectory_every_ticks == 0 { 4 } else { options.trajectory_every_ticks };
-    sim.world.insert_resource(TrajectoryLog { every_ticks: every, rows: Vec::new() });
+    let every = if options.trajectory_every_ticks == 0 {
+        4
+    } else {
+        options.trajectory_every_ticks
+    };
+    sim.world.insert_resource(TrajectoryLog {
+        every_ticks: every,
+        rows: Vec::new(),
+    });
     for (i, spec) in robots.iter().enumerate() {
         let index = i as u32;
         let start = spec.start.to_pose();
         let mut entity = sim.world.spawn((
-            Robot { index, name: spec.name.clone() },
+            Robot {
+                index,
+                name: spec.name.clone(),
+            },
             GroundTruthPose(start),
             EstimatedPose(start),
             PreviousPose(start),
@@ -265,7 +313,10 @@ pub fn build_simulation(loaded: &LoadedScene, options: &RunOptions) -> Result<Si
             Body(spec.model),
             Lidar::new(spec.lidar, scene.dt_secs),
             LaserScan::default(),
-            Odometry { pose: start, noise: spec.odometry },
+            Odometry {
+                pose: start,
+                noise: spec.odometry,
+            },
             MotionStatus::default(),
             RobotRngs {
                 lidar: RngStream::for_robot(seed, index, StreamPurpose::Lidar),
@@ -274,12 +325,19 @@ pub fn build_simulation(loaded: &LoadedScene, options: &RunOptions) -> Result<Si
             },
         ));
         if !spec.waypoints.is_empty() {
-            entity.insert(WaypointTour::new(spec.waypoints.iter().map(|p| Vec2::new(p.0, p.1)).collect()));
+            entity.insert(WaypointTour::new(
+                spec.waypoints.iter().map(|p| Vec2::new(p.0, p.1)).collect(),
+            ));
         }
     }
     add_core_systems(&mut sim.schedule);
     let max_ticks = (duration / scene.dt_secs).ceil() as u64;
-    Ok(SimRun { sim, robots, seed, max_ticks })
+    Ok(SimRun {
+        sim,
+        robots,
+        seed,
+        max_ticks,
+    })
 }
 
 #[cfg(test)]
@@ -298,7 +356,8 @@ mod tests {
 
     #[test]
     fn no_two_systems_touching_the_same_data_are_unordered() {
-        let loaded = LoadedScene::from_text(Path::new("room.ron"), ROOM.into()).expect("scene parses");
+        let loaded =
+            LoadedScene::from_text(Path::new("room.ron"), ROOM.into()).expect("scene parses");
         let mut run = build_simulation(&loaded, &RunOptions::default()).expect("builds");
         run.sim.schedule.set_build_settings(ScheduleBuildSettings {
             ambiguity_detection: LogLevel::Error,
@@ -311,25 +370,46 @@ mod tests {
 
     #[test]
     fn a_waypoint_tour_moves_the_robot_and_odometry_drifts() {
-        let loaded = LoadedScene::from_text(Path::new("room.ron"), ROOM.into()).expect("scene parses");
+        let loaded =
+            LoadedScene::from_text(Path::new("room.ron"), ROOM.into()).expect("scene parses");
         let mut run = build_simulation(&loaded, &RunOptions::default()).expect("builds");
         for _ in 0..run.max_ticks {
             run.sim.step();
         }
-        let mut q = run.sim.world.query::<(&GroundTruthPose, &Odometry, &MotionStatus, &LaserScan)>();
+        let mut q = run
+            .sim
+            .world
+            .query::<(&GroundTruthPose, &Odometry, &MotionStatus, &LaserScan)>();
         let (truth, odom, status, scan) = q.single(&run.sim.world).expect("one robot");
         assert!(status.distance_m > 2.0, "drove {} m", status.distance_m);
-        assert!(truth.0 != odom.pose, "odometry is distinct from ground truth");
-        assert!((truth.0.translation() - odom.pose.translation()).length() < 0.5, "but close");
+        assert!(
+            truth.0 != odom.pose,
+            "odometry is distinct from ground truth"
+        );
+        assert!(
+            (truth.0.translation() - odom.pose.translation()).length() < 0.5,
+            "but close"
+        );
         assert_eq!(scan.ranges_m.len(), 1081);
     }
 
     #[test]
     fn extra_robots_are_placed_clear_of_everything() {
-        let loaded = LoadedScene::from_text(Path::new("room.ron"), ROOM.into()).expect("scene parses");
-        let mut run = build_simulation(&loaded, &RunOptions { robots: Some(4), ..Default::default() }).expect("builds");
+        let loaded =
+            LoadedScene::from_text(Path::new("room.ron"), ROOM.into()).expect("scene parses");
+        let mut run = build_simulation(
+            &loaded,
+            &RunOptions {
+                robots: Some(4),
+                ..Default::default()
+            },
+        )
+        .expect("builds");
         let mut q = run.sim.world.query::<(&GroundTruthPose, &Body)>();
-        let bodies: Vec<(Pose2, Vec2)> = q.iter(&run.sim.world).map(|(p, b)| (p.0, b.0.half_extents_m())).collect();
+        let bodies: Vec<(Pose2, Vec2)> = q
+            .iter(&run.sim.world)
+            .map(|(p, b)| (p.0, b.0.half_extents_m()))
+            .collect();
         assert_eq!(bodies.len(), 4);
         let world = &run.sim.world.resource::<WorldGeometry>().0;
         for (i, a) in bodies.iter().enumerate() {

@@ -11,7 +11,10 @@ pub const EMBEDDED_OFFICE: &str = include_str!("../../scenes/office.ron");
 /// Loads the scene named on the command line, or the embedded default.
 pub fn load_scene(arg: Option<&Path>) -> Result<LoadedScene> {
     let Some(arg) = arg else {
-        return Ok(LoadedScene::from_text(Path::new("<embedded>/office.ron"), EMBEDDED_OFFICE.to_string())?);
+        return Ok(LoadedScene::from_text(
+            Path::new("<embedded>/office.ron"),
+            EMBEDDED_OFFICE.to_string(),
+        )?);
     };
     if arg.exists() {
         return Ok(LoadedScene::from_file(arg)?);
@@ -19,8 +22,15 @@ pub fn load_scene(arg: Option<&Path>) -> Result<LoadedScene> {
     // A bare name: look in ./scenes/ and next to the workspace the binary was built from.
     let name = arg.to_string_lossy();
     if !name.contains('/') {
-        let file = if name.ends_with(".ron") { name.to_string() } else { format!("{name}.ron") };
-        for dir in [PathBuf::from("scenes"), Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes")] {
+        let file = if name.ends_with(".ron") {
+            name.to_string()
+        } else {
+            format!("{name}.ron")
+        };
+        for dir in [
+            PathBuf::from("scenes"),
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes"),
+        ] {
             let candidate = dir.join(&file);
             if candidate.exists() {
                 return Ok(LoadedScene::from_file(&candidate)?);
@@ -30,5 +40,8 @@ pub fn load_scene(arg: Option<&Path>) -> Result<LoadedScene> {
             return load_scene(None);
         }
     }
-    anyhow::bail!("{}: no such scene file; give a path to a .ron scene or the name of one in scenes/", arg.display())
+    anyhow::bail!(
+        "{}: no such scene file; give a path to a .ron scene or the name of one in scenes/",
+        arg.display()
+    )
 }

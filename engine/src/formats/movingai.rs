@@ -19,7 +19,11 @@ pub struct MovingAiError {
 
 /// Reads a `.map` into a grid of `cell_m` cells with its lower-left corner at the origin.
 pub fn read_map_grid(path: &Path, cell_m: Real) -> Result<OccupancyGrid, MovingAiError> {
-    let err = |line: usize, message: String| MovingAiError { path: path.display().to_string(), line, message };
+    let err = |line: usize, message: String| MovingAiError {
+        path: path.display().to_string(),
+        line,
+        message,
+    };
     let text = std::fs::read_to_string(path).map_err(|e| err(0, e.to_string()))?;
     let mut lines = text.lines();
     let (mut w, mut h) = (0u32, 0u32);
@@ -34,7 +38,10 @@ pub fn read_map_grid(path: &Path, cell_m: Real) -> Result<OccupancyGrid, MovingA
             _ => {}
         }
     }
-    let mut grid = OccupancyGrid::filled(GridGeometry::new(Vec2::ZERO, cell_m, w, h), Occupancy::Occupied);
+    let mut grid = OccupancyGrid::filled(
+        GridGeometry::new(Vec2::ZERO, cell_m, w, h),
+        Occupancy::Occupied,
+    );
     for (row, line) in lines.enumerate() {
         n += 1;
         if row as u32 >= h {

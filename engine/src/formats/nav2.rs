@@ -63,7 +63,11 @@ pub struct Nav2MapInfo {
 }
 
 fn yaml_err(path: &Path, line: usize, message: impl Into<String>) -> Nav2Error {
-    Nav2Error::Yaml { path: path.to_path_buf(), line, message: message.into() }
+    Nav2Error::Yaml {
+        path: path.to_path_buf(),
+        line,
+        message: message.into(),
+    }
 }
 
 /// Parses a map_server YAML text (the small subset of YAML that map files use).
@@ -82,24 +86,42 @@ pub fn parse_yaml(path: &Path, text: &str) -> Result<Nav2MapInfo, Nav2Error> {
             continue;
         }
         let Some((key, value)) = line.split_once(':') else {
-            return Err(yaml_err(path, line_no, format!("expected `key: value`, found `{line}`")));
+            return Err(yaml_err(
+                path,
+                line_no,
+                format!("expected `key: value`, found `{line}`"),
+            ));
         };
         let value = value.trim().trim_matches('"').trim_matches('\'');
         let number = |v: &str| -> Result<f32, Nav2Error> {
-            v.trim().parse::<f32>().map_err(|_| yaml_err(path, line_no, format!("`{}` needs a number, found `{v}`", key.trim())))
+            v.trim().parse::<f32>().map_err(|_| {
+                yaml_err(
+                    path,
+                    line_no,
+                    format!("`{}` needs a number, found `{v}`", key.trim()),
+                )
+            })
         };
         match key.trim() {
             "image" => image = Some(value.to_string()),
             "resolution" => {
                 let r = number(value)?;
                 if !(r > 0.0 && r.is_finite()) {
-                    return Err(yaml_err(path, line_no, format!("resolution must be positive, found {r}")));
+                    return Err(yaml_err(
+                        path,
+                        line_no,
+                        format!("resolution must be positive, found {r}"),
+                    ));
                 }
                 resolution = Some(r);
             }
             "origin" => {
                 let inner = value.trim_start_matches('[').trim_end_matches(']');
-                let parts: Vec<&str> = inner.split(',').map(str::trim).filter(|s| !s.is_empty()).collect();
+                let parts: Vec<&str> = inner
+                    .split(',')
+                    .map(str::trim)
+                    .filter(|s| !s.is_empty())
+                    .collect();
                 if parts.len() != 3 {
                     return Err(yaml_err(path, line_no, "origin must be `[x, y, yaw]`"));
                 }
@@ -109,7 +131,13 @@ pub fn parse_yaml(path: &Path, text: &str) -> Result<Nav2MapInfo, Nav2Error> {
                 negate = match value {
                     "0" | "false" | "False" => false,
                     "1" | "true" | "True" => true,
-                    other => return Err(yaml_err(path, line_no, format!("negate must be 0 or 1, found `{other}`"))),
+                    other => {
+                        return Err(yaml_err(
+                            path,
+                            line_no,
+                            format!("negate must be 0 or 1, found `{other}`"),
+                        ));
+                    }
                 }
             }
             "occupied_thresh" => occupied_thresh = number(value)?,
@@ -119,28 +147,52 @@ pub fn parse_yaml(path: &Path, text: &str) -> Result<Nav2MapInfo, Nav2Error> {
         }
     }
     let image = image.ok_or_else(|| yaml_err(path, 0, "missing `image:` (the PGM file name)"))?;
-    let resolution_m = resolution.ok_or_else(|| yaml_err(path, 0, "missing `resolution:` (metres per cell)"))?;
+    let resolution_m =
+        resolution.ok_or_else(|| yaml_err(path, 0, "missing `resolution:` (metres per cell)"))?;
     let origin = origin.ok_or_else(|| yaml_err(path, 0, "missing `origin: [x, y, yaw]`"))?;
-    Ok(Nav2MapInfo { image, resolution_m, origin, negate, occupied_thresh, free_thresh, mode })
+    Ok(Nav2MapInfo {
+        image,
+        resolution_m,
+        origin,
+        negate,
+        occupied_thresh,
+        free_thresh,
+        mode,
+    })
 }
 
 /// Reads a Nav2 map (YAML path) into a trinary grid.
 pub fn read_map(yaml_path: &Path) -> Result<OccupancyGrid, Nav2Error> {
-    let text = std::fs::read_to_string(yaml_path)
-        .map_err(|source| Nav2Error::Io { path: yaml_path.to_path_buf(), source })?;
+    let text = std::fs::read_to_string(yaml_path).map_err(|source| Nav2Error::Io {
+        path: yaml_path.to_path_buf(),
+        source,
+    })?;
     let info = parse_yaml(yaml_path, &text)?;
     let image_path = {
         let p = PathBuf::from(&info.image);
-        if p.is_absolute() { p } else { yaml_path.parent().unwrap_or(Path::new(".")).join(p) }
+        if p.is_absolute() {
+            p
+        } else {
+            yaml_path.parent().unwrap_or(Path::new(".")).join(p)
+        }
     };
-    let bytes =
-        std::fs::read(&image_path).map_err(|source| Nav2Error::Io { path: image_path.clone(), source })?;
+    let bytes = std::fs::read(&image_path).map_err(|source| Nav2Error::Io {
+        path: image_path.clone(),
+        source,
+    })?;
     let img = image::load_from_memory(&bytes)
-        .map_err(|e| Nav2Error::Image { path: image_path.clone(), message: e.to_string() })?
+        .map_err(|e| Nav2Error::Image {
+            path: image_path.clone(),
+            message: e.to_string(),
+        })?
         .to_luma8();
     let (width, height) = img.dimensions();
-    let geometry =
-        GridGeometry::new(Vec2::new(info.origin[0], info.origin[1]), info.resolution_m, width, height);
+    let geometry = GridGeometry::new(
+        Vec2::new(info.origin[0], info.origin[1]),
+        info.resolution_m,
+        width,
+        height,
+    );
     let mut grid = OccupancyGrid::filled(geometry, Occupancy::Unknown);
     for (px, py, pixel) in img.enumerate_pixels() {
         let shade = pixel.0[0] as f32 / 255.0;
@@ -160,7 +212,10 @@ pub fn read_map(yaml_path: &Path) -> Result<OccupancyGrid, Nav2Error> {
 /// Writes `contents` to `path` through a temporary file in the same folder and a rename, so a
 /// reader never sees a half-written file and an existing file is replaced only when complete.
 pub fn write_atomically(path: &Path, contents: &[u8]) -> std::io::Result<()> {
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir)?;
     let file_name = path.file_name().and_then(|n| n.to_str()).unwrap_or("out");
     let tmp = dir.join(format!(".{file_name}.tmp{}", std::process::id()));
@@ -188,14 +243,19 @@ pub fn write_map(grid: &OccupancyGrid, dir: &Path, stem: &str) -> Result<PathBuf
         }
     }
     let pgm_path = dir.join(format!("{stem}.pgm"));
-    write_atomically(&pgm_path, &pgm).map_err(|source| Nav2Error::Io { path: pgm_path.clone(), source })?;
+    write_atomically(&pgm_path, &pgm).map_err(|source| Nav2Error::Io {
+        path: pgm_path.clone(),
+        source,
+    })?;
     let yaml = format!(
         "image: {stem}.pgm\nmode: trinary\nresolution: {}\norigin: [{}, {}, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
         g.cell_m, g.origin_m.x, g.origin_m.y
     );
     let yaml_path = dir.join(format!("{stem}.yaml"));
-    write_atomically(&yaml_path, yaml.as_bytes())
-        .map_err(|source| Nav2Error::Io { path: yaml_path.clone(), source })?;
+    write_atomically(&yaml_path, yaml.as_bytes()).map_err(|source| Nav2Error::Io {
+        path: yaml_path.clone(),
+        source,
+    })?;
     Ok(yaml_path)
 }
 
@@ -214,7 +274,10 @@ mod tests {
         let yaml = write_map(&grid, dir.path(), "m").expect("write");
         let back = read_map(&yaml).expect("read");
         assert_eq!(back.geometry.width, 7);
-        assert_eq!(back.cells, grid.cells, "cells survive the round trip (rows flipped twice)");
+        assert_eq!(
+            back.cells, grid.cells,
+            "cells survive the round trip (rows flipped twice)"
+        );
         assert!((back.geometry.origin_m - grid.geometry.origin_m).length() < 1e-6);
     }
 
@@ -230,7 +293,11 @@ mod tests {
     fn missing_image_is_an_io_error_naming_it() {
         let dir = tempfile::tempdir().expect("a temp dir");
         let yaml = dir.path().join("m.yaml");
-        std::fs::write(&yaml, "image: nope.pgm\nresolution: 0.1\norigin: [0, 0, 0]\n").expect("write");
+        std::fs::write(
+            &yaml,
+            "image: nope.pgm\nresolution: 0.1\norigin: [0, 0, 0]\n",
+        )
+        .expect("write");
         let err = read_map(&yaml).unwrap_err();
         assert!(err.to_string().contains("nope.pgm"), "{err}");
     }

@@ -7,17 +7,19 @@
 
 use crate::scene_arg::EMBEDDED_OFFICE;
 use anyhow::{Context, Result};
+use bevy_ecs::prelude::*;
 use clap::Subcommand;
 use rove_engine::components::{GroundTruthMap, WorldGeometry};
 use rove_engine::grid::Occupancy;
 use rove_engine::math::{Pose2, Real};
 use rove_engine::rng::RngStream;
-use rove_engine::scene::{Behaviour, LidarSpec, LoadedScene, PoseSpec, RobotSpec, Scene, WallSpec, WorldSpec};
+use rove_engine::scene::{
+    Behaviour, LidarSpec, LoadedScene, PoseSpec, RobotSpec, Scene, WallSpec, WorldSpec,
+};
 use rove_engine::sim::SimSystems;
 use rove_engine::world::{BeamPattern, ScanScratch, cast_scan};
 use rove_systems::control::{Wander, follow_waypoints, wander};
 use rove_systems::setup::{RunOptions, build_simulation};
-use bevy_ecs::prelude::*;
 use std::path::Path;
 use std::time::Instant;
 
@@ -38,14 +40,31 @@ pub enum BenchCommand {
 /// Runs a benchmark.
 pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
-        BenchCommand::Sim { max_robots, sim_secs } => bench_sim(max_robots, sim_secs),
+        BenchCommand::Sim {
+            max_robots,
+            sim_secs,
+        } => bench_sim(max_robots, sim_secs),
     }
 }
 
 /// The 16 start poses of one office tile (hall and rooms), facing north.
 const TILE_STARTS: [(Real, Real); 16] = [
-    (0.0, 0.0), (1.5, 0.0), (0.0, -2.0), (1.5, -2.0), (0.0, 3.0), (1.5, 3.0), (0.0, 6.0), (1.5, 6.0),
-    (-1.5, 11.0), (1.0, 12.0), (-5.0, -1.0), (-8.0, 3.8), (-5.0, 8.5), (-6.0, 13.5), (7.0, 0.0), (7.0, 10.0),
+    (0.0, 0.0),
+    (1.5, 0.0),
+    (0.0, -2.0),
+    (1.5, -2.0),
+    (0.0, 3.0),
+    (1.5, 3.0),
+    (0.0, 6.0),
+    (1.5, 6.0),
+    (-1.5, 11.0),
+    (1.0, 12.0),
+    (-5.0, -1.0),
+    (-8.0, 3.8),
+    (-5.0, 8.5),
+    (-6.0, 13.5),
+    (7.0, 0.0),
+    (7.0, 10.0),
 ];
 
 fn shift(p: (Real, Real), dx: Real, dy: Real) -> (Real, Real) {
@@ -55,18 +74,34 @@ fn shift(p: (Real, Real), dx: Real, dy: Real) -> (Real, Real) {
 fn shift_wall(w: &WallSpec, dx: Real, dy: Real) -> WallSpec {
     match w {
         WallSpec::Segment(a, b) => WallSpec::Segment(shift(*a, dx, dy), shift(*b, dx, dy)),
-        WallSpec::Polyline { points, closed } => {
-            WallSpec::Polyline { points: points.iter().map(|p| shift(*p, dx, dy)).collect(), closed: *closed }
+        WallSpec::Polyline { points, closed } => WallSpec::Polyline {
+            points: points.iter().map(|p| shift(*p, dx, dy)).collect(),
+            closed: *closed,
+        },
+        WallSpec::Box {
+            center,
+            size,
+            angle_deg,
+        } => WallSpec::Box {
+            center: shift(*center, dx, dy),
+            size: *size,
+            angle_deg: *angle_deg,
+        },
+        WallSpec::Polygon(points) => {
+            WallSpec::Polygon(points.iter().map(|p| shift(*p, dx, dy)).collect())
         }
-        WallSpec::Box { center, size, angle_deg } => WallSpec::Box { center: shift(*center, dx, dy), size: *size, angle_deg: *angle_deg },
-        WallSpec::Polygon(points) => WallSpec::Polygon(points.iter().map(|p| shift(*p, dx, dy)).collect()),
     }
 }
 
 /// The office tiled `side x side` times with `robots` robots (16 per tile at most).
 fn tiled_office(robots: usize, lidar: LidarSpec) -> Result<LoadedScene> {
-    let office = LoadedScene::from_text(Path::new("<embedded>/office.ron"), EMBEDDED_OFFICE.to_string())?;
-    let WorldSpec::Geometry { walls } = &office.scene.world else { anyhow::bail!("the office scene is geometric") };
+    let office = LoadedScene::from_text(
+        Path::new("<embedded>/office.ron"),
+        EMBEDDED_OFFICE.to_string(),
+    )?;
+    let WorldSpec::Geometry { walls } = &office.scene.world else {
+        anyhow::bail!("the office scene is geometric")
+    };
     let tiles = robots.div_ceil(TILE_STARTS.len()).max(1);
     let side = (tiles as f64).sqrt().ceil() as usize;
     let mut all_walls = Vec::new();
@@ -78,7 +113,11 @@ fn tiled_office(robots: usize, lidar: LidarSpec) -> Result<LoadedScene> {
             if specs.len() < robots {
                 specs.push(RobotSpec {
                     name: format!("r{t}_{k}"),
-                    start: PoseSpec { x: p.0 + dx, y: p.1 + dy, theta_deg: 90.0 },
+                    start: PoseSpec {
+                        x: p.0 + dx,
+                        y: p.1 + dy,
+                        theta_deg: 90.0,
+                    },
                     model: Default::default(),
                     lidar,
                     odometry: Default::default(),
@@ -99,7 +138,11 @@ fn tiled_office(robots: usize, lidar: LidarSpec) -> Result<LoadedScene> {
         stop_at_coverage: None,
     };
     let text = ron::ser::to_string(&scene).context("serialising the tiled scene")?;
-    Ok(LoadedScene { scene, path: "<bench>/office_tiled.ron".into(), text })
+    Ok(LoadedScene {
+        scene,
+        path: "<bench>/office_tiled.ron".into(),
+        text,
+    })
 }
 
 struct SimMeasurement {
@@ -108,16 +151,30 @@ struct SimMeasurement {
     real_time_factor: f64,
 }
 
-fn measure_sim(robots: usize, lidar: LidarSpec, threads: usize, sim_secs: f64) -> Result<SimMeasurement> {
+fn measure_sim(
+    robots: usize,
+    lidar: LidarSpec,
+    threads: usize,
+    sim_secs: f64,
+) -> Result<SimMeasurement> {
     let loaded = tiled_office(robots, lidar)?;
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()?;
     pool.install(|| {
         let mut run = build_simulation(&loaded, &RunOptions::default())?;
-        let entities: Vec<Entity> = run.sim.world.query_filtered::<Entity, With<rove_engine::components::Robot>>().iter(&run.sim.world).collect();
+        let entities: Vec<Entity> = run
+            .sim
+            .world
+            .query_filtered::<Entity, With<rove_engine::components::Robot>>()
+            .iter(&run.sim.world)
+            .collect();
         for e in entities {
             run.sim.world.entity_mut(e).insert(Wander::default());
         }
-        run.sim.schedule.add_systems(wander.in_set(SimSystems::Act).after(follow_waypoints));
+        run.sim
+            .schedule
+            .add_systems(wander.in_set(SimSystems::Act).after(follow_waypoints));
         let dt = loaded.scene.dt_secs;
         let period = rove_engine::components::Lidar::new(lidar, dt).period_ticks as u64;
         for _ in 0..10 {
@@ -130,7 +187,9 @@ fn measure_sim(robots: usize, lidar: LidarSpec, threads: usize, sim_secs: f64) -
             run.sim.step();
         }
         let wall = started.elapsed().as_secs_f64();
-        let firing_ticks = (start_tick..start_tick + ticks).filter(|t| t % period == 0).count() as f64;
+        let firing_ticks = (start_tick..start_tick + ticks)
+            .filter(|t| t % period == 0)
+            .count() as f64;
         let rays = firing_ticks * robots as f64 * lidar.beams as f64;
         Ok(SimMeasurement {
             rays_per_sec: rays / wall,
@@ -141,11 +200,16 @@ fn measure_sim(robots: usize, lidar: LidarSpec, threads: usize, sim_secs: f64) -
 }
 
 fn bench_raycast() -> Result<()> {
-    let loaded = LoadedScene::from_text(Path::new("<embedded>/office.ron"), EMBEDDED_OFFICE.to_string())?;
+    let loaded = LoadedScene::from_text(
+        Path::new("<embedded>/office.ron"),
+        EMBEDDED_OFFICE.to_string(),
+    )?;
     let run = build_simulation(&loaded, &RunOptions::default())?;
     let world = &run.sim.world.resource::<WorldGeometry>().0;
     let truth = run.sim.world.resource::<GroundTruthMap>();
-    let free: Vec<usize> = (0..truth.grid.cells.len()).filter(|&i| truth.grid.cells[i] == Occupancy::Free).collect();
+    let free: Vec<usize> = (0..truth.grid.cells.len())
+        .filter(|&i| truth.grid.cells[i] == Occupancy::Free)
+        .collect();
     let mut rng = RngStream::from_seed(42);
     let poses: Vec<Pose2> = (0..400)
         .map(|_| {
@@ -174,7 +238,9 @@ fn bench_raycast() -> Result<()> {
     for p in &poses {
         cast_scan(world, &[], p, &pattern, 30.0, &mut scratch, &mut ranges);
         for (i, d) in pattern.dirs_in_sensor.iter().enumerate() {
-            let r = world.cast_ray_parry(p.translation(), p.rotate_vector(*d), 30.0).unwrap_or(Real::INFINITY);
+            let r = world
+                .cast_ray_parry(p.translation(), p.rotate_vector(*d), 30.0)
+                .unwrap_or(Real::INFINITY);
             if i == 540 {
                 parry_checksum += r as f64;
             }
@@ -185,10 +251,28 @@ fn bench_raycast() -> Result<()> {
     }
     let parry_secs = started.elapsed().as_secs_f64();
     let parry_rps = (poses.len() * pattern.len()) as f64 / parry_secs;
-    println!("ray casting, office ({} wall segments), 1081 beams over 270 deg, 30 m, 1 thread, {} poses:", world.segments().len(), poses.len());
-    println!("  {:<40} {:>10.1} M rays/s", "angular sweep (1D depth buffer, exact)", sweep_rps / 1e6);
-    println!("  {:<40} {:>10.1} M rays/s", "parry2d Polyline BVH cast_ray (reference)", parry_rps / 1e6);
-    println!("  ratio sweep / parry2d: {:.1}x; largest range difference {:.2e} m (checksums {:.1} {:.1})", sweep_rps / parry_rps, max_diff, checksum / reps as f64, parry_checksum);
+    println!(
+        "ray casting, office ({} wall segments), 1081 beams over 270 deg, 30 m, 1 thread, {} poses:",
+        world.segments().len(),
+        poses.len()
+    );
+    println!(
+        "  {:<40} {:>10.1} M rays/s",
+        "angular sweep (1D depth buffer, exact)",
+        sweep_rps / 1e6
+    );
+    println!(
+        "  {:<40} {:>10.1} M rays/s",
+        "parry2d Polyline BVH cast_ray (reference)",
+        parry_rps / 1e6
+    );
+    println!(
+        "  ratio sweep / parry2d: {:.1}x; largest range difference {:.2e} m (checksums {:.1} {:.1})",
+        sweep_rps / parry_rps,
+        max_diff,
+        checksum / reps as f64,
+        parry_checksum
+    );
     Ok(())
 }
 
@@ -198,17 +282,40 @@ fn bench_sim(max_robots: usize, sim_secs: f64) -> Result<()> {
     }
     bench_raycast()?;
     let full = LidarSpec::default();
-    let stage = LidarSpec { angle_min_deg: -90.0, angle_max_deg: 90.0, beams: 180, range_max_m: 8.0, rate_hz: 10.0, ..LidarSpec::default() };
+    let stage = LidarSpec {
+        angle_min_deg: -90.0,
+        angle_max_deg: 90.0,
+        beams: 180,
+        range_max_m: 8.0,
+        rate_hz: 10.0,
+        ..LidarSpec::default()
+    };
     println!();
-    println!("full simulation (LiDAR + motion + collisions + odometry), robots wandering, {sim_secs} s simulated per row:");
-    println!("{:<34} {:>7} {:>8} {:>14} {:>18} {:>14}", "lidar", "robots", "threads", "M rays/s", "robot-ticks/s", "x real time");
-    for (label, lidar) in [("full 1081 beams 30 m 40 Hz", full), ("Stage 180 beams 8 m 10 Hz", stage)] {
-        for robots in [1usize, 16, 256, 1024].into_iter().filter(|n| *n <= max_robots) {
+    println!(
+        "full simulation (LiDAR + motion + collisions + odometry), robots wandering, {sim_secs} s simulated per row:"
+    );
+    println!(
+        "{:<34} {:>7} {:>8} {:>14} {:>18} {:>14}",
+        "lidar", "robots", "threads", "M rays/s", "robot-ticks/s", "x real time"
+    );
+    for (label, lidar) in [
+        ("full 1081 beams 30 m 40 Hz", full),
+        ("Stage 180 beams 8 m 10 Hz", stage),
+    ] {
+        for robots in [1usize, 16, 256, 1024]
+            .into_iter()
+            .filter(|n| *n <= max_robots)
+        {
             for threads in [1usize, 2] {
                 let m = measure_sim(robots, lidar, threads, sim_secs)?;
                 println!(
                     "{:<34} {:>7} {:>8} {:>14.1} {:>18.0} {:>14.1}",
-                    label, robots, threads, m.rays_per_sec / 1e6, m.robot_ticks_per_sec, m.real_time_factor
+                    label,
+                    robots,
+                    threads,
+                    m.rays_per_sec / 1e6,
+                    m.robot_ticks_per_sec,
+                    m.real_time_factor
                 );
             }
         }

@@ -40,15 +40,30 @@ pub struct Args {
 /// Runs `rove run`.
 pub fn run(args: Args) -> Result<()> {
     let loaded = load_scene(args.scene.as_deref())?;
-    let options = RunOptions { robots: args.robots, seed: args.seed, duration_secs: args.duration, trajectory_every_ticks: 0 };
+    let options = RunOptions {
+        robots: args.robots,
+        seed: args.seed,
+        duration_secs: args.duration,
+        trajectory_every_ticks: 0,
+    };
     let mut run = build_simulation(&loaded, &options)?;
-    let out = args.out.clone().unwrap_or_else(|| PathBuf::from(format!("runs/{}-{}", loaded.scene.name, run.seed)));
-    std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create the output folder", out.display()))?;
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("runs/{}-{}", loaded.scene.name, run.seed)));
+    std::fs::create_dir_all(&out)
+        .with_context(|| format!("{}: cannot create the output folder", out.display()))?;
 
-    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(run.max_ticks) };
+    let bar = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(run.max_ticks)
+    };
     bar.set_style(
-        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} ticks {msg}")
-            .expect("the progress template is valid"),
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} ticks {msg}",
+        )
+        .expect("the progress template is valid"),
     );
     let started = Instant::now();
     let dt = loaded.scene.dt_secs;
@@ -74,11 +89,20 @@ pub fn run(args: Args) -> Result<()> {
 }
 
 /// Writes `metrics.json` and `traj.csv` for a finished run; returns the printed summary.
-pub fn finish_run(run: &mut SimRun, scene_name: &str, dt_secs: f64, wall_secs: f64, out: &std::path::Path) -> Result<String> {
+pub fn finish_run(
+    run: &mut SimRun,
+    scene_name: &str,
+    dt_secs: f64,
+    wall_secs: f64,
+    out: &std::path::Path,
+) -> Result<String> {
     let ticks = run.sim.clock().tick;
     let sim_secs = ticks as f64 * dt_secs;
     let robots = robot_metrics(run);
-    let outcome = run.sim.outcome().unwrap_or_else(|| "time limit".to_string());
+    let outcome = run
+        .sim
+        .outcome()
+        .unwrap_or_else(|| "time limit".to_string());
     let metrics = json!({
         "scene": scene_name,
         "seed": run.seed,
@@ -98,8 +122,11 @@ pub fn finish_run(run: &mut SimRun, scene_name: &str, dt_secs: f64, wall_secs: f
     write_atomically(&traj_path, log.to_csv(dt_secs, &names).as_bytes())
         .with_context(|| format!("{}: cannot write", traj_path.display()))?;
     let metrics_path = out.join("metrics.json");
-    write_atomically(&metrics_path, serde_json::to_string_pretty(&metrics)?.as_bytes())
-        .with_context(|| format!("{}: cannot write", metrics_path.display()))?;
+    write_atomically(
+        &metrics_path,
+        serde_json::to_string_pretty(&metrics)?.as_bytes(),
+    )
+    .with_context(|| format!("{}: cannot write", metrics_path.display()))?;
     let mut s = format!(
         "scene {scene_name} (seed {}): {} robots, {sim_secs:.1} s simulated in {wall_secs:.2} s wall ({:.0}x real time), ended by {outcome}\n",
         run.seed,
@@ -116,6 +143,10 @@ pub fn finish_run(run: &mut SimRun, scene_name: &str, dt_secs: f64, wall_secs: f
             if m.blocked_at_end { "  (blocked)" } else { "" }
         ));
     }
-    s.push_str(&format!("  wrote {} and {}", metrics_path.display(), traj_path.display()));
+    s.push_str(&format!(
+        "  wrote {} and {}",
+        metrics_path.display(),
+        traj_path.display()
+    ));
     Ok(s)
 }

@@ -24,8 +24,14 @@ pub fn run(cmd: SceneCommand) -> Result<()> {
             for file in files {
                 let loaded = load_scene(Some(&file))?;
                 let run = build_simulation(&loaded, &RunOptions::default())?;
-                let world = run.sim.world.resource::<rove_engine::components::WorldGeometry>();
-                let truth = run.sim.world.resource::<rove_engine::components::GroundTruthMap>();
+                let world = run
+                    .sim
+                    .world
+                    .resource::<rove_engine::components::WorldGeometry>();
+                let truth = run
+                    .sim
+                    .world
+                    .resource::<rove_engine::components::GroundTruthMap>();
                 println!(
                     "{}: ok: scene \"{}\", {} robots, {} wall segments, {:.1} m^2 reachable free area",
                     file.display(),

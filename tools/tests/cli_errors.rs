@@ -1,0 +1,170 @@
+//! Bad input gets one clear line naming the file, the line:column where there is one, and the
+//! fix, and a non-zero exit; never a panic.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn rove() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_rove"))
+}
+
+fn write_scene(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let path = dir.join(name);
+    std::fs::write(&path, text).expect("write the scene");
+    path
+}
+
+const GOOD: &str = r#"Scene(
+    name: "box",
+    duration_secs: 1.0,
+    world: Geometry(walls: [Polyline(points: [(-3, -3), (3, -3), (3, 3), (-3, 3)], closed: true)]),
+    robots: [Robot(name: "a", start: (x: 0, y: 0))],
+)
+"#;
+
+/// Runs `rove scene check` on `text` and returns stderr, asserting a clean failure.
+fn check_fails(text: &str) -> String {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = write_scene(dir.path(), "bad.ron", text);
+    let out = rove()
+        .args(["scene", "check"])
+        .arg(&path)
+        .output()
+        .expect("rove runs");
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(!out.status.success(), "a bad scene must fail: {stderr}");
+    assert!(!stderr.contains("panicked"), "no panic: {stderr}");
+    assert_eq!(stderr.trim().lines().count(), 1, "one line: {stderr}");
+    assert!(stderr.contains("bad.ron"), "names the file: {stderr}");
+    stderr
+}
+
+#[test]
+fn good_scene_passes() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = write_scene(dir.path(), "good.ron", GOOD);
+    let out = rove()
+        .args(["scene", "check"])
+        .arg(&path)
+        .output()
+        .expect("rove runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn syntax_error_names_line_and_column() {
+    let err = check_fails(&GOOD.replace("duration_secs: 1.0,", "duration_secs: 1.0,,"));
+    assert!(err.contains("bad.ron:3:"), "line 3: {err}");
+}
+
+#[test]
+fn unknown_field_is_an_error() {
+    let err = check_fails(&GOOD.replace("duration_secs: 1.0,", "duration_sec: 1.0,"));
+    assert!(
+        err.contains("bad.ron:3:") && err.contains("duration_sec"),
+        "{err}"
+    );
+}
+
+#[test]
+fn robot_inside_a_wall_is_an_error() {
+    let err = check_fails(&GOOD.replace("start: (x: 0, y: 0)", "start: (x: 2.9, y: 0)"));
+    assert!(
+        err.contains("bad.ron:5:") && err.contains("move its start"),
+        "{err}"
+    );
+}
+
+#[test]
+fn zero_beams_is_an_error() {
+    let err = check_fails(&GOOD.replace(
+        "start: (x: 0, y: 0)",
+        "start: (x: 0, y: 0), lidar: (beams: 0)",
+    ));
+    assert!(
+        err.contains("beams") && err.contains("at least one"),
+        "{err}"
+    );
+}
+
+#[test]
+fn negative_range_is_an_error() {
+    let err = check_fails(&GOOD.replace(
+        "start: (x: 0, y: 0)",
+        "start: (x: 0, y: 0), lidar: (range_max_m: -5)",
+    ));
+    assert!(err.contains("range_max_m"), "{err}");
+}
+
+#[test]
+fn missing_map_image_is_an_error() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    std::fs::write(
+        dir.path().join("m.yaml"),
+        "image: missing.pgm\nresolution: 0.1\norigin: [0, 0, 0]\n",
+    )
+    .expect("yaml");
+    let path = write_scene(
+        dir.path(),
+        "bad.ron",
+        r#"Scene(name: "m", world: Nav2Map(yaml: "m.yaml"), robots: [Robot(name: "a", start: (x: 1, y: 1))])"#,
+    );
+    let out = rove()
+        .args(["scene", "check"])
+        .arg(&path)
+        .output()
+        .expect("rove runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains("bad.ron") && stderr.contains("missing.pgm"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("panicked"));
+}
+
+#[test]
+fn missing_scene_file_is_an_error() {
+    let out = rove()
+        .args(["run", "/nonexistent/scene.ron"])
+        .output()
+        .expect("rove runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(stderr.contains("/nonexistent/scene.ron"), "{stderr}");
+}
+
+#[test]
+fn every_shipped_scene_passes_check() {
+    let scenes = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes");
+    let shared = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/explore-bench");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&scenes)
+        .expect("scenes/ exists")
+        .map(|e| e.expect("dir entry").path())
+        .filter(|p| p.extension().is_some_and(|e| e == "ron"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 9, "the shipped scenes: {files:?}");
+    for file in files {
+        let text = std::fs::read_to_string(&file).expect("read");
+        if text.contains("shared/data") && !shared.exists() {
+            eprintln!("skipping {}: ../shared/data is absent", file.display());
+            continue;
+        }
+        let out = rove()
+            .args(["scene", "check"])
+            .arg(&file)
+            .output()
+            .expect("rove runs");
+        assert!(
+            out.status.success(),
+            "{}: {}",
+            file.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+}
