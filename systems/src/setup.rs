@@ -264,9 +264,10 @@ pub fn build_simulation(loaded: &LoadedScene, options: &RunOptions) -> Result<Si
                 ),
             });
         }
+        let first_new = robots.len();
         for (k, pose) in poses.into_iter().enumerate() {
             let mut spec = template.clone();
-            spec.name = format!("robot{}", robots.len() + k);
+            spec.name = format!("robot{}", first_new + k);
             while robots.iter().any(|r| r.name == spec.name) {
                 spec.name.push('_');
             }

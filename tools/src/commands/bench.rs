@@ -6,7 +6,7 @@
 //! reference, on the same poses.
 
 use crate::scene_arg::EMBEDDED_OFFICE;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use bevy_ecs::prelude::*;
 use clap::Subcommand;
 use rove_engine::components::{GroundTruthMap, WorldGeometry};
@@ -137,7 +137,7 @@ fn tiled_office(robots: usize, lidar: LidarSpec) -> Result<LoadedScene> {
         behaviour: Behaviour::Idle,
         stop_at_coverage: None,
     };
-    let text = ron::ser::to_string(&scene).context("serialising the tiled scene")?;
+    let text = ron::ser::to_string(&scene).map_err(|e| anyhow::anyhow!("serialising the tiled scene: {e}"))?;
     Ok(LoadedScene {
         scene,
         path: "<bench>/office_tiled.ron".into(),
