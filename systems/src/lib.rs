@@ -3,6 +3,7 @@
 //! the ECS, by the offline tools and the benchmarks.
 
 pub mod control;
+pub mod explore;
 pub mod kinematics;
 pub mod lidar;
 pub mod metrics;

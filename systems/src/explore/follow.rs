@@ -1,0 +1,663 @@
+//! Path following: pure pursuit within the robot's limits, with a scan safety check, progress
+//! tracking and a recovery state machine.
+//!
+//! [`PathFollower::step`] takes the estimated pose, the body velocity and the robot's own scan
+//! and returns a velocity command and a [`FollowStatus`]. The lookahead grows with speed; the
+//! speed drops for sharp curvature (turn-rate and lateral-acceleration limits), near the end
+//! of the path (so the robot can stop within its deceleration) and when the scan shows
+//! something close ahead; a large heading error turns the robot in place. When it is blocked or
+//! makes no progress along the path it recovers in escalating steps: (1) rotate in place
+//! towards the more open side, (2) back off a short distance, (3) report
+//! [`FollowStatus::NeedsReplan`] (the goal choice then counts a failure or blacklists).
+
+use rove_engine::components::{BodyVelocity, VelocityCommand};
+use rove_engine::math::{Pose2, Real, Vec2, wrap_angle};
+use rove_engine::scan::LaserScan;
+use rove_engine::scene::RobotModel;
+
+/// Settings of the path follower.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FollowConfig {
+    /// Shortest lookahead, metres. Default 0.5.
+    pub lookahead_min_m: Real,
+    /// Longest lookahead, metres. Default 1.5.
+    pub lookahead_max_m: Real,
+    /// Lookahead added per m/s of speed, seconds. Default 1.0.
+    pub lookahead_per_mps: Real,
+    /// Heading error to the lookahead point above which the robot turns in place, radians.
+    /// Default 0.9.
+    pub turn_in_place_rad: Real,
+    /// Heading error below which turning in place ends, radians. Default 0.3.
+    pub turn_in_place_exit_rad: Real,
+    /// Turn-rate gain on the heading error while turning in place, 1/s. Default 2.5.
+    pub heading_gain: Real,
+    /// The path is done when the robot is this close to its end, metres. Default 0.2.
+    pub goal_tolerance_m: Real,
+    /// Distance to the end over which the speed ramps down, metres. Default 0.8.
+    pub slowdown_m: Real,
+    /// Slowest forward speed while following, m/s. Default 0.1.
+    pub min_speed_mps: Real,
+    /// Lateral acceleration limit on curves (`v^2 * curvature`), m/s^2. Default 1.0.
+    pub max_lateral_accel_mps2: Real,
+    /// Stop when something is this close ahead of the front of the footprint, metres.
+    /// Default 0.3.
+    pub safety_stop_m: Real,
+    /// Slow down linearly when something is closer than this ahead of the front, metres.
+    /// Default 1.0.
+    pub safety_slow_m: Real,
+    /// Margin added to each side of the footprint for the safety corridor, metres. Default 0.1.
+    pub safety_side_margin_m: Real,
+    /// Blocked this long starts a recovery, seconds. Default 2.0.
+    pub blocked_timeout_secs: f64,
+    /// No progress of `progress_min_m` along the path for this long starts a recovery,
+    /// seconds. Default 6.0.
+    pub progress_timeout_secs: f64,
+    /// Progress along the path that counts, metres. Default 0.2.
+    pub progress_min_m: Real,
+    /// Rotation of the rotate-in-place recovery, radians. Default 1.57.
+    pub recovery_rotate_rad: Real,
+    /// Distance of the back-off recovery, metres. Default 0.4.
+    pub backoff_m: Real,
+    /// Reverse speed of the back-off recovery, m/s. Default 0.25.
+    pub backoff_speed_mps: Real,
+    /// A recovery step ends after this long even if incomplete, seconds. Default 4.0.
+    pub recovery_timeout_secs: f64,
+    /// Progress after a recovery that resets the escalation to its first step, metres.
+    /// Default 1.0.
+    pub recovery_reset_m: Real,
+}
+
+impl Default for FollowConfig {
+    fn default() -> Self {
+        Self {
+            lookahead_min_m: 0.5,
+            lookahead_max_m: 1.5,
+            lookahead_per_mps: 1.0,
+            turn_in_place_rad: 0.9,
+            turn_in_place_exit_rad: 0.3,
+            heading_gain: 2.5,
+            goal_tolerance_m: 0.2,
+            slowdown_m: 0.8,
+            min_speed_mps: 0.1,
+            max_lateral_accel_mps2: 1.0,
+            safety_stop_m: 0.3,
+            safety_slow_m: 1.0,
+            safety_side_margin_m: 0.1,
+            blocked_timeout_secs: 2.0,
+            progress_timeout_secs: 6.0,
+            progress_min_m: 0.2,
+            recovery_rotate_rad: 1.57,
+            backoff_m: 0.4,
+            backoff_speed_mps: 0.25,
+            recovery_timeout_secs: 4.0,
+            recovery_reset_m: 1.0,
+        }
+    }
+}
+
+/// A recovery step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum RecoveryKind {
+    /// Rotating in place towards the more open side.
+    RotateInPlace,
+    /// Reversing a short distance.
+    BackOff,
+}
+
+/// What the follower is doing.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum FollowStatus {
+    /// No path.
+    Idle,
+    /// Driving along the path.
+    Following,
+    /// At the end of the path (stays so until a new path is set).
+    Reached,
+    /// Something is close ahead: stopped, waiting (a recovery starts after a while).
+    Blocked,
+    /// Running a recovery step.
+    Recovering(RecoveryKind),
+    /// Recovery did not help: plan again or give the goal up (stays so until a new path).
+    NeedsReplan,
+}
+
+/// One step's output.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FollowOutput {
+    /// The velocity to ask for.
+    pub command: VelocityCommand,
+    /// The status after this step.
+    pub status: FollowStatus,
+    /// Arc length of the robot's projection on the path, metres.
+    pub progress_m: Real,
+    /// Path length left, metres.
+    pub remaining_m: Real,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Recovery {
+    kind: RecoveryKind,
+    start_pose: Pose2,
+    started_secs: f64,
+    direction: Real,
+}
+
+/// A pure pursuit path follower for one robot. Buffers are reused between paths.
+#[derive(Clone, Debug)]
+pub struct PathFollower {
+    /// The settings.
+    pub config: FollowConfig,
+    /// The robot's body and limits.
+    pub model: RobotModel,
+    path: Vec<Vec2>,
+    cumulative_m: Vec<Real>,
+    segment: usize,
+    progress_m: Real,
+    turning_in_place: bool,
+    best_progress_m: Real,
+    last_progress_secs: Option<f64>,
+    blocked_since_secs: Option<f64>,
+    recovery: Option<Recovery>,
+    escalation: u32,
+    progress_at_recovery_m: Real,
+    latched: Option<FollowStatus>,
+}
+
+impl PathFollower {
+    /// A follower with no path.
+    pub fn new(config: FollowConfig, model: RobotModel) -> Self {
+        Self {
+            config,
+            model,
+            path: Vec::new(),
+            cumulative_m: Vec::new(),
+            segment: 0,
+            progress_m: 0.0,
+            turning_in_place: false,
+            best_progress_m: 0.0,
+            last_progress_secs: None,
+            blocked_since_secs: None,
+            recovery: None,
+            escalation: 0,
+            progress_at_recovery_m: 0.0,
+            latched: None,
+        }
+    }
+
+    /// Starts following `path_m` (world points, first near the robot); resets progress and
+    /// recovery. An empty path makes the follower idle.
+    pub fn set_path(&mut self, path_m: &[Vec2]) {
+        self.path.clear();
+        self.path.extend_from_slice(path_m);
+        self.cumulative_m.clear();
+        let mut total = 0.0;
+        for (k, p) in self.path.iter().enumerate() {
+            if k > 0 {
+                total += (*p - self.path[k - 1]).length();
+            }
+            self.cumulative_m.push(total);
+        }
+        self.segment = 0;
+        self.progress_m = 0.0;
+        self.turning_in_place = false;
+        self.best_progress_m = 0.0;
+        self.last_progress_secs = None;
+        self.blocked_since_secs = None;
+        self.recovery = None;
+        self.escalation = 0;
+        self.progress_at_recovery_m = 0.0;
+        self.latched = None;
+    }
+
+    /// Drops the path.
+    pub fn clear(&mut self) {
+        self.set_path(&[]);
+    }
+
+    /// The path being followed.
+    pub fn path(&self) -> &[Vec2] {
+        &self.path
+    }
+
+    /// Length of the path, metres.
+    pub fn length_m(&self) -> Real {
+        self.cumulative_m.last().copied().unwrap_or(0.0)
+    }
+
+    /// The point at arc length `s_m` along the path (clamped to its ends).
+    pub fn point_at(&self, s_m: Real) -> Vec2 {
+        let n = self.path.len();
+        if n == 0 {
+            return Vec2::ZERO;
+        }
+        let k = self.cumulative_m.partition_point(|c| *c <= s_m);
+        if k == 0 {
+            return self.path[0];
+        }
+        if k >= n {
+            return self.path[n - 1];
+        }
+        let (a, b) = (self.path[k - 1], self.path[k]);
+        let seg = self.cumulative_m[k] - self.cumulative_m[k - 1];
+        let t = if seg > 1e-9 {
+            (s_m - self.cumulative_m[k - 1]) / seg
+        } else {
+            0.0
+        };
+        a + (b - a) * t
+    }
+
+    /// Projects the robot on the path, searching forward from the current segment within a
+    /// window (so a path that passes close to itself does not make the projection jump).
+    fn update_projection(&mut self, position: Vec2) {
+        let n = self.path.len();
+        if n < 2 {
+            return;
+        }
+        let window = self.progress_m + 2.0 * self.config.lookahead_max_m + 1.0;
+        let mut best = (Real::INFINITY, self.segment, self.progress_m);
+        let mut k = self.segment;
+        while k + 1 < n && self.cumulative_m[k] <= window {
+            let (a, b) = (self.path[k], self.path[k + 1]);
+            let ab = b - a;
+            let len2 = ab.length_squared();
+            let t = if len2 > 1e-12 {
+                ((position - a).dot(ab) / len2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let d = (a + ab * t - position).length();
+            if d < best.0 {
+                best = (d, k, self.cumulative_m[k] + t * len2.sqrt());
+            }
+            k += 1;
+        }
+        self.segment = best.1;
+        self.progress_m = best.2;
+    }
+
+    /// Distance from the front of the footprint to the nearest return inside the corridor
+    /// ahead (footprint width plus margins), metres; infinite when clear or without a scan.
+    pub fn clearance_ahead_m(&self, scan: &LaserScan) -> Real {
+        let half = self.model.half_extents_m();
+        let half_width = half.y + self.config.safety_side_margin_m;
+        let mut nearest = Real::INFINITY;
+        for (i, r) in scan.ranges_m.iter().enumerate() {
+            if !scan.is_hit(i) {
+                continue;
+            }
+            let (s, c) = scan.beam_angle_rad(i).sin_cos();
+            let (x, y) = (c * r, s * r);
+            if x > 0.0 && y.abs() <= half_width {
+                nearest = nearest.min((x - half.x).max(0.0));
+            }
+        }
+        nearest
+    }
+
+    /// +1 when the left half of the scan is more open than the right, else -1.
+    fn open_side(scan: Option<&LaserScan>) -> Real {
+        let Some(scan) = scan else { return 1.0 };
+        let (mut left, mut right) = (0.0, 0.0);
+        for (i, r) in scan.ranges_m.iter().enumerate() {
+            let r = if r.is_finite() { r.min(5.0) } else { 5.0 };
+            let a = scan.beam_angle_rad(i);
+            if a > 0.0 {
+                left += r;
+            } else if a < 0.0 {
+                right += r;
+            }
+        }
+        if left >= right { 1.0 } else { -1.0 }
+    }
+
+    fn output(&self, command: VelocityCommand, status: FollowStatus) -> FollowOutput {
+        FollowOutput {
+            command,
+            status,
+            progress_m: self.progress_m,
+            remaining_m: (self.length_m() - self.progress_m).max(0.0),
+        }
+    }
+
+    fn start_recovery(
+        &mut self,
+        now_secs: f64,
+        pose: &Pose2,
+        scan: Option<&LaserScan>,
+    ) -> FollowStatus {
+        if self.progress_m - self.progress_at_recovery_m > self.config.recovery_reset_m {
+            self.escalation = 0;
+        }
+        self.progress_at_recovery_m = self.progress_m;
+        let kind = match self.escalation {
+            0 => RecoveryKind::RotateInPlace,
+            1 => RecoveryKind::BackOff,
+            _ => {
+                self.latched = Some(FollowStatus::NeedsReplan);
+                return FollowStatus::NeedsReplan;
+            }
+        };
+        self.escalation += 1;
+        self.recovery = Some(Recovery {
+            kind,
+            start_pose: *pose,
+            started_secs: now_secs,
+            direction: Self::open_side(scan),
+        });
+        FollowStatus::Recovering(kind)
+    }
+
+    /// One control step at `now_secs` from the estimated `pose`, the body `velocity` and the
+    /// robot's latest scan (in its own frame; `None` skips the safety check).
+    pub fn step(
+        &mut self,
+        now_secs: f64,
+        pose: &Pose2,
+        velocity: BodyVelocity,
+        scan: Option<&LaserScan>,
+    ) -> FollowOutput {
+        let stop = VelocityCommand::default();
+        if self.path.is_empty() {
+            return self.output(stop, FollowStatus::Idle);
+        }
+        if let Some(status) = self.latched {
+            return self.output(stop, status);
+        }
+        let cfg = self.config;
+        let position = pose.translation();
+        self.update_projection(position);
+        let end = self.path[self.path.len() - 1];
+        let to_end_m = (end - position).length();
+        if to_end_m <= cfg.goal_tolerance_m {
+            self.latched = Some(FollowStatus::Reached);
+            return self.output(stop, FollowStatus::Reached);
+        }
+        let last_progress = *self.last_progress_secs.get_or_insert(now_secs);
+        if self.progress_m > self.best_progress_m + cfg.progress_min_m {
+            self.best_progress_m = self.progress_m;
+            self.last_progress_secs = Some(now_secs);
+        }
+
+        // A running recovery step.
+        if let Some(rec) = self.recovery {
+            let elapsed = now_secs - rec.started_secs;
+            let done = match rec.kind {
+                RecoveryKind::RotateInPlace => {
+                    wrap_angle(pose.theta - rec.start_pose.theta).abs() >= cfg.recovery_rotate_rad
+                }
+                RecoveryKind::BackOff => {
+                    (position - rec.start_pose.translation()).length() >= cfg.backoff_m
+                }
+            };
+            if !done && elapsed < cfg.recovery_timeout_secs {
+                let command = match rec.kind {
+                    RecoveryKind::RotateInPlace => VelocityCommand {
+                        v_mps: 0.0,
+                        omega_rps: rec.direction * self.model.max_turn_rate_rps * 0.5,
+                    },
+                    RecoveryKind::BackOff => VelocityCommand {
+                        v_mps: -cfg.backoff_speed_mps.min(self.model.max_reverse_mps),
+                        omega_rps: 0.0,
+                    },
+                };
+                return self.output(command, FollowStatus::Recovering(rec.kind));
+            }
+            self.recovery = None;
+            self.blocked_since_secs = None;
+            self.last_progress_secs = Some(now_secs);
+            self.best_progress_m = self.progress_m;
+            self.turning_in_place = false;
+        } else if now_secs - last_progress > cfg.progress_timeout_secs {
+            let status = self.start_recovery(now_secs, pose, scan);
+            return self.output(stop, status);
+        }
+
+        // Pure pursuit.
+        let speed = velocity.v_mps.abs();
+        let lookahead = (cfg.lookahead_min_m + cfg.lookahead_per_mps * speed)
+            .clamp(cfg.lookahead_min_m, cfg.lookahead_max_m);
+        let remaining = (self.length_m() - self.progress_m).max(0.0);
+        let target = if remaining <= lookahead {
+            end
+        } else {
+            self.point_at(self.progress_m + lookahead)
+        };
+        let target_in_robot = pose.inverse().transform_point(target);
+        let distance = target_in_robot.length().max(1e-6);
+        let alpha = target_in_robot.y.atan2(target_in_robot.x);
+        if self.turning_in_place {
+            if alpha.abs() < cfg.turn_in_place_exit_rad {
+                self.turning_in_place = false;
+            }
+        } else if alpha.abs() > cfg.turn_in_place_rad {
+            self.turning_in_place = true;
+        }
+        let max_w = self.model.max_turn_rate_rps;
+        let mut command = if self.turning_in_place {
+            VelocityCommand {
+                v_mps: 0.0,
+                omega_rps: (cfg.heading_gain * alpha).clamp(-max_w, max_w),
+            }
+        } else {
+            let curvature = 2.0 * alpha.sin() / distance;
+            let mut v = self.model.max_speed_mps;
+            if curvature.abs() > 1e-6 {
+                v = v
+                    .min(max_w / curvature.abs())
+                    .min((cfg.max_lateral_accel_mps2 / curvature.abs()).sqrt());
+            }
+            let to_go = remaining.max(to_end_m);
+            v = v.min(self.model.max_speed_mps * (to_go / cfg.slowdown_m).min(1.0));
+            v = v.min((2.0 * 0.8 * self.model.max_accel_mps2 * to_go).sqrt());
+            v *= alpha.cos().max(0.3);
+            v = v.max(cfg.min_speed_mps).min(self.model.max_speed_mps);
+            VelocityCommand {
+                v_mps: v,
+                omega_rps: (v * curvature).clamp(-max_w, max_w),
+            }
+        };
+
+        // Safety: stop or slow for something close ahead.
+        let mut status = FollowStatus::Following;
+        if let Some(scan) = scan
+            && command.v_mps > 0.0
+        {
+            let clearance = self.clearance_ahead_m(scan);
+            if clearance <= cfg.safety_stop_m {
+                command.v_mps = 0.0;
+                status = FollowStatus::Blocked;
+            } else if clearance < cfg.safety_slow_m {
+                let f = (clearance - cfg.safety_stop_m) / (cfg.safety_slow_m - cfg.safety_stop_m);
+                command.v_mps *= f.clamp(0.0, 1.0).max(0.2);
+            }
+        }
+        if status == FollowStatus::Blocked {
+            let since = *self.blocked_since_secs.get_or_insert(now_secs);
+            if now_secs - since > cfg.blocked_timeout_secs {
+                self.blocked_since_secs = None;
+                let status = self.start_recovery(now_secs, pose, scan);
+                return self.output(stop, status);
+            }
+        } else {
+            self.blocked_since_secs = None;
+        }
+        self.output(command, status)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::{integrate_pose, limit_velocity};
+
+    /// Drives the follower in closed loop; returns the final status, pose and the largest
+    /// distance from the path seen.
+    fn simulate(path: &[Vec2], start: Pose2, secs: f64) -> (FollowStatus, Pose2, Real) {
+        let model = RobotModel::default();
+        let mut follower = PathFollower::new(FollowConfig::default(), model);
+        follower.set_path(path);
+        let dt = 0.025;
+        let mut pose = start;
+        let mut velocity = BodyVelocity::default();
+        let mut worst: Real = 0.0;
+        let steps = (secs / dt as f64) as usize;
+        for k in 0..steps {
+            let out = follower.step(k as f64 * dt as f64, &pose, velocity, None);
+            assert!(
+                out.command.v_mps <= model.max_speed_mps + 1e-6,
+                "speed limit: {out:?}"
+            );
+            assert!(
+                out.command.v_mps >= -model.max_reverse_mps - 1e-6,
+                "reverse limit: {out:?}"
+            );
+            assert!(
+                out.command.omega_rps.abs() <= model.max_turn_rate_rps + 1e-6,
+                "turn limit: {out:?}"
+            );
+            if out.status == FollowStatus::Reached {
+                return (out.status, pose, worst);
+            }
+            assert!(
+                !matches!(
+                    out.status,
+                    FollowStatus::NeedsReplan | FollowStatus::Recovering(_)
+                ),
+                "step {k}: {out:?}"
+            );
+            velocity = limit_velocity(&model, velocity, out.command, dt);
+            pose = integrate_pose(&pose, velocity.v_mps, velocity.omega_rps, dt);
+            let off = path
+                .windows(2)
+                .map(|w| distance_to_segment(pose.translation(), w[0], w[1]))
+                .fold(Real::INFINITY, Real::min);
+            worst = worst.max(off);
+        }
+        (
+            follower.step(secs, &pose, velocity, None).status,
+            pose,
+            worst,
+        )
+    }
+
+    fn distance_to_segment(p: Vec2, a: Vec2, b: Vec2) -> Real {
+        let ab = b - a;
+        let t = ((p - a).dot(ab) / ab.length_squared().max(1e-12)).clamp(0.0, 1.0);
+        (a + ab * t - p).length()
+    }
+
+    fn sampled(f: impl Fn(Real) -> Vec2, n: usize) -> Vec<Vec2> {
+        (0..=n).map(|k| f(k as Real / n as Real)).collect()
+    }
+
+    #[test]
+    fn follows_an_s_curve_to_its_end() {
+        let path = sampled(
+            |t| Vec2::new(10.0 * t, 1.5 * (t * core::f32::consts::TAU).sin()),
+            100,
+        );
+        let heading = (path[1] - path[0]).y.atan2((path[1] - path[0]).x);
+        let (status, pose, worst) = simulate(&path, Pose2::new(0.0, 0.0, heading), 40.0);
+        assert_eq!(status, FollowStatus::Reached, "ended at {pose:?}");
+        assert!(worst < 0.35, "stays near the path: {worst}");
+    }
+
+    #[test]
+    fn follows_a_circle_arc_and_a_right_angle_corner() {
+        let arc = sampled(
+            |t| Vec2::new(2.0 * (t * 3.0).sin(), 2.0 - 2.0 * (t * 3.0).cos()),
+            60,
+        );
+        let (status, pose, worst) = simulate(&arc, Pose2::new(0.0, 0.0, 0.0), 30.0);
+        assert_eq!(status, FollowStatus::Reached, "arc ended at {pose:?}");
+        assert!(worst < 0.3, "arc: {worst}");
+        let corner = vec![Vec2::ZERO, Vec2::new(4.0, 0.0), Vec2::new(4.0, 4.0)];
+        let (status, pose, worst) = simulate(&corner, Pose2::new(0.0, 0.0, 0.0), 30.0);
+        assert_eq!(status, FollowStatus::Reached, "corner ended at {pose:?}");
+        assert!(worst < 0.6, "corner cut stays small: {worst}");
+    }
+
+    #[test]
+    fn turns_in_place_for_a_path_behind() {
+        let path = vec![Vec2::ZERO, Vec2::new(-3.0, 0.0)];
+        let mut follower = PathFollower::new(FollowConfig::default(), RobotModel::default());
+        follower.set_path(&path);
+        let out = follower.step(
+            0.0,
+            &Pose2::new(0.0, 0.0, 0.0),
+            BodyVelocity::default(),
+            None,
+        );
+        assert_eq!(out.command.v_mps, 0.0, "turns in place first: {out:?}");
+        assert!(out.command.omega_rps.abs() > 1.0);
+        let (status, pose, _) = simulate(&path, Pose2::new(0.0, 0.0, 0.0), 20.0);
+        assert_eq!(status, FollowStatus::Reached, "{pose:?}");
+    }
+
+    fn scan_with_wall_ahead(range_m: Real) -> LaserScan {
+        let n = 271;
+        let angle_min = -135f32.to_radians();
+        let inc = 270f32.to_radians() / (n - 1) as Real;
+        let ranges = (0..n)
+            .map(|i| {
+                let a = angle_min + inc * i as Real;
+                if a.abs() < 0.3 {
+                    range_m / a.cos()
+                } else {
+                    Real::INFINITY
+                }
+            })
+            .collect();
+        LaserScan {
+            angle_min_rad: angle_min,
+            angle_increment_rad: inc,
+            range_min_m: 0.1,
+            range_max_m: 30.0,
+            ranges_m: ranges,
+            stamp_secs: 0.0,
+        }
+    }
+
+    #[test]
+    fn stops_for_an_obstacle_then_recovers_then_asks_for_a_replan() {
+        let model = RobotModel::default();
+        let mut follower = PathFollower::new(FollowConfig::default(), model);
+        follower.set_path(&[Vec2::ZERO, Vec2::new(5.0, 0.0)]);
+        let scan = scan_with_wall_ahead(0.6);
+        let pose = Pose2::new(0.0, 0.0, 0.0);
+        let out = follower.step(0.0, &pose, BodyVelocity::default(), Some(&scan));
+        assert_eq!(out.status, FollowStatus::Blocked, "{out:?}");
+        assert_eq!(out.command.v_mps, 0.0);
+        let far = scan_with_wall_ahead(0.9);
+        let slow = PathFollower::new(FollowConfig::default(), model).clearance_ahead_m(&far);
+        assert!(
+            (slow - (0.9 - model.length_m / 2.0)).abs() < 1e-3,
+            "clearance from the front: {slow}"
+        );
+        // The robot never moves: it escalates through both recoveries to a replan.
+        let mut seen = Vec::new();
+        let mut t = 0.0;
+        while t < 60.0 {
+            let out = follower.step(t, &pose, BodyVelocity::default(), Some(&scan));
+            if seen.last() != Some(&out.status) {
+                seen.push(out.status);
+            }
+            if out.status == FollowStatus::NeedsReplan {
+                break;
+            }
+            t += 0.025;
+        }
+        assert_eq!(
+            seen,
+            vec![
+                FollowStatus::Blocked,
+                FollowStatus::Recovering(RecoveryKind::RotateInPlace),
+                FollowStatus::Blocked,
+                FollowStatus::Recovering(RecoveryKind::BackOff),
+                FollowStatus::Blocked,
+                FollowStatus::NeedsReplan
+            ]
+        );
+    }
+}
