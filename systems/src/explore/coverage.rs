@@ -46,8 +46,9 @@ pub fn overlap_rate(per_robot: &[f64], union: f64) -> f64 {
 #[derive(Clone, Debug)]
 pub struct GroundTruthCoverage {
     geometry: GridGeometry,
-    /// Reachable free cells, row-major indices, ascending.
-    free_cells: Vec<u32>,
+    /// Reachable free cells as row runs `(y, x_start, x_end)` (half-open), row-major order.
+    free_runs: Vec<(u32, u32, u32)>,
+    free_count: usize,
     columns: Vec<i64>,
     rows: Vec<i64>,
     union_hits: Vec<bool>,
@@ -56,16 +57,31 @@ pub struct GroundTruthCoverage {
 impl GroundTruthCoverage {
     /// From a ground-truth grid whose `Free` cells are the reachable free space.
     pub fn new(reachable_free: &OccupancyGrid) -> Self {
-        let free_cells = reachable_free
+        let g = reachable_free.geometry;
+        let mut free_runs = Vec::new();
+        for (y, row) in reachable_free
             .cells
-            .iter()
+            .chunks_exact((g.width as usize).max(1))
             .enumerate()
-            .filter(|(_, c)| **c == Occupancy::Free)
-            .map(|(i, _)| i as u32)
-            .collect();
+        {
+            let mut x = 0;
+            while x < row.len() {
+                if row[x] != Occupancy::Free {
+                    x += 1;
+                    continue;
+                }
+                let start = x;
+                while x < row.len() && row[x] == Occupancy::Free {
+                    x += 1;
+                }
+                free_runs.push((y as u32, start as u32, x as u32));
+            }
+        }
+        let free_count = free_runs.iter().map(|r| (r.2 - r.1) as usize).sum();
         Self {
-            geometry: reachable_free.geometry,
-            free_cells,
+            geometry: g,
+            free_runs,
+            free_count,
             columns: Vec::new(),
             rows: Vec::new(),
             union_hits: Vec::new(),
@@ -74,12 +90,12 @@ impl GroundTruthCoverage {
 
     /// Number of reachable free cells.
     pub fn reachable_cells(&self) -> usize {
-        self.free_cells.len()
+        self.free_count
     }
 
     /// Reachable free area, m^2.
     pub fn reachable_area_m2(&self) -> f64 {
-        self.free_cells.len() as f64 * (self.geometry.cell_m as f64).powi(2)
+        self.free_count as f64 * (self.geometry.cell_m as f64).powi(2)
     }
 
     /// The map cell column (row) of every ground-truth column (row) centre, -1 outside.
@@ -121,22 +137,31 @@ impl GroundTruthCoverage {
 
     /// [`GroundTruthCoverage::measure`] into an existing sample (its buffer is reused).
     pub fn measure_into(&mut self, maps: &[&OccupancyGrid], sample: &mut CoverageSample) {
-        let total = self.free_cells.len();
+        let total = self.free_count;
         sample.per_robot.clear();
         self.union_hits.clear();
         self.union_hits.resize(total, false);
-        let w = self.geometry.width as usize;
         for map in maps {
             self.build_lookup(&map.geometry);
-            let mw = map.geometry.width as i64;
+            let mw = map.geometry.width as usize;
             let mut hits = 0usize;
-            for (k, &cell) in self.free_cells.iter().enumerate() {
-                let (x, y) = (cell as usize % w, cell as usize / w);
-                let (mx, my) = (self.columns[x], self.rows[y]);
-                if mx >= 0 && my >= 0 && map.cells[(my * mw + mx) as usize] == Occupancy::Free {
-                    hits += 1;
-                    self.union_hits[k] = true;
+            let mut k = 0usize;
+            for &(y, x_start, x_end) in &self.free_runs {
+                let len = (x_end - x_start) as usize;
+                let my = self.rows[y as usize];
+                if my < 0 {
+                    k += len;
+                    continue;
                 }
+                let map_row = &map.cells[my as usize * mw..(my as usize + 1) * mw];
+                let columns = &self.columns[x_start as usize..x_end as usize];
+                for (mx, union) in columns.iter().zip(&mut self.union_hits[k..k + len]) {
+                    if *mx >= 0 && map_row[*mx as usize] == Occupancy::Free {
+                        hits += 1;
+                        *union = true;
+                    }
+                }
+                k += len;
             }
             sample.per_robot.push(if total == 0 {
                 0.0

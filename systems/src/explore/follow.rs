@@ -369,7 +369,12 @@ impl PathFollower {
         self.update_projection(position);
         let end = self.path[self.path.len() - 1];
         let to_end_m = (end - position).length();
-        if to_end_m <= cfg.goal_tolerance_m {
+        // Near the end point, and near the end along the path too (a path that returns
+        // close to where it started is not done at its start).
+        let remaining_m = (self.length_m() - self.progress_m).max(0.0);
+        if to_end_m <= cfg.goal_tolerance_m
+            && remaining_m <= cfg.lookahead_max_m + cfg.goal_tolerance_m
+        {
             self.latched = Some(FollowStatus::Reached);
             return self.output(stop, FollowStatus::Reached);
         }
@@ -576,6 +581,26 @@ mod tests {
         let (status, pose, worst) = simulate(&corner, Pose2::new(0.0, 0.0, 0.0), 30.0);
         assert_eq!(status, FollowStatus::Reached, "corner ended at {pose:?}");
         assert!(worst < 0.6, "corner cut stays small: {worst}");
+    }
+
+    #[test]
+    fn a_loop_is_not_done_at_its_start() {
+        let path = sampled(
+            |t| Vec2::new(2.0 * (t * 6.0).sin(), 2.0 - 2.0 * (t * 6.0).cos()),
+            80,
+        );
+        let mut follower = PathFollower::new(FollowConfig::default(), RobotModel::default());
+        follower.set_path(&path);
+        let out = follower.step(
+            0.0,
+            &Pose2::new(0.0, 0.0, 0.0),
+            BodyVelocity::default(),
+            None,
+        );
+        assert_eq!(out.status, FollowStatus::Following, "{out:?}");
+        let (status, pose, worst) = simulate(&path, Pose2::new(0.0, 0.0, 0.0), 30.0);
+        assert_eq!(status, FollowStatus::Reached, "{pose:?}");
+        assert!(worst < 0.3, "{worst}");
     }
 
     #[test]

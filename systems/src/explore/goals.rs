@@ -12,7 +12,7 @@
 //! utilities, by Kuhn-Munkres, [`hungarian_min_cost`]). Both are deterministic: ties go to the
 //! lower robot index, then the lower target index.
 
-use super::cost::PathCost;
+use super::cost::{DistanceField, PathCost};
 use super::frontier::{Frontier, FrontierMap};
 use rove_engine::grid::{Occupancy, OccupancyGrid};
 use rove_engine::math::{Real, Vec2};
@@ -546,6 +546,15 @@ impl AssignmentProblem<'_> {
     }
 }
 
+/// The row-major `robots x targets` cost matrix of an [`AssignmentProblem`] from one distance
+/// field per robot (each computed from that robot's position on the shared map).
+pub fn assignment_costs(fields: &[DistanceField], targets_m: &[Vec2]) -> Vec<Option<Real>> {
+    fields
+        .iter()
+        .flat_map(|field| targets_m.iter().map(move |t| field.cost_m_to(*t)))
+        .collect()
+}
+
 /// The fraction of a disc of radius `r` covered by another disc of radius `r` whose centre is
 /// `d` away: 1 at `d = 0`, 0 from `d = 2r` on.
 pub fn disc_overlap_fraction(d: Real, r: Real) -> Real {
@@ -751,7 +760,7 @@ pub fn hungarian_min_cost(cost: &[f64], rows: usize, cols: usize) -> Vec<Option<
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::explore::cost::{DistanceField, DistanceFieldConfig};
+    use crate::explore::cost::DistanceFieldConfig;
     use crate::explore::frontier::FrontierConfig;
     use rove_engine::grid::GridGeometry;
     use rove_engine::rng::RngStream;
@@ -1051,6 +1060,36 @@ mod tests {
             vec![Some(1), Some(1)],
             "without coordination both go to the same place"
         );
+    }
+
+    #[test]
+    fn two_robots_on_a_shared_map_take_both_ends() {
+        let map = corridor();
+        let frontiers = frontiers_of(&map);
+        let targets: Vec<Vec2> = frontiers.frontiers().iter().map(|f| f.goal_m).collect();
+        let gains: Vec<Real> = frontiers
+            .frontiers()
+            .iter()
+            .map(|f| information_gain(&GainModel::FrontierLength, &map, f))
+            .collect();
+        // Both robots are nearer the left end; robot 1 only slightly.
+        let mut fields = vec![field(), field()];
+        fields[0].compute(&map, Vec2::new(3.0, 2.0));
+        fields[1].compute(&map, Vec2::new(4.5, 2.0));
+        let costs = assignment_costs(&fields, &targets);
+        let problem = AssignmentProblem {
+            targets_m: &targets,
+            gains: &gains,
+            costs_m: &costs,
+            robots: 2,
+        };
+        let config = CoordinationConfig::default();
+        assert_eq!(
+            assign_greedy_burgard(&config, &problem),
+            vec![Some(0), Some(1)],
+            "the second robot goes to the other end"
+        );
+        assert_eq!(assign_hungarian(&config, &problem), vec![Some(0), Some(1)]);
     }
 
     #[test]
