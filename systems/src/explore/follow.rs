@@ -24,6 +24,12 @@ pub struct FollowConfig {
     pub lookahead_max_m: Real,
     /// Lookahead added per m/s of speed, seconds. Default 1.0.
     pub lookahead_per_mps: Real,
+    /// The lookahead shrinks (down to `lookahead_floor_m`) until the straight line to the
+    /// lookahead point passes within this distance of every path vertex before it, so the robot
+    /// does not cut corners that grid paths take close to walls, metres. Default 0.1.
+    pub max_corner_cut_m: Real,
+    /// Shortest lookahead when shrinking for corners, metres. Default 0.25.
+    pub lookahead_floor_m: Real,
     /// Heading error to the lookahead point above which the robot turns in place, radians.
     /// Default 0.9.
     pub turn_in_place_rad: Real,
@@ -73,6 +79,8 @@ impl Default for FollowConfig {
             lookahead_min_m: 0.5,
             lookahead_max_m: 1.5,
             lookahead_per_mps: 1.0,
+            max_corner_cut_m: 0.1,
+            lookahead_floor_m: 0.25,
             turn_in_place_rad: 0.9,
             turn_in_place_exit_rad: 0.3,
             heading_gain: 2.5,
@@ -276,6 +284,24 @@ impl PathFollower {
         self.progress_m = best.2;
     }
 
+    /// The largest distance of a path vertex strictly between arc lengths `from_m` and `to_m`
+    /// from the straight line `position -> point_at(to_m)`.
+    fn chord_deviation_m(&self, position: Vec2, from_m: Real, to_m: Real) -> Real {
+        let target = self.point_at(to_m);
+        let first = self.cumulative_m.partition_point(|c| *c <= from_m);
+        let mut worst: Real = 0.0;
+        for k in first..self.path.len() {
+            if self.cumulative_m[k] >= to_m {
+                break;
+            }
+            let ab = target - position;
+            let t = ((self.path[k] - position).dot(ab) / ab.length_squared().max(1e-12))
+                .clamp(0.0, 1.0);
+            worst = worst.max((position + ab * t - self.path[k]).length());
+        }
+        worst
+    }
+
     /// Distance from the front of the footprint to the nearest return inside the corridor
     /// ahead (footprint width plus margins), metres; infinite when clear or without a scan.
     pub fn clearance_ahead_m(&self, scan: &LaserScan) -> Real {
@@ -422,6 +448,16 @@ impl PathFollower {
         let speed = velocity.v_mps.abs();
         let lookahead = (cfg.lookahead_min_m + cfg.lookahead_per_mps * speed)
             .clamp(cfg.lookahead_min_m, cfg.lookahead_max_m);
+        let mut lookahead = lookahead;
+        while lookahead > cfg.lookahead_floor_m
+            && self.chord_deviation_m(position, self.progress_m, self.progress_m + lookahead)
+                > cfg.max_corner_cut_m
+        {
+            lookahead = (lookahead * 0.8).max(cfg.lookahead_floor_m);
+            if lookahead <= cfg.lookahead_floor_m {
+                break;
+            }
+        }
         let remaining = (self.length_m() - self.progress_m).max(0.0);
         let target = if remaining <= lookahead {
             end
@@ -580,7 +616,7 @@ mod tests {
         let corner = vec![Vec2::ZERO, Vec2::new(4.0, 0.0), Vec2::new(4.0, 4.0)];
         let (status, pose, worst) = simulate(&corner, Pose2::new(0.0, 0.0, 0.0), 30.0);
         assert_eq!(status, FollowStatus::Reached, "corner ended at {pose:?}");
-        assert!(worst < 0.6, "corner cut stays small: {worst}");
+        assert!(worst < 0.2, "corner cut stays small: {worst}");
     }
 
     #[test]
