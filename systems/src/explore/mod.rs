@@ -129,7 +129,6 @@ mod tests {
                     &mut field,
                     feedback,
                 );
-                feedback = GoalFeedback::None;
                 match decision {
                     GoalDecision::New { goal, .. } => {
                         new_goals += 1;
