@@ -11,6 +11,7 @@
 //! [`FollowStatus::NeedsReplan`] (the goal choice then counts a failure or blacklists).
 
 use rove_engine::components::{BodyVelocity, VelocityCommand};
+use rove_engine::grid::{Occupancy, OccupancyGrid};
 use rove_engine::math::{Pose2, Real, Vec2, wrap_angle};
 use rove_engine::scan::LaserScan;
 use rove_engine::scene::RobotModel;
@@ -282,6 +283,26 @@ impl PathFollower {
         }
         self.segment = best.1;
         self.progress_m = best.2;
+    }
+
+    /// True when an occupied cell of `grid` lies within `clearance_m` of a path vertex not yet
+    /// passed (from the current segment on): the map learned of an obstacle on the path, so
+    /// the goal choice should hear [`crate::explore::goals::GoalFeedback::PathBlocked`].
+    pub fn remaining_path_blocked(&self, grid: &OccupancyGrid, clearance_m: Real) -> bool {
+        let g = &grid.geometry;
+        let r = (clearance_m / g.cell_m).ceil() as i64;
+        let r2 = (clearance_m / g.cell_m) * (clearance_m / g.cell_m);
+        self.path.iter().skip(self.segment + 1).any(|p| {
+            let c = g.world_to_grid(*p);
+            let (cx, cy) = (c.x.floor() as i64, c.y.floor() as i64);
+            (-r..=r).any(|dy| {
+                (-r..=r).any(|dx| {
+                    let centre = Vec2::new((cx + dx) as Real + 0.5, (cy + dy) as Real + 0.5);
+                    (centre - c).length_squared() <= r2
+                        && grid.get(cx + dx, cy + dy) == Occupancy::Occupied
+                })
+            })
+        })
     }
 
     /// The largest distance of a path vertex strictly between arc lengths `from_m` and `to_m`
@@ -654,6 +675,26 @@ mod tests {
         assert!(out.command.omega_rps.abs() > 1.0);
         let (status, pose, _) = simulate(&path, Pose2::new(0.0, 0.0, 0.0), 20.0);
         assert_eq!(status, FollowStatus::Reached, "{pose:?}");
+    }
+
+    #[test]
+    fn a_new_obstacle_on_the_path_blocks_it() {
+        use rove_engine::grid::GridGeometry;
+        let mut grid =
+            OccupancyGrid::filled(GridGeometry::new(Vec2::ZERO, 0.1, 60, 20), Occupancy::Free);
+        let mut follower = PathFollower::new(FollowConfig::default(), RobotModel::default());
+        let path = sampled(|t| Vec2::new(0.5 + 5.0 * t, 1.0), 50);
+        follower.set_path(&path);
+        assert!(!follower.remaining_path_blocked(&grid, 0.3));
+        grid.set(40, 12, Occupancy::Occupied); // 0.25 m beside the path at x = 4.05 m
+        assert!(
+            follower.remaining_path_blocked(&grid, 0.3),
+            "within the clearance"
+        );
+        assert!(
+            !follower.remaining_path_blocked(&grid, 0.1),
+            "outside a smaller clearance"
+        );
     }
 
     fn scan_with_wall_ahead(range_m: Real) -> LaserScan {

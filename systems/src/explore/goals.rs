@@ -13,6 +13,7 @@
 //! lower robot index, then the lower target index.
 
 use super::cost::{DistanceField, PathCost};
+use super::follow::FollowStatus;
 use super::frontier::{Frontier, FrontierMap};
 use rove_engine::grid::{Occupancy, OccupancyGrid};
 use rove_engine::math::{Real, Vec2};
@@ -208,6 +209,19 @@ pub enum GoalFeedback {
     PathBlocked,
     /// Following failed after recovery (the follower asks for a replan).
     FollowFailed,
+}
+
+impl GoalFeedback {
+    /// What a follower status means for the goal: `Reached` and `NeedsReplan` (as
+    /// `FollowFailed`) are reported, everything else is not (the follower handles being
+    /// blocked itself, escalating to `NeedsReplan`).
+    pub fn from_follow_status(status: FollowStatus) -> Self {
+        match status {
+            FollowStatus::Reached => GoalFeedback::Reached,
+            FollowStatus::NeedsReplan => GoalFeedback::FollowFailed,
+            _ => GoalFeedback::None,
+        }
+    }
 }
 
 /// Why a new goal was chosen.

@@ -28,7 +28,7 @@ mod tests {
 
     use super::cost::{DistanceField, DistanceFieldConfig};
     use super::coverage::{CoverageTracker, GroundTruthCoverage};
-    use super::follow::{FollowConfig, FollowStatus, PathFollower};
+    use super::follow::{FollowConfig, PathFollower};
     use super::frontier::{CellRect, FrontierConfig, FrontierMap};
     use super::goals::{GoalConfig, GoalDecision, GoalFeedback, GoalSelector};
     use crate::kinematics::{integrate_pose, limit_velocity};
@@ -146,11 +146,10 @@ mod tests {
                 }
             }
             let out = follower.step(now, &pose, velocity, None);
-            feedback = match out.status {
-                FollowStatus::Reached => GoalFeedback::Reached,
-                FollowStatus::NeedsReplan => GoalFeedback::FollowFailed,
-                _ => GoalFeedback::None,
-            };
+            feedback = GoalFeedback::from_follow_status(out.status);
+            if follower.remaining_path_blocked(&map, 0.2) {
+                feedback = GoalFeedback::PathBlocked;
+            }
             velocity = limit_velocity(&model, velocity, out.command, dt);
             pose = integrate_pose(&pose, velocity.v_mps, velocity.omega_rps, dt);
             assert_ne!(
