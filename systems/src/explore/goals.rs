@@ -528,6 +528,9 @@ pub struct CoordinationConfig {
     /// With more robots than targets, the robots left over share targets (greedy: a target
     /// may be chosen again after discounting). Default true.
     pub allow_shared_targets: bool,
+    /// Hysteresis: utility added to each robot's current target
+    /// ([`AssignmentProblem::current`]), gain units. Default 2.0.
+    pub keep_bonus: Real,
 }
 
 impl Default for CoordinationConfig {
@@ -537,6 +540,7 @@ impl Default for CoordinationConfig {
             sensor_range_m: 3.0,
             discount: 1.0,
             allow_shared_targets: true,
+            keep_bonus: 2.0,
         }
     }
 }
@@ -552,11 +556,22 @@ pub struct AssignmentProblem<'a> {
     pub costs_m: &'a [Option<Real>],
     /// Number of robots (rows).
     pub robots: usize,
+    /// Each robot's current target, for hysteresis ([`CoordinationConfig::keep_bonus`]); may be
+    /// empty (no robot has one) or shorter than `robots`.
+    pub current: &'a [Option<usize>],
 }
 
 impl AssignmentProblem<'_> {
     fn cost(&self, robot: usize, target: usize) -> Option<Real> {
         self.costs_m[robot * self.targets_m.len() + target]
+    }
+
+    fn bonus(&self, config: &CoordinationConfig, robot: usize, target: usize) -> Real {
+        if self.current.get(robot).copied().flatten() == Some(target) {
+            config.keep_bonus
+        } else {
+            0.0
+        }
     }
 }
 
@@ -604,7 +619,8 @@ pub fn assign_greedy_burgard(
                 let Some(cost) = problem.cost(r, t) else {
                     continue;
                 };
-                let score = utility[t] - config.cost_weight_per_m * cost;
+                let score =
+                    utility[t] - config.cost_weight_per_m * cost + problem.bonus(config, r, t);
                 if best.is_none_or(|b| score > b.2) {
                     best = Some((r, t, score));
                 }
@@ -643,7 +659,8 @@ pub fn assign_hungarian(
     for r in 0..rows {
         for t in 0..cols {
             if let Some(c) = problem.cost(r, t) {
-                let u = (problem.gains[t] - config.cost_weight_per_m * c) as f64;
+                let u = (problem.gains[t] - config.cost_weight_per_m * c
+                    + problem.bonus(config, r, t)) as f64;
                 max_abs = max_abs.max(u.abs());
                 utilities[r * cols + t] = Some(u);
             }
@@ -1054,6 +1071,7 @@ mod tests {
             gains: &gains,
             costs_m: &costs,
             robots: 2,
+            current: &[],
         };
         let greedy = assign_greedy_burgard(&CoordinationConfig::default(), &problem);
         assert_eq!(greedy[0], Some(1), "robot 0 takes the nearest target");
@@ -1096,6 +1114,7 @@ mod tests {
             gains: &gains,
             costs_m: &costs,
             robots: 2,
+            current: &[],
         };
         let config = CoordinationConfig::default();
         assert_eq!(
@@ -1104,6 +1123,17 @@ mod tests {
             "the second robot goes to the other end"
         );
         assert_eq!(assign_hungarian(&config, &problem), vec![Some(0), Some(1)]);
+        // Hysteresis: robots already driving to the other ends keep them.
+        let current = [Some(1), Some(0)];
+        let keep = AssignmentProblem {
+            current: &current,
+            ..problem
+        };
+        assert_eq!(
+            assign_greedy_burgard(&config, &keep),
+            vec![Some(1), Some(0)]
+        );
+        assert_eq!(assign_hungarian(&config, &keep), vec![Some(1), Some(0)]);
     }
 
     #[test]
@@ -1116,6 +1146,7 @@ mod tests {
             gains: &gains,
             costs_m: &costs,
             robots: 3,
+            current: &[],
         };
         let a = assign_hungarian(&CoordinationConfig::default(), &problem);
         assert_eq!(
