@@ -169,4 +169,121 @@ mod tests {
         );
         assert!(tracker.t90_secs().is_some(), "reached 90%");
     }
+
+    #[test]
+    fn three_robots_explore_on_a_merged_map() {
+        use super::goals::{
+            AssignmentProblem, CoordinationConfig, GainModel, assign_hungarian, assignment_costs,
+            information_gain,
+        };
+        use super::merge::merge_trinary;
+        let truth = two_rooms();
+        let starts = [
+            Vec2::new(2.0, 6.0),
+            Vec2::new(3.0, 6.0),
+            Vec2::new(2.0, 7.0),
+        ];
+        let (reachable, _) = rove_engine::world::reachable_free(&truth, &starts);
+        let mut coverage = GroundTruthCoverage::new(&reachable);
+        let model = RobotModel::default();
+        let mut maps: Vec<OccupancyGrid> = starts
+            .iter()
+            .map(|_| OccupancyGrid::filled(truth.geometry, Occupancy::Unknown))
+            .collect();
+        let mut poses: Vec<Pose2> = starts.iter().map(|s| Pose2::new(s.x, s.y, 0.0)).collect();
+        let mut velocities = vec![BodyVelocity::default(); starts.len()];
+        let mut followers: Vec<PathFollower> = starts
+            .iter()
+            .map(|_| PathFollower::new(FollowConfig::default(), model))
+            .collect();
+        let mut fields: Vec<DistanceField> = starts
+            .iter()
+            .map(|_| DistanceField::new(DistanceFieldConfig::default()))
+            .collect();
+        let mut goals: Vec<Option<Vec2>> = vec![None; starts.len()];
+        let mut frontiers = FrontierMap::new(FrontierConfig::default());
+        let config = CoordinationConfig::default();
+        let gain = GainModel::UnknownArea {
+            radius_m: 3.0,
+            cap_m2: 20.0,
+            stride: 2,
+        };
+        let mut path = Vec::new();
+        let dt = 0.05;
+        let mut done_at = None;
+        for tick in 0..6000u32 {
+            let now = tick as f64 * dt as f64;
+            for (map, pose) in maps.iter_mut().zip(&poses) {
+                sense(&truth, map, pose.translation(), 4.0);
+            }
+            if tick % 10 == 0 {
+                let refs: Vec<&OccupancyGrid> = maps.iter().collect();
+                let merged = merge_trinary(&refs).expect("one resolution");
+                frontiers.update(&merged, None);
+                for (field, pose) in fields.iter_mut().zip(&poses) {
+                    field.compute(&merged, pose.translation());
+                }
+                let targets: Vec<Vec2> = frontiers.frontiers().iter().map(|f| f.goal_m).collect();
+                let gains: Vec<Real> = frontiers
+                    .frontiers()
+                    .iter()
+                    .map(|f| information_gain(&gain, &merged, f))
+                    .collect();
+                let costs = assignment_costs(&fields, &targets);
+                let current: Vec<Option<usize>> = goals
+                    .iter()
+                    .map(|g| g.and_then(|g| targets.iter().position(|t| (*t - g).length() < 0.3)))
+                    .collect();
+                let problem = AssignmentProblem {
+                    targets_m: &targets,
+                    gains: &gains,
+                    costs_m: &costs,
+                    robots: starts.len(),
+                    current: &current,
+                };
+                let assignment = assign_hungarian(&config, &problem);
+                if assignment.iter().all(Option::is_none) {
+                    done_at = Some(now);
+                    break;
+                }
+                for (r, a) in assignment.iter().enumerate() {
+                    match a {
+                        Some(t) if current[r] != Some(*t) => {
+                            assert!(
+                                fields[r].extract_path(targets[*t], &mut path),
+                                "an assigned target has a path"
+                            );
+                            followers[r].set_path(&path);
+                            goals[r] = Some(targets[*t]);
+                        }
+                        Some(_) => {}
+                        None => {
+                            followers[r].clear();
+                            goals[r] = None;
+                        }
+                    }
+                }
+            }
+            for r in 0..starts.len() {
+                let out = followers[r].step(now, &poses[r], velocities[r], None);
+                velocities[r] = limit_velocity(&model, velocities[r], out.command, dt);
+                poses[r] =
+                    integrate_pose(&poses[r], velocities[r].v_mps, velocities[r].omega_rps, dt);
+                assert_ne!(
+                    truth.at_world(poses[r].translation()),
+                    Occupancy::Occupied,
+                    "robot {r} drove into a wall"
+                );
+            }
+        }
+        let refs: Vec<&OccupancyGrid> = maps.iter().collect();
+        let sample = coverage.measure(&refs);
+        assert!(done_at.is_some(), "exploration ends: {sample:?}");
+        assert!(sample.union > 0.95, "together they explored {sample:?}");
+        assert!(
+            sample.per_robot.iter().all(|c| *c < sample.union),
+            "each robot saw only part: {sample:?}"
+        );
+        assert!(sample.overlap_rate >= 0.0);
+    }
 }
