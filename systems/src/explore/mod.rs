@@ -13,6 +13,19 @@
 //! - [`coverage`]: coverage and overlap metrics against the ground truth, T_90 / T_99, and a
 //!   coverage-over-time PNG.
 //! - [`merge`]: merging several robots' maps that share the world frame.
+//!
+//! Wiring, per robot and tick (the end-to-end tests below do exactly this):
+//! 1. `detect_frontiers`: `FrontierMap::update(&map, Some(changed_cells))` after the map update.
+//! 2. `assign_goals` (every few ticks, or at once on feedback): one robot:
+//!    `GoalSelector::decide(now, &map, &frontiers, pose, &mut distance_field, feedback)`; on
+//!    `GoalDecision::New` plan a path (A*, or `DistanceField::extract_path`, whose field
+//!    `decide` has just computed) and `PathFollower::set_path`. Several robots: merge maps,
+//!    one `DistanceField::compute` per robot, `assignment_costs`, `assign_hungarian` or
+//!    `assign_greedy_burgard` with each robot's current target for hysteresis.
+//! 3. `follow_paths`: `PathFollower::step(now, &pose, velocity, Some(&scan))` gives the
+//!    `VelocityCommand`; feed `GoalFeedback::from_follow_status(status)` (or `PathBlocked` when
+//!    `remaining_path_blocked`) to the next `decide`.
+//! 4. `measure_coverage`: `GroundTruthCoverage::measure(&maps)`, `CoverageTracker::record`.
 
 pub mod cost;
 pub mod coverage;
