@@ -1,0 +1,1 @@
+//! Cost grids for robots.
