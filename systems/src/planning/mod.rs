@@ -25,10 +25,13 @@ mod nodes;
 mod parallel;
 mod search;
 
-// cost todo
+pub use cost::{
+    CostConfig, CostGrid, CostPlanner, InflationConfig, PathStats, UnknownCells, WorldPath,
+    cost_values,
+};
 pub use grid::{Cell, SearchGrid};
 pub use jps::JumpPointSearch;
-
+pub use parallel::{PlanRequest, plan_many};
 pub use search::GridAstar;
 
 use thiserror::Error;
