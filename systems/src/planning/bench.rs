@@ -3,6 +3,8 @@
 
 use super::{GridPlanner, SearchGrid};
 use rove_engine::formats::movingai::{MovingAiMap, Scenario};
+use rove_engine::grid::{GridGeometry, Occupancy, OccupancyGrid};
+use rove_engine::math::Vec2;
 use std::time::Instant;
 
 /// Absolute tolerance on path lengths, in cells.
@@ -148,3 +150,84 @@ pub const MOVINGAI_MAPS: [&str; 6] = [
     "8room_000.map",
     "Berlin_0_512.map",
 ];
+
+/// A synthetic SLAM-like map for benchmarks: `size x size` cells of 5 cm, a building of 10 x 10
+/// rooms with 1-cell walls and door gaps (1.5 m wide) chosen by `seed`, scattered furniture
+/// boxes, and an unexplored (unknown) band along the top and right edges. Row 0 is the bottom.
+pub fn synthetic_slam_map(size: u32, seed: u64) -> OccupancyGrid {
+    let geometry = GridGeometry::new(Vec2::ZERO, 0.05, size, size);
+    let mut map = OccupancyGrid::filled(geometry, Occupancy::Free);
+    let mut state = seed;
+    let mut next = move || {
+        // splitmix64
+        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    };
+    let s = size as i64;
+    let room = (s / 10).max(8);
+    let door = 30.min(room / 2);
+    for k in 0..=s / room {
+        let wall = (k * room).min(s - 1);
+        for i in 0..s {
+            map.set(wall, i, Occupancy::Occupied);
+            map.set(i, wall, Occupancy::Occupied);
+        }
+    }
+    // One door in every wall segment between two rooms.
+    for k in 1..s / room {
+        let wall = k * room;
+        for r in 0..s / room {
+            for (horizontal, offset) in [(true, next()), (false, next())] {
+                let start = r * room + 4 + (offset % (room - door - 8).max(1) as u64) as i64;
+                for d in 0..door {
+                    if horizontal {
+                        map.set(start + d, wall, Occupancy::Free);
+                    } else {
+                        map.set(wall, start + d, Occupancy::Free);
+                    }
+                }
+            }
+        }
+    }
+    // Furniture: small boxes inside rooms.
+    for _ in 0..(s * s / 4000) {
+        let (x, y) = ((next() % s as u64) as i64, (next() % s as u64) as i64);
+        let (w, h) = (4 + (next() % 12) as i64, 4 + (next() % 12) as i64);
+        for yy in y..y + h {
+            for xx in x..x + w {
+                map.set(xx, yy, Occupancy::Occupied);
+            }
+        }
+    }
+    // Unexplored band.
+    let band = s / 20;
+    for y in 0..s {
+        for x in 0..s {
+            if x >= s - band || y >= s - band {
+                map.set(x, y, Occupancy::Unknown);
+            }
+        }
+    }
+    map
+}
+
+/// The centre of the zero-cost cell of `grid` nearest to `point_in_world` (by cell ring), or the
+/// point itself when none lies within 100 cells: a safe query end for benchmarks.
+pub fn nearest_free_point(grid: &super::CostGrid, point_in_world: Vec2) -> Vec2 {
+    let geometry = grid.geometry();
+    let g = geometry.world_to_grid(point_in_world);
+    let (cx, cy) = (g.x as i64, g.y as i64);
+    for r in 0..100i64 {
+        for dy in -r..=r {
+            for dx in -r..=r {
+                if dx.abs().max(dy.abs()) == r && grid.cost(cx + dx, cy + dy) == 0 {
+                    return geometry.cell_center((cx + dx) as u32, (cy + dy) as u32);
+                }
+            }
+        }
+    }
+    point_in_world
+}
