@@ -8,8 +8,14 @@
 use criterion::Criterion;
 use pathfinding::prelude::astar;
 use rove_engine::formats::movingai::{MovingAiMap, Scenario, read_scenarios};
-use rove_systems::planning::bench::{MOVINGAI_MAPS, data_dir, geometric_mean, median};
-use rove_systems::planning::{GridPlanner, JumpPointSearch, SQRT_2, SearchGrid};
+use rove_engine::math::Vec2;
+use rove_systems::planning::bench::{
+    MOVINGAI_MAPS, SyntheticLayout, data_dir, geometric_mean, median, nearest_free_point,
+    synthetic_slam_map,
+};
+use rove_systems::planning::{
+    CostConfig, CostGrid, CostPlanner, GridPlanner, JumpPointSearch, SQRT_2, SearchGrid,
+};
 use std::hint::black_box;
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -201,5 +207,49 @@ fn main() {
         });
         group.finish();
     }
+    slam_queries(&mut criterion);
     criterion.final_summary();
+}
+
+/// A corner-to-corner query across synthetic 1000 x 1000 SLAM-like maps (5 cm cells, 50 x 50 m)
+/// with the default cost config (Husky inflation), through the weighted planner in world
+/// coordinates, shortcutting included.
+fn slam_queries(criterion: &mut Criterion) {
+    let mut group = criterion.benchmark_group("slam1000");
+    for (name, layout) in [
+        ("office", SyntheticLayout::Office),
+        ("open", SyntheticLayout::Open),
+    ] {
+        let map = synthetic_slam_map(1000, layout, 1);
+        let begin = Instant::now();
+        let grid = CostGrid::build(&map, &CostConfig::default());
+        let build_ms = begin.elapsed().as_secs_f64() * 1e3;
+        let start = nearest_free_point(&grid, Vec2::new(1.0, 1.0));
+        let goal = nearest_free_point(&grid, Vec2::new(48.5, 48.5));
+        let mut planner = CostPlanner::new();
+        let mut points = Vec::new();
+        let mut times_ms = Vec::new();
+        let mut stats = None;
+        for _ in 0..5 {
+            let begin = Instant::now();
+            stats = planner.plan_into(&grid, start, goal, &mut points).ok();
+            times_ms.push(begin.elapsed().as_secs_f64() * 1e3);
+        }
+        match stats {
+            Some(stats) => println!(
+                "slam1000/{name}: cost grid build {build_ms:.1} ms; query {start:?} -> {goal:?}: median {:.2} ms over 5, \
+                 {:.1} m, {} cells -> {} points, {} expanded",
+                median(&mut times_ms),
+                stats.length_m,
+                stats.cells,
+                points.len(),
+                stats.expanded
+            ),
+            None => println!("slam1000/{name}: no path"),
+        }
+        group.bench_function(name, |b| {
+            b.iter(|| black_box(planner.plan_into(&grid, start, goal, &mut points).ok()))
+        });
+    }
+    group.finish();
 }

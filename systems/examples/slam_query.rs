@@ -2,14 +2,31 @@
 //! criterion bench `astar` measures the same query).
 
 use rove_engine::math::Vec2;
-use rove_systems::planning::bench::{nearest_free_point, synthetic_slam_map};
+use rove_systems::planning::bench::{SyntheticLayout, nearest_free_point, synthetic_slam_map};
 use rove_systems::planning::{CostConfig, CostGrid, CostPlanner};
 use std::time::Instant;
 
 fn main() {
-    let map = synthetic_slam_map(1000, 1);
+    let layout = if std::env::var("LAYOUT").as_deref() == Ok("open") {
+        SyntheticLayout::Open
+    } else {
+        SyntheticLayout::Office
+    };
+    let map = synthetic_slam_map(1000, layout, 1);
     let begin = Instant::now();
-    let grid = CostGrid::build(&map, &CostConfig::default());
+    let mut config = CostConfig::default();
+    let env = |name: &str| std::env::var(name).ok().and_then(|v| v.parse::<f64>().ok());
+    if let Some(r) = env("INFLATION_RADIUS_M") {
+        config.inflation.inflation_radius_m = r as f32;
+    }
+    if let Some(k) = env("COST_SCALING") {
+        config.inflation.cost_scaling_factor = k as f32;
+    }
+    if let Some(w) = env("COST_WEIGHT") {
+        config.cost_weight = w;
+    }
+    println!("{config:?}");
+    let grid = CostGrid::build(&map, &config);
     println!(
         "cost grid build: {:.2} ms",
         begin.elapsed().as_secs_f64() * 1e3

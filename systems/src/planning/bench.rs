@@ -151,10 +151,20 @@ pub const MOVINGAI_MAPS: [&str; 6] = [
     "Berlin_0_512.map",
 ];
 
-/// A synthetic SLAM-like map for benchmarks: `size x size` cells of 5 cm, a building of 10 x 10
-/// rooms with 1-cell walls and door gaps (1.5 m wide) chosen by `seed`, scattered furniture
-/// boxes, and an unexplored (unknown) band along the top and right edges. Row 0 is the bottom.
-pub fn synthetic_slam_map(size: u32, seed: u64) -> OccupancyGrid {
+/// The layout of [`synthetic_slam_map`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SyntheticLayout {
+    /// A building of 10 x 10 rooms with 1-cell walls, one 1.5 m door per wall, furniture boxes:
+    /// a hard case for A* (doors force detours, inflation covers most of the floor).
+    Office,
+    /// Open ground with scattered boxes (no walls): the easy case.
+    Open,
+}
+
+/// A synthetic SLAM-like map for benchmarks: `size x size` cells of 5 cm with the given layout
+/// (doors and boxes placed by `seed`), boxes of 0.2 to 0.75 m, and an unexplored (unknown) band
+/// along the top and right edges. Row 0 is the bottom.
+pub fn synthetic_slam_map(size: u32, layout: SyntheticLayout, seed: u64) -> OccupancyGrid {
     let geometry = GridGeometry::new(Vec2::ZERO, 0.05, size, size);
     let mut map = OccupancyGrid::filled(geometry, Occupancy::Free);
     let mut state = seed;
@@ -169,7 +179,12 @@ pub fn synthetic_slam_map(size: u32, seed: u64) -> OccupancyGrid {
     let s = size as i64;
     let room = (s / 10).max(8);
     let door = 30.min(room / 2);
-    for k in 0..=s / room {
+    let walls = if layout == SyntheticLayout::Office {
+        s / room
+    } else {
+        -1
+    };
+    for k in 0..=walls {
         let wall = (k * room).min(s - 1);
         for i in 0..s {
             map.set(wall, i, Occupancy::Occupied);
@@ -177,7 +192,7 @@ pub fn synthetic_slam_map(size: u32, seed: u64) -> OccupancyGrid {
         }
     }
     // One door in every wall segment between two rooms.
-    for k in 1..s / room {
+    for k in 1..walls.max(1) {
         let wall = k * room;
         for r in 0..s / room {
             for (horizontal, offset) in [(true, next()), (false, next())] {

@@ -15,8 +15,7 @@
 //! costliest cell of the part of the path it replaces.
 
 use super::grid::Cell;
-use super::nodes::{NO_PARENT, NodeTable, OpenList};
-use super::search::octile;
+use super::nodes::NO_PARENT;
 use super::{Endpoint, NoPathReason, PlanError, SQRT_2, SearchStats};
 use rove_engine::grid::{GridGeometry, Occupancy, OccupancyGrid};
 use rove_engine::math::{Real, Vec2};
@@ -79,7 +78,7 @@ pub struct CostConfig {
     /// Obstacle inflation. Default: the Husky's footprint.
     pub inflation: InflationConfig,
     /// Weight of the cell cost in the step cost `length * (1 + cost_weight * cost / 252)`,
-    /// dimensionless, `>= 0`. Default 2.0.
+    /// dimensionless, clamped to `0..=100`. Default 2.0.
     pub cost_weight: f64,
     /// Replace runs of cells with straight segments where safe (see the module docs). Default true.
     pub shortcut: bool,
@@ -106,8 +105,13 @@ pub struct CostGrid {
     config: CostConfig,
     stride: usize,
     costs: Vec<u8>,
-    /// Step-cost multiplier of entering a cell of each cost: `1 + cost_weight * c / 252`.
-    multiplier: [f64; 256],
+    /// Fixed-point cost of a straight step into a cell of each cost:
+    /// `round(1000 * (1 + cost_weight * c / 252))`.
+    straight_fp: [u32; 256],
+    /// The same for a diagonal step: `round(1000 * sqrt(2) * (1 + cost_weight * c / 252))`.
+    diagonal_fp: [u32; 256],
+    /// The largest step cost.
+    max_step_fp: u32,
     /// Distance-transform scratch, kept for rebuilds.
     scratch: EdtScratch,
 }
@@ -121,6 +125,9 @@ struct EdtScratch {
     hull_from: Vec<f64>,
 }
 
+/// The largest `cost_weight` used; larger values are clamped (they only grow the bucket queue).
+pub const MAX_COST_WEIGHT: f64 = 100.0;
+
 /// "No obstacle" in the distance transform: large, but small enough that sums stay exact enough.
 const FAR: f64 = 1e18;
 
@@ -132,7 +139,9 @@ impl CostGrid {
             config: *config,
             stride: 0,
             costs: Vec::new(),
-            multiplier: [1.0; 256],
+            straight_fp: [COST_SCALE; 256],
+            diagonal_fp: [DIAGONAL_FLOOR; 256],
+            max_step_fp: DIAGONAL_FLOOR,
             scratch: EdtScratch::default(),
         };
         grid.rebuild(map, config);
@@ -148,10 +157,14 @@ impl CostGrid {
         self.stride = w + 2;
         self.costs.clear();
         self.costs.resize(self.stride * (h + 2), LETHAL);
-        let weight = config.cost_weight.max(0.0);
-        for (c, m) in self.multiplier.iter_mut().enumerate() {
-            *m = 1.0 + weight * c.min(MAX_PASSABLE as usize) as f64 / MAX_PASSABLE as f64;
+        let weight = config.cost_weight.clamp(0.0, MAX_COST_WEIGHT);
+        for c in 0..256 {
+            let multiplier =
+                1.0 + weight * c.min(MAX_PASSABLE as usize) as f64 / MAX_PASSABLE as f64;
+            self.straight_fp[c] = (COST_SCALE as f64 * multiplier).round() as u32;
+            self.diagonal_fp[c] = (COST_SCALE as f64 * SQRT_2 * multiplier).round() as u32;
         }
+        self.max_step_fp = self.diagonal_fp[MAX_PASSABLE as usize];
 
         let is_obstacle = |cell: Occupancy| match cell {
             Occupancy::Occupied => true,
@@ -343,8 +356,8 @@ pub struct WorldPath {
 /// queries: a query allocates nothing once they have grown.
 #[derive(Clone, Debug, Default)]
 pub struct CostPlanner {
-    nodes: NodeTable,
-    open: OpenList,
+    nodes: CostNodes,
+    open: BucketQueue,
     cells: Vec<Cell>,
     own_grid: Option<CostGrid>,
 }
@@ -476,61 +489,63 @@ impl CostPlanner {
         }
         let stride = grid.stride;
         let costs = &grid.costs[..];
-        let multiplier = &grid.multiplier;
         let node_of = |c: Cell| (c.1 as usize + 1) * stride + c.0 as usize + 1;
         let (start_node, goal_node) = (node_of(start), node_of(goal));
-        let (gx, gy) = (goal_node % stride, goal_node / stride);
+        let (gx, gy) = (goal.0 as i64 + 1, goal.1 as i64 + 1);
+        let heuristic = |x: i64, y: i64| -> u32 {
+            let dx = x.abs_diff(gx) as u32;
+            let dy = y.abs_diff(gy) as u32;
+            let (lo, hi) = if dx < dy { (dx, dy) } else { (dy, dx) };
+            hi * COST_SCALE + lo * (DIAGONAL_FLOOR - COST_SCALE)
+        };
         self.nodes.begin(costs.len());
-        self.open.clear();
-        self.nodes.set(start_node as u32, 0.0, NO_PARENT);
-        self.open.push(
-            octile(start_node % stride, start_node / stride, gx, gy),
-            0.0,
-            start_node as u32,
+        self.open.reset(
+            grid.max_step_fp as usize * 2 + 2,
+            heuristic(start.0 as i64 + 1, start.1 as i64 + 1),
         );
-        let straight = [1isize, -1, stride as isize, -(stride as isize)];
+        self.nodes.set(start_node as u32, 0, NO_PARENT);
+        self.open.push(self.open.current, start_node as u32, 0);
+        let s = stride as isize;
+        // (offset, dx, dy) of the straight neighbours, then the diagonal ones with their sides.
+        let straight = [(1isize, 1i64, 0i64), (-1, -1, 0), (s, 0, 1), (-s, 0, -1)];
+        let diagonal = [
+            (1isize, s, 1i64, 1i64),
+            (-1, s, -1, 1),
+            (1, -s, 1, -1),
+            (-1, -s, -1, -1),
+        ];
         let mut expanded = 0u32;
-        while let Some(entry) = self.open.pop_current(&self.nodes) {
-            let node = entry.node as usize;
+        while let Some((node32, g)) = self.open.pop() {
+            if g > self.nodes.g(node32) {
+                continue; // stale entry
+            }
+            let node = node32 as usize;
             if node == goal_node {
                 reconstruct_cells(stride, &self.nodes, goal_node as u32, path);
                 return Ok(SearchStats {
-                    length: entry.g,
+                    length: g as f64 / COST_SCALE as f64,
                     expanded,
                 });
             }
             expanded += 1;
-            for &d in &straight {
+            let (x, y) = ((node % stride) as i64, (node / stride) as i64);
+            for &(d, dx, dy) in &straight {
                 let n = node.wrapping_add_signed(d);
                 let c = costs[n];
                 if c < INSCRIBED {
-                    self.relax(
-                        n,
-                        entry.g + multiplier[c as usize],
-                        entry.node,
-                        stride,
-                        gx,
-                        gy,
-                    );
+                    let g_next = g.saturating_add(grid.straight_fp[c as usize]);
+                    self.relax(n as u32, g_next, node32, heuristic(x + dx, y + dy));
                 }
             }
-            for &dy in &straight[2..] {
-                if costs[node.wrapping_add_signed(dy)] >= INSCRIBED {
-                    continue;
-                }
-                for &dx in &straight[..2] {
-                    let n = node.wrapping_add_signed(dx + dy);
-                    let c = costs[n];
-                    if c < INSCRIBED && costs[node.wrapping_add_signed(dx)] < INSCRIBED {
-                        self.relax(
-                            n,
-                            entry.g + SQRT_2 * multiplier[c as usize],
-                            entry.node,
-                            stride,
-                            gx,
-                            gy,
-                        );
-                    }
+            for &(ox, oy, dx, dy) in &diagonal {
+                let n = node.wrapping_add_signed(ox + oy);
+                let c = costs[n];
+                if c < INSCRIBED
+                    && costs[node.wrapping_add_signed(ox)] < INSCRIBED
+                    && costs[node.wrapping_add_signed(oy)] < INSCRIBED
+                {
+                    let g_next = g.saturating_add(grid.diagonal_fp[c as usize]);
+                    self.relax(n as u32, g_next, node32, heuristic(x + dx, y + dy));
                 }
             }
         }
@@ -538,17 +553,155 @@ impl CostPlanner {
     }
 
     #[inline(always)]
-    fn relax(&mut self, n: usize, g: f64, parent: u32, stride: usize, gx: usize, gy: usize) {
-        if g < self.nodes.g(n as u32) {
-            self.nodes.set(n as u32, g, parent);
-            self.open
-                .push(g + octile(n % stride, n / stride, gx, gy), g, n as u32);
+    fn relax(&mut self, n: u32, g: u32, parent: u32, h: u32) {
+        if g < self.nodes.g(n) {
+            self.nodes.set(n, g, parent);
+            self.open.push(g as u64 + h as u64, n, g);
+        }
+    }
+}
+
+/// Fixed-point scale of the weighted costs: a straight zero-cost step costs 1000.
+pub(crate) const COST_SCALE: u32 = 1000;
+/// `floor(1000 * sqrt(2))`: the heuristic's diagonal step, at most any diagonal step's cost.
+const DIAGONAL_FLOOR: u32 = 1414;
+
+/// Per-node `g` (fixed point) and parent in one record, valid where `stamp == generation`.
+#[derive(Clone, Copy, Debug, Default)]
+struct NodeRecord {
+    stamp: u32,
+    g: u32,
+    parent: u32,
+}
+
+#[derive(Clone, Debug, Default)]
+struct CostNodes {
+    records: Vec<NodeRecord>,
+    generation: u32,
+}
+
+impl CostNodes {
+    fn begin(&mut self, node_count: usize) {
+        if self.records.len() != node_count {
+            self.records.clear();
+            self.records.resize(node_count, NodeRecord::default());
+            self.generation = 0;
+        }
+        self.generation = self.generation.wrapping_add(1);
+        if self.generation == 0 {
+            self.records.fill(NodeRecord::default());
+            self.generation = 1;
+        }
+    }
+
+    #[inline(always)]
+    fn g(&self, node: u32) -> u32 {
+        let r = &self.records[node as usize];
+        if r.stamp == self.generation {
+            r.g
+        } else {
+            u32::MAX
+        }
+    }
+
+    #[inline(always)]
+    fn set(&mut self, node: u32, g: u32, parent: u32) {
+        self.records[node as usize] = NodeRecord {
+            stamp: self.generation,
+            g,
+            parent,
+        };
+    }
+
+    #[inline(always)]
+    fn parent(&self, node: u32) -> u32 {
+        self.records[node as usize].parent
+    }
+}
+
+/// A bucket queue (Dial) on integer `f`: a ring of buckets covering `[current, current + span]`,
+/// which holds every open `f` because the heuristic is consistent and steps are bounded, plus a
+/// bitmap of non-empty buckets to skip empty ones 64 at a time. Buckets are LIFO, which breaks
+/// ties towards the most recently reached (deeper) nodes.
+#[derive(Clone, Debug, Default)]
+struct BucketQueue {
+    buckets: Vec<Vec<(u32, u32)>>,
+    occupied: Vec<u64>,
+    mask: usize,
+    current: u64,
+    len: usize,
+}
+
+impl BucketQueue {
+    fn reset(&mut self, span: usize, first_f: u32) {
+        let size = (span + 1).next_power_of_two().max(64);
+        if self.buckets.len() != size {
+            self.buckets = (0..size).map(|_| Vec::new()).collect();
+            self.occupied = vec![0; size / 64];
+        } else {
+            for (w, word) in self.occupied.iter_mut().enumerate() {
+                let mut bits = *word;
+                while bits != 0 {
+                    self.buckets[w * 64 + bits.trailing_zeros() as usize].clear();
+                    bits &= bits - 1;
+                }
+                *word = 0;
+            }
+        }
+        self.mask = size - 1;
+        self.current = first_f as u64;
+        self.len = 0;
+    }
+
+    #[inline(always)]
+    fn push(&mut self, f: u64, node: u32, g: u32) {
+        debug_assert!(
+            f >= self.current && f - self.current <= self.mask as u64,
+            "f outside the ring"
+        );
+        let b = f as usize & self.mask;
+        self.buckets[b].push((node, g));
+        self.occupied[b / 64] |= 1u64 << (b % 64);
+        self.len += 1;
+    }
+
+    #[inline(always)]
+    fn pop(&mut self) -> Option<(u32, u32)> {
+        if self.len == 0 {
+            return None;
+        }
+        loop {
+            let b = self.current as usize & self.mask;
+            if let Some(entry) = self.buckets[b].pop() {
+                if self.buckets[b].is_empty() {
+                    self.occupied[b / 64] &= !(1u64 << (b % 64));
+                }
+                self.len -= 1;
+                return Some(entry);
+            }
+            // Skip to the next non-empty bucket (one exists: len > 0).
+            let words = self.occupied.len();
+            let mut w = b / 64;
+            let mut bits = self.occupied[w] & (!0u64).checked_shl((b % 64) as u32 + 1).unwrap_or(0);
+            let mut skipped = 0usize;
+            while bits == 0 {
+                w = (w + 1) % words;
+                skipped += 1;
+                bits = self.occupied[w];
+            }
+            let next = w * 64 + bits.trailing_zeros() as usize;
+            let distance = if skipped == 0 || next > b {
+                next - b
+            } else {
+                next + self.mask + 1 - b
+            };
+            self.current += distance as u64;
         }
     }
 }
 
 /// Writes the cells from the start to `goal_node` (all adjacent) into `path`.
-fn reconstruct_cells(stride: usize, nodes: &NodeTable, goal_node: u32, path: &mut Vec<Cell>) {
+fn reconstruct_cells(stride: usize, nodes: &CostNodes, goal_node: u32, path: &mut Vec<Cell>) {
     path.clear();
     let mut node = goal_node;
     while node != NO_PARENT {
@@ -688,12 +841,13 @@ mod tests {
                     if (dx, dy) == (0, 0) || !grid.is_passable(x + dx, y + dy) {
                         continue;
                     }
-                    let mut step = grid.multiplier[grid.cost(x + dx, y + dy) as usize];
+                    let c = grid.cost(x + dx, y + dy) as usize;
+                    let mut step = grid.straight_fp[c] as f64 / COST_SCALE as f64;
                     if dx != 0 && dy != 0 {
                         if !grid.is_passable(x + dx, y) || !grid.is_passable(x, y + dy) {
                             continue;
                         }
-                        step *= SQRT_2;
+                        step = grid.diagonal_fp[c] as f64 / COST_SCALE as f64;
                     }
                     let j = ((y + dy) * w + x + dx) as usize;
                     dist[j] = dist[j].min(best_d + step);

@@ -29,17 +29,29 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         "release"
     };
-    println!("map {} ({} x {}), profile {profile}", args.map.display(), map.width, map.height);
+    println!(
+        "map {} ({} x {}), profile {profile}",
+        args.map.display(),
+        map.width,
+        map.height
+    );
     let jps = run_scenarios_on(&grid, &scenarios, &mut JumpPointSearch::new());
     print_report(&jps);
     let mut failures = jps.mismatches.len();
     if args.astar {
         let astar = run_scenarios_on(&grid, &scenarios, &mut GridAstar::new());
         print_report(&astar);
-        println!("speed-up jps vs astar (mean): {:.2}x", astar.mean_us / jps.mean_us.max(1e-9));
+        println!(
+            "speed-up jps vs astar (mean): {:.2}x",
+            astar.mean_us / jps.mean_us.max(1e-9)
+        );
         failures += astar.mismatches.len();
     }
-    anyhow::ensure!(failures == 0, "{failures} queries of {} are not optimal", args.scen.display());
+    anyhow::ensure!(
+        failures == 0,
+        "{failures} queries of {} are not optimal",
+        args.scen.display()
+    );
     Ok(())
 }
 
@@ -52,7 +64,10 @@ fn print_report(report: &Report) {
             m.query_index, m.start, m.goal, m.expected, m.found
         );
     }
-    println!("{}: mean {:.2} us, median {:.2} us per query", report.planner, report.mean_us, report.median_us);
+    println!(
+        "{}: mean {:.2} us, median {:.2} us per query",
+        report.planner, report.mean_us, report.median_us
+    );
     println!(
         "{}: nodes expanded {} total, {:.1} per query",
         report.planner,
