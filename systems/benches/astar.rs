@@ -212,17 +212,24 @@ fn main() {
 }
 
 /// A corner-to-corner query across synthetic 1000 x 1000 SLAM-like maps (5 cm cells, 50 x 50 m)
-/// with the default cost config (Husky inflation), through the weighted planner in world
-/// coordinates, shortcutting included.
+/// with the default cost config (Husky inflation, cost weight 2: weighted A*) and with cost
+/// weight 0 (Jump Point Search on the passable cells), in world coordinates, shortcut included.
 fn slam_queries(criterion: &mut Criterion) {
     let mut group = criterion.benchmark_group("slam1000");
-    for (name, layout) in [
-        ("office", SyntheticLayout::Office),
-        ("open", SyntheticLayout::Open),
+    let weighted = CostConfig::default();
+    let uniform = CostConfig {
+        cost_weight: 0.0,
+        ..CostConfig::default()
+    };
+    for (name, layout, config) in [
+        ("office_weighted", SyntheticLayout::Office, weighted),
+        ("open_weighted", SyntheticLayout::Open, weighted),
+        ("office_uniform_jps", SyntheticLayout::Office, uniform),
+        ("open_uniform_jps", SyntheticLayout::Open, uniform),
     ] {
         let map = synthetic_slam_map(1000, layout, 1);
         let begin = Instant::now();
-        let grid = CostGrid::build(&map, &CostConfig::default());
+        let grid = CostGrid::build(&map, &config);
         let build_ms = begin.elapsed().as_secs_f64() * 1e3;
         let start = nearest_free_point(&grid, Vec2::new(1.0, 1.0));
         let goal = nearest_free_point(&grid, Vec2::new(48.5, 48.5));

@@ -9,14 +9,18 @@
 //!
 //! A step into a cell of cost `c` costs `step_length * (1 + cost_weight * c / 252)`, with
 //! `step_length` 1 or sqrt(2) cells, so the plain octile distance is an admissible, consistent
-//! heuristic and the search stays optimal for that cost. The cell path is then shortcut: a
+//! heuristic and the search stays optimal for that cost. Costs are fixed point (a zero-cost
+//! straight step is 1000), which lets the open list be a bucket queue; with `cost_weight == 0`
+//! every passable step costs its length and the planner runs Jump Point Search on the passable
+//! cells instead (optimal too, and much faster: the cost-agnostic mode for exploration). The cell path is then shortcut: a
 //! straight segment between two of its cells replaces the cells between them only when every
 //! cell the segment touches (all of them, corners included) is passable and no costlier than the
 //! costliest cell of the part of the path it replaces.
 
-use super::grid::Cell;
+use super::grid::{Cell, SearchGrid};
 use super::nodes::NO_PARENT;
 use super::{Endpoint, NoPathReason, PlanError, SQRT_2, SearchStats};
+use super::{GridPlanner, JumpPointSearch};
 use rove_engine::grid::{GridGeometry, Occupancy, OccupancyGrid};
 use rove_engine::math::{Real, Vec2};
 use serde::{Deserialize, Serialize};
@@ -78,7 +82,8 @@ pub struct CostConfig {
     /// Obstacle inflation. Default: the Husky's footprint.
     pub inflation: InflationConfig,
     /// Weight of the cell cost in the step cost `length * (1 + cost_weight * cost / 252)`,
-    /// dimensionless, clamped to `0..=100`. Default 2.0.
+    /// dimensionless, clamped to `0..=100`. Default 2.0. With 0 the planner ignores the cost
+    /// (still keeping out of the inscribed zone) and runs Jump Point Search.
     pub cost_weight: f64,
     /// Replace runs of cells with straight segments where safe (see the module docs). Default true.
     pub shortcut: bool,
@@ -114,6 +119,9 @@ pub struct CostGrid {
     max_step_fp: u32,
     /// Distance-transform scratch, kept for rebuilds.
     scratch: EdtScratch,
+    /// With `cost_weight == 0` every passable step costs its length, so Jump Point Search on the
+    /// passable cells is optimal for the cost: this is its grid (`None` otherwise).
+    uniform: Option<SearchGrid>,
 }
 
 #[derive(Clone, Debug, Default)]
@@ -143,6 +151,7 @@ impl CostGrid {
             diagonal_fp: [DIAGONAL_FLOOR; 256],
             max_step_fp: DIAGONAL_FLOOR,
             scratch: EdtScratch::default(),
+            uniform: None,
         };
         grid.rebuild(map, config);
         grid
@@ -219,6 +228,13 @@ impl CostGrid {
                 self.costs[(y + 1) * self.stride + x + 1] = cost;
             }
         }
+        self.uniform = (weight == 0.0).then(|| {
+            let costs = &self.costs;
+            let stride = self.stride;
+            SearchGrid::from_fn(geometry.width, geometry.height, |x, y| {
+                costs[(y as usize + 1) * stride + x as usize + 1] < INSCRIBED
+            })
+        });
     }
 
     /// Placement and size (the occupancy grid's).
@@ -358,6 +374,7 @@ pub struct WorldPath {
 pub struct CostPlanner {
     nodes: CostNodes,
     open: BucketQueue,
+    jps: JumpPointSearch,
     cells: Vec<Cell>,
     own_grid: Option<CostGrid>,
 }
@@ -486,6 +503,9 @@ impl CostPlanner {
         }
         if !grid.is_passable(goal.0 as i64, goal.1 as i64) {
             return Err(PlanError::NoPath(NoPathReason::GoalBlocked));
+        }
+        if let Some(uniform) = &grid.uniform {
+            return self.jps.plan_into(uniform, start, goal, path);
         }
         let stride = grid.stride;
         let costs = &grid.costs[..];
@@ -1078,6 +1098,61 @@ mod tests {
             .plan(&no_shortcut, start, goal)
             .expect("open map");
         assert_eq!(raw.points_in_world.len() as u32, raw.stats.cells);
+    }
+
+    #[test]
+    fn zero_cost_weight_runs_jps_and_stays_optimal() {
+        let mut planner = CostPlanner::new();
+        let mut path = Vec::new();
+        for seed in 0..30u64 {
+            let mut rng = SplitMix64(seed + 500);
+            let (w, h) = (10 + rng.below(20), 10 + rng.below(20));
+            let mut map = open_map(w, h, 0.1);
+            for _ in 0..rng.below(10) {
+                map.set(
+                    rng.below(w) as i64,
+                    rng.below(h) as i64,
+                    Occupancy::Occupied,
+                );
+            }
+            let config = CostConfig {
+                cost_weight: 0.0,
+                inflation: InflationConfig {
+                    inscribed_radius_m: 0.1,
+                    inflation_radius_m: 0.5,
+                    cost_scaling_factor: 3.0,
+                },
+                ..CostConfig::default()
+            };
+            let grid = CostGrid::build(&map, &config);
+            assert!(grid.uniform.is_some());
+            for _ in 0..5 {
+                let start = (rng.below(w), rng.below(h));
+                let goal = (rng.below(w), rng.below(h));
+                let ends_free = grid.is_passable(start.0 as i64, start.1 as i64)
+                    && grid.is_passable(goal.0 as i64, goal.1 as i64);
+                let expected = if ends_free {
+                    dijkstra_cost(&grid, start, goal)
+                } else {
+                    None
+                };
+                match planner.plan_cells_into(&grid, start, goal, &mut path) {
+                    // The reference's fixed-point diagonal (1.414) is slightly below sqrt(2).
+                    Ok(stats) => {
+                        let d = expected.expect("a path Dijkstra did not find");
+                        assert!(
+                            (stats.length - d).abs() < 1e-3 * d.max(1.0),
+                            "seed {seed}: {} vs {d}",
+                            stats.length
+                        );
+                    }
+                    Err(err) => assert!(
+                        expected.is_none(),
+                        "seed {seed}: {err}, Dijkstra {expected:?}"
+                    ),
+                }
+            }
+        }
     }
 
     #[test]
