@@ -62,18 +62,35 @@ impl NodeTable {
     }
 }
 
-/// An open-list entry: ordered by smallest `f`, ties broken towards larger `g` (deeper nodes),
-/// which keeps A* from fanning out over equal-`f` plateaus.
+/// Quantum of `f` in the open list's key: 2^-20 cells. Entries whose `f` differ by less may pop
+/// in either order, so a returned path is optimal to within about 1e-6 cells per expansion
+/// order swap (far below the 1e-4 benchmark tolerance); its reported length is its exact cost.
+const F_QUANTUM_BITS: u32 = 20;
+/// Bits of the tie-break field (the remaining heuristic, in 1/256 cells, saturating).
+const TIE_BITS: u32 = 23;
+
+/// An open-list entry, ordered by one integer key: quantized `f` in the high bits, then the
+/// quantized remaining heuristic `h = f - g` (smaller first: deeper nodes win ties, which keeps
+/// A* from fanning out over equal-`f` plateaus). One `u64` compare per heap step.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct OpenEntry {
-    pub(crate) f: f64,
+    key: u64,
     pub(crate) g: f64,
     pub(crate) node: u32,
 }
 
+impl OpenEntry {
+    #[inline(always)]
+    fn new(f: f64, g: f64, node: u32) -> Self {
+        let f_q = (f * (1u64 << F_QUANTUM_BITS) as f64) as u64;
+        let h_q = (((f - g).max(0.0) * 256.0) as u64).min((1u64 << TIE_BITS) - 1);
+        Self { key: (f_q << TIE_BITS) | h_q, g, node }
+    }
+}
+
 impl PartialEq for OpenEntry {
     fn eq(&self, other: &Self) -> bool {
-        self.cmp(other) == Ordering::Equal
+        self.key == other.key
     }
 }
 
@@ -86,14 +103,10 @@ impl PartialOrd for OpenEntry {
 }
 
 impl Ord for OpenEntry {
-    #[inline]
+    #[inline(always)]
     fn cmp(&self, other: &Self) -> Ordering {
-        // BinaryHeap is a max-heap: the "greatest" entry has the smallest f, then the largest g.
-        other
-            .f
-            .total_cmp(&self.f)
-            .then(self.g.total_cmp(&other.g))
-            .then(other.node.cmp(&self.node))
+        // BinaryHeap is a max-heap: the "greatest" entry has the smallest key.
+        other.key.cmp(&self.key)
     }
 }
 
@@ -114,7 +127,7 @@ impl OpenList {
     /// Adds an entry.
     #[inline(always)]
     pub(crate) fn push(&mut self, f: f64, g: f64, node: u32) {
-        self.heap.push(OpenEntry { f, g, node });
+        self.heap.push(OpenEntry::new(f, g, node));
     }
 
     /// Pops the best entry that is still current in `nodes`.
