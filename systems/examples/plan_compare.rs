@@ -9,9 +9,10 @@ use std::path::Path;
 fn main() {
     let dir = data_dir(&Path::new(env!("CARGO_MANIFEST_DIR")).join("..")).join("movingai");
     for name in MOVINGAI_MAPS {
-        let (Ok(map), Ok(scenarios)) =
-            (MovingAiMap::read(dir.join(name)), read_scenarios(dir.join(format!("{name}.scen"))))
-        else {
+        let (Ok(map), Ok(scenarios)) = (
+            MovingAiMap::read(dir.join(name)),
+            read_scenarios(dir.join(format!("{name}.scen"))),
+        ) else {
             eprintln!("skipping {name}");
             continue;
         };

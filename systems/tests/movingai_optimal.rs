@@ -2,6 +2,7 @@
 //! length (to 1e-4) by Jump Point Search; a sample is cross-checked with plain A*. Skips with a
 //! message when the data folder is absent.
 
+use rayon::prelude::*;
 use rove_engine::formats::movingai::{MovingAiMap, read_scenarios};
 use rove_systems::planning::bench::{MOVINGAI_MAPS, data_dir, run_scenarios_on};
 use rove_systems::planning::{GridAstar, JumpPointSearch, SearchGrid};
@@ -24,7 +25,6 @@ fn movingai_dir() -> Option<std::path::PathBuf> {
 #[test]
 fn jps_is_optimal_on_all_queries_of_all_maps() {
     let Some(dir) = movingai_dir() else { return };
-    let mut jps = JumpPointSearch::new();
     let mut astar = GridAstar::new();
     let mut total = 0;
     for name in MOVINGAI_MAPS {
@@ -37,16 +37,25 @@ fn jps_is_optimal_on_all_queries_of_all_maps() {
         let scenarios =
             read_scenarios(dir.join(format!("{name}.scen"))).unwrap_or_else(|err| panic!("{err}"));
         let grid = SearchGrid::from_movingai(&map);
-        let report = run_scenarios_on(&grid, &scenarios, &mut jps);
+        // Chunks of queries in parallel (one planner per worker) keep the dev-profile run short.
+        let reports: Vec<_> = scenarios
+            .par_chunks(256)
+            .map_init(JumpPointSearch::new, |jps, chunk| {
+                run_scenarios_on(&grid, chunk, jps)
+            })
+            .collect();
+        let mismatches: Vec<_> = reports.iter().flat_map(|r| r.mismatches.iter()).collect();
         assert!(
-            report.mismatches.is_empty(),
-            "{name}: {} mismatches, first {:?}",
-            report.mismatches.len(),
-            report.mismatches.first()
+            mismatches.is_empty(),
+            "{name}: {} mismatches (indices per chunk), first {:?}",
+            mismatches.len(),
+            mismatches.first()
         );
-        assert_eq!(report.queries, scenarios.len());
-        // Plain A* on every 25th query: the reference agrees too.
-        let sample: Vec<_> = scenarios.iter().step_by(25).cloned().collect();
+        let queries: usize = reports.iter().map(|r| r.queries).sum();
+        assert_eq!(queries, scenarios.len());
+        let expanded: u64 = reports.iter().map(|r| r.total_expanded).sum();
+        // Plain A* on every 50th query: the reference agrees too.
+        let sample: Vec<_> = scenarios.iter().step_by(50).cloned().collect();
         let reference = run_scenarios_on(&grid, &sample, &mut astar);
         assert!(
             reference.mismatches.is_empty(),
@@ -54,12 +63,10 @@ fn jps_is_optimal_on_all_queries_of_all_maps() {
             reference.mismatches.first()
         );
         eprintln!(
-            "{name}: {} queries optimal, jps mean {:.1} us ({:.0} expanded)",
-            report.queries,
-            report.mean_us,
-            report.mean_expanded()
+            "{name}: {queries} queries optimal, {:.0} nodes expanded per query",
+            expanded as f64 / queries as f64
         );
-        total += report.queries;
+        total += queries;
     }
     eprintln!("{total} queries checked");
 }

@@ -184,7 +184,7 @@ mod tests {
                 let bits = grid.rows.window(py, (first + 64) as usize);
                 for j in 0..64i64 {
                     let px = first + j;
-                    let expected = px >= 1 && px <= 130 && grid.is_free(px - 1, py as i64 - 1);
+                    let expected = (1..=130).contains(&px) && grid.is_free(px - 1, py as i64 - 1);
                     assert_eq!(bits >> j & 1 == 1, expected, "row {py} cell {px}");
                 }
             }
@@ -192,7 +192,7 @@ mod tests {
         for px in 0..132usize {
             let bits = grid.cols.window(px, 64);
             for py in 0..5i64 {
-                let expected = px >= 1 && px <= 130 && grid.is_free(px as i64 - 1, py - 1);
+                let expected = (1..=130).contains(&px) && grid.is_free(px as i64 - 1, py - 1);
                 assert_eq!(bits >> py & 1 == 1, expected, "col {px} cell {py}");
             }
         }

@@ -265,8 +265,6 @@ pub(crate) mod test_support {
                 }
             }
         }
-        #[allow(unreachable_code)]
-        None
     }
 
     /// Checks that `path` runs from `start` to `goal` through free, 8-adjacent cells without

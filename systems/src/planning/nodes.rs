@@ -84,7 +84,11 @@ impl OpenEntry {
     fn new(f: f64, g: f64, node: u32) -> Self {
         let f_q = (f * (1u64 << F_QUANTUM_BITS) as f64) as u64;
         let h_q = (((f - g).max(0.0) * 256.0) as u64).min((1u64 << TIE_BITS) - 1);
-        Self { key: (f_q << TIE_BITS) | h_q, g, node }
+        Self {
+            key: (f_q << TIE_BITS) | h_q,
+            g,
+            node,
+        }
     }
 }
 
