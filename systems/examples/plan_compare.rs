@@ -18,8 +18,11 @@ fn main() {
         };
         let grid = SearchGrid::from_movingai(&map);
         let jps = run_scenarios_on(&grid, &scenarios, &mut JumpPointSearch::new());
-        let astar = run_scenarios_on(&grid, &scenarios, &mut GridAstar::new());
-        for r in [&jps, &astar] {
+        let mut reports = vec![jps];
+        if std::env::var_os("JPS_ONLY").is_none() {
+            reports.push(run_scenarios_on(&grid, &scenarios, &mut GridAstar::new()));
+        }
+        for r in &reports {
             println!(
                 "{name:<20} {:<6} queries {:>6} mismatches {} mean {:>9.1} us median {:>9.1} us expanded {:>9.1}",
                 r.planner,

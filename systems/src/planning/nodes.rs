@@ -1,9 +1,6 @@
 //! Search buffers reused across queries: generation-stamped node arrays and a binary-heap open
 //! list with lazy deletion.
 
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
-
 /// Parent value of the start node.
 pub(crate) const NO_PARENT: u32 = u32::MAX;
 
@@ -63,15 +60,11 @@ impl NodeTable {
 }
 
 /// Quantum of `f` in the open list's key: 2^-20 cells. Entries whose `f` differ by less may pop
-/// in either order, so a returned path is optimal to within about 1e-6 cells per expansion
-/// order swap (far below the 1e-4 benchmark tolerance); its reported length is its exact cost.
-const F_QUANTUM_BITS: u32 = 20;
-/// Bits of the tie-break field (the remaining heuristic, in 1/256 cells, saturating).
-const TIE_BITS: u32 = 23;
+/// in either order, so a path is optimal to within about 1e-6 cells (far below the 1e-4
+/// benchmark tolerance); its reported length is its exact cost.
+const F_QUANTUM: f64 = (1u64 << 20) as f64;
 
-/// An open-list entry, ordered by one integer key: quantized `f` in the high bits, then the
-/// quantized remaining heuristic `h = f - g` (smaller first: deeper nodes win ties, which keeps
-/// A* from fanning out over equal-`f` plateaus). One `u64` compare per heap step.
+/// A popped open-list entry.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct OpenEntry {
     key: u64,
@@ -79,65 +72,85 @@ pub(crate) struct OpenEntry {
     pub(crate) node: u32,
 }
 
-impl OpenEntry {
-    #[inline(always)]
-    fn new(f: f64, g: f64, node: u32) -> Self {
-        let f_q = (f * (1u64 << F_QUANTUM_BITS) as f64) as u64;
-        let h_q = (((f - g).max(0.0) * 256.0) as u64).min((1u64 << TIE_BITS) - 1);
+/// The open list: a radix heap (Ahuja et al. 1990) on the quantized `f`, with lazy deletion
+/// (stale entries are skipped when popped by comparing their `g` with the node table's).
+///
+/// A radix heap needs the keys to never drop below the last popped key; A* with a consistent
+/// heuristic pops `f` in nondecreasing order, and a key a floating-point rounding puts one quantum
+/// low is clamped up. Bucket `i` holds the keys whose highest bit differing from the last popped
+/// key is bit `i - 1`; pushes are O(1) and each entry moves down at most 64 times. Entries with
+/// equal keys pop last-in first-out, which breaks `f` ties towards the most recently reached,
+/// deeper nodes and keeps A* from fanning out over equal-`f` plateaus.
+#[derive(Clone, Debug)]
+pub(crate) struct OpenList {
+    buckets: [Vec<OpenEntry>; 65],
+    last: u64,
+    len: usize,
+}
+
+impl Default for OpenList {
+    fn default() -> Self {
         Self {
-            key: (f_q << TIE_BITS) | h_q,
-            g,
-            node,
+            buckets: std::array::from_fn(|_| Vec::new()),
+            last: 0,
+            len: 0,
         }
     }
-}
-
-impl PartialEq for OpenEntry {
-    fn eq(&self, other: &Self) -> bool {
-        self.key == other.key
-    }
-}
-
-impl Eq for OpenEntry {}
-
-impl PartialOrd for OpenEntry {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
-}
-
-impl Ord for OpenEntry {
-    #[inline(always)]
-    fn cmp(&self, other: &Self) -> Ordering {
-        // BinaryHeap is a max-heap: the "greatest" entry has the smallest key.
-        other.key.cmp(&self.key)
-    }
-}
-
-/// The open list: a binary heap with lazy deletion (stale entries are skipped when popped, by
-/// comparing their `g` with the node table's).
-#[derive(Clone, Debug, Default)]
-pub(crate) struct OpenList {
-    heap: BinaryHeap<OpenEntry>,
 }
 
 impl OpenList {
     /// Empties the list, keeping its capacity.
     #[inline]
     pub(crate) fn clear(&mut self) {
-        self.heap.clear();
+        for bucket in &mut self.buckets {
+            bucket.clear();
+        }
+        self.last = 0;
+        self.len = 0;
+    }
+
+    #[inline(always)]
+    fn bucket_of(&self, key: u64) -> usize {
+        if key == self.last {
+            0
+        } else {
+            64 - (key ^ self.last).leading_zeros() as usize
+        }
     }
 
     /// Adds an entry.
     #[inline(always)]
     pub(crate) fn push(&mut self, f: f64, g: f64, node: u32) {
-        self.heap.push(OpenEntry::new(f, g, node));
+        let key = ((f * F_QUANTUM) as u64).max(self.last);
+        let b = self.bucket_of(key);
+        self.buckets[b].push(OpenEntry { key, g, node });
+        self.len += 1;
+    }
+
+    /// Pops the entry with the smallest key.
+    #[inline(always)]
+    fn pop(&mut self) -> Option<OpenEntry> {
+        if self.len == 0 {
+            return None;
+        }
+        if self.buckets[0].is_empty() {
+            let i = self.buckets.iter().position(|b| !b.is_empty()).unwrap_or(0);
+            let mut moving = std::mem::take(&mut self.buckets[i]);
+            self.last = moving.iter().map(|e| e.key).min().unwrap_or(self.last);
+            for entry in moving.drain(..) {
+                let b = self.bucket_of(entry.key);
+                self.buckets[b].push(entry);
+            }
+            self.buckets[i] = moving;
+        }
+        self.len -= 1;
+        self.buckets[0].pop()
     }
 
     /// Pops the best entry that is still current in `nodes`.
     #[inline(always)]
     pub(crate) fn pop_current(&mut self, nodes: &NodeTable) -> Option<OpenEntry> {
-        while let Some(entry) = self.heap.pop() {
+        while let Some(entry) = self.pop() {
             if entry.g <= nodes.g(entry.node) {
                 return Some(entry);
             }
@@ -161,7 +174,7 @@ mod tests {
     }
 
     #[test]
-    fn open_list_pops_smallest_f_then_largest_g_and_skips_stale() {
+    fn open_list_pops_smallest_f_ties_last_in_first_and_skips_stale() {
         let mut nodes = NodeTable::default();
         nodes.begin(4);
         let mut open = OpenList::default();
