@@ -3,7 +3,8 @@
 //! run; prints the per-map speed ratio and the geometric mean, then criterion measurements, and a
 //! query across a synthetic 1000 x 1000 SLAM-like map with the weighted cost planner.
 //!
-//! Run: `cargo bench -p rove_systems --bench astar`. Maps absent from the data folder are skipped.
+//! Run: `cargo bench -p rove_systems --bench astar`. Maps absent from the data folder are skipped;
+//! `ROVE_BENCH_MAP_DIR=DIR` benches every `.map` (with its `.map.scen`) of `DIR` instead.
 
 use criterion::Criterion;
 use pathfinding::prelude::astar;
@@ -75,7 +76,7 @@ fn reference_length(map: &MovingAiMap, start: (u32, u32), goal: (u32, u32)) -> O
 }
 
 struct MapCase {
-    name: &'static str,
+    name: String,
     map: MovingAiMap,
     grid: SearchGrid,
     queries: Vec<Scenario>,
@@ -83,10 +84,25 @@ struct MapCase {
 
 fn load_cases() -> Vec<MapCase> {
     let workspace_root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let dir = data_dir(&workspace_root).join("movingai");
+    let mut dir = data_dir(&workspace_root).join("movingai");
+    let mut names: Vec<String> = MOVINGAI_MAPS.iter().map(|n| n.to_string()).collect();
+    // ROVE_BENCH_MAP_DIR: bench every `.map` of another folder instead (for example a held-out
+    // set, run once to report).
+    if let Some(other) = std::env::var_os("ROVE_BENCH_MAP_DIR") {
+        dir = other.into();
+        names = std::fs::read_dir(&dir)
+            .map(|entries| {
+                entries
+                    .filter_map(|e| e.ok()?.file_name().into_string().ok())
+                    .filter(|n| n.ends_with(".map"))
+                    .collect()
+            })
+            .unwrap_or_default();
+        names.sort();
+    }
     let mut cases = Vec::new();
-    for name in MOVINGAI_MAPS {
-        let map_path = dir.join(name);
+    for name in names {
+        let map_path = dir.join(&name);
         let scen_path = dir.join(format!("{name}.scen"));
         if !map_path.is_file() || !scen_path.is_file() {
             eprintln!(
@@ -188,7 +204,7 @@ fn main() {
     for case in &cases {
         // Criterion on a quarter of the comparison queries keeps the whole bench near 2 minutes.
         let queries: Vec<Scenario> = case.queries.iter().step_by(4).cloned().collect();
-        let mut group = criterion.benchmark_group(case.name);
+        let mut group = criterion.benchmark_group(case.name.as_str());
         let mut jps = JumpPointSearch::new();
         let mut path = Vec::new();
         group.bench_function("jps", |b| {
