@@ -16,6 +16,11 @@
 //! cell size in metres for the world planner), and a diagonal step needs both side cells free (no
 //! corner cutting). Every planner reuses the buffers it holds: a query allocates nothing beyond
 //! growing the output path vector the caller passes in.
+//!
+//! Open lists: JPS and plain A* use a radix heap on `f` quantized to 2^-20 cells (equal keys pop
+//! last-in first-out, favouring deeper nodes), so their paths are optimal to about 1e-6 cells and
+//! the reported length is the path's exact length; the weighted planner uses fixed-point costs
+//! (a zero-cost straight step is 1000) and a bucket queue, optimal for those costs.
 
 pub mod bench;
 mod cost;
