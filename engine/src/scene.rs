@@ -499,11 +499,9 @@ impl LoadedScene {
                 (grid_boundary_segments(&grid), Some(grid))
             }
             WorldSpec::MovingAiMap { map, cell_m } => {
-                let grid = crate::formats::movingai::read_map_grid(&self.resolve(map), *cell_m)
-                    .map_err(|e| SceneError::Map {
-                        path: self.path.clone(),
-                        source: Box::new(e),
-                    })?;
+                let grid = crate::formats::movingai::MovingAiMap::read(self.resolve(map))
+                    .map_err(|e| SceneError::Map { path: self.path.clone(), source: Box::new(e) })?
+                    .to_occupancy_grid(*cell_m, Vec2::ZERO);
                 (grid_boundary_segments(&grid), Some(grid))
             }
         };

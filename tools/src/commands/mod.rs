@@ -1,6 +1,7 @@
 //! One module per subcommand.
 
 pub mod bench;
+pub mod plan_bench;
 pub mod run;
 pub mod scene;
 
@@ -17,6 +18,9 @@ pub enum Command {
     /// Benchmarks that print a table.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
+    /// Runs a Moving AI scenario file through the grid planner: optimality and timing.
+    #[command(name = "plan-bench")]
+    PlanBench(plan_bench::Args),
 }
 
 /// Runs one subcommand.
@@ -25,5 +29,6 @@ pub fn dispatch(command: Command) -> anyhow::Result<()> {
         Command::Run(args) => run::run(args),
         Command::Scene(cmd) => scene::run(cmd),
         Command::Bench(cmd) => bench::run(cmd),
+        Command::PlanBench(args) => plan_bench::run(args),
     }
 }
