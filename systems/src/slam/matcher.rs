@@ -1,0 +1,235 @@
+//! Gauss-Newton scan-to-map matching (hector's `ScanMatcher`, eq. 4-12 of the paper), coarse to
+//! fine through the map pyramid.
+//!
+//! For end points `s_i` (sensor frame) and pose `xi = (p_x, p_y, phi)`, the matcher minimises
+//! `sum_i (1 - M(S_i(xi)))^2` with `S_i(xi) = R(phi) s_i + p` (eq. 5-6). One step solves
+//! `H dxi = sum_i [grad M dS_i/dxi]^T (1 - M(S_i(xi)))` with `H = sum_i J_i^T J_i` (eq. 7-11) and
+//! `dS_i/dxi = [[1, 0, -sin(phi) s_x - cos(phi) s_y], [0, 1, cos(phi) s_x - sin(phi) s_y]]` (eq. 12,
+//! whose printed form in the paper misplaces the last column). Work happens in the cell units of
+//! each level; the 3x3 system is accumulated and solved in f64.
+
+use super::config::HectorConfig;
+use super::pyramid::MapPyramid;
+use rove_engine::math::{Pose2, Real, Vec2, wrap_angle};
+
+/// The result of one scan match.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ScanMatch {
+    /// The matched pose of the sensor in the world.
+    pub pose: Pose2,
+    /// Gauss-Newton Hessian at the final estimate on the finest level, in world units (metres,
+    /// radians), summed over the points: the information matrix of the match up to scale.
+    pub hessian: [[f64; 3]; 3],
+    /// Mean of `1 - M` over the points inside the map on the finest level (0 = perfect).
+    pub mean_residual: f64,
+    /// Number of points that fell inside the finest map at the final estimate.
+    pub points_in_map: usize,
+    /// Gauss-Newton iterations run, over all levels.
+    pub iterations: usize,
+    /// True when the finest level met the convergence test before its iteration limit.
+    pub converged: bool,
+}
+
+/// The Gauss-Newton scan matcher. Holds only settings; `Send + Sync`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HectorMatcher {
+    iterations_coarse: usize,
+    iterations_finest: usize,
+    convergence_epsilon: Real,
+    max_rotation_step_rad: Real,
+}
+
+/// The sums of one Gauss-Newton iteration.
+struct Normal {
+    h: [[f64; 3]; 3],
+    g: [f64; 3],
+    residual_sum: f64,
+    count: usize,
+}
+
+impl HectorMatcher {
+    /// A matcher with the settings of `config`.
+    pub fn new(config: &HectorConfig) -> Self {
+        Self {
+            iterations_coarse: config.iterations_coarse.max(1),
+            iterations_finest: config.iterations_finest.max(1),
+            convergence_epsilon: config.convergence_epsilon.max(0.0),
+            max_rotation_step_rad: config.max_rotation_step_rad.abs(),
+        }
+    }
+
+    /// Matches `points_in_sensor` (beam end points in the sensor frame) against `pyramid`,
+    /// starting at `guess` (world from sensor), coarsest level first.
+    pub fn match_scan(&self, points_in_sensor: &[Vec2], pyramid: &MapPyramid, guess: Pose2) -> ScanMatch {
+        let mut pose = guess;
+        let mut iterations = 0;
+        let mut converged = false;
+        let mut last = Normal { h: [[0.0; 3]; 3], g: [0.0; 3], residual_sum: 0.0, count: 0 };
+        let mut last_cell = pyramid.finest().geometry().cell_m;
+        for level in (0..pyramid.num_levels()).rev() {
+            let grid = pyramid.level(level);
+            let geometry = *grid.geometry();
+            let inv_cell = 1.0 / geometry.cell_m;
+            let max_iterations = if level == 0 { self.iterations_finest } else { self.iterations_coarse };
+            // Pose in the centre coordinates of this level: cell (i, j) sits at (i, j).
+            let mut t = (pose.translation() - geometry.origin_m) * inv_cell - Vec2::splat(0.5);
+            let mut theta = pose.theta;
+            converged = false;
+            for _ in 0..max_iterations {
+                iterations += 1;
+                let normal = accumulate(points_in_sensor, grid, t, theta, inv_cell);
+                let step = solve(&normal);
+                last = normal;
+                last_cell = geometry.cell_m;
+                let Some(mut step) = step else { break };
+                step[2] = step[2].clamp(-self.max_rotation_step_rad as f64, self.max_rotation_step_rad as f64);
+                t += Vec2::new(step[0] as Real, step[1] as Real);
+                theta = wrap_angle(theta + step[2] as Real);
+                let eps = self.convergence_epsilon as f64;
+                if step[0].abs() < eps && step[1].abs() < eps && step[2].abs() < eps * 0.1 {
+                    converged = true;
+                    break;
+                }
+            }
+            let translation = (t + Vec2::splat(0.5)) * geometry.cell_m + geometry.origin_m;
+            pose = Pose2::new(translation.x, translation.y, theta);
+        }
+        // The Hessian in world units: translation derivatives are per cell, so divide by cell.
+        let s = 1.0 / last_cell as f64;
+        let mut hessian = last.h;
+        for (r, row) in hessian.iter_mut().enumerate() {
+            for (c, value) in row.iter_mut().enumerate() {
+                let fr = if r < 2 { s } else { 1.0 };
+                let fc = if c < 2 { s } else { 1.0 };
+                *value *= fr * fc;
+            }
+        }
+        ScanMatch {
+            pose,
+            hessian,
+            mean_residual: if last.count > 0 { last.residual_sum / last.count as f64 } else { 1.0 },
+            points_in_map: last.count,
+            iterations,
+            converged,
+        }
+    }
+}
+
+/// Accumulates `H` and `g` (eq. 10-11) for the pose `(t, theta)` in centre coordinates.
+#[inline]
+fn accumulate(
+    points_in_sensor: &[Vec2],
+    grid: &super::log_odds::LogOddsGrid,
+    t: Vec2,
+    theta: Real,
+    inv_cell: Real,
+) -> Normal {
+    let (sin, cos) = theta.sin_cos();
+    let mut h = [0.0f64; 6];
+    let mut g = [0.0f64; 3];
+    let mut residual_sum = 0.0f64;
+    let mut count = 0usize;
+    for p in points_in_sensor {
+        let px = p.x * inv_cell;
+        let py = p.y * inv_cell;
+        let q = Vec2::new(cos * px - sin * py + t.x, sin * px + cos * py + t.y);
+        let Some(m) = grid.interpolate(q) else { continue };
+        let residual = (1.0 - m.value) as f64;
+        let dx = m.d_dx as f64;
+        let dy = m.d_dy as f64;
+        let dtheta = ((-sin * px - cos * py) * m.d_dx + (cos * px - sin * py) * m.d_dy) as f64;
+        g[0] += dx * residual;
+        g[1] += dy * residual;
+        g[2] += dtheta * residual;
+        h[0] += dx * dx;
+        h[1] += dx * dy;
+        h[2] += dx * dtheta;
+        h[3] += dy * dy;
+        h[4] += dy * dtheta;
+        h[5] += dtheta * dtheta;
+        residual_sum += residual;
+        count += 1;
+    }
+    Normal {
+        h: [[h[0], h[1], h[2]], [h[1], h[3], h[4]], [h[2], h[4], h[5]]],
+        g,
+        residual_sum,
+        count,
+    }
+}
+
+/// Solves `H x = g`; `None` when `H` is (numerically) singular, as hector skips the step when
+/// `H(0,0)` or `H(1,1)` is zero.
+fn solve(normal: &Normal) -> Option<[f64; 3]> {
+    let h = &normal.h;
+    if h[0][0] <= 0.0 || h[1][1] <= 0.0 || h[2][2] <= 0.0 {
+        return None;
+    }
+    let det = h[0][0] * (h[1][1] * h[2][2] - h[1][2] * h[2][1]) - h[0][1] * (h[1][0] * h[2][2] - h[1][2] * h[2][0])
+        + h[0][2] * (h[1][0] * h[2][1] - h[1][1] * h[2][0]);
+    let scale = h[0][0] * h[1][1] * h[2][2];
+    if !(det.is_finite() && det.abs() > 1e-12 * scale) {
+        return None;
+    }
+    let inv_det = 1.0 / det;
+    let mut inv = [[0.0; 3]; 3];
+    inv[0][0] = (h[1][1] * h[2][2] - h[1][2] * h[2][1]) * inv_det;
+    inv[0][1] = (h[0][2] * h[2][1] - h[0][1] * h[2][2]) * inv_det;
+    inv[0][2] = (h[0][1] * h[1][2] - h[0][2] * h[1][1]) * inv_det;
+    inv[1][0] = inv[0][1];
+    inv[1][1] = (h[0][0] * h[2][2] - h[0][2] * h[2][0]) * inv_det;
+    inv[1][2] = (h[0][2] * h[1][0] - h[0][0] * h[1][2]) * inv_det;
+    inv[2][0] = inv[0][2];
+    inv[2][1] = inv[1][2];
+    inv[2][2] = (h[0][0] * h[1][1] - h[0][1] * h[1][0]) * inv_det;
+    let g = &normal.g;
+    let x = [
+        inv[0][0] * g[0] + inv[0][1] * g[1] + inv[0][2] * g[2],
+        inv[1][0] * g[0] + inv[1][1] * g[1] + inv[1][2] * g[2],
+        inv[2][0] * g[0] + inv[2][1] * g[1] + inv[2][2] * g[2],
+    ];
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
+/// Eigenvalues `(smaller, larger)` and the unit eigenvector of the larger one, of the symmetric
+/// 2x2 matrix `[[a, b], [b, c]]`.
+pub fn eigen_sym2(a: f64, b: f64, c: f64) -> (f64, f64, [f64; 2]) {
+    let mean = 0.5 * (a + c);
+    let diff = 0.5 * (a - c);
+    let radius = (diff * diff + b * b).sqrt();
+    let (small, large) = (mean - radius, mean + radius);
+    let v = if b.abs() > 1e-300 {
+        [large - c, b]
+    } else if a >= c {
+        [1.0, 0.0]
+    } else {
+        [0.0, 1.0]
+    };
+    let norm = (v[0] * v[0] + v[1] * v[1]).sqrt();
+    let v = if norm > 0.0 { [v[0] / norm, v[1] / norm] } else { [1.0, 0.0] };
+    (small, large, v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn eigen_of_diagonal_and_rotated() {
+        let (s, l, v) = eigen_sym2(4.0, 0.0, 1.0);
+        assert_eq!((s, l), (1.0, 4.0));
+        assert_eq!(v, [1.0, 0.0]);
+        // [[2, 1], [1, 2]]: eigenvalues 1 and 3, large along (1, 1).
+        let (s, l, v) = eigen_sym2(2.0, 1.0, 2.0);
+        assert!((s - 1.0).abs() < 1e-12 && (l - 3.0).abs() < 1e-12);
+        assert!((v[0] - v[1]).abs() < 1e-12 && v[0] > 0.0);
+    }
+
+    #[test]
+    fn solve_rejects_singular() {
+        let normal = Normal { h: [[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0]], g: [1.0; 3], residual_sum: 0.0, count: 1 };
+        assert!(solve(&normal).is_none());
+        let normal = Normal { h: [[2.0, 0.0, 0.0], [0.0, 4.0, 0.0], [0.0, 0.0, 1.0]], g: [2.0, 2.0, 1.0], residual_sum: 0.0, count: 1 };
+        assert_eq!(solve(&normal), Some([1.0, 0.5, 1.0]));
+    }
+}

@@ -1,0 +1,259 @@
+//! The offline runner: Hector SLAM over a CARMEN log, in file order, with the relations metric,
+//! and the writers of its outputs (Nav2 map, trajectory CSV). Used by `rove slam` and the tests.
+
+use super::relations::{self, RelationsError, RelationsMetric};
+use super::{ConfigError, HectorConfig, HectorSlam, MatchStatus};
+use rove_engine::formats::carmen::{self, CarmenError, CarmenOptions, CarmenRecord};
+use rove_engine::grid::{Occupancy, OccupancyGrid};
+use rove_engine::math::Pose2;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Settings of [`run_log`].
+#[derive(Clone, Debug)]
+pub struct OfflineOptions {
+    /// The SLAM settings.
+    pub config: HectorConfig,
+    /// Give the logged odometry to SLAM (as the initial guess). `false` (`--no-odom`) runs pure
+    /// scan matching. Default true.
+    pub use_odometry: bool,
+    /// Count and skip malformed log lines instead of failing. Default false.
+    pub skip_bad_lines: bool,
+    /// A `.relations` file to evaluate the trajectory against. Default none.
+    pub relations: Option<PathBuf>,
+    /// Largest distance between a relation stamp and a scan stamp to match them, seconds.
+    /// Default 0.001.
+    pub stamp_tolerance_secs: f64,
+}
+
+impl Default for OfflineOptions {
+    fn default() -> Self {
+        Self {
+            config: HectorConfig::default(),
+            use_odometry: true,
+            skip_bad_lines: false,
+            relations: None,
+            stamp_tolerance_secs: 1e-3,
+        }
+    }
+}
+
+/// Errors of the offline runner.
+#[derive(Debug, thiserror::Error)]
+pub enum OfflineError {
+    /// The log could not be read or parsed.
+    #[error(transparent)]
+    Log(#[from] CarmenError),
+    /// The relations could not be read or parsed.
+    #[error(transparent)]
+    Relations(#[from] RelationsError),
+    /// The SLAM settings are out of range.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// An output could not be written.
+    #[error("{path}: cannot write: {source}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+}
+
+/// One pose of the estimated trajectory.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TrajectoryPoint {
+    /// The scan's (IPC) timestamp, seconds.
+    pub stamp_secs: f64,
+    /// The SLAM estimate of the sensor pose.
+    pub pose: Pose2,
+    /// The logged odometry pose of the sensor.
+    pub odom_pose: Pose2,
+    /// What SLAM made of the scan.
+    pub status: MatchStatus,
+}
+
+/// The outcome of [`run_log`].
+#[derive(Debug)]
+pub struct Report {
+    /// The SLAM state after the last scan (map and pose).
+    pub slam: HectorSlam,
+    /// One entry per scan, in file order.
+    pub trajectory: Vec<TrajectoryPoint>,
+    /// Malformed lines skipped (with `skip_bad_lines`).
+    pub skipped_lines: usize,
+    /// Scans integrated into the map.
+    pub map_updates: usize,
+    /// Scans whose match was rejected.
+    pub rejected: usize,
+    /// Scans whose match was degenerate.
+    pub degenerate: usize,
+    /// Wall time of the SLAM updates alone (no parsing), seconds.
+    pub slam_secs: f64,
+    /// The metric of the SLAM trajectory, with relations.
+    pub slam_metric: Option<RelationsMetric>,
+    /// The metric of the raw odometry, with relations (the baseline).
+    pub odom_metric: Option<RelationsMetric>,
+}
+
+impl Report {
+    /// Mean SLAM time per scan, milliseconds.
+    pub fn ms_per_scan(&self) -> f64 {
+        if self.trajectory.is_empty() { 0.0 } else { self.slam_secs * 1e3 / self.trajectory.len() as f64 }
+    }
+}
+
+/// Runs SLAM over the laser scans of the CARMEN log at `path` in file order. `progress(done,
+/// total)` is called after each scan.
+pub fn run_log(
+    path: &Path,
+    options: &OfflineOptions,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<Report, OfflineError> {
+    let log = carmen::read_log(path, CarmenOptions { skip_bad_lines: options.skip_bad_lines })?;
+    let relations = match &options.relations {
+        Some(relations_path) => Some(relations::read_relations(relations_path)?),
+        None => None,
+    };
+    let mut slam = HectorSlam::new(options.config.clone())?;
+    let total = log.lasers().count();
+    let mut trajectory = Vec::with_capacity(total);
+    let (mut map_updates, mut rejected, mut degenerate) = (0, 0, 0);
+    let mut slam_secs = 0.0;
+    for record in &log.records {
+        let CarmenRecord::Laser(laser) = record else { continue };
+        let scan = laser.to_laser_scan();
+        let odom = options.use_odometry.then_some(laser.odom_from_laser);
+        let started = std::time::Instant::now();
+        let update = slam.update(&scan, odom);
+        slam_secs += started.elapsed().as_secs_f64();
+        map_updates += update.map_updated as usize;
+        rejected += (update.status == MatchStatus::Rejected) as usize;
+        degenerate += (update.status == MatchStatus::Degenerate) as usize;
+        trajectory.push(TrajectoryPoint {
+            stamp_secs: laser.ipc_stamp_secs,
+            pose: update.pose,
+            odom_pose: laser.odom_from_laser,
+            status: update.status,
+        });
+        progress(trajectory.len(), total);
+    }
+    let (slam_metric, odom_metric) = match relations {
+        Some(relations) => {
+            let stamps: Vec<f64> = trajectory.iter().map(|p| p.stamp_secs).collect();
+            let poses: Vec<Pose2> = trajectory.iter().map(|p| p.pose).collect();
+            let odom: Vec<Pose2> = trajectory.iter().map(|p| p.odom_pose).collect();
+            let tol = options.stamp_tolerance_secs;
+            (
+                Some(relations::evaluate(&relations, &stamps, &poses, tol)),
+                Some(relations::evaluate(&relations, &stamps, &odom, tol)),
+            )
+        }
+        None => (None, None),
+    };
+    Ok(Report {
+        slam,
+        trajectory,
+        skipped_lines: log.skipped_lines,
+        map_updates,
+        rejected,
+        degenerate,
+        slam_secs,
+        slam_metric,
+        odom_metric,
+    })
+}
+
+/// Writes `contents` to `path` through a temporary file in the same folder and a rename, so that
+/// `path` is never half-written.
+pub fn write_atomically(path: &Path, contents: &[u8]) -> Result<(), OfflineError> {
+    let wrap = |source| OfflineError::Write { path: path.to_path_buf(), source };
+    let file_name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{file_name}.tmp{}", std::process::id()));
+    let result = (|| {
+        let mut file = std::fs::File::create(&tmp)?;
+        file.write_all(contents)?;
+        file.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result.map_err(wrap)
+}
+
+/// The Nav2 map_server files of a trinary grid: a binary PGM (254 free, 0 occupied, 205 unknown;
+/// image row 0 is the top, so grid rows are flipped) and its YAML, naming `image_name`.
+pub fn nav2_map_bytes(grid: &OccupancyGrid, image_name: &str) -> (Vec<u8>, String) {
+    let g = &grid.geometry;
+    let mut pgm = format!("P5\n# rove slam map, {} m/cell\n{} {}\n255\n", g.cell_m, g.width, g.height).into_bytes();
+    pgm.reserve(g.len());
+    for y in (0..g.height).rev() {
+        for x in 0..g.width {
+            pgm.push(match grid.cells[g.index(x, y)] {
+                Occupancy::Free => 254,
+                Occupancy::Occupied => 0,
+                Occupancy::Unknown => 205,
+            });
+        }
+    }
+    let yaml = format!(
+        "image: {image_name}\nmode: trinary\nresolution: {}\norigin: [{}, {}, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.25\n",
+        g.cell_m, g.origin_m.x, g.origin_m.y
+    );
+    (pgm, yaml)
+}
+
+/// Writes `<dir>/<stem>.pgm` and `<dir>/<stem>.yaml` (atomically); returns the YAML path.
+pub fn write_nav2_map(grid: &OccupancyGrid, dir: &Path, stem: &str) -> Result<PathBuf, OfflineError> {
+    let image_name = format!("{stem}.pgm");
+    let (pgm, yaml) = nav2_map_bytes(grid, &image_name);
+    write_atomically(&dir.join(&image_name), &pgm)?;
+    let yaml_path = dir.join(format!("{stem}.yaml"));
+    write_atomically(&yaml_path, yaml.as_bytes())?;
+    Ok(yaml_path)
+}
+
+/// The trajectory as CSV: `stamp,x,y,theta,odom_x,odom_y,odom_theta,status`.
+pub fn trajectory_csv(trajectory: &[TrajectoryPoint]) -> String {
+    let mut csv = String::from("stamp,x,y,theta,odom_x,odom_y,odom_theta,status\n");
+    for p in trajectory {
+        csv.push_str(&format!(
+            "{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:?}\n",
+            p.stamp_secs, p.pose.x, p.pose.y, p.pose.theta, p.odom_pose.x, p.odom_pose.y, p.odom_pose.theta, p.status
+        ));
+    }
+    csv
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rove_engine::grid::GridGeometry;
+    use rove_engine::math::Vec2;
+
+    #[test]
+    fn pgm_rows_are_flipped_and_shades_trinary() {
+        let mut grid = OccupancyGrid::filled(GridGeometry::new(Vec2::new(-1.0, 2.0), 0.5, 3, 2), Occupancy::Unknown);
+        grid.set(0, 0, Occupancy::Occupied);
+        grid.set(2, 1, Occupancy::Free);
+        let (pgm, yaml) = nav2_map_bytes(&grid, "m.pgm");
+        let header_end = pgm.len() - 6;
+        assert!(pgm.starts_with(b"P5\n"));
+        assert_eq!(&pgm[header_end..], &[205, 205, 254, 0, 205, 205], "top row (y = 1) first");
+        assert!(yaml.contains("origin: [-1, 2, 0.0]") && yaml.contains("mode: trinary"), "{yaml}");
+    }
+
+    #[test]
+    fn atomic_write_replaces_file() {
+        let dir = std::env::temp_dir().join(format!("rove-slam-offline-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let path = dir.join("a.txt");
+        write_atomically(&path, b"one").expect("write");
+        write_atomically(&path, b"two").expect("rewrite");
+        assert_eq!(std::fs::read(&path).expect("read"), b"two");
+        let err = write_atomically(&dir.join("missing/b.txt"), b"x").expect_err("no such folder");
+        assert!(err.to_string().contains("missing/b.txt"), "{err}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

@@ -1,0 +1,259 @@
+//! The multi-resolution map (hector's `MapRepMultiMap`): one [`LogOddsGrid`] per level, cells of
+//! `cell_m * 2^level`, every level updated from the scan (not downsampled). All levels cover the
+//! same square-aligned world rectangle, which grows when a scan approaches its border.
+
+use super::config::HectorConfig;
+use super::log_odds::{LogOddsGrid, UpdateParams, UpdateStamps};
+use rove_engine::grid::GridGeometry;
+use rove_engine::math::{Pose2, Real, Vec2};
+
+/// Extra room added around what a scan needs when the map grows, metres.
+const GROW_MARGIN_M: Real = 10.0;
+
+/// The map pyramid. Level 0 is the finest.
+#[derive(Clone, Debug)]
+pub struct MapPyramid {
+    levels: Vec<LogOddsGrid>,
+    num_levels: usize,
+    cell_m: Real,
+    /// Lower-left corner of the map, in coarsest cells.
+    origin_coarse: (i64, i64),
+    /// Size of the map, in coarsest cells.
+    size_coarse: (u32, u32),
+    max_side_coarse: u32,
+    params: UpdateParams,
+    update_counter: u32,
+    /// Scratch: scan end points in world coordinates, reused between scans.
+    ends_in_world: Vec<Vec2>,
+}
+
+impl MapPyramid {
+    /// An unknown map of `config.initial_map_size_m` centred on `center_in_world`.
+    pub fn new(config: &HectorConfig, center_in_world: Vec2) -> Self {
+        let levels = config.levels.max(1);
+        let coarse_cell = config.cell_m * (1u32 << (levels - 1)) as Real;
+        let max_side_coarse = (config.max_map_side_cells >> (levels - 1)).max(4);
+        let side = ((config.initial_map_size_m / coarse_cell).ceil() as u32).clamp(4, max_side_coarse);
+        let center = if center_in_world.is_finite() { center_in_world } else { Vec2::ZERO };
+        let origin_coarse = (
+            (center.x / coarse_cell).round() as i64 - side as i64 / 2,
+            (center.y / coarse_cell).round() as i64 - side as i64 / 2,
+        );
+        let mut pyramid = Self {
+            levels: Vec::with_capacity(levels),
+            num_levels: levels,
+            cell_m: config.cell_m,
+            origin_coarse,
+            size_coarse: (side, side),
+            max_side_coarse,
+            params: UpdateParams {
+                log_odds_free: config.log_odds_free(),
+                log_odds_occupied: config.log_odds_occupied(),
+                log_odds_min: config.log_odds_min,
+                log_odds_max: config.log_odds_max,
+            },
+            update_counter: 0,
+            ends_in_world: Vec::new(),
+        };
+        for level in 0..levels {
+            let geometry = pyramid.level_geometry(level);
+            pyramid.levels.push(LogOddsGrid::new(geometry));
+        }
+        pyramid
+    }
+
+    /// Number of levels.
+    pub fn num_levels(&self) -> usize {
+        self.levels.len()
+    }
+
+    /// Level `level` (0 = finest). Panics when `level >= num_levels()`.
+    pub fn level(&self, level: usize) -> &LogOddsGrid {
+        &self.levels[level]
+    }
+
+    /// The finest level.
+    pub fn finest(&self) -> &LogOddsGrid {
+        &self.levels[0]
+    }
+
+    fn coarse_cell_m(&self) -> Real {
+        self.cell_m * (1u32 << (self.levels_count() - 1)) as Real
+    }
+
+    fn levels_count(&self) -> usize {
+        self.num_levels
+    }
+
+    fn level_geometry(&self, level: usize) -> GridGeometry {
+        let coarse_cell = self.coarse_cell_m();
+        let factor = 1u32 << (self.levels_count() - 1 - level);
+        GridGeometry::new(
+            Vec2::new(self.origin_coarse.0 as Real * coarse_cell, self.origin_coarse.1 as Real * coarse_cell),
+            self.cell_m * (1u32 << level) as Real,
+            self.size_coarse.0 * factor,
+            self.size_coarse.1 * factor,
+        )
+    }
+
+    /// The world rectangle the map covers: `(lower_left, upper_right)`.
+    pub fn bounds_m(&self) -> (Vec2, Vec2) {
+        let g = self.levels[0].geometry();
+        (g.origin_m, g.origin_m + g.size_m())
+    }
+
+    /// Grows the map (keeping its content) so that the box `[lo, hi]` plus a margin fits, within
+    /// the size limit. Returns `false` when the box does not fully fit even after growing.
+    pub fn grow_to_include(&mut self, lo: Vec2, hi: Vec2) -> bool {
+        if !(lo.is_finite() && hi.is_finite()) {
+            return false;
+        }
+        let (map_lo, map_hi) = self.bounds_m();
+        if lo.x >= map_lo.x + 1.0 && lo.y >= map_lo.y + 1.0 && hi.x <= map_hi.x - 1.0 && hi.y <= map_hi.y - 1.0 {
+            return true;
+        }
+        let coarse_cell = self.coarse_cell_m();
+        let to_cells = |v: Real| (v as f64 / coarse_cell as f64).clamp(-1e12, 1e12);
+        let want_lo_x = to_cells(lo.x - GROW_MARGIN_M).floor() as i64;
+        let want_lo_y = to_cells(lo.y - GROW_MARGIN_M).floor() as i64;
+        let want_hi_x = to_cells(hi.x + GROW_MARGIN_M).ceil() as i64;
+        let want_hi_y = to_cells(hi.y + GROW_MARGIN_M).ceil() as i64;
+        let (ox, oy) = self.origin_coarse;
+        let (sx, sy) = (self.size_coarse.0 as i64, self.size_coarse.1 as i64);
+        let max = self.max_side_coarse as i64;
+        // Grow each axis towards the side that needs it, never beyond the limit.
+        let grow_axis = |origin: i64, size: i64, want_lo: i64, want_hi: i64| -> (i64, i64) {
+            let mut new_lo = origin.min(want_lo);
+            let mut new_hi = (origin + size).max(want_hi);
+            if new_hi - new_lo > max {
+                // Keep the old extent and spend the remaining room on the needed side(s).
+                let room = max - size;
+                let need_lo = origin - new_lo;
+                let need_hi = new_hi - (origin + size);
+                let take_lo = need_lo.clamp(0, room.max(0));
+                let take_hi = need_hi.clamp(0, (room - take_lo).max(0));
+                new_lo = origin - take_lo;
+                new_hi = origin + size + take_hi;
+            }
+            (new_lo, new_hi - new_lo)
+        };
+        let (nox, nsx) = grow_axis(ox, sx, want_lo_x, want_hi_x);
+        let (noy, nsy) = grow_axis(oy, sy, want_lo_y, want_hi_y);
+        if (nox, noy, nsx, nsy) != (ox, oy, sx, sy) {
+            self.origin_coarse = (nox, noy);
+            self.size_coarse = (nsx as u32, nsy as u32);
+            let levels_count = self.levels.len();
+            for level in 0..levels_count {
+                let factor = 1i64 << (levels_count - 1 - level);
+                let offset = (((ox - nox) * factor) as u32, ((oy - noy) * factor) as u32);
+                let geometry = self.level_geometry(level);
+                self.levels[level].resize(geometry, offset);
+            }
+        }
+        let (map_lo, map_hi) = self.bounds_m();
+        lo.x >= map_lo.x && lo.y >= map_lo.y && hi.x <= map_hi.x && hi.y <= map_hi.y
+    }
+
+    fn next_stamps(&mut self) -> UpdateStamps {
+        if self.update_counter > u32::MAX - 8 {
+            self.update_counter = 0;
+            for level in &mut self.levels {
+                level.reset_stamps();
+            }
+        }
+        let stamps = UpdateStamps { mark_free: self.update_counter + 1, mark_occupied: self.update_counter + 2 };
+        self.update_counter += 3;
+        stamps
+    }
+
+    /// Integrates one scan taken at `world_from_sensor`: `hits_in_sensor` are beam end points
+    /// (free along the beam, occupied at the end), `clears_in_sensor` end points of beams with no
+    /// return (free along the beam and at the end). Grows the map as needed; whatever does not fit
+    /// is clipped. A non-finite pose is ignored (returns `false`).
+    pub fn integrate_scan(
+        &mut self,
+        world_from_sensor: &Pose2,
+        hits_in_sensor: &[Vec2],
+        clears_in_sensor: &[Vec2],
+    ) -> bool {
+        if !world_from_sensor.is_finite() {
+            return false;
+        }
+        let mut ends = std::mem::take(&mut self.ends_in_world);
+        ends.clear();
+        let origin = world_from_sensor.translation();
+        let (mut lo, mut hi) = (origin, origin);
+        for p in hits_in_sensor.iter().chain(clears_in_sensor) {
+            let q = world_from_sensor.transform_point(*p);
+            if q.is_finite() {
+                lo = lo.min(q);
+                hi = hi.max(q);
+            }
+            ends.push(q);
+        }
+        self.grow_to_include(lo, hi);
+        let stamps = self.next_stamps();
+        let params = self.params;
+        let num_hits = hits_in_sensor.len();
+        for grid in &mut self.levels {
+            let g = *grid.geometry();
+            let start = g.world_to_grid(origin);
+            for (i, end) in ends.iter().enumerate() {
+                grid.trace_beam(start, g.world_to_grid(*end), i < num_hits, &params, stamps);
+            }
+        }
+        self.ends_in_world = ends;
+        true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn levels_are_aligned_and_grow_together() {
+        let config = HectorConfig { initial_map_size_m: 4.0, ..HectorConfig::default() };
+        let mut pyramid = MapPyramid::new(&config, Vec2::new(1.0, 2.0));
+        assert_eq!(pyramid.num_levels(), 3);
+        let g0 = *pyramid.level(0).geometry();
+        let g2 = *pyramid.level(2).geometry();
+        assert_eq!(g0.origin_m, g2.origin_m);
+        assert_eq!(g0.width, 4 * g2.width);
+        let pose = Pose2::new(1.0, 2.0, 0.0);
+        assert!(pyramid.integrate_scan(&pose, &[Vec2::new(1.0, 0.0)], &[]));
+        let hit = pose.transform_point(Vec2::new(1.0, 0.0));
+        let before: Vec<_> = (0..3).map(|l| cell_log_odds(&pyramid, l, hit)).collect();
+        assert!(before.iter().all(|&l| l > 0.0), "every level marks the hit: {before:?}");
+        // A far hit grows the map; old content stays where it was in the world.
+        assert!(pyramid.integrate_scan(&pose, &[Vec2::new(-30.0, 25.0)], &[]));
+        let (lo, hi) = pyramid.bounds_m();
+        assert!(lo.x < -29.0 && hi.y > 27.0, "grew: {lo:?} {hi:?}");
+        let after: Vec<_> = (0..3).map(|l| cell_log_odds(&pyramid, l, hit)).collect();
+        assert_eq!(before, after, "content kept in place");
+        let g0 = *pyramid.level(0).geometry();
+        let g2 = *pyramid.level(2).geometry();
+        assert_eq!(g0.origin_m, g2.origin_m);
+        assert_eq!(g0.width, 4 * g2.width);
+    }
+
+    fn cell_log_odds(pyramid: &MapPyramid, level: usize, point: Vec2) -> Real {
+        let grid = pyramid.level(level);
+        let (x, y) = grid.geometry().cell_of(point).expect("inside");
+        grid.log_odds_at(x as i64, y as i64)
+    }
+
+    #[test]
+    fn growth_is_capped() {
+        let config = HectorConfig { initial_map_size_m: 4.0, max_map_side_cells: 256, ..HectorConfig::default() };
+        let mut pyramid = MapPyramid::new(&config, Vec2::ZERO);
+        let pose = Pose2::new(0.0, 0.0, 0.0);
+        pyramid.integrate_scan(&pose, &[Vec2::new(1e6, 0.0), Vec2::new(-1e6, -1e6)], &[]);
+        let g0 = *pyramid.level(0).geometry();
+        assert!(g0.width <= 256 && g0.height <= 256, "{g0:?}");
+        assert!(!pyramid.integrate_scan(&Pose2::new(f32::NAN, 0.0, 0.0), &[Vec2::X], &[]));
+        pyramid.integrate_scan(&Pose2::new(1e30, -1e30, 0.0), &[Vec2::X], &[]);
+        let g0 = *pyramid.level(0).geometry();
+        assert!(g0.width <= 256 && g0.height <= 256, "{g0:?}");
+    }
+}
