@@ -36,14 +36,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let options = OfflineOptions { use_odometry: !no_odom, relations, ..OfflineOptions::default() };
     let report = run_log(&log, &options, &mut |_, _| {})?;
     println!(
-        "{} scans, {} map updates, {} rejected, {} degenerate, {:.4} ms/scan, {:.3} s SLAM total",
+        "{} scans, {} map updates, {} rejected, {} degenerate, {:.4} ms/scan, {:.3} s SLAM total, {:.1} iterations/scan",
         report.trajectory.len(),
         report.map_updates,
         report.rejected,
         report.degenerate,
         report.ms_per_scan(),
-        report.slam_secs
+        report.slam_secs,
+        report.iterations as f64 / report.trajectory.len().max(1) as f64
     );
+    if let Some(out) = std::env::var_os("ROVE_TRAJECTORY_CSV") {
+        std::fs::write(out, rove_systems::slam::offline::trajectory_csv(&report.trajectory))?;
+    }
     if let Some(m) = &report.slam_metric {
         print_metric("slam", m);
     }

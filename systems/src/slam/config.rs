@@ -61,7 +61,15 @@ pub struct HectorConfig {
     /// below this share of the larger one (a featureless corridor), the match is kept only along
     /// the well-constrained direction and the prediction along the other. Default 0.02.
     pub degenerate_eigen_ratio: f64,
-    /// A match is rejected (the prediction is kept) when its mean residual `1 - M` is above this.
+    /// When the odometry guess and the constant-velocity guess (previous estimate + last estimated
+    /// motion) differ by more than this rotation, radians, or [`Self::alternative_guess_m`],
+    /// metres, the scan is matched from both (and from the previous estimate) and the best fit
+    /// kept. Guards against odometry that stalls and then catches up in one jump, as MIT CSAIL's
+    /// does. Default 0.1 rad.
+    pub alternative_guess_rad: Real,
+    /// See [`Self::alternative_guess_rad`]; metres. Default 0.15.
+    pub alternative_guess_m: Real,
+    /// A match is rejected (the guess is kept) when its mean residual `1 - M` is above this.
     /// Default 0.8.
     pub max_mean_residual: f64,
     /// A match is rejected when it moves the pose farther than this from the odometry prediction,
@@ -94,6 +102,8 @@ impl Default for HectorConfig {
             initial_map_size_m: 40.0,
             max_map_side_cells: 8192,
             degenerate_eigen_ratio: 0.02,
+            alternative_guess_rad: 0.1,
+            alternative_guess_m: 0.15,
             max_mean_residual: 0.8,
             max_correction_m: 0.5,
             max_correction_rad: 0.35,

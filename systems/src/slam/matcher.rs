@@ -24,6 +24,9 @@ pub struct ScanMatch {
     pub mean_residual: f64,
     /// Number of points that fell inside the finest map at the final estimate.
     pub points_in_map: usize,
+    /// Sum of the map values `M` at the points on the finest level (higher = better fit); compares
+    /// matches of the same scan from different guesses.
+    pub score: f64,
     /// Gauss-Newton iterations run, over all levels.
     pub iterations: usize,
     /// True when the finest level met the convergence test before its iteration limit.
@@ -109,6 +112,7 @@ impl HectorMatcher {
             hessian,
             mean_residual: if last.count > 0 { last.residual_sum / last.count as f64 } else { 1.0 },
             points_in_map: last.count,
+            score: last.count as f64 - last.residual_sum,
             iterations,
             converged,
         }

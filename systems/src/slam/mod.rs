@@ -67,11 +67,14 @@ pub struct MatchQuality {
     pub points: usize,
     /// Of them, inside the map at the final estimate.
     pub points_in_map: usize,
-    /// Gauss-Newton iterations over all levels.
+    /// Gauss-Newton iterations over all levels (all guesses).
     pub iterations: usize,
-    /// Distance of the match from the prediction, metres.
+    /// True when the match started from an alternative guess (constant velocity or no motion)
+    /// because it fit better than the odometry guess.
+    pub alternative_guess: bool,
+    /// Distance of the match from the guess it started from, metres.
     pub correction_m: Real,
-    /// Rotation of the match from the prediction, radians.
+    /// Rotation of the match from the guess it started from, radians.
     pub correction_rad: Real,
 }
 
@@ -129,6 +132,8 @@ pub struct HectorSlam {
     pyramid: Option<MapPyramid>,
     pose: Pose2,
     last_odom: Option<Pose2>,
+    /// The last estimated motion (for the constant-velocity guess).
+    last_motion: Pose2,
     last_map_update_pose: Option<Pose2>,
     beams: BeamTable,
     hits_in_sensor: Vec<Vec2>,
@@ -146,6 +151,7 @@ impl HectorSlam {
             pyramid: None,
             pose: Pose2::IDENTITY,
             last_odom: None,
+            last_motion: Pose2::IDENTITY,
             last_map_update_pose: None,
             beams: BeamTable::default(),
             hits_in_sensor: Vec::new(),
@@ -280,8 +286,37 @@ impl HectorSlam {
             };
         }
 
-        let matched = self.matcher.match_scan(&self.hits_in_sensor, pyramid, guess);
-        let (status, pose, quality) = judge_match(&self.config, &matched, prediction, delta.is_some(), points);
+        let mut matched = self.matcher.match_scan(&self.hits_in_sensor, pyramid, guess);
+        let mut chosen_guess = guess;
+        let mut iterations = matched.iterations;
+        let mut alternative = false;
+        if delta.is_some() && self.config.use_odometry_guess {
+            // Odometry that disagrees with the recent motion may have stalled or jumped: also try
+            // the constant-velocity guess and no motion, and keep the best fit.
+            let constant_velocity = self.pose.compose(&self.last_motion);
+            let differs = |a: &Pose2, b: &Pose2| {
+                (a.translation() - b.translation()).length() > self.config.alternative_guess_m
+                    || wrap_angle(a.theta - b.theta).abs() > self.config.alternative_guess_rad
+            };
+            if differs(&guess, &constant_velocity) {
+                for candidate in [constant_velocity, self.pose] {
+                    if candidate != guess && (candidate == constant_velocity || differs(&candidate, &constant_velocity)) {
+                        let other = self.matcher.match_scan(&self.hits_in_sensor, pyramid, candidate);
+                        iterations += other.iterations;
+                        if other.score > matched.score {
+                            matched = other;
+                            chosen_guess = candidate;
+                            alternative = true;
+                        }
+                    }
+                }
+            }
+        }
+        matched.iterations = iterations;
+        let (status, pose, mut quality) =
+            judge_match(&self.config, &matched, chosen_guess, delta.is_some(), points);
+        quality.alternative_guess = alternative;
+        self.last_motion = self.pose.between(&pose);
         self.pose = pose;
 
         let moved = match self.last_map_update_pose {
@@ -320,6 +355,7 @@ fn judge_match(
         points,
         points_in_map: matched.points_in_map,
         iterations: matched.iterations,
+        alternative_guess: false,
         correction_m: correction.length(),
         correction_rad,
     };

@@ -2,7 +2,7 @@
 //! and the writers of its outputs (Nav2 map, trajectory CSV). Used by `rove slam` and the tests.
 
 use super::relations::{self, RelationsError, RelationsMetric};
-use super::{ConfigError, HectorConfig, HectorSlam, MatchStatus};
+use super::{ConfigError, HectorConfig, HectorSlam, MatchQuality, MatchStatus};
 use rove_engine::formats::carmen::{self, CarmenError, CarmenOptions, CarmenRecord};
 use rove_engine::grid::{Occupancy, OccupancyGrid};
 use rove_engine::math::Pose2;
@@ -71,6 +71,8 @@ pub struct TrajectoryPoint {
     pub odom_pose: Pose2,
     /// What SLAM made of the scan.
     pub status: MatchStatus,
+    /// The match's quality figures.
+    pub quality: MatchQuality,
 }
 
 /// The outcome of [`run_log`].
@@ -88,6 +90,8 @@ pub struct Report {
     pub rejected: usize,
     /// Scans whose match was degenerate.
     pub degenerate: usize,
+    /// Gauss-Newton iterations over all scans and levels.
+    pub iterations: usize,
     /// Wall time of the SLAM updates alone (no parsing), seconds.
     pub slam_secs: f64,
     /// The metric of the SLAM trajectory, with relations.
@@ -120,6 +124,7 @@ pub fn run_log(
     let mut trajectory = Vec::with_capacity(total);
     let (mut map_updates, mut rejected, mut degenerate) = (0, 0, 0);
     let mut slam_secs = 0.0;
+    let mut iterations = 0;
     for record in &log.records {
         let CarmenRecord::Laser(laser) = record else { continue };
         let scan = laser.to_laser_scan();
@@ -128,6 +133,7 @@ pub fn run_log(
         let update = slam.update(&scan, odom);
         slam_secs += started.elapsed().as_secs_f64();
         map_updates += update.map_updated as usize;
+        iterations += update.quality.iterations;
         rejected += (update.status == MatchStatus::Rejected) as usize;
         degenerate += (update.status == MatchStatus::Degenerate) as usize;
         trajectory.push(TrajectoryPoint {
@@ -135,6 +141,7 @@ pub fn run_log(
             pose: update.pose,
             odom_pose: laser.odom_from_laser,
             status: update.status,
+            quality: update.quality,
         });
         progress(trajectory.len(), total);
     }
@@ -158,6 +165,7 @@ pub fn run_log(
         map_updates,
         rejected,
         degenerate,
+        iterations,
         slam_secs,
         slam_metric,
         odom_metric,
@@ -214,13 +222,29 @@ pub fn write_nav2_map(grid: &OccupancyGrid, dir: &Path, stem: &str) -> Result<Pa
     Ok(yaml_path)
 }
 
-/// The trajectory as CSV: `stamp,x,y,theta,odom_x,odom_y,odom_theta,status`.
+/// The trajectory as CSV: `stamp,x,y,theta,odom_x,odom_y,odom_theta,status,correction_m,
+/// correction_rad,eigen_min,eigen_max,mean_residual`.
 pub fn trajectory_csv(trajectory: &[TrajectoryPoint]) -> String {
-    let mut csv = String::from("stamp,x,y,theta,odom_x,odom_y,odom_theta,status\n");
+    let mut csv = String::from(
+        "stamp,x,y,theta,odom_x,odom_y,odom_theta,status,correction_m,correction_rad,eigen_min,eigen_max,mean_residual\n",
+    );
     for p in trajectory {
+        let q = &p.quality;
         csv.push_str(&format!(
-            "{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:?}\n",
-            p.stamp_secs, p.pose.x, p.pose.y, p.pose.theta, p.odom_pose.x, p.odom_pose.y, p.odom_pose.theta, p.status
+            "{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:?},{:.5},{:.5},{:.4},{:.4},{:.4}\n",
+            p.stamp_secs,
+            p.pose.x,
+            p.pose.y,
+            p.pose.theta,
+            p.odom_pose.x,
+            p.odom_pose.y,
+            p.odom_pose.theta,
+            p.status,
+            q.correction_m,
+            q.correction_rad,
+            q.translation_eigenvalues.0,
+            q.translation_eigenvalues.1,
+            q.mean_residual
         ));
     }
     csv

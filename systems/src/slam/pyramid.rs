@@ -113,11 +113,16 @@ impl MapPyramid {
             return true;
         }
         let coarse_cell = self.coarse_cell_m();
+        // Grow geometrically (by at least half the current size on a side that needs it) so that
+        // a map growing with exploration is copied O(log n) times, not once per scan.
+        let size = self.bounds_m().1 - self.bounds_m().0;
+        let margin_x = GROW_MARGIN_M.max(0.5 * size.x);
+        let margin_y = GROW_MARGIN_M.max(0.5 * size.y);
         let to_cells = |v: Real| (v as f64 / coarse_cell as f64).clamp(-1e12, 1e12);
-        let want_lo_x = to_cells(lo.x - GROW_MARGIN_M).floor() as i64;
-        let want_lo_y = to_cells(lo.y - GROW_MARGIN_M).floor() as i64;
-        let want_hi_x = to_cells(hi.x + GROW_MARGIN_M).ceil() as i64;
-        let want_hi_y = to_cells(hi.y + GROW_MARGIN_M).ceil() as i64;
+        let want_lo_x = if lo.x < map_lo.x + 1.0 { to_cells(lo.x - margin_x).floor() as i64 } else { i64::MAX };
+        let want_lo_y = if lo.y < map_lo.y + 1.0 { to_cells(lo.y - margin_y).floor() as i64 } else { i64::MAX };
+        let want_hi_x = if hi.x > map_hi.x - 1.0 { to_cells(hi.x + margin_x).ceil() as i64 } else { i64::MIN };
+        let want_hi_y = if hi.y > map_hi.y - 1.0 { to_cells(hi.y + margin_y).ceil() as i64 } else { i64::MIN };
         let (ox, oy) = self.origin_coarse;
         let (sx, sy) = (self.size_coarse.0 as i64, self.size_coarse.1 as i64);
         let max = self.max_side_coarse as i64;
