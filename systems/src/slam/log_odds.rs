@@ -5,8 +5,10 @@
 use rove_engine::grid::{GridGeometry, Occupancy, OccupancyGrid};
 use rove_engine::math::{Real, Vec2};
 
-/// The log-odds increments and clamp of a map update.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// The log-odds increments and clamp of a map update, with a table of the probability over the
+/// clamped log-odds range (linear interpolation between 1/1024 steps, error below 1e-7), which
+/// saves an `exp` per updated cell.
+#[derive(Clone, Debug, PartialEq)]
 pub struct UpdateParams {
     /// Added to a cell a beam passes through (negative).
     pub log_odds_free: Real,
@@ -16,6 +18,34 @@ pub struct UpdateParams {
     pub log_odds_min: Real,
     /// Upper clamp.
     pub log_odds_max: Real,
+    probability_table: Vec<Real>,
+}
+
+/// Table entries per unit of log-odds.
+const TABLE_STEPS_PER_UNIT: Real = 1024.0;
+
+impl UpdateParams {
+    /// Parameters from the increments and the clamp (`log_odds_min < 0 < log_odds_max`).
+    pub fn new(log_odds_free: Real, log_odds_occupied: Real, log_odds_min: Real, log_odds_max: Real) -> Self {
+        let span = (log_odds_max - log_odds_min).max(0.0);
+        let steps = (span * TABLE_STEPS_PER_UNIT).ceil() as usize + 2;
+        let probability_table = (0..steps)
+            .map(|i| probability_from_log_odds(log_odds_min + i as Real / TABLE_STEPS_PER_UNIT))
+            .collect();
+        Self { log_odds_free, log_odds_occupied, log_odds_min, log_odds_max, probability_table }
+    }
+
+    /// The probability of a clamped log-odds value, from the table.
+    #[inline]
+    pub fn probability(&self, log_odds: Real) -> Real {
+        let x = (log_odds - self.log_odds_min) * TABLE_STEPS_PER_UNIT;
+        let last = (self.probability_table.len() - 2) as i32;
+        // `as i32` saturates (NaN -> 0); the clamp keeps i + 1 inside.
+        let i = (x as i32).clamp(0, last) as usize;
+        let frac = (x - i as Real).clamp(0.0, 1.0);
+        let (a, b) = (self.probability_table[i], self.probability_table[i + 1]);
+        a + (b - a) * frac
+    }
 }
 
 /// The per-scan stamps of hector's update-index trick: a cell whose stamp equals `mark_free` was
@@ -111,22 +141,22 @@ impl LogOddsGrid {
         self.stamps.fill(0);
     }
 
-    #[inline]
-    fn set_log_odds(&mut self, cell_index: usize, log_odds: Real) {
+    #[inline(always)]
+    fn set_log_odds(&mut self, cell_index: usize, log_odds: Real, params: &UpdateParams) {
         self.log_odds[cell_index] = log_odds;
-        self.probability[cell_index] = probability_from_log_odds(log_odds);
+        self.probability[cell_index] = params.probability(log_odds);
     }
 
-    #[inline]
+    #[inline(always)]
     fn mark_free(&mut self, cell_index: usize, params: &UpdateParams, stamps: UpdateStamps) {
         if self.stamps[cell_index] < stamps.mark_free {
             let l = (self.log_odds[cell_index] + params.log_odds_free).max(params.log_odds_min);
-            self.set_log_odds(cell_index, l);
+            self.set_log_odds(cell_index, l, params);
             self.stamps[cell_index] = stamps.mark_free;
         }
     }
 
-    #[inline]
+    #[inline(always)]
     fn mark_occupied(&mut self, cell_index: usize, params: &UpdateParams, stamps: UpdateStamps) {
         let stamp = self.stamps[cell_index];
         if stamp < stamps.mark_occupied {
@@ -136,7 +166,7 @@ impl LogOddsGrid {
                 l -= params.log_odds_free;
             }
             l = (l + params.log_odds_occupied).clamp(params.log_odds_min, params.log_odds_max);
-            self.set_log_odds(cell_index, l);
+            self.set_log_odds(cell_index, l, params);
             self.stamps[cell_index] = stamps.mark_occupied;
         }
     }
@@ -195,7 +225,7 @@ impl LogOddsGrid {
 
     /// Bilinear interpolation of the probability and its gradient at `centre` (centre
     /// coordinates: cell `(i, j)` at `(i, j)`), eq. 1-3. `None` outside the grid (or NaN).
-    #[inline]
+    #[inline(always)]
     pub fn interpolate(&self, centre: Vec2) -> Option<Interpolated> {
         let w = self.geometry.width as usize;
         // `>= 0` and `< w - 1` are false for NaN, so NaN is rejected here too.
@@ -206,14 +236,15 @@ impl LogOddsGrid {
         {
             return None;
         }
-        let ix = centre.x as usize;
-        let iy = centre.y as usize;
+        // f32 -> i32 is one instruction plus a saturation fix-up; f32 -> usize costs several.
+        let ix = centre.x as i32;
+        let iy = centre.y as i32;
         let fx = centre.x - ix as Real;
         let fy = centre.y - iy as Real;
-        let i = iy * w + ix;
-        let p = &self.probability;
-        let (p00, p10) = (p[i], p[i + 1]);
-        let (p01, p11) = (p[i + w], p[i + w + 1]);
+        let i = iy as usize * w + ix as usize;
+        let lower = &self.probability[i..i + 2];
+        let upper = &self.probability[i + w..i + w + 2];
+        let (p00, p10, p01, p11) = (lower[0], lower[1], upper[0], upper[1]);
         let (gx, gy) = (1.0 - fx, 1.0 - fy);
         Some(Interpolated {
             value: (p00 * gx + p10 * fx) * gy + (p01 * gx + p11 * fx) * fy,
@@ -282,7 +313,7 @@ mod tests {
     use super::*;
 
     fn params() -> UpdateParams {
-        UpdateParams { log_odds_free: -0.4, log_odds_occupied: 2.2, log_odds_min: -2.0, log_odds_max: 3.5 }
+        UpdateParams::new(-0.4, 2.2, -2.0, 3.5)
     }
 
     fn grid(w: u32, h: u32) -> LogOddsGrid {
@@ -306,6 +337,17 @@ mod tests {
         // Another beam of the same scan ending in a cell marked free: free is undone.
         g.trace_beam(Vec2::new(3.5, 5.5), Vec2::new(3.5, 0.5), true, &params(), stamps);
         assert!((g.log_odds_at(3, 0) - 2.2).abs() < 1e-6, "free undone, then occupied: {}", g.log_odds_at(3, 0));
+    }
+
+    #[test]
+    fn probability_table_is_accurate() {
+        let p = params();
+        for k in 0..=5500 {
+            let l = -2.0 + k as f32 * 0.001;
+            assert!((p.probability(l) - probability_from_log_odds(l)).abs() < 1e-6, "at {l}");
+        }
+        assert!((p.probability(-5.0) - probability_from_log_odds(-2.0)).abs() < 1e-6);
+        assert!(p.probability(f32::NAN).is_finite());
     }
 
     #[test]

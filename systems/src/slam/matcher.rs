@@ -64,42 +64,96 @@ impl HectorMatcher {
     /// Matches `points_in_sensor` (beam end points in the sensor frame) against `pyramid`,
     /// starting at `guess` (world from sensor), coarsest level first.
     pub fn match_scan(&self, points_in_sensor: &[Vec2], pyramid: &MapPyramid, guess: Pose2) -> ScanMatch {
-        let mut pose = guess;
+        self.match_scan_from(points_in_sensor, pyramid, &[guess]).0
+    }
+
+    /// Like [`HectorMatcher::match_scan`] from several guesses: each is refined on the coarsest
+    /// level, and only the best fit there (highest score) is refined down to the finest. Returns
+    /// the match and the index of the guess it came from. `guesses` must not be empty.
+    pub fn match_scan_from(&self, points_in_sensor: &[Vec2], pyramid: &MapPyramid, guesses: &[Pose2]) -> (ScanMatch, usize) {
+        let coarsest = pyramid.num_levels() - 1;
         let mut iterations = 0;
-        let mut converged = false;
-        let mut last = Normal { h: [[0.0; 3]; 3], g: [0.0; 3], residual_sum: 0.0, count: 0 };
-        let mut last_cell = pyramid.finest().geometry().cell_m;
-        for level in (0..pyramid.num_levels()).rev() {
-            let grid = pyramid.level(level);
-            let geometry = *grid.geometry();
-            let inv_cell = 1.0 / geometry.cell_m;
-            let max_iterations = if level == 0 { self.iterations_finest } else { self.iterations_coarse };
-            // Pose in the centre coordinates of this level: cell (i, j) sits at (i, j).
-            let mut t = (pose.translation() - geometry.origin_m) * inv_cell - Vec2::splat(0.5);
-            let mut theta = pose.theta;
-            converged = false;
-            for _ in 0..max_iterations {
-                iterations += 1;
-                let normal = accumulate(points_in_sensor, grid, t, theta, inv_cell);
-                let step = solve(&normal);
-                last = normal;
-                last_cell = geometry.cell_m;
-                let Some(mut step) = step else { break };
-                step[2] = step[2].clamp(-self.max_rotation_step_rad as f64, self.max_rotation_step_rad as f64);
-                t += Vec2::new(step[0] as Real, step[1] as Real);
-                theta = wrap_angle(theta + step[2] as Real);
-                let eps = self.convergence_epsilon as f64;
-                if step[0].abs() < eps && step[1].abs() < eps && step[2].abs() < eps * 0.1 {
-                    converged = true;
-                    break;
-                }
+        let mut best: Option<(LevelResult, usize)> = None;
+        for (index, guess) in guesses.iter().enumerate() {
+            let result = self.run_level(points_in_sensor, pyramid, coarsest, *guess);
+            iterations += result.iterations;
+            let better = match &best {
+                None => true,
+                Some((b, _)) => result.score() > b.score(),
+            };
+            if better {
+                best = Some((result, index));
             }
-            let translation = (t + Vec2::splat(0.5)) * geometry.cell_m + geometry.origin_m;
-            pose = Pose2::new(translation.x, translation.y, theta);
         }
+        let Some((mut result, index)) = best else {
+            // No guess: nothing to match; report an empty match at the origin.
+            let empty = Normal { h: [[0.0; 3]; 3], g: [0.0; 3], residual_sum: 0.0, count: 0 };
+            let result = LevelResult { pose: Pose2::IDENTITY, last: empty, cell_m: 1.0, iterations: 0, converged: false };
+            return (result.into_match(0), 0);
+        };
+        for level in (0..coarsest).rev() {
+            let next = self.run_level(points_in_sensor, pyramid, level, result.pose);
+            iterations += next.iterations;
+            result = next;
+        }
+        (result.into_match(iterations), index)
+    }
+
+    /// Gauss-Newton iterations on one level from `guess`.
+    fn run_level(&self, points_in_sensor: &[Vec2], pyramid: &MapPyramid, level: usize, guess: Pose2) -> LevelResult {
+        let grid = pyramid.level(level);
+        let geometry = *grid.geometry();
+        let inv_cell = 1.0 / geometry.cell_m;
+        let max_iterations = if level == 0 { self.iterations_finest } else { self.iterations_coarse };
+        // Pose in the centre coordinates of this level: cell (i, j) sits at (i, j).
+        let mut t = (guess.translation() - geometry.origin_m) * inv_cell - Vec2::splat(0.5);
+        let mut theta = guess.theta;
+        let mut converged = false;
+        let mut iterations = 0;
+        let mut last = Normal { h: [[0.0; 3]; 3], g: [0.0; 3], residual_sum: 0.0, count: 0 };
+        let eps = self.convergence_epsilon as f64;
+        let max_rot = self.max_rotation_step_rad as f64;
+        for _ in 0..max_iterations {
+            iterations += 1;
+            last = accumulate(points_in_sensor, grid, t, theta, inv_cell);
+            let Some(mut step) = solve(&last) else { break };
+            step[2] = step[2].clamp(-max_rot, max_rot);
+            t += Vec2::new(step[0] as Real, step[1] as Real);
+            theta = wrap_angle(theta + step[2] as Real);
+            if step[0].abs() < eps && step[1].abs() < eps && step[2].abs() < eps * 0.1 {
+                converged = true;
+                break;
+            }
+        }
+        let translation = (t + Vec2::splat(0.5)) * geometry.cell_m + geometry.origin_m;
+        LevelResult {
+            pose: Pose2::new(translation.x, translation.y, theta),
+            last,
+            cell_m: geometry.cell_m,
+            iterations,
+            converged,
+        }
+    }
+}
+
+/// The outcome of the iterations on one level.
+struct LevelResult {
+    pose: Pose2,
+    last: Normal,
+    cell_m: Real,
+    iterations: usize,
+    converged: bool,
+}
+
+impl LevelResult {
+    fn score(&self) -> f64 {
+        self.last.count as f64 - self.last.residual_sum
+    }
+
+    fn into_match(self, iterations: usize) -> ScanMatch {
         // The Hessian in world units: translation derivatives are per cell, so divide by cell.
-        let s = 1.0 / last_cell as f64;
-        let mut hessian = last.h;
+        let s = 1.0 / self.cell_m as f64;
+        let mut hessian = self.last.h;
         for (r, row) in hessian.iter_mut().enumerate() {
             for (c, value) in row.iter_mut().enumerate() {
                 let fr = if r < 2 { s } else { 1.0 };
@@ -107,17 +161,23 @@ impl HectorMatcher {
                 *value *= fr * fc;
             }
         }
+        let last = &self.last;
         ScanMatch {
-            pose,
+            pose: self.pose,
             hessian,
             mean_residual: if last.count > 0 { last.residual_sum / last.count as f64 } else { 1.0 },
             points_in_map: last.count,
             score: last.count as f64 - last.residual_sum,
             iterations,
-            converged,
+            converged: self.converged,
         }
     }
 }
+
+/// Points per block of f32 partial sums; the blocks are summed in f64. Keeps the inner loop in
+/// registers (nine f64 accumulators plus temporaries spill) at a rounding error of a few f32 ulps
+/// per block, far below the f64 total's needs.
+const BLOCK: usize = 32;
 
 /// Accumulates `H` and `g` (eq. 10-11) for the pose `(t, theta)` in centre coordinates.
 #[inline]
@@ -129,30 +189,45 @@ fn accumulate(
     inv_cell: Real,
 ) -> Normal {
     let (sin, cos) = theta.sin_cos();
+    // The rotation scaled to cell units, applied to points in metres.
+    let (sin_c, cos_c) = (sin * inv_cell, cos * inv_cell);
     let mut h = [0.0f64; 6];
     let mut g = [0.0f64; 3];
     let mut residual_sum = 0.0f64;
     let mut count = 0usize;
-    for p in points_in_sensor {
-        let px = p.x * inv_cell;
-        let py = p.y * inv_cell;
-        let q = Vec2::new(cos * px - sin * py + t.x, sin * px + cos * py + t.y);
-        let Some(m) = grid.interpolate(q) else { continue };
-        let residual = (1.0 - m.value) as f64;
-        let dx = m.d_dx as f64;
-        let dy = m.d_dy as f64;
-        let dtheta = ((-sin * px - cos * py) * m.d_dx + (cos * px - sin * py) * m.d_dy) as f64;
-        g[0] += dx * residual;
-        g[1] += dy * residual;
-        g[2] += dtheta * residual;
-        h[0] += dx * dx;
-        h[1] += dx * dy;
-        h[2] += dx * dtheta;
-        h[3] += dy * dy;
-        h[4] += dy * dtheta;
-        h[5] += dtheta * dtheta;
-        residual_sum += residual;
-        count += 1;
+    for block in points_in_sensor.chunks(BLOCK) {
+        let mut hb = [0.0f32; 6];
+        let mut gb = [0.0f32; 3];
+        let mut rb = 0.0f32;
+        let mut nb = 0usize;
+        for p in block {
+            // Rotated point (cell units), relative to the pose.
+            let rx = cos_c * p.x - sin_c * p.y;
+            let ry = sin_c * p.x + cos_c * p.y;
+            let Some(m) = grid.interpolate(Vec2::new(rx + t.x, ry + t.y)) else { continue };
+            let residual = 1.0 - m.value;
+            // d(R p)/d(theta) = (-ry, rx).
+            let dtheta = -ry * m.d_dx + rx * m.d_dy;
+            gb[0] += m.d_dx * residual;
+            gb[1] += m.d_dy * residual;
+            gb[2] += dtheta * residual;
+            hb[0] += m.d_dx * m.d_dx;
+            hb[1] += m.d_dx * m.d_dy;
+            hb[2] += m.d_dx * dtheta;
+            hb[3] += m.d_dy * m.d_dy;
+            hb[4] += m.d_dy * dtheta;
+            hb[5] += dtheta * dtheta;
+            rb += residual;
+            nb += 1;
+        }
+        for k in 0..6 {
+            h[k] += hb[k] as f64;
+        }
+        for k in 0..3 {
+            g[k] += gb[k] as f64;
+        }
+        residual_sum += rb as f64;
+        count += nb;
     }
     Normal {
         h: [[h[0], h[1], h[2]], [h[1], h[3], h[4]], [h[2], h[4], h[5]]],

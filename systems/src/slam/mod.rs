@@ -286,33 +286,28 @@ impl HectorSlam {
             };
         }
 
-        let mut matched = self.matcher.match_scan(&self.hits_in_sensor, pyramid, guess);
-        let mut chosen_guess = guess;
-        let mut iterations = matched.iterations;
-        let mut alternative = false;
+        // Odometry that disagrees with the recent motion may have stalled or jumped: then also try
+        // the constant-velocity guess and no motion; the best fit on the coarsest level wins.
+        let mut guesses = [guess; 3];
+        let mut num_guesses = 1;
         if delta.is_some() && self.config.use_odometry_guess {
-            // Odometry that disagrees with the recent motion may have stalled or jumped: also try
-            // the constant-velocity guess and no motion, and keep the best fit.
             let constant_velocity = self.pose.compose(&self.last_motion);
             let differs = |a: &Pose2, b: &Pose2| {
                 (a.translation() - b.translation()).length() > self.config.alternative_guess_m
                     || wrap_angle(a.theta - b.theta).abs() > self.config.alternative_guess_rad
             };
             if differs(&guess, &constant_velocity) {
-                for candidate in [constant_velocity, self.pose] {
-                    if candidate != guess && (candidate == constant_velocity || differs(&candidate, &constant_velocity)) {
-                        let other = self.matcher.match_scan(&self.hits_in_sensor, pyramid, candidate);
-                        iterations += other.iterations;
-                        if other.score > matched.score {
-                            matched = other;
-                            chosen_guess = candidate;
-                            alternative = true;
-                        }
-                    }
+                guesses[1] = constant_velocity;
+                num_guesses = 2;
+                if differs(&self.pose, &constant_velocity) && differs(&self.pose, &guess) {
+                    guesses[2] = self.pose;
+                    num_guesses = 3;
                 }
             }
         }
-        matched.iterations = iterations;
+        let (matched, guess_index) = self.matcher.match_scan_from(&self.hits_in_sensor, pyramid, &guesses[..num_guesses]);
+        let chosen_guess = guesses[guess_index];
+        let alternative = guess_index > 0;
         let (status, pose, mut quality) =
             judge_match(&self.config, &matched, chosen_guess, delta.is_some(), points);
         quality.alternative_guess = alternative;

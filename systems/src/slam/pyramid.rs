@@ -46,12 +46,12 @@ impl MapPyramid {
             origin_coarse,
             size_coarse: (side, side),
             max_side_coarse,
-            params: UpdateParams {
-                log_odds_free: config.log_odds_free(),
-                log_odds_occupied: config.log_odds_occupied(),
-                log_odds_min: config.log_odds_min,
-                log_odds_max: config.log_odds_max,
-            },
+            params: UpdateParams::new(
+                config.log_odds_free(),
+                config.log_odds_occupied(),
+                config.log_odds_min,
+                config.log_odds_max,
+            ),
             update_counter: 0,
             ends_in_world: Vec::new(),
         };
@@ -198,13 +198,13 @@ impl MapPyramid {
         }
         self.grow_to_include(lo, hi);
         let stamps = self.next_stamps();
-        let params = self.params;
+        let params = &self.params;
         let num_hits = hits_in_sensor.len();
         for grid in &mut self.levels {
             let g = *grid.geometry();
             let start = g.world_to_grid(origin);
             for (i, end) in ends.iter().enumerate() {
-                grid.trace_beam(start, g.world_to_grid(*end), i < num_hits, &params, stamps);
+                grid.trace_beam(start, g.world_to_grid(*end), i < num_hits, params, stamps);
             }
         }
         self.ends_in_world = ends;
