@@ -42,7 +42,8 @@ impl UpdateParams {
         let last = (self.probability_table.len() - 2) as i32;
         // `as i32` saturates (NaN -> 0); the clamp keeps i + 1 inside.
         let i = (x as i32).clamp(0, last) as usize;
-        let frac = (x - i as Real).clamp(0.0, 1.0);
+        // `max`/`min` (unlike `clamp`) map NaN to a bound.
+        let frac = (x - i as Real).max(0.0).min(1.0);
         let (a, b) = (self.probability_table[i], self.probability_table[i + 1]);
         a + (b - a) * frac
     }
