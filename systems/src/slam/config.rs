@@ -35,8 +35,8 @@ pub struct HectorConfig {
     pub iterations_coarse: usize,
     /// Gauss-Newton iterations on the finest level. Default 6 (hector: 1 + 5).
     pub iterations_finest: usize,
-    /// A level stops iterating when the step is below this, in cells of that level (translation)
-    /// and in radians divided by 10 (rotation). Default 0.01.
+    /// A level stops iterating when the step moves the pose less than this many cells of that
+    /// level, and the rotation step moves a point 2 m away less than this many cells. Default 0.05.
     pub convergence_epsilon: Real,
     /// Largest rotation of one Gauss-Newton step, radians. Default 0.2 (as hector).
     pub max_rotation_step_rad: Real,
@@ -45,6 +45,10 @@ pub struct HectorConfig {
     /// Beams longer than this are ignored for matching and marking, metres (hector's
     /// `laser_max_dist`). Default 30.
     pub range_max_m: Real,
+    /// An end point closer than this to the previous kept end point (in beam order) is dropped
+    /// for matching and mapping, metres; 0 keeps all. Dense beams on near walls add cost but no
+    /// information at the finest cell size. Default 0.05 (one finest cell); hector keeps all.
+    pub min_point_spacing_m: Real,
     /// A beam with no return clears the cells along it up to this range (marking nothing
     /// occupied), metres; 0 disables. Default 0 (hector ignores such beams).
     pub no_return_clear_range_m: Real,
@@ -65,10 +69,16 @@ pub struct HectorConfig {
     /// motion) differ by more than this rotation, radians, or [`Self::alternative_guess_m`],
     /// metres, the scan is matched from both (and from the previous estimate) and the best fit
     /// kept. Guards against odometry that stalls and then catches up in one jump, as MIT CSAIL's
-    /// does. Default 0.1 rad.
+    /// does. Default 0.05 rad.
     pub alternative_guess_rad: Real,
-    /// See [`Self::alternative_guess_rad`]; metres. Default 0.15.
+    /// See [`Self::alternative_guess_rad`]; metres. Default 0.1.
     pub alternative_guess_m: Real,
+    /// With alternative guesses, the constant-velocity guess is also tried turned by
+    /// `k * alternative_rotation_step_rad` for `k = ±1 ..= ±alternative_rotation_steps` (the robot
+    /// may turn faster than before while the odometry stalls), radians. Default 0.15.
+    pub alternative_rotation_step_rad: Real,
+    /// See [`Self::alternative_rotation_step_rad`]. Default 2.
+    pub alternative_rotation_steps: usize,
     /// A match is rejected (the guess is kept) when its mean residual `1 - M` is above this.
     /// Default 0.8.
     pub max_mean_residual: f64,
@@ -93,17 +103,20 @@ impl Default for HectorConfig {
             use_odometry_guess: true,
             iterations_coarse: 4,
             iterations_finest: 6,
-            convergence_epsilon: 0.01,
+            convergence_epsilon: 0.05,
             max_rotation_step_rad: 0.2,
             range_min_m: 0.1,
             range_max_m: 30.0,
+            min_point_spacing_m: 0.05,
             no_return_clear_range_m: 0.0,
             min_points: 20,
             initial_map_size_m: 40.0,
             max_map_side_cells: 8192,
             degenerate_eigen_ratio: 0.02,
-            alternative_guess_rad: 0.1,
-            alternative_guess_m: 0.15,
+            alternative_guess_rad: 0.05,
+            alternative_guess_m: 0.1,
+            alternative_rotation_step_rad: 0.15,
+            alternative_rotation_steps: 2,
             max_mean_residual: 0.8,
             max_correction_m: 0.5,
             max_correction_rad: 0.35,
@@ -142,8 +155,11 @@ impl HectorConfig {
             return fail("initial_map_size_m must be positive");
         }
         let coarse_factor = 1u32 << (self.levels - 1);
-        if self.max_map_side_cells < 16 * coarse_factor {
-            return fail("max_map_side_cells too small for the number of levels");
+        if self.max_map_side_cells < 16 * coarse_factor || self.max_map_side_cells > 16384 {
+            return fail("max_map_side_cells must be in 16 * 2^(levels - 1) ..= 16384");
+        }
+        if !(self.min_point_spacing_m.is_finite() && self.min_point_spacing_m >= 0.0) {
+            return fail("min_point_spacing_m must be finite and >= 0");
         }
         if !self.no_return_clear_range_m.is_finite() || self.no_return_clear_range_m < 0.0 {
             return fail("no_return_clear_range_m must be finite and >= 0");

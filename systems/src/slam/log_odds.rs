@@ -150,10 +150,15 @@ impl LogOddsGrid {
 
     #[inline(always)]
     fn mark_free(&mut self, cell_index: usize, params: &UpdateParams, stamps: UpdateStamps) {
-        if self.stamps[cell_index] < stamps.mark_free {
-            let l = (self.log_odds[cell_index] + params.log_odds_free).max(params.log_odds_min);
-            self.set_log_odds(cell_index, l, params);
-            self.stamps[cell_index] = stamps.mark_free;
+        let stamp = &mut self.stamps[cell_index];
+        if *stamp < stamps.mark_free {
+            *stamp = stamps.mark_free;
+            let old = self.log_odds[cell_index];
+            // Most free cells of a revisited area sit at the clamp: nothing to recompute.
+            if old > params.log_odds_min {
+                let l = (old + params.log_odds_free).max(params.log_odds_min);
+                self.set_log_odds(cell_index, l, params);
+            }
         }
     }
 
@@ -187,35 +192,29 @@ impl LogOddsGrid {
         let w = self.geometry.width as Real;
         let h = self.geometry.height as Real;
         let Some((a, b, end_clipped)) = clip_segment(start, end, w, h) else { return };
-        let (mut x, mut y) = (a.x as i32, a.y as i32);
-        let (x1, y1) = (b.x as i32, b.y as i32);
         let width = self.geometry.width as i32;
         let max_x = width - 1;
         let max_y = self.geometry.height as i32 - 1;
         // Clipping keeps both ends inside; the clamp is a guard against float rounding.
-        x = x.clamp(0, max_x);
-        y = y.clamp(0, max_y);
-        let (x1, y1) = (x1.clamp(0, max_x), y1.clamp(0, max_y));
-        let dx = (x1 - x).abs();
-        let dy = -(y1 - y).abs();
-        let sx = if x < x1 { 1 } else { -1 };
-        let sy = if y < y1 { 1 } else { -1 };
-        let step_y = sy as isize * width as isize;
-        let mut err = dx + dy;
-        let mut cell_index = (y * width + x) as isize;
-        while x != x1 || y != y1 {
+        let (x0, y0) = ((a.x as i32).clamp(0, max_x), (a.y as i32).clamp(0, max_y));
+        let (x1, y1) = ((b.x as i32).clamp(0, max_x), (b.y as i32).clamp(0, max_y));
+        // Integer DDA: one cell per step along the major axis, the minor axis advanced by a 32.32
+        // fixed-point slope, starting at half a cell so it rounds like Bresenham. Branch-free steps.
+        let (dx, dy) = (x1 - x0, y1 - y0);
+        let step_x = dx.signum() as isize;
+        let step_y = dy.signum() as isize * width as isize;
+        let (major, minor, n, minor_len) =
+            if dx.abs() >= dy.abs() { (step_x, step_y, dx.abs(), dy.abs()) } else { (step_y, step_x, dy.abs(), dx.abs()) };
+        const ONE: u64 = 1 << 32;
+        let slope = if n > 0 { ((minor_len as u64) << 32) / n as u64 } else { 0 };
+        let mut frac = ONE / 2;
+        let mut cell_index = y0 as isize * width as isize + x0 as isize;
+        for _ in 0..n {
             self.mark_free(cell_index as usize, params, stamps);
-            let e2 = 2 * err;
-            if e2 >= dy {
-                err += dy;
-                x += sx;
-                cell_index += sx as isize;
-            }
-            if e2 <= dx {
-                err += dx;
-                y += sy;
-                cell_index += step_y;
-            }
+            frac += slope;
+            let carry = (frac >> 32) as isize;
+            frac &= ONE - 1;
+            cell_index += major + carry * minor;
         }
         if end_is_hit && !end_clipped {
             self.mark_occupied(cell_index as usize, params, stamps);

@@ -120,7 +120,9 @@ impl HectorMatcher {
             step[2] = step[2].clamp(-max_rot, max_rot);
             t += Vec2::new(step[0] as Real, step[1] as Real);
             theta = wrap_angle(theta + step[2] as Real);
-            if step[0].abs() < eps && step[1].abs() < eps && step[2].abs() < eps * 0.1 {
+            // Rotation converges when it moves a point at 2 m by less than `eps` cells.
+            let rotation_cells = step[2].abs() * 2.0 * inv_cell as f64;
+            if step[0].abs() < eps && step[1].abs() < eps && rotation_cells < eps {
                 converged = true;
                 break;
             }

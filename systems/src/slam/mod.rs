@@ -136,6 +136,8 @@ pub struct HectorSlam {
     last_motion: Pose2,
     last_map_update_pose: Option<Pose2>,
     beams: BeamTable,
+    /// Scratch: the initial guesses of one match.
+    guesses: Vec<Pose2>,
     hits_in_sensor: Vec<Vec2>,
     clears_in_sensor: Vec<Vec2>,
     scans: usize,
@@ -154,6 +156,7 @@ impl HectorSlam {
             last_motion: Pose2::IDENTITY,
             last_map_update_pose: None,
             beams: BeamTable::default(),
+            guesses: Vec::new(),
             hits_in_sensor: Vec::new(),
             clears_in_sensor: Vec::new(),
             scans: 0,
@@ -199,10 +202,17 @@ impl HectorSlam {
         let range_min = self.config.range_min_m.max(scan.range_min_m);
         let range_max = self.config.range_max_m;
         let clear_range = self.config.no_return_clear_range_m;
+        let spacing_sq = self.config.min_point_spacing_m * self.config.min_point_spacing_m;
+        let mut last_kept = Vec2::splat(Real::INFINITY);
         for (&range, &direction) in scan.ranges_m.iter().zip(&self.beams.directions) {
             if range.is_finite() && range >= range_min && range < scan.range_max_m {
                 if range <= range_max {
-                    self.hits_in_sensor.push(direction * range);
+                    let point = direction * range;
+                    if spacing_sq > 0.0 && point.distance_squared(last_kept) < spacing_sq {
+                        continue;
+                    }
+                    last_kept = point;
+                    self.hits_in_sensor.push(point);
                 } else if clear_range > 0.0 {
                     self.clears_in_sensor.push(direction * clear_range.min(range_max));
                 }
@@ -288,8 +298,9 @@ impl HectorSlam {
 
         // Odometry that disagrees with the recent motion may have stalled or jumped: then also try
         // the constant-velocity guess and no motion; the best fit on the coarsest level wins.
-        let mut guesses = [guess; 3];
-        let mut num_guesses = 1;
+        let mut guesses = std::mem::take(&mut self.guesses);
+        guesses.clear();
+        guesses.push(guess);
         if delta.is_some() && self.config.use_odometry_guess {
             let constant_velocity = self.pose.compose(&self.last_motion);
             let differs = |a: &Pose2, b: &Pose2| {
@@ -297,16 +308,20 @@ impl HectorSlam {
                     || wrap_angle(a.theta - b.theta).abs() > self.config.alternative_guess_rad
             };
             if differs(&guess, &constant_velocity) {
-                guesses[1] = constant_velocity;
-                num_guesses = 2;
+                guesses.push(constant_velocity);
+                let steps = self.config.alternative_rotation_steps as i32;
+                for k in (-steps..=steps).filter(|&k| k != 0) {
+                    let turn = k as Real * self.config.alternative_rotation_step_rad;
+                    guesses.push(Pose2::new(constant_velocity.x, constant_velocity.y, constant_velocity.theta + turn));
+                }
                 if differs(&self.pose, &constant_velocity) && differs(&self.pose, &guess) {
-                    guesses[2] = self.pose;
-                    num_guesses = 3;
+                    guesses.push(self.pose);
                 }
             }
         }
-        let (matched, guess_index) = self.matcher.match_scan_from(&self.hits_in_sensor, pyramid, &guesses[..num_guesses]);
+        let (matched, guess_index) = self.matcher.match_scan_from(&self.hits_in_sensor, pyramid, &guesses);
         let chosen_guess = guesses[guess_index];
+        self.guesses = guesses;
         let alternative = guess_index > 0;
         let (status, pose, mut quality) =
             judge_match(&self.config, &matched, chosen_guess, delta.is_some(), points);
