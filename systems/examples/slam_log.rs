@@ -25,6 +25,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let no_odom = args.iter().any(|a| a == "--no-odom");
     let positional: Vec<&String> = args.iter().filter(|a| !a.starts_with("--")).collect();
+    let args = args.clone();
     let data = std::env::var_os("ROVE_DATA")
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data"));
@@ -33,7 +34,31 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let r = log.with_extension("relations");
         r.exists().then_some(r)
     });
-    let options = OfflineOptions { use_odometry: !no_odom, relations, ..OfflineOptions::default() };
+    let mut options = OfflineOptions { use_odometry: !no_odom, relations, ..OfflineOptions::default() };
+    // `--set key=value` overrides a few settings, for exploring them on data/ (never on eval/).
+    for setting in args.iter().filter_map(|a| a.strip_prefix("--set=")) {
+        let (key, value) = setting.split_once('=').ok_or("--set=key=value")?;
+        let v: f32 = value.parse()?;
+        let c = &mut options.config;
+        match key {
+            "initial_map_size_m" => c.initial_map_size_m = v,
+            "convergence_epsilon" => c.convergence_epsilon = v,
+            "min_point_spacing_m" => c.min_point_spacing_m = v,
+            "range_max_m" => c.range_max_m = v,
+            "map_update_distance_m" => c.map_update_distance_m = v,
+            "map_update_angle_rad" => c.map_update_angle_rad = v,
+            "log_odds_min" => c.log_odds_min = v,
+            "log_odds_max" => c.log_odds_max = v,
+            "alternative_guess_rad" => c.alternative_guess_rad = v,
+            "alternative_rotation_steps" => c.alternative_rotation_steps = v as usize,
+            "iterations_coarse" => c.iterations_coarse = v as usize,
+            "iterations_finest" => c.iterations_finest = v as usize,
+            "no_return_clear_range_m" => c.no_return_clear_range_m = v,
+            "cell_m" => c.cell_m = v,
+            "levels" => c.levels = v as usize,
+            _ => return Err(format!("unknown setting {key}").into()),
+        }
+    }
     let report = run_log(&log, &options, &mut |_, _| {})?;
     println!(
         "{} scans, {} map updates, {} rejected, {} degenerate, {:.4} ms/scan, {:.3} s SLAM total, {:.1} iterations/scan",
