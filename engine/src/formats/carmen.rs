@@ -31,7 +31,7 @@ pub const FLASER_MAX_RANGE_M: Real = 80.0;
 #[derive(Debug, thiserror::Error)]
 pub enum CarmenError {
     /// The file could not be opened or read.
-    #[error("{path}: cannot read CARMEN log: {source}")]
+    #[error("{path}: cannot read CARMEN log")]
     Io {
         /// The log file.
         path: PathBuf,

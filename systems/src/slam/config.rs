@@ -77,7 +77,7 @@ pub struct HectorConfig {
     /// `k * alternative_rotation_step_rad` for `k = ±1 ..= ±alternative_rotation_steps` (the robot
     /// may turn faster than before while the odometry stalls), radians. Default 0.15.
     pub alternative_rotation_step_rad: Real,
-    /// See [`Self::alternative_rotation_step_rad`]. Default 2.
+    /// See [`Self::alternative_rotation_step_rad`]. Default 1.
     pub alternative_rotation_steps: usize,
     /// A match is rejected (the guess is kept) when its mean residual `1 - M` is above this.
     /// Default 0.8.
@@ -116,7 +116,7 @@ impl Default for HectorConfig {
             alternative_guess_rad: 0.05,
             alternative_guess_m: 0.1,
             alternative_rotation_step_rad: 0.15,
-            alternative_rotation_steps: 2,
+            alternative_rotation_steps: 1,
             max_mean_residual: 0.8,
             max_correction_m: 0.5,
             max_correction_rad: 0.35,

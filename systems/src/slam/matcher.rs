@@ -197,36 +197,55 @@ fn accumulate(
     let mut g = [0.0f64; 3];
     let mut residual_sum = 0.0f64;
     let mut count = 0usize;
+    let w = grid.geometry().width as usize;
+    let max_x = (grid.geometry().width - 1) as Real;
+    let max_y = (grid.geometry().height - 1) as Real;
+    let probability = grid.probabilities();
     for block in points_in_sensor.chunks(BLOCK) {
-        let mut hb = [0.0f32; 6];
-        let mut gb = [0.0f32; 3];
+        let (mut h0, mut h1, mut h2, mut h3, mut h4, mut h5) = (0.0f32, 0.0f32, 0.0f32, 0.0f32, 0.0f32, 0.0f32);
+        let (mut g0, mut g1, mut g2) = (0.0f32, 0.0f32, 0.0f32);
         let mut rb = 0.0f32;
         let mut nb = 0usize;
         for p in block {
             // Rotated point (cell units), relative to the pose.
             let rx = cos_c * p.x - sin_c * p.y;
             let ry = sin_c * p.x + cos_c * p.y;
-            let Some(m) = grid.interpolate(Vec2::new(rx + t.x, ry + t.y)) else { continue };
-            let residual = 1.0 - m.value;
+            let (cx, cy) = (rx + t.x, ry + t.y);
+            // Outside the grid (or NaN: every comparison is false): no contribution.
+            if !(cx >= 0.0 && cy >= 0.0 && cx < max_x && cy < max_y) {
+                continue;
+            }
+            let (ix, iy) = (cx as i32, cy as i32);
+            let (fx, fy) = (cx - ix as Real, cy - iy as Real);
+            let i = iy as usize * w + ix as usize;
+            let (Some(lower), Some(upper)) = (probability.get(i..i + 2), probability.get(i + w..i + w + 2)) else {
+                continue;
+            };
+            let (p00, p10, p01, p11) = (lower[0], lower[1], upper[0], upper[1]);
+            let (gx, gy) = (1.0 - fx, 1.0 - fy);
+            let value = (p00 * gx + p10 * fx) * gy + (p01 * gx + p11 * fx) * fy;
+            let d_dx = (p10 - p00) * gy + (p11 - p01) * fy;
+            let d_dy = (p01 - p00) * gx + (p11 - p10) * fx;
+            let residual = 1.0 - value;
             // d(R p)/d(theta) = (-ry, rx).
-            let dtheta = -ry * m.d_dx + rx * m.d_dy;
-            gb[0] += m.d_dx * residual;
-            gb[1] += m.d_dy * residual;
-            gb[2] += dtheta * residual;
-            hb[0] += m.d_dx * m.d_dx;
-            hb[1] += m.d_dx * m.d_dy;
-            hb[2] += m.d_dx * dtheta;
-            hb[3] += m.d_dy * m.d_dy;
-            hb[4] += m.d_dy * dtheta;
-            hb[5] += dtheta * dtheta;
+            let dtheta = rx * d_dy - ry * d_dx;
+            g0 += d_dx * residual;
+            g1 += d_dy * residual;
+            g2 += dtheta * residual;
+            h0 += d_dx * d_dx;
+            h1 += d_dx * d_dy;
+            h2 += d_dx * dtheta;
+            h3 += d_dy * d_dy;
+            h4 += d_dy * dtheta;
+            h5 += dtheta * dtheta;
             rb += residual;
             nb += 1;
         }
-        for k in 0..6 {
-            h[k] += hb[k] as f64;
+        for (sum, part) in h.iter_mut().zip([h0, h1, h2, h3, h4, h5]) {
+            *sum += part as f64;
         }
-        for k in 0..3 {
-            g[k] += gb[k] as f64;
+        for (sum, part) in g.iter_mut().zip([g0, g1, g2]) {
+            *sum += part as f64;
         }
         residual_sum += rb as f64;
         count += nb;

@@ -51,7 +51,7 @@ pub enum OfflineError {
     #[error(transparent)]
     Config(#[from] ConfigError),
     /// An output could not be written.
-    #[error("{path}: cannot write: {source}")]
+    #[error("{path}: cannot write")]
     Write {
         /// The file.
         path: PathBuf,

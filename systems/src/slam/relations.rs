@@ -28,7 +28,7 @@ pub struct Relation {
 #[derive(Debug, thiserror::Error)]
 pub enum RelationsError {
     /// The file could not be read.
-    #[error("{path}: cannot read relations: {source}")]
+    #[error("{path}: cannot read relations")]
     Io {
         /// The file.
         path: PathBuf,
