@@ -26,7 +26,12 @@ pub struct GridGeometry {
 impl GridGeometry {
     /// A grid geometry from its parts.
     pub fn new(origin_m: Vec2, cell_m: Real, width: u32, height: u32) -> Self {
-        Self { origin_m, cell_m, width, height }
+        Self {
+            origin_m,
+            cell_m,
+            width,
+            height,
+        }
     }
 
     /// Number of cells.
@@ -44,7 +49,10 @@ impl GridGeometry {
     /// Width and height in metres.
     #[inline]
     pub fn size_m(&self) -> Vec2 {
-        Vec2::new(self.width as Real * self.cell_m, self.height as Real * self.cell_m)
+        Vec2::new(
+            self.width as Real * self.cell_m,
+            self.height as Real * self.cell_m,
+        )
     }
 
     /// Continuous cell coordinates of a world point (cell (0,0) spans [0,1) x [0,1)).
@@ -79,7 +87,10 @@ impl GridGeometry {
     /// Cell coordinates of a row-major index.
     #[inline]
     pub fn coords(&self, cell_index: usize) -> (u32, u32) {
-        ((cell_index % self.width as usize) as u32, (cell_index / self.width as usize) as u32)
+        (
+            (cell_index % self.width as usize) as u32,
+            (cell_index / self.width as usize) as u32,
+        )
     }
 
     /// True when `(x, y)` (signed) lies inside the grid.
@@ -113,7 +124,10 @@ pub struct OccupancyGrid {
 impl OccupancyGrid {
     /// A grid with every cell set to `fill`.
     pub fn filled(geometry: GridGeometry, fill: Occupancy) -> Self {
-        Self { geometry, cells: vec![fill; geometry.len()] }
+        Self {
+            geometry,
+            cells: vec![fill; geometry.len()],
+        }
     }
 
     /// The cell at `(x, y)`; `Unknown` outside the grid.
@@ -166,14 +180,23 @@ mod tests {
     fn world_and_cell_round_trip() {
         let g = GridGeometry::new(Vec2::new(-1.0, -2.0), 0.05, 40, 80);
         let c = g.cell_center(3, 7);
-        assert_eq!(g.cell_of(c), Some((3, 7)), "centre of a cell maps back to it");
-        assert_eq!(g.cell_of(Vec2::new(-1.01, 0.0)), None, "left of the origin is outside");
+        assert_eq!(
+            g.cell_of(c),
+            Some((3, 7)),
+            "centre of a cell maps back to it"
+        );
+        assert_eq!(
+            g.cell_of(Vec2::new(-1.01, 0.0)),
+            None,
+            "left of the origin is outside"
+        );
         assert_eq!(g.coords(g.index(5, 9)), (5, 9));
     }
 
     #[test]
     fn get_outside_is_unknown() {
-        let mut grid = OccupancyGrid::filled(GridGeometry::new(Vec2::ZERO, 1.0, 2, 2), Occupancy::Free);
+        let mut grid =
+            OccupancyGrid::filled(GridGeometry::new(Vec2::ZERO, 1.0, 2, 2), Occupancy::Free);
         grid.set(1, 1, Occupancy::Occupied);
         assert_eq!(grid.get(1, 1), Occupancy::Occupied);
         assert_eq!(grid.get(-1, 0), Occupancy::Unknown);

@@ -36,12 +36,20 @@ pub struct Pose2 {
 
 impl Pose2 {
     /// The identity transform.
-    pub const IDENTITY: Self = Self { x: 0.0, y: 0.0, theta: 0.0 };
+    pub const IDENTITY: Self = Self {
+        x: 0.0,
+        y: 0.0,
+        theta: 0.0,
+    };
 
     /// A pose from its parts; `theta` is wrapped.
     #[inline]
     pub fn new(x: Real, y: Real, theta: Real) -> Self {
-        Self { x, y, theta: wrap_angle(theta) }
+        Self {
+            x,
+            y,
+            theta: wrap_angle(theta),
+        }
     }
 
     /// The translation part.
@@ -72,7 +80,11 @@ impl Pose2 {
     #[inline]
     pub fn inverse(&self) -> Pose2 {
         let (s, c) = self.theta.sin_cos();
-        Pose2::new(-c * self.x - s * self.y, s * self.x - c * self.y, -self.theta)
+        Pose2::new(
+            -c * self.x - s * self.y,
+            s * self.x - c * self.y,
+            -self.theta,
+        )
     }
 
     /// `self^-1 * other`: `other` expressed in the frame of `self`.
@@ -85,7 +97,10 @@ impl Pose2 {
     #[inline]
     pub fn transform_point(&self, point: Vec2) -> Vec2 {
         let (s, c) = self.theta.sin_cos();
-        Vec2::new(self.x + c * point.x - s * point.y, self.y + s * point.x + c * point.y)
+        Vec2::new(
+            self.x + c * point.x - s * point.y,
+            self.y + s * point.x + c * point.y,
+        )
     }
 
     /// Rotates a vector (no translation).
@@ -145,7 +160,10 @@ mod tests {
     fn compose_inverse_is_identity() {
         let p = Pose2::new(1.5, -2.0, 0.7);
         let q = p.inverse().compose(&p);
-        assert!(q.x.abs() < 1e-6 && q.y.abs() < 1e-6 && q.theta.abs() < 1e-6, "{q:?}");
+        assert!(
+            q.x.abs() < 1e-6 && q.y.abs() < 1e-6 && q.theta.abs() < 1e-6,
+            "{q:?}"
+        );
         let r = Pose2::new(-0.3, 0.4, -2.5);
         let back = p.compose(&p.between(&r));
         assert!((back.x - r.x).abs() < 1e-5 && (back.y - r.y).abs() < 1e-5);

@@ -26,7 +26,8 @@ pub struct LaserScan {
 impl LaserScan {
     /// Angle of the last beam, radians.
     pub fn angle_max_rad(&self) -> Real {
-        self.angle_min_rad + self.angle_increment_rad * (self.ranges_m.len().saturating_sub(1)) as Real
+        self.angle_min_rad
+            + self.angle_increment_rad * (self.ranges_m.len().saturating_sub(1)) as Real
     }
 
     /// Angle of beam `beam_index`, radians.
@@ -44,9 +45,11 @@ impl LaserScan {
 
     /// End points of the valid returns, in the robot frame, in beam order.
     pub fn hits_in_robot(&self) -> impl Iterator<Item = Vec2> + '_ {
-        (0..self.ranges_m.len()).filter(|&i| self.is_hit(i)).map(move |i| {
-            let (s, c) = self.beam_angle_rad(i).sin_cos();
-            Vec2::new(c, s) * self.ranges_m[i]
-        })
+        (0..self.ranges_m.len())
+            .filter(|&i| self.is_hit(i))
+            .map(move |i| {
+                let (s, c) = self.beam_angle_rad(i).sin_cos();
+                Vec2::new(c, s) * self.ranges_m[i]
+            })
     }
 }

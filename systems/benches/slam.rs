@@ -33,7 +33,12 @@ fn report_ms_per_scan(name: &str, scans: &[(LaserScan, Option<Pose2>)]) {
         std::hint::black_box(run(scans));
         best = best.min(started.elapsed().as_secs_f64());
     }
-    println!("{name}: best of 5 runs {:.4} ms per scan ({} scans, {:.3} s)", best * 1e3 / scans.len() as f64, scans.len(), best);
+    println!(
+        "{name}: best of 5 runs {:.4} ms per scan ({} scans, {:.3} s)",
+        best * 1e3 / scans.len() as f64,
+        scans.len(),
+        best
+    );
 }
 
 fn csail_scans() -> Option<Vec<(LaserScan, Option<Pose2>)>> {
@@ -42,19 +47,37 @@ fn csail_scans() -> Option<Vec<(LaserScan, Option<Pose2>)>> {
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data"));
     let path = data.join("carmen/mit-csail.clf");
     if !path.exists() {
-        println!("skipping slam/csail_whole_log: {} not found (set ROVE_DATA)", path.display());
+        println!(
+            "skipping slam/csail_whole_log: {} not found (set ROVE_DATA)",
+            path.display()
+        );
         return None;
     }
     let log = carmen::read_log(&path, CarmenOptions::default()).expect("mit-csail.clf parses");
-    Some(log.lasers().map(|l| (l.to_laser_scan(), Some(l.odom_from_laser))).collect())
+    Some(
+        log.lasers()
+            .map(|l| (l.to_laser_scan(), Some(l.odom_from_laser)))
+            .collect(),
+    )
 }
 
 fn synthetic_scans() -> Vec<(LaserScan, Option<Pose2>)> {
     let world = SegmentWorld::indoor();
-    let waypoints = [(-6.0, -4.0), (5.5, -4.0), (8.0, -1.0), (8.5, 0.5), (0.0, 0.5), (-0.5, 4.5), (-7.5, 4.0)];
+    let waypoints = [
+        (-6.0, -4.0),
+        (5.5, -4.0),
+        (8.0, -1.0),
+        (8.5, 0.5),
+        (0.0, 0.5),
+        (-0.5, 4.5),
+        (-7.5, 4.0),
+    ];
     let mut poses = Vec::new();
     for pair in waypoints.windows(2) {
-        let (a, b) = (Vec2::new(pair[0].0, pair[0].1), Vec2::new(pair[1].0, pair[1].1));
+        let (a, b) = (
+            Vec2::new(pair[0].0, pair[0].1),
+            Vec2::new(pair[1].0, pair[1].1),
+        );
         let steps = ((b - a).length() / 0.1) as usize;
         for k in 0..steps {
             let p = a + (b - a) * (k as f32 / steps as f32);
@@ -70,7 +93,13 @@ fn synthetic_scans() -> Vec<(LaserScan, Option<Pose2>)> {
             // Odometry with a 3 % scale error and a small turn bias.
             odom = odom.compose(&Pose2::new(d.x * 1.03, d.y, d.theta * 1.03 + 0.002));
         }
-        let scan = world.scan(pose, 1081, -0.75 * std::f32::consts::PI, 1.5 * std::f32::consts::PI, 30.0);
+        let scan = world.scan(
+            pose,
+            1081,
+            -0.75 * std::f32::consts::PI,
+            1.5 * std::f32::consts::PI,
+            30.0,
+        );
         scans.push((scan, Some(odom)));
     }
     scans

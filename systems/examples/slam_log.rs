@@ -29,12 +29,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let data = std::env::var_os("ROVE_DATA")
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data"));
-    let log = positional.first().map(PathBuf::from).unwrap_or_else(|| data.join("carmen/mit-csail.clf"));
+    let log = positional
+        .first()
+        .map(PathBuf::from)
+        .unwrap_or_else(|| data.join("carmen/mit-csail.clf"));
     let relations = positional.get(1).map(PathBuf::from).or_else(|| {
         let r = log.with_extension("relations");
         r.exists().then_some(r)
     });
-    let mut options = OfflineOptions { use_odometry: !no_odom, relations, ..OfflineOptions::default() };
+    let mut options = OfflineOptions {
+        use_odometry: !no_odom,
+        relations,
+        ..OfflineOptions::default()
+    };
     // `--set key=value` overrides a few settings, for exploring them on data/ (never on eval/).
     for setting in args.iter().filter_map(|a| a.strip_prefix("--set=")) {
         let (key, value) = setting.split_once('=').ok_or("--set=key=value")?;
@@ -71,7 +78,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         report.iterations as f64 / report.trajectory.len().max(1) as f64
     );
     if let Some(out) = std::env::var_os("ROVE_TRAJECTORY_CSV") {
-        std::fs::write(out, rove_systems::slam::offline::trajectory_csv(&report.trajectory))?;
+        std::fs::write(
+            out,
+            rove_systems::slam::offline::trajectory_csv(&report.trajectory),
+        )?;
     }
     if let Some(m) = &report.slam_metric {
         print_metric("slam", m);

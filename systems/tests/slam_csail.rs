@@ -20,23 +20,59 @@ fn csail_relations_beat_hector_targets() {
     let log = data_dir().join("carmen/mit-csail.clf");
     let relations = data_dir().join("carmen/mit-csail.relations");
     if !log.exists() || !relations.exists() {
-        println!("skipping: {} or {} not found (set ROVE_DATA)", log.display(), relations.display());
+        println!(
+            "skipping: {} or {} not found (set ROVE_DATA)",
+            log.display(),
+            relations.display()
+        );
         return;
     }
-    let options = OfflineOptions { relations: Some(relations), ..OfflineOptions::default() };
+    let options = OfflineOptions {
+        relations: Some(relations),
+        ..OfflineOptions::default()
+    };
     let report = run_log(&log, &options, &mut |_, _| {}).expect("the CSAIL log runs");
-    assert_eq!(report.trajectory.len(), 1988, "every FLASER scan is processed");
+    assert_eq!(
+        report.trajectory.len(),
+        1988,
+        "every FLASER scan is processed"
+    );
     let slam = report.slam_metric.expect("relations given");
     let odom = report.odom_metric.expect("relations given");
-    println!("slam: {slam:?}\nodometry: {odom:?}\n{:.3} ms/scan", report.ms_per_scan());
-    assert_eq!(slam.matched, 1172, "every relation matches a scan stamp within 1 ms");
+    println!(
+        "slam: {slam:?}\nodometry: {odom:?}\n{:.3} ms/scan",
+        report.ms_per_scan()
+    );
+    assert_eq!(
+        slam.matched, 1172,
+        "every relation matches a scan stamp within 1 ms"
+    );
     let t = slam.translation_m;
-    assert!(t.median <= 0.030, "translational median {:.4} m > 0.030 m", t.median);
-    assert!(slam.share_translation_above_half_m <= 0.11, "share above 0.5 m {:.3}", slam.share_translation_above_half_m);
+    assert!(
+        t.median <= 0.030,
+        "translational median {:.4} m > 0.030 m",
+        t.median
+    );
+    assert!(
+        slam.share_translation_above_half_m <= 0.11,
+        "share above 0.5 m {:.3}",
+        slam.share_translation_above_half_m
+    );
     assert!(t.mean <= 1.6, "translational mean {:.3} m > 1.6 m", t.mean);
-    assert!(slam.rotation_deg.median <= 0.5, "rotational median {:.3} deg", slam.rotation_deg.median);
-    assert!(t.median < odom.translation_m.median, "SLAM must beat raw odometry: {t:?} vs {:?}", odom.translation_m);
+    assert!(
+        slam.rotation_deg.median <= 0.5,
+        "rotational median {:.3} deg",
+        slam.rotation_deg.median
+    );
+    assert!(
+        t.median < odom.translation_m.median,
+        "SLAM must beat raw odometry: {t:?} vs {:?}",
+        odom.translation_m
+    );
     let map = report.slam.to_occupancy_grid(0.5, 0.5).expect("a map");
     let (free, occupied, _) = map.counts();
-    assert!(free > 100_000 && occupied > 10_000, "the map has content: {free} free, {occupied} occupied");
+    assert!(
+        free > 100_000 && occupied > 10_000,
+        "the map has content: {free} free, {occupied} occupied"
+    );
 }

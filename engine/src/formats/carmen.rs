@@ -106,7 +106,13 @@ impl LaserRecord {
             ranges_m: self
                 .ranges_m
                 .iter()
-                .map(|&r| if r.is_finite() && r >= 0.0 && r < max { r } else { Real::INFINITY })
+                .map(|&r| {
+                    if r.is_finite() && r >= 0.0 && r < max {
+                        r
+                    } else {
+                        Real::INFINITY
+                    }
+                })
                 .collect(),
             stamp_secs: self.ipc_stamp_secs,
         }
@@ -162,17 +168,27 @@ struct Fields<'a> {
 
 impl<'a> Fields<'a> {
     fn new(rest: &'a str) -> Self {
-        Self { tokens: rest.split_ascii_whitespace(), position: 1 }
+        Self {
+            tokens: rest.split_ascii_whitespace(),
+            position: 1,
+        }
     }
 
     fn next_str(&mut self, what: &str) -> Result<&'a str, String> {
         self.position += 1;
-        self.tokens.next().ok_or_else(|| format!("line ends before field {} ({what})", self.position))
+        self.tokens
+            .next()
+            .ok_or_else(|| format!("line ends before field {} ({what})", self.position))
     }
 
     fn next_f64(&mut self, what: &str) -> Result<f64, String> {
         let token = self.next_str(what)?;
-        token.parse::<f64>().map_err(|_| format!("field {} ({what}) is not a number: {token:?}", self.position))
+        token.parse::<f64>().map_err(|_| {
+            format!(
+                "field {} ({what}) is not a number: {token:?}",
+                self.position
+            )
+        })
     }
 
     /// A number that must be finite (poses, angles, stamps).
@@ -181,17 +197,26 @@ impl<'a> Fields<'a> {
         if value.is_finite() {
             Ok(value)
         } else {
-            Err(format!("field {} ({what}) is not finite: {value}", self.position))
+            Err(format!(
+                "field {} ({what}) is not finite: {value}",
+                self.position
+            ))
         }
     }
 
     fn next_count(&mut self, what: &str, max: usize) -> Result<usize, String> {
         let token = self.next_str(what)?;
-        let count = token
-            .parse::<usize>()
-            .map_err(|_| format!("field {} ({what}) is not a non-negative integer: {token:?}", self.position))?;
+        let count = token.parse::<usize>().map_err(|_| {
+            format!(
+                "field {} ({what}) is not a non-negative integer: {token:?}",
+                self.position
+            )
+        })?;
         if count > max {
-            return Err(format!("field {} ({what}) = {count} exceeds the limit {max}", self.position));
+            return Err(format!(
+                "field {} ({what}) = {count} exceeds the limit {max}",
+                self.position
+            ));
         }
         Ok(count)
     }
@@ -206,7 +231,10 @@ impl<'a> Fields<'a> {
     fn end(&mut self) -> Result<(), String> {
         match self.tokens.next() {
             None => Ok(()),
-            Some(extra) => Err(format!("unexpected extra field {} ({extra:?})", self.position + 1)),
+            Some(extra) => Err(format!(
+                "unexpected extra field {} ({extra:?})",
+                self.position + 1
+            )),
         }
     }
 }
@@ -280,7 +308,13 @@ fn parse_robotlaser1(rest: &str, line: usize) -> Result<CarmenRecord, String> {
     }
     let odom_from_laser = fields.next_pose("laser pose")?;
     let odom_from_robot = fields.next_pose("robot pose")?;
-    for what in ["tv", "rv", "forward_safety_dist", "side_safety_dist", "turn_axis"] {
+    for what in [
+        "tv",
+        "rv",
+        "forward_safety_dist",
+        "side_safety_dist",
+        "turn_axis",
+    ] {
         fields.next_f64(what)?;
     }
     let (ipc_stamp_secs, logger_stamp_secs) = parse_tail(&mut fields)?;
@@ -356,16 +390,30 @@ pub struct CarmenReader<R: BufRead> {
 impl CarmenReader<std::io::BufReader<std::fs::File>> {
     /// Opens a log file.
     pub fn open(path: &Path, options: CarmenOptions) -> Result<Self, CarmenError> {
-        let file =
-            std::fs::File::open(path).map_err(|source| CarmenError::Io { path: path.to_path_buf(), source })?;
-        Ok(Self::new(std::io::BufReader::new(file), path.to_path_buf(), options))
+        let file = std::fs::File::open(path).map_err(|source| CarmenError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Ok(Self::new(
+            std::io::BufReader::new(file),
+            path.to_path_buf(),
+            options,
+        ))
     }
 }
 
 impl<R: BufRead> CarmenReader<R> {
     /// A reader over any buffered input; `path` is only used in error messages.
     pub fn new(reader: R, path: PathBuf, options: CarmenOptions) -> Self {
-        Self { reader, path, options, line_number: 0, skipped_lines: 0, buffer: String::new(), done: false }
+        Self {
+            reader,
+            path,
+            options,
+            line_number: 0,
+            skipped_lines: 0,
+            buffer: String::new(),
+            done: false,
+        }
     }
 
     /// Number of malformed lines skipped so far (only with `skip_bad_lines`).
@@ -413,7 +461,10 @@ impl<R: BufRead> Iterator for CarmenReader<R> {
                     } else {
                         source
                     };
-                    return Some(Err(CarmenError::Io { path: self.path.clone(), source }));
+                    return Some(Err(CarmenError::Io {
+                        path: self.path.clone(),
+                        source,
+                    }));
                 }
             }
         }
@@ -444,14 +495,20 @@ impl CarmenLog {
 pub fn read_log(path: &Path, options: CarmenOptions) -> Result<CarmenLog, CarmenError> {
     let mut reader = CarmenReader::open(path, options)?;
     let records = reader.by_ref().collect::<Result<Vec<_>, _>>()?;
-    Ok(CarmenLog { records, skipped_lines: reader.skipped_lines() })
+    Ok(CarmenLog {
+        records,
+        skipped_lines: reader.skipped_lines(),
+    })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn read_str(text: &str, options: CarmenOptions) -> (Vec<Result<CarmenRecord, CarmenError>>, usize) {
+    fn read_str(
+        text: &str,
+        options: CarmenOptions,
+    ) -> (Vec<Result<CarmenRecord, CarmenError>>, usize) {
         let mut reader = CarmenReader::new(text.as_bytes(), PathBuf::from("test.clf"), options);
         let items: Vec<_> = reader.by_ref().collect();
         (items, reader.skipped_lines())
@@ -465,11 +522,16 @@ mod tests {
         let (items, skipped) = read_str(FLASER_LINE, CarmenOptions::default());
         assert_eq!(skipped, 0);
         assert_eq!(items.len(), 1);
-        let Ok(CarmenRecord::Laser(laser)) = &items[0] else { panic!("expected a laser record: {items:?}") };
+        let Ok(CarmenRecord::Laser(laser)) = &items[0] else {
+            panic!("expected a laser record: {items:?}")
+        };
         assert_eq!(laser.message, LaserMessage::Flaser);
         assert_eq!(laser.ranges_m.len(), 5);
         assert!((laser.start_angle_rad + core::f32::consts::FRAC_PI_2).abs() < 1e-6);
-        assert!((laser.angular_resolution_rad - core::f32::consts::FRAC_PI_4).abs() < 1e-6, "180 deg / 4 steps");
+        assert!(
+            (laser.angular_resolution_rad - core::f32::consts::FRAC_PI_4).abs() < 1e-6,
+            "180 deg / 4 steps"
+        );
         assert_eq!(laser.odom_from_laser, Pose2::new(1.5, -2.0, 0.5));
         assert_eq!(laser.odom_from_robot, Pose2::new(1.4, -2.1, 0.6));
         assert_eq!(laser.ipc_stamp_secs, 1134864629.895182);
@@ -486,7 +548,9 @@ mod tests {
         let ranges = vec!["1.0"; 180].join(" ");
         let text = format!("FLASER 180 {ranges} 0 0 0 0 0 0 10.0 host 11.0\n");
         let (items, _) = read_str(&text, CarmenOptions::default());
-        let Ok(CarmenRecord::Laser(laser)) = &items[0] else { panic!("expected a laser record: {items:?}") };
+        let Ok(CarmenRecord::Laser(laser)) = &items[0] else {
+            panic!("expected a laser record: {items:?}")
+        };
         assert!((laser.angular_resolution_rad - 1.0f32.to_radians()).abs() < 1e-6);
     }
 
@@ -501,38 +565,65 @@ mod tests {
         let (items, skipped) = read_str(text, CarmenOptions::default());
         assert_eq!(skipped, 0);
         assert_eq!(items.len(), 2, "{items:?}");
-        let Ok(CarmenRecord::Odometry(odom)) = &items[0] else { panic!("ODOM first (file order): {items:?}") };
+        let Ok(CarmenRecord::Odometry(odom)) = &items[0] else {
+            panic!("ODOM first (file order): {items:?}")
+        };
         assert_eq!(odom.line, 3);
         assert_eq!(odom.ipc_stamp_secs, 20.0);
-        let Ok(CarmenRecord::Laser(laser)) = &items[1] else { panic!("then the laser: {items:?}") };
+        let Ok(CarmenRecord::Laser(laser)) = &items[1] else {
+            panic!("then the laser: {items:?}")
+        };
         assert_eq!(laser.message, LaserMessage::RobotLaser1);
         assert_eq!(laser.ranges_m, vec![1.0, 40.0, 2.0]);
         assert_eq!(laser.max_range_m, 30.0);
         assert_eq!(laser.odom_from_laser, Pose2::new(1.1, 2.1, 0.2));
         let scan = laser.to_laser_scan();
-        assert_eq!(scan.ranges_m[1], Real::INFINITY, "40 m beyond the 30 m maximum");
+        assert_eq!(
+            scan.ranges_m[1],
+            Real::INFINITY,
+            "40 m beyond the 30 m maximum"
+        );
     }
 
     #[test]
     fn malformed_lines_name_file_line_and_problem() {
         let cases = [
             ("FLASER 5 1.0 2.0\n", "line ends before"),
-            ("FLASER 3 1.0 abc 2.0 0 0 0 0 0 0 1.0 h 2.0\n", "not a number"),
+            (
+                "FLASER 3 1.0 abc 2.0 0 0 0 0 0 0 1.0 h 2.0\n",
+                "not a number",
+            ),
             ("FLASER x\n", "non-negative integer"),
             ("FLASER 3 1 2 3 0 0 nan 0 0 0 1.0 h 2.0\n", "not finite"),
-            ("FLASER 3 1 2 3 0 0 0 0 0 0 1.0 h 2.0 extra\n", "extra field"),
+            (
+                "FLASER 3 1 2 3 0 0 0 0 0 0 1.0 h 2.0 extra\n",
+                "extra field",
+            ),
             ("FLASER 99999999999 1\n", "exceeds"),
             ("ODOM 1 2\n", "line ends before"),
-            ("ROBOTLASER1 0 -1.5 3.1 1.5 30 0.01 0 2 1.0\n", "line ends before"),
+            (
+                "ROBOTLASER1 0 -1.5 3.1 1.5 30 0.01 0 2 1.0\n",
+                "line ends before",
+            ),
         ];
         for (text, expected) in cases {
             let full = format!("# header\n{text}");
             let (items, _) = read_str(&full, CarmenOptions::default());
-            let Some(Err(err)) = items.first() else { panic!("{text:?} should fail: {items:?}") };
+            let Some(Err(err)) = items.first() else {
+                panic!("{text:?} should fail: {items:?}")
+            };
             let message = err.to_string();
             assert!(message.starts_with("test.clf:2: malformed"), "{message}");
-            assert!(message.contains(expected), "{text:?}: {message} should mention {expected:?}");
-            let (items, skipped) = read_str(&full, CarmenOptions { skip_bad_lines: true });
+            assert!(
+                message.contains(expected),
+                "{text:?}: {message} should mention {expected:?}"
+            );
+            let (items, skipped) = read_str(
+                &full,
+                CarmenOptions {
+                    skip_bad_lines: true,
+                },
+            );
             assert!(items.is_empty(), "skipped: {items:?}");
             assert_eq!(skipped, 1);
         }
@@ -541,7 +632,12 @@ mod tests {
     #[test]
     fn skip_bad_lines_keeps_good_ones() {
         let text = format!("{FLASER_LINE}FLASER 2 1\n{FLASER_LINE}");
-        let (items, skipped) = read_str(&text, CarmenOptions { skip_bad_lines: true });
+        let (items, skipped) = read_str(
+            &text,
+            CarmenOptions {
+                skip_bad_lines: true,
+            },
+        );
         assert_eq!(skipped, 1);
         assert_eq!(items.len(), 2);
         assert!(items.iter().all(|r| r.is_ok()));

@@ -148,7 +148,10 @@ impl HectorConfig {
         if !(self.log_odds_min < 0.0 && self.log_odds_max > 0.0) {
             return fail("log_odds_min must be < 0 < log_odds_max");
         }
-        if !(self.range_max_m > self.range_min_m && self.range_min_m >= 0.0 && self.range_max_m.is_finite()) {
+        if !(self.range_max_m > self.range_min_m
+            && self.range_min_m >= 0.0
+            && self.range_max_m.is_finite())
+        {
             return fail("need 0 <= range_min_m < range_max_m < inf");
         }
         if !(self.initial_map_size_m.is_finite() && self.initial_map_size_m > 0.0) {

@@ -26,24 +26,36 @@ const TABLE_STEPS_PER_UNIT: Real = 1024.0;
 
 impl UpdateParams {
     /// Parameters from the increments and the clamp (`log_odds_min < 0 < log_odds_max`).
-    pub fn new(log_odds_free: Real, log_odds_occupied: Real, log_odds_min: Real, log_odds_max: Real) -> Self {
+    pub fn new(
+        log_odds_free: Real,
+        log_odds_occupied: Real,
+        log_odds_min: Real,
+        log_odds_max: Real,
+    ) -> Self {
         let span = (log_odds_max - log_odds_min).max(0.0);
         let steps = (span * TABLE_STEPS_PER_UNIT).ceil() as usize + 2;
         let probability_table = (0..steps)
             .map(|i| probability_from_log_odds(log_odds_min + i as Real / TABLE_STEPS_PER_UNIT))
             .collect();
-        Self { log_odds_free, log_odds_occupied, log_odds_min, log_odds_max, probability_table }
+        Self {
+            log_odds_free,
+            log_odds_occupied,
+            log_odds_min,
+            log_odds_max,
+            probability_table,
+        }
     }
 
     /// The probability of a clamped log-odds value, from the table.
     #[inline]
     pub fn probability(&self, log_odds: Real) -> Real {
+        // NaN (never produced by the updates, which add finite increments and clamp) reads as unknown.
+        let log_odds = if log_odds.is_nan() { 0.0 } else { log_odds };
         let x = (log_odds - self.log_odds_min) * TABLE_STEPS_PER_UNIT;
         let last = (self.probability_table.len() - 2) as i32;
         // `as i32` saturates (NaN -> 0); the clamp keeps i + 1 inside.
         let i = (x as i32).clamp(0, last) as usize;
-        // `max`/`min` (unlike `clamp`) map NaN to a bound.
-        let frac = (x - i as Real).max(0.0).min(1.0);
+        let frac = (x - i as Real).clamp(0.0, 1.0);
         let (a, b) = (self.probability_table[i], self.probability_table[i + 1]);
         a + (b - a) * frac
     }
@@ -93,7 +105,12 @@ impl LogOddsGrid {
     /// An unknown grid.
     pub fn new(geometry: GridGeometry) -> Self {
         let n = geometry.len();
-        Self { geometry, log_odds: vec![0.0; n], probability: vec![0.5; n], stamps: vec![0; n] }
+        Self {
+            geometry,
+            log_odds: vec![0.0; n],
+            probability: vec![0.5; n],
+            stamps: vec![0; n],
+        }
     }
 
     /// Placement and size.
@@ -114,7 +131,11 @@ impl LogOddsGrid {
 
     /// Log-odds of cell `(x, y)`; 0 (unknown) outside.
     pub fn log_odds_at(&self, x: i64, y: i64) -> Real {
-        if self.geometry.contains(x, y) { self.log_odds[self.geometry.index(x as u32, y as u32)] } else { 0.0 }
+        if self.geometry.contains(x, y) {
+            self.log_odds[self.geometry.index(x as u32, y as u32)]
+        } else {
+            0.0
+        }
     }
 
     /// Re-places the grid at a new geometry with the same cell size, keeping the values of cells
@@ -131,7 +152,8 @@ impl LogOddsGrid {
             let src = old.index(0, y);
             let dst = geometry.index(offset_cells.0, ny);
             grown.log_odds[dst..dst + copy_w].copy_from_slice(&self.log_odds[src..src + copy_w]);
-            grown.probability[dst..dst + copy_w].copy_from_slice(&self.probability[src..src + copy_w]);
+            grown.probability[dst..dst + copy_w]
+                .copy_from_slice(&self.probability[src..src + copy_w]);
             grown.stamps[dst..dst + copy_w].copy_from_slice(&self.stamps[src..src + copy_w]);
         }
         *self = grown;
@@ -191,7 +213,9 @@ impl LogOddsGrid {
     ) {
         let w = self.geometry.width as Real;
         let h = self.geometry.height as Real;
-        let Some((a, b, end_clipped)) = clip_segment(start, end, w, h) else { return };
+        let Some((a, b, end_clipped)) = clip_segment(start, end, w, h) else {
+            return;
+        };
         let width = self.geometry.width as i32;
         let max_x = width - 1;
         let max_y = self.geometry.height as i32 - 1;
@@ -203,10 +227,17 @@ impl LogOddsGrid {
         let (dx, dy) = (x1 - x0, y1 - y0);
         let step_x = dx.signum() as isize;
         let step_y = dy.signum() as isize * width as isize;
-        let (major, minor, n, minor_len) =
-            if dx.abs() >= dy.abs() { (step_x, step_y, dx.abs(), dy.abs()) } else { (step_y, step_x, dy.abs(), dx.abs()) };
+        let (major, minor, n, minor_len) = if dx.abs() >= dy.abs() {
+            (step_x, step_y, dx.abs(), dy.abs())
+        } else {
+            (step_y, step_x, dy.abs(), dx.abs())
+        };
         const ONE: u64 = 1 << 32;
-        let slope = if n > 0 { ((minor_len as u64) << 32) / n as u64 } else { 0 };
+        let slope = if n > 0 {
+            ((minor_len as u64) << 32) / n as u64
+        } else {
+            0
+        };
         let mut frac = ONE / 2;
         let mut cell_index = y0 as isize * width as isize + x0 as isize;
         for _ in 0..n {
@@ -286,7 +317,12 @@ fn clip_segment(a: Vec2, b: Vec2, w: Real, h: Real) -> Option<(Vec2, Vec2, bool)
     let (max_x, max_y) = (w - w.max(1.0) * 1e-6 - 1e-4, h - h.max(1.0) * 1e-6 - 1e-4);
     let d = b - a;
     let (mut t0, mut t1) = (0.0f32, 1.0f32);
-    for (p, q) in [(-d.x, a.x), (d.x, max_x - a.x), (-d.y, a.y), (d.y, max_y - a.y)] {
+    for (p, q) in [
+        (-d.x, a.x),
+        (d.x, max_x - a.x),
+        (-d.y, a.y),
+        (d.y, max_y - a.y),
+    ] {
         if p == 0.0 {
             if q < 0.0 {
                 return None;
@@ -323,20 +359,54 @@ mod tests {
     #[test]
     fn beam_marks_free_then_occupied() {
         let mut g = grid(10, 10);
-        let stamps = UpdateStamps { mark_free: 1, mark_occupied: 2 };
-        g.trace_beam(Vec2::new(0.5, 0.5), Vec2::new(5.5, 0.5), true, &params(), stamps);
+        let stamps = UpdateStamps {
+            mark_free: 1,
+            mark_occupied: 2,
+        };
+        g.trace_beam(
+            Vec2::new(0.5, 0.5),
+            Vec2::new(5.5, 0.5),
+            true,
+            &params(),
+            stamps,
+        );
         for x in 0..5 {
-            assert!((g.log_odds_at(x, 0) + 0.4).abs() < 1e-6, "cell {x} free once");
+            assert!(
+                (g.log_odds_at(x, 0) + 0.4).abs() < 1e-6,
+                "cell {x} free once"
+            );
         }
-        assert!((g.log_odds_at(5, 0) - 2.2).abs() < 1e-6, "end cell occupied");
+        assert!(
+            (g.log_odds_at(5, 0) - 2.2).abs() < 1e-6,
+            "end cell occupied"
+        );
         assert_eq!(g.log_odds_at(6, 0), 0.0, "past the end untouched");
         // The same scan again: no cell is updated twice.
-        g.trace_beam(Vec2::new(0.5, 0.5), Vec2::new(5.5, 0.5), true, &params(), stamps);
+        g.trace_beam(
+            Vec2::new(0.5, 0.5),
+            Vec2::new(5.5, 0.5),
+            true,
+            &params(),
+            stamps,
+        );
         assert!((g.log_odds_at(2, 0) + 0.4).abs() < 1e-6, "still free once");
-        assert!((g.log_odds_at(5, 0) - 2.2).abs() < 1e-6, "still occupied once");
+        assert!(
+            (g.log_odds_at(5, 0) - 2.2).abs() < 1e-6,
+            "still occupied once"
+        );
         // Another beam of the same scan ending in a cell marked free: free is undone.
-        g.trace_beam(Vec2::new(3.5, 5.5), Vec2::new(3.5, 0.5), true, &params(), stamps);
-        assert!((g.log_odds_at(3, 0) - 2.2).abs() < 1e-6, "free undone, then occupied: {}", g.log_odds_at(3, 0));
+        g.trace_beam(
+            Vec2::new(3.5, 5.5),
+            Vec2::new(3.5, 0.5),
+            true,
+            &params(),
+            stamps,
+        );
+        assert!(
+            (g.log_odds_at(3, 0) - 2.2).abs() < 1e-6,
+            "free undone, then occupied: {}",
+            g.log_odds_at(3, 0)
+        );
     }
 
     #[test]
@@ -344,7 +414,10 @@ mod tests {
         let p = params();
         for k in 0..=5500 {
             let l = -2.0 + k as f32 * 0.001;
-            assert!((p.probability(l) - probability_from_log_odds(l)).abs() < 1e-6, "at {l}");
+            assert!(
+                (p.probability(l) - probability_from_log_odds(l)).abs() < 1e-6,
+                "at {l}"
+            );
         }
         assert!((p.probability(-5.0) - probability_from_log_odds(-2.0)).abs() < 1e-6);
         assert!(p.probability(f32::NAN).is_finite());
@@ -354,8 +427,17 @@ mod tests {
     fn clamped_log_odds() {
         let mut g = grid(4, 1);
         for k in 0..20u32 {
-            let stamps = UpdateStamps { mark_free: 3 * k + 1, mark_occupied: 3 * k + 2 };
-            g.trace_beam(Vec2::new(0.5, 0.5), Vec2::new(3.5, 0.5), true, &params(), stamps);
+            let stamps = UpdateStamps {
+                mark_free: 3 * k + 1,
+                mark_occupied: 3 * k + 2,
+            };
+            g.trace_beam(
+                Vec2::new(0.5, 0.5),
+                Vec2::new(3.5, 0.5),
+                true,
+                &params(),
+                stamps,
+            );
         }
         assert_eq!(g.log_odds_at(0, 0), -2.0);
         assert_eq!(g.log_odds_at(3, 0), 3.5);
@@ -364,7 +446,10 @@ mod tests {
     #[test]
     fn clipping_never_leaves_the_grid() {
         let mut g = grid(8, 8);
-        let stamps = UpdateStamps { mark_free: 1, mark_occupied: 2 };
+        let stamps = UpdateStamps {
+            mark_free: 1,
+            mark_occupied: 2,
+        };
         let p = params();
         let cases = [
             (Vec2::new(4.0, 4.0), Vec2::new(1e9, -1e9)),
@@ -379,21 +464,36 @@ mod tests {
             g.trace_beam(a, b, true, &p, stamps);
         }
         let (_, occupied, _) = g.to_occupancy_grid(0.5, 0.5).counts();
-        assert!(occupied <= 1, "only unclipped ends are occupied: {occupied}");
+        assert!(
+            occupied <= 1,
+            "only unclipped ends are occupied: {occupied}"
+        );
     }
 
     #[test]
     fn interpolation_matches_bilinear_and_gradient() {
         let mut g = grid(3, 3);
         // Occupy cell (1, 1) once.
-        g.trace_beam(Vec2::new(1.5, 1.5), Vec2::new(1.5, 1.5), true, &params(), UpdateStamps {
-            mark_free: 1,
-            mark_occupied: 2,
-        });
+        g.trace_beam(
+            Vec2::new(1.5, 1.5),
+            Vec2::new(1.5, 1.5),
+            true,
+            &params(),
+            UpdateStamps {
+                mark_free: 1,
+                mark_occupied: 2,
+            },
+        );
         let p = probability_from_log_odds(2.2);
         let at_centre = g.interpolate(Vec2::new(1.0, 1.0)).expect("inside");
-        assert!((at_centre.value - p).abs() < 1e-6, "a cell's value sits at its centre");
-        assert!(g.interpolate(Vec2::new(2.0, 1.0)).is_none(), "the last column has no right neighbour");
+        assert!(
+            (at_centre.value - p).abs() < 1e-6,
+            "a cell's value sits at its centre"
+        );
+        assert!(
+            g.interpolate(Vec2::new(2.0, 1.0)).is_none(),
+            "the last column has no right neighbour"
+        );
         let v = g.interpolate(Vec2::new(0.5, 0.5)).expect("inside");
         let expected = (0.5 * 3.0 + p) / 4.0;
         assert!((v.value - expected).abs() < 1e-6, "{v:?}");
@@ -401,8 +501,14 @@ mod tests {
         assert!((v.d_dy - (p - 0.5) * 0.5).abs() < 1e-6, "{v:?}");
         // Numerical gradient.
         let e = 1e-3;
-        let vx = g.interpolate(Vec2::new(0.3 + e, 0.6)).expect("inside").value;
-        let vx0 = g.interpolate(Vec2::new(0.3 - e, 0.6)).expect("inside").value;
+        let vx = g
+            .interpolate(Vec2::new(0.3 + e, 0.6))
+            .expect("inside")
+            .value;
+        let vx0 = g
+            .interpolate(Vec2::new(0.3 - e, 0.6))
+            .expect("inside")
+            .value;
         let d = g.interpolate(Vec2::new(0.3, 0.6)).expect("inside");
         assert!(((vx - vx0) / (2.0 * e) - d.d_dx).abs() < 1e-3);
         assert!(g.interpolate(Vec2::new(f32::NAN, 0.5)).is_none());
@@ -412,10 +518,16 @@ mod tests {
     #[test]
     fn resize_keeps_values() {
         let mut g = grid(4, 4);
-        g.trace_beam(Vec2::new(0.5, 0.5), Vec2::new(3.5, 3.5), true, &params(), UpdateStamps {
-            mark_free: 1,
-            mark_occupied: 2,
-        });
+        g.trace_beam(
+            Vec2::new(0.5, 0.5),
+            Vec2::new(3.5, 3.5),
+            true,
+            &params(),
+            UpdateStamps {
+                mark_free: 1,
+                mark_occupied: 2,
+            },
+        );
         let before = g.log_odds_at(3, 3);
         g.resize(GridGeometry::new(Vec2::new(-2.0, -1.0), 1.0, 8, 8), (2, 1));
         assert_eq!(g.log_odds_at(5, 4), before);

@@ -63,14 +63,24 @@ impl HectorMatcher {
 
     /// Matches `points_in_sensor` (beam end points in the sensor frame) against `pyramid`,
     /// starting at `guess` (world from sensor), coarsest level first.
-    pub fn match_scan(&self, points_in_sensor: &[Vec2], pyramid: &MapPyramid, guess: Pose2) -> ScanMatch {
+    pub fn match_scan(
+        &self,
+        points_in_sensor: &[Vec2],
+        pyramid: &MapPyramid,
+        guess: Pose2,
+    ) -> ScanMatch {
         self.match_scan_from(points_in_sensor, pyramid, &[guess]).0
     }
 
     /// Like [`HectorMatcher::match_scan`] from several guesses: each is refined on the coarsest
     /// level, and only the best fit there (highest score) is refined down to the finest. Returns
     /// the match and the index of the guess it came from. `guesses` must not be empty.
-    pub fn match_scan_from(&self, points_in_sensor: &[Vec2], pyramid: &MapPyramid, guesses: &[Pose2]) -> (ScanMatch, usize) {
+    pub fn match_scan_from(
+        &self,
+        points_in_sensor: &[Vec2],
+        pyramid: &MapPyramid,
+        guesses: &[Pose2],
+    ) -> (ScanMatch, usize) {
         let coarsest = pyramid.num_levels() - 1;
         let mut iterations = 0;
         let mut best: Option<(LevelResult, usize)> = None;
@@ -87,8 +97,19 @@ impl HectorMatcher {
         }
         let Some((mut result, index)) = best else {
             // No guess: nothing to match; report an empty match at the origin.
-            let empty = Normal { h: [[0.0; 3]; 3], g: [0.0; 3], residual_sum: 0.0, count: 0 };
-            let result = LevelResult { pose: Pose2::IDENTITY, last: empty, cell_m: 1.0, iterations: 0, converged: false };
+            let empty = Normal {
+                h: [[0.0; 3]; 3],
+                g: [0.0; 3],
+                residual_sum: 0.0,
+                count: 0,
+            };
+            let result = LevelResult {
+                pose: Pose2::IDENTITY,
+                last: empty,
+                cell_m: 1.0,
+                iterations: 0,
+                converged: false,
+            };
             return (result.into_match(0), 0);
         };
         for level in (0..coarsest).rev() {
@@ -100,17 +121,32 @@ impl HectorMatcher {
     }
 
     /// Gauss-Newton iterations on one level from `guess`.
-    fn run_level(&self, points_in_sensor: &[Vec2], pyramid: &MapPyramid, level: usize, guess: Pose2) -> LevelResult {
+    fn run_level(
+        &self,
+        points_in_sensor: &[Vec2],
+        pyramid: &MapPyramid,
+        level: usize,
+        guess: Pose2,
+    ) -> LevelResult {
         let grid = pyramid.level(level);
         let geometry = *grid.geometry();
         let inv_cell = 1.0 / geometry.cell_m;
-        let max_iterations = if level == 0 { self.iterations_finest } else { self.iterations_coarse };
+        let max_iterations = if level == 0 {
+            self.iterations_finest
+        } else {
+            self.iterations_coarse
+        };
         // Pose in the centre coordinates of this level: cell (i, j) sits at (i, j).
         let mut t = (guess.translation() - geometry.origin_m) * inv_cell - Vec2::splat(0.5);
         let mut theta = guess.theta;
         let mut converged = false;
         let mut iterations = 0;
-        let mut last = Normal { h: [[0.0; 3]; 3], g: [0.0; 3], residual_sum: 0.0, count: 0 };
+        let mut last = Normal {
+            h: [[0.0; 3]; 3],
+            g: [0.0; 3],
+            residual_sum: 0.0,
+            count: 0,
+        };
         let eps = self.convergence_epsilon as f64;
         let max_rot = self.max_rotation_step_rad as f64;
         for _ in 0..max_iterations {
@@ -167,7 +203,11 @@ impl LevelResult {
         ScanMatch {
             pose: self.pose,
             hessian,
-            mean_residual: if last.count > 0 { last.residual_sum / last.count as f64 } else { 1.0 },
+            mean_residual: if last.count > 0 {
+                last.residual_sum / last.count as f64
+            } else {
+                1.0
+            },
             points_in_map: last.count,
             score: last.count as f64 - last.residual_sum,
             iterations,
@@ -202,7 +242,8 @@ fn accumulate(
     let max_y = (grid.geometry().height - 1) as Real;
     let probability = grid.probabilities();
     for block in points_in_sensor.chunks(BLOCK) {
-        let (mut h0, mut h1, mut h2, mut h3, mut h4, mut h5) = (0.0f32, 0.0f32, 0.0f32, 0.0f32, 0.0f32, 0.0f32);
+        let (mut h0, mut h1, mut h2, mut h3, mut h4, mut h5) =
+            (0.0f32, 0.0f32, 0.0f32, 0.0f32, 0.0f32, 0.0f32);
         let (mut g0, mut g1, mut g2) = (0.0f32, 0.0f32, 0.0f32);
         let mut rb = 0.0f32;
         let mut nb = 0usize;
@@ -218,7 +259,9 @@ fn accumulate(
             let (ix, iy) = (cx as i32, cy as i32);
             let (fx, fy) = (cx - ix as Real, cy - iy as Real);
             let i = iy as usize * w + ix as usize;
-            let (Some(lower), Some(upper)) = (probability.get(i..i + 2), probability.get(i + w..i + w + 2)) else {
+            let (Some(lower), Some(upper)) =
+                (probability.get(i..i + 2), probability.get(i + w..i + w + 2))
+            else {
                 continue;
             };
             let (p00, p10, p01, p11) = (lower[0], lower[1], upper[0], upper[1]);
@@ -265,7 +308,8 @@ fn solve(normal: &Normal) -> Option<[f64; 3]> {
     if h[0][0] <= 0.0 || h[1][1] <= 0.0 || h[2][2] <= 0.0 {
         return None;
     }
-    let det = h[0][0] * (h[1][1] * h[2][2] - h[1][2] * h[2][1]) - h[0][1] * (h[1][0] * h[2][2] - h[1][2] * h[2][0])
+    let det = h[0][0] * (h[1][1] * h[2][2] - h[1][2] * h[2][1])
+        - h[0][1] * (h[1][0] * h[2][2] - h[1][2] * h[2][0])
         + h[0][2] * (h[1][0] * h[2][1] - h[1][1] * h[2][0]);
     let scale = h[0][0] * h[1][1] * h[2][2];
     if !(det.is_finite() && det.abs() > 1e-12 * scale) {
@@ -306,7 +350,11 @@ pub fn eigen_sym2(a: f64, b: f64, c: f64) -> (f64, f64, [f64; 2]) {
         [0.0, 1.0]
     };
     let norm = (v[0] * v[0] + v[1] * v[1]).sqrt();
-    let v = if norm > 0.0 { [v[0] / norm, v[1] / norm] } else { [1.0, 0.0] };
+    let v = if norm > 0.0 {
+        [v[0] / norm, v[1] / norm]
+    } else {
+        [1.0, 0.0]
+    };
     (small, large, v)
 }
 
@@ -327,9 +375,19 @@ mod tests {
 
     #[test]
     fn solve_rejects_singular() {
-        let normal = Normal { h: [[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0]], g: [1.0; 3], residual_sum: 0.0, count: 1 };
+        let normal = Normal {
+            h: [[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0]],
+            g: [1.0; 3],
+            residual_sum: 0.0,
+            count: 1,
+        };
         assert!(solve(&normal).is_none());
-        let normal = Normal { h: [[2.0, 0.0, 0.0], [0.0, 4.0, 0.0], [0.0, 0.0, 1.0]], g: [2.0, 2.0, 1.0], residual_sum: 0.0, count: 1 };
+        let normal = Normal {
+            h: [[2.0, 0.0, 0.0], [0.0, 4.0, 0.0], [0.0, 0.0, 1.0]],
+            g: [2.0, 2.0, 1.0],
+            residual_sum: 0.0,
+            count: 1,
+        };
         assert_eq!(solve(&normal), Some([1.0, 0.5, 1.0]));
     }
 }

@@ -186,8 +186,14 @@ impl HectorSlam {
     /// The finest map level as a trinary grid: occupied where the occupancy probability is above
     /// `occupied_above`, free where below `free_below` (hector's own export uses 0.5 / 0.5:
     /// positive log-odds occupied, negative free), never-observed cells unknown.
-    pub fn to_occupancy_grid(&self, occupied_above: Real, free_below: Real) -> Option<OccupancyGrid> {
-        self.pyramid.as_ref().map(|p| p.finest().to_occupancy_grid(occupied_above, free_below))
+    pub fn to_occupancy_grid(
+        &self,
+        occupied_above: Real,
+        free_below: Real,
+    ) -> Option<OccupancyGrid> {
+        self.pyramid
+            .as_ref()
+            .map(|p| p.finest().to_occupancy_grid(occupied_above, free_below))
     }
 
     fn valid_pose(pose: &Pose2) -> bool {
@@ -214,10 +220,12 @@ impl HectorSlam {
                     last_kept = point;
                     self.hits_in_sensor.push(point);
                 } else if clear_range > 0.0 {
-                    self.clears_in_sensor.push(direction * clear_range.min(range_max));
+                    self.clears_in_sensor
+                        .push(direction * clear_range.min(range_max));
                 }
             } else if range == Real::INFINITY && clear_range > 0.0 {
-                self.clears_in_sensor.push(direction * clear_range.min(range_max));
+                self.clears_in_sensor
+                    .push(direction * clear_range.min(range_max));
             }
         }
     }
@@ -239,11 +247,19 @@ impl HectorSlam {
         let prediction = match delta {
             Some(delta) if Self::valid_pose(&delta) => {
                 let predicted = self.pose.compose(&delta);
-                if Self::valid_pose(&predicted) { predicted } else { self.pose }
+                if Self::valid_pose(&predicted) {
+                    predicted
+                } else {
+                    self.pose
+                }
             }
             _ => self.pose,
         };
-        let guess = if self.config.use_odometry_guess { prediction } else { self.pose };
+        let guess = if self.config.use_odometry_guess {
+            prediction
+        } else {
+            self.pose
+        };
         let angles_ok = scan.angle_min_rad.is_finite() && scan.angle_increment_rad.is_finite();
         if !angles_ok || scan.ranges_m.len() > 1_000_000 {
             self.pose = prediction;
@@ -267,7 +283,10 @@ impl HectorSlam {
                     pose: start,
                     prediction: start,
                     status: MatchStatus::TooFewPoints,
-                    quality: MatchQuality { points, ..MatchQuality::default() },
+                    quality: MatchQuality {
+                        points,
+                        ..MatchQuality::default()
+                    },
                     map_updated: false,
                 };
             }
@@ -280,7 +299,10 @@ impl HectorSlam {
                 pose: start,
                 prediction: start,
                 status: MatchStatus::FirstScan,
-                quality: MatchQuality { points, ..MatchQuality::default() },
+                quality: MatchQuality {
+                    points,
+                    ..MatchQuality::default()
+                },
                 map_updated: true,
             };
         };
@@ -291,7 +313,10 @@ impl HectorSlam {
                 pose: prediction,
                 prediction,
                 status: MatchStatus::TooFewPoints,
-                quality: MatchQuality { points, ..MatchQuality::default() },
+                quality: MatchQuality {
+                    points,
+                    ..MatchQuality::default()
+                },
                 map_updated: false,
             };
         }
@@ -312,19 +337,30 @@ impl HectorSlam {
                 let steps = self.config.alternative_rotation_steps as i32;
                 for k in (-steps..=steps).filter(|&k| k != 0) {
                     let turn = k as Real * self.config.alternative_rotation_step_rad;
-                    guesses.push(Pose2::new(constant_velocity.x, constant_velocity.y, constant_velocity.theta + turn));
+                    guesses.push(Pose2::new(
+                        constant_velocity.x,
+                        constant_velocity.y,
+                        constant_velocity.theta + turn,
+                    ));
                 }
                 if differs(&self.pose, &constant_velocity) && differs(&self.pose, &guess) {
                     guesses.push(self.pose);
                 }
             }
         }
-        let (matched, guess_index) = self.matcher.match_scan_from(&self.hits_in_sensor, pyramid, &guesses);
+        let (matched, guess_index) =
+            self.matcher
+                .match_scan_from(&self.hits_in_sensor, pyramid, &guesses);
         let chosen_guess = guesses[guess_index];
         self.guesses = guesses;
         let alternative = guess_index > 0;
-        let (status, pose, mut quality) =
-            judge_match(&self.config, &matched, chosen_guess, delta.is_some(), points);
+        let (status, pose, mut quality) = judge_match(
+            &self.config,
+            &matched,
+            chosen_guess,
+            delta.is_some(),
+            points,
+        );
         quality.alternative_guess = alternative;
         self.last_motion = self.pose.between(&pose);
         self.pose = pose;
@@ -337,11 +373,18 @@ impl HectorSlam {
             }
             None => true,
         };
-        let map_updated = moved && pyramid.integrate_scan(&pose, &self.hits_in_sensor, &self.clears_in_sensor);
+        let map_updated =
+            moved && pyramid.integrate_scan(&pose, &self.hits_in_sensor, &self.clears_in_sensor);
         if map_updated {
             self.last_map_update_pose = Some(pose);
         }
-        SlamUpdate { pose, prediction, status, quality, map_updated }
+        SlamUpdate {
+            pose,
+            prediction,
+            status,
+            quality,
+            map_updated,
+        }
     }
 }
 
@@ -371,7 +414,8 @@ fn judge_match(
     };
     let finite = matched.pose.is_finite() && small.is_finite() && large.is_finite();
     let too_far = has_odometry
-        && (quality.correction_m > config.max_correction_m || correction_rad.abs() > config.max_correction_rad);
+        && (quality.correction_m > config.max_correction_m
+            || correction_rad.abs() > config.max_correction_rad);
     if !finite
         || large <= 0.0
         || matched.points_in_map < config.min_points
@@ -385,7 +429,11 @@ fn judge_match(
         let dir = Vec2::new(strong_dir[0] as Real, strong_dir[1] as Real);
         let along = dir * correction.dot(dir);
         let t = prediction.translation() + along;
-        return (MatchStatus::Degenerate, Pose2::new(t.x, t.y, matched.pose.theta), quality);
+        return (
+            MatchStatus::Degenerate,
+            Pose2::new(t.x, t.y, matched.pose.theta),
+            quality,
+        );
     }
     (MatchStatus::Matched, matched.pose, quality)
 }

@@ -103,7 +103,11 @@ pub struct Report {
 impl Report {
     /// Mean SLAM time per scan, milliseconds.
     pub fn ms_per_scan(&self) -> f64 {
-        if self.trajectory.is_empty() { 0.0 } else { self.slam_secs * 1e3 / self.trajectory.len() as f64 }
+        if self.trajectory.is_empty() {
+            0.0
+        } else {
+            self.slam_secs * 1e3 / self.trajectory.len() as f64
+        }
     }
 }
 
@@ -114,7 +118,12 @@ pub fn run_log(
     options: &OfflineOptions,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<Report, OfflineError> {
-    let log = carmen::read_log(path, CarmenOptions { skip_bad_lines: options.skip_bad_lines })?;
+    let log = carmen::read_log(
+        path,
+        CarmenOptions {
+            skip_bad_lines: options.skip_bad_lines,
+        },
+    )?;
     let relations = match &options.relations {
         Some(relations_path) => Some(relations::read_relations(relations_path)?),
         None => None,
@@ -126,7 +135,9 @@ pub fn run_log(
     let mut slam_secs = 0.0;
     let mut iterations = 0;
     for record in &log.records {
-        let CarmenRecord::Laser(laser) = record else { continue };
+        let CarmenRecord::Laser(laser) = record else {
+            continue;
+        };
         let scan = laser.to_laser_scan();
         let odom = options.use_odometry.then_some(laser.odom_from_laser);
         let started = std::time::Instant::now();
@@ -175,8 +186,14 @@ pub fn run_log(
 /// Writes `contents` to `path` through a temporary file in the same folder and a rename, so that
 /// `path` is never half-written.
 pub fn write_atomically(path: &Path, contents: &[u8]) -> Result<(), OfflineError> {
-    let wrap = |source| OfflineError::Write { path: path.to_path_buf(), source };
-    let file_name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let wrap = |source| OfflineError::Write {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file_name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let tmp = path.with_file_name(format!(".{file_name}.tmp{}", std::process::id()));
     let result = (|| {
         let mut file = std::fs::File::create(&tmp)?;
@@ -194,7 +211,11 @@ pub fn write_atomically(path: &Path, contents: &[u8]) -> Result<(), OfflineError
 /// image row 0 is the top, so grid rows are flipped) and its YAML, naming `image_name`.
 pub fn nav2_map_bytes(grid: &OccupancyGrid, image_name: &str) -> (Vec<u8>, String) {
     let g = &grid.geometry;
-    let mut pgm = format!("P5\n# rove slam map, {} m/cell\n{} {}\n255\n", g.cell_m, g.width, g.height).into_bytes();
+    let mut pgm = format!(
+        "P5\n# rove slam map, {} m/cell\n{} {}\n255\n",
+        g.cell_m, g.width, g.height
+    )
+    .into_bytes();
     pgm.reserve(g.len());
     for y in (0..g.height).rev() {
         for x in 0..g.width {
@@ -213,7 +234,11 @@ pub fn nav2_map_bytes(grid: &OccupancyGrid, image_name: &str) -> (Vec<u8>, Strin
 }
 
 /// Writes `<dir>/<stem>.pgm` and `<dir>/<stem>.yaml` (atomically); returns the YAML path.
-pub fn write_nav2_map(grid: &OccupancyGrid, dir: &Path, stem: &str) -> Result<PathBuf, OfflineError> {
+pub fn write_nav2_map(
+    grid: &OccupancyGrid,
+    dir: &Path,
+    stem: &str,
+) -> Result<PathBuf, OfflineError> {
     let image_name = format!("{stem}.pgm");
     let (pgm, yaml) = nav2_map_bytes(grid, &image_name);
     write_atomically(&dir.join(&image_name), &pgm)?;
@@ -258,14 +283,24 @@ mod tests {
 
     #[test]
     fn pgm_rows_are_flipped_and_shades_trinary() {
-        let mut grid = OccupancyGrid::filled(GridGeometry::new(Vec2::new(-1.0, 2.0), 0.5, 3, 2), Occupancy::Unknown);
+        let mut grid = OccupancyGrid::filled(
+            GridGeometry::new(Vec2::new(-1.0, 2.0), 0.5, 3, 2),
+            Occupancy::Unknown,
+        );
         grid.set(0, 0, Occupancy::Occupied);
         grid.set(2, 1, Occupancy::Free);
         let (pgm, yaml) = nav2_map_bytes(&grid, "m.pgm");
         let header_end = pgm.len() - 6;
         assert!(pgm.starts_with(b"P5\n"));
-        assert_eq!(&pgm[header_end..], &[205, 205, 254, 0, 205, 205], "top row (y = 1) first");
-        assert!(yaml.contains("origin: [-1, 2, 0.0]") && yaml.contains("mode: trinary"), "{yaml}");
+        assert_eq!(
+            &pgm[header_end..],
+            &[205, 205, 254, 0, 205, 205],
+            "top row (y = 1) first"
+        );
+        assert!(
+            yaml.contains("origin: [-1, 2, 0.0]") && yaml.contains("mode: trinary"),
+            "{yaml}"
+        );
     }
 
     #[test]

@@ -33,8 +33,13 @@ impl MapPyramid {
         let levels = config.levels.max(1);
         let coarse_cell = config.cell_m * (1u32 << (levels - 1)) as Real;
         let max_side_coarse = (config.max_map_side_cells >> (levels - 1)).max(4);
-        let side = ((config.initial_map_size_m / coarse_cell).ceil() as u32).clamp(4, max_side_coarse);
-        let center = if center_in_world.is_finite() { center_in_world } else { Vec2::ZERO };
+        let side =
+            ((config.initial_map_size_m / coarse_cell).ceil() as u32).clamp(4, max_side_coarse);
+        let center = if center_in_world.is_finite() {
+            center_in_world
+        } else {
+            Vec2::ZERO
+        };
         let origin_coarse = (
             (center.x / coarse_cell).round() as i64 - side as i64 / 2,
             (center.y / coarse_cell).round() as i64 - side as i64 / 2,
@@ -89,7 +94,10 @@ impl MapPyramid {
         let coarse_cell = self.coarse_cell_m();
         let factor = 1u32 << (self.levels_count() - 1 - level);
         GridGeometry::new(
-            Vec2::new(self.origin_coarse.0 as Real * coarse_cell, self.origin_coarse.1 as Real * coarse_cell),
+            Vec2::new(
+                self.origin_coarse.0 as Real * coarse_cell,
+                self.origin_coarse.1 as Real * coarse_cell,
+            ),
             self.cell_m * (1u32 << level) as Real,
             self.size_coarse.0 * factor,
             self.size_coarse.1 * factor,
@@ -109,7 +117,11 @@ impl MapPyramid {
             return false;
         }
         let (map_lo, map_hi) = self.bounds_m();
-        if lo.x >= map_lo.x + 1.0 && lo.y >= map_lo.y + 1.0 && hi.x <= map_hi.x - 1.0 && hi.y <= map_hi.y - 1.0 {
+        if lo.x >= map_lo.x + 1.0
+            && lo.y >= map_lo.y + 1.0
+            && hi.x <= map_hi.x - 1.0
+            && hi.y <= map_hi.y - 1.0
+        {
             return true;
         }
         let coarse_cell = self.coarse_cell_m();
@@ -119,10 +131,26 @@ impl MapPyramid {
         let margin_x = GROW_MARGIN_M.max(size.x);
         let margin_y = GROW_MARGIN_M.max(size.y);
         let to_cells = |v: Real| (v as f64 / coarse_cell as f64).clamp(-1e12, 1e12);
-        let want_lo_x = if lo.x < map_lo.x + 1.0 { to_cells(lo.x - margin_x).floor() as i64 } else { i64::MAX };
-        let want_lo_y = if lo.y < map_lo.y + 1.0 { to_cells(lo.y - margin_y).floor() as i64 } else { i64::MAX };
-        let want_hi_x = if hi.x > map_hi.x - 1.0 { to_cells(hi.x + margin_x).ceil() as i64 } else { i64::MIN };
-        let want_hi_y = if hi.y > map_hi.y - 1.0 { to_cells(hi.y + margin_y).ceil() as i64 } else { i64::MIN };
+        let want_lo_x = if lo.x < map_lo.x + 1.0 {
+            to_cells(lo.x - margin_x).floor() as i64
+        } else {
+            i64::MAX
+        };
+        let want_lo_y = if lo.y < map_lo.y + 1.0 {
+            to_cells(lo.y - margin_y).floor() as i64
+        } else {
+            i64::MAX
+        };
+        let want_hi_x = if hi.x > map_hi.x - 1.0 {
+            to_cells(hi.x + margin_x).ceil() as i64
+        } else {
+            i64::MIN
+        };
+        let want_hi_y = if hi.y > map_hi.y - 1.0 {
+            to_cells(hi.y + margin_y).ceil() as i64
+        } else {
+            i64::MIN
+        };
         let (ox, oy) = self.origin_coarse;
         let (sx, sy) = (self.size_coarse.0 as i64, self.size_coarse.1 as i64);
         let max = self.max_side_coarse as i64;
@@ -166,7 +194,10 @@ impl MapPyramid {
                 level.reset_stamps();
             }
         }
-        let stamps = UpdateStamps { mark_free: self.update_counter + 1, mark_occupied: self.update_counter + 2 };
+        let stamps = UpdateStamps {
+            mark_free: self.update_counter + 1,
+            mark_occupied: self.update_counter + 2,
+        };
         self.update_counter += 3;
         stamps
     }
@@ -218,7 +249,10 @@ mod tests {
 
     #[test]
     fn levels_are_aligned_and_grow_together() {
-        let config = HectorConfig { initial_map_size_m: 4.0, ..HectorConfig::default() };
+        let config = HectorConfig {
+            initial_map_size_m: 4.0,
+            ..HectorConfig::default()
+        };
         let mut pyramid = MapPyramid::new(&config, Vec2::new(1.0, 2.0));
         assert_eq!(pyramid.num_levels(), 3);
         let g0 = *pyramid.level(0).geometry();
@@ -229,7 +263,10 @@ mod tests {
         assert!(pyramid.integrate_scan(&pose, &[Vec2::new(1.0, 0.0)], &[]));
         let hit = pose.transform_point(Vec2::new(1.0, 0.0));
         let before: Vec<_> = (0..3).map(|l| cell_log_odds(&pyramid, l, hit)).collect();
-        assert!(before.iter().all(|&l| l > 0.0), "every level marks the hit: {before:?}");
+        assert!(
+            before.iter().all(|&l| l > 0.0),
+            "every level marks the hit: {before:?}"
+        );
         // A far hit grows the map; old content stays where it was in the world.
         assert!(pyramid.integrate_scan(&pose, &[Vec2::new(-30.0, 25.0)], &[]));
         let (lo, hi) = pyramid.bounds_m();
@@ -250,7 +287,11 @@ mod tests {
 
     #[test]
     fn growth_is_capped() {
-        let config = HectorConfig { initial_map_size_m: 4.0, max_map_side_cells: 256, ..HectorConfig::default() };
+        let config = HectorConfig {
+            initial_map_size_m: 4.0,
+            max_map_side_cells: 256,
+            ..HectorConfig::default()
+        };
         let mut pyramid = MapPyramid::new(&config, Vec2::ZERO);
         let pose = Pose2::new(0.0, 0.0, 0.0);
         pyramid.integrate_scan(&pose, &[Vec2::new(1e6, 0.0), Vec2::new(-1e6, -1e6)], &[]);

@@ -56,15 +56,22 @@ pub fn parse_relations(text: &str, path: &Path) -> Result<Vec<Relation>, Relatio
         if trimmed.is_empty() || trimmed.starts_with('#') {
             continue;
         }
-        let malformed = |reason: String| RelationsError::Malformed { path: path.to_path_buf(), line: i + 1, reason };
+        let malformed = |reason: String| RelationsError::Malformed {
+            path: path.to_path_buf(),
+            line: i + 1,
+            reason,
+        };
         let mut values = [0.0f64; 8];
         let mut count = 0;
         for token in trimmed.split_ascii_whitespace() {
             if count == 8 {
-                return Err(malformed(format!("more than 8 fields ({token:?} is extra)")));
+                return Err(malformed(format!(
+                    "more than 8 fields ({token:?} is extra)"
+                )));
             }
-            let value: f64 =
-                token.parse().map_err(|_| malformed(format!("field {} is not a number: {token:?}", count + 1)))?;
+            let value: f64 = token.parse().map_err(|_| {
+                malformed(format!("field {} is not a number: {token:?}", count + 1))
+            })?;
             if !value.is_finite() {
                 return Err(malformed(format!("field {} is not finite", count + 1)));
             }
@@ -74,14 +81,23 @@ pub fn parse_relations(text: &str, path: &Path) -> Result<Vec<Relation>, Relatio
         if count < 8 {
             return Err(malformed(format!("{count} fields, need 8")));
         }
-        relations.push(Relation { t1_secs: values[0], t2_secs: values[1], x_m: values[2], y_m: values[3], yaw_rad: values[7] });
+        relations.push(Relation {
+            t1_secs: values[0],
+            t2_secs: values[1],
+            x_m: values[2],
+            y_m: values[3],
+            yaw_rad: values[7],
+        });
     }
     Ok(relations)
 }
 
 /// Reads a relations file.
 pub fn read_relations(path: &Path) -> Result<Vec<Relation>, RelationsError> {
-    let text = std::fs::read_to_string(path).map_err(|source| RelationsError::Io { path: path.to_path_buf(), source })?;
+    let text = std::fs::read_to_string(path).map_err(|source| RelationsError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
     parse_relations(&text, path)
 }
 
@@ -108,8 +124,16 @@ impl Stats {
         let mut sorted = values.to_vec();
         sorted.sort_by(f64::total_cmp);
         let mid = sorted.len() / 2;
-        let median = if sorted.len() % 2 == 1 { sorted[mid] } else { 0.5 * (sorted[mid - 1] + sorted[mid]) };
-        Self { mean, std: var.sqrt(), median }
+        let median = if sorted.len() % 2 == 1 {
+            sorted[mid]
+        } else {
+            0.5 * (sorted[mid - 1] + sorted[mid])
+        };
+        Self {
+            mean,
+            std: var.sqrt(),
+            median,
+        }
     }
 }
 
@@ -133,7 +157,11 @@ type Pose64 = (f64, f64, f64);
 
 fn compose64(a: Pose64, b: Pose64) -> Pose64 {
     let (s, c) = a.2.sin_cos();
-    (a.0 + c * b.0 - s * b.1, a.1 + s * b.0 + c * b.1, wrap64(a.2 + b.2))
+    (
+        a.0 + c * b.0 - s * b.1,
+        a.1 + s * b.0 + c * b.1,
+        wrap64(a.2 + b.2),
+    )
 }
 
 fn inverse64(a: Pose64) -> Pose64 {
@@ -155,8 +183,12 @@ pub struct StampIndex {
 impl StampIndex {
     /// An index over `stamps_secs` (any order; NaN stamps are left out).
     pub fn new(stamps_secs: &[f64]) -> Self {
-        let mut sorted: Vec<(f64, usize)> =
-            stamps_secs.iter().enumerate().filter(|(_, s)| s.is_finite()).map(|(i, &s)| (s, i)).collect();
+        let mut sorted: Vec<(f64, usize)> = stamps_secs
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.is_finite())
+            .map(|(i, &s)| (s, i))
+            .collect();
         sorted.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         Self { sorted }
     }
@@ -180,21 +212,32 @@ impl StampIndex {
 
 /// Evaluates a trajectory (`stamps_secs[i]` is the stamp of `poses[i]`) against `relations`,
 /// matching each relation stamp to the nearest trajectory stamp within `tolerance_secs`.
-pub fn evaluate(relations: &[Relation], stamps_secs: &[f64], poses: &[Pose2], tolerance_secs: f64) -> RelationsMetric {
+pub fn evaluate(
+    relations: &[Relation],
+    stamps_secs: &[f64],
+    poses: &[Pose2],
+    tolerance_secs: f64,
+) -> RelationsMetric {
     let index = StampIndex::new(stamps_secs);
     let mut translation = Vec::with_capacity(relations.len());
     let mut rotation = Vec::with_capacity(relations.len());
     for relation in relations {
-        let (Some(i1), Some(i2)) =
-            (index.nearest(relation.t1_secs, tolerance_secs), index.nearest(relation.t2_secs, tolerance_secs))
-        else {
+        let (Some(i1), Some(i2)) = (
+            index.nearest(relation.t1_secs, tolerance_secs),
+            index.nearest(relation.t2_secs, tolerance_secs),
+        ) else {
             continue;
         };
-        let (Some(p1), Some(p2)) = (poses.get(i1), poses.get(i2)) else { continue };
+        let (Some(p1), Some(p2)) = (poses.get(i1), poses.get(i2)) else {
+            continue;
+        };
         let p1 = (p1.x as f64, p1.y as f64, p1.theta as f64);
         let p2 = (p2.x as f64, p2.y as f64, p2.theta as f64);
         let estimated = compose64(inverse64(p1), p2);
-        let error = compose64(estimated, inverse64((relation.x_m, relation.y_m, relation.yaw_rad)));
+        let error = compose64(
+            estimated,
+            inverse64((relation.x_m, relation.y_m, relation.yaw_rad)),
+        );
         translation.push((error.0 * error.0 + error.1 * error.1).sqrt());
         rotation.push(error.2.abs().to_degrees());
     }
@@ -204,7 +247,11 @@ pub fn evaluate(relations: &[Relation], stamps_secs: &[f64], poses: &[Pose2], to
         matched: translation.len(),
         translation_m: Stats::of(&translation),
         rotation_deg: Stats::of(&rotation),
-        share_translation_above_half_m: if translation.is_empty() { 0.0 } else { above as f64 / translation.len() as f64 },
+        share_translation_above_half_m: if translation.is_empty() {
+            0.0
+        } else {
+            above as f64 / translation.len() as f64
+        },
     }
 }
 
@@ -216,16 +263,36 @@ mod tests {
     fn parses_and_reports_line_numbers() {
         let text = "# c\n1.0 2.0 0.5 0.1 0 0 0 0.2\n\n3 4 1 2 0 0 0\n";
         let err = parse_relations(text, Path::new("r.relations")).expect_err("line 4 has 7 fields");
-        assert!(err.to_string().starts_with("r.relations:4: malformed relation"), "{err}");
+        assert!(
+            err.to_string()
+                .starts_with("r.relations:4: malformed relation"),
+            "{err}"
+        );
         let err = parse_relations("1 2 x 0 0 0 0 0\n", Path::new("r")).expect_err("not a number");
-        assert!(err.to_string().contains("r:1:") && err.to_string().contains("\"x\""), "{err}");
+        assert!(
+            err.to_string().contains("r:1:") && err.to_string().contains("\"x\""),
+            "{err}"
+        );
         let ok = parse_relations("1.0 2.0 0.5 0.1 0 0 0 0.2\n", Path::new("r")).expect("valid");
-        assert_eq!(ok, vec![Relation { t1_secs: 1.0, t2_secs: 2.0, x_m: 0.5, y_m: 0.1, yaw_rad: 0.2 }]);
+        assert_eq!(
+            ok,
+            vec![Relation {
+                t1_secs: 1.0,
+                t2_secs: 2.0,
+                x_m: 0.5,
+                y_m: 0.1,
+                yaw_rad: 0.2
+            }]
+        );
     }
 
     #[test]
     fn perfect_trajectory_scores_zero_and_offsets_are_measured() {
-        let poses = [Pose2::new(1.0, 1.0, 0.3), Pose2::new(2.0, 1.5, 0.8), Pose2::new(2.5, 3.0, 1.8)];
+        let poses = [
+            Pose2::new(1.0, 1.0, 0.3),
+            Pose2::new(2.0, 1.5, 0.8),
+            Pose2::new(2.5, 3.0, 1.8),
+        ];
         let stamps = [10.0, 10.2, 10.4];
         let mut relations = Vec::new();
         for (a, b) in [(0usize, 1usize), (1, 2), (0, 2)] {
@@ -238,16 +305,31 @@ mod tests {
                 yaw_rad: d.theta as f64,
             });
         }
-        relations.push(Relation { t1_secs: 99.0, t2_secs: 10.0, x_m: 0.0, y_m: 0.0, yaw_rad: 0.0 });
+        relations.push(Relation {
+            t1_secs: 99.0,
+            t2_secs: 10.0,
+            x_m: 0.0,
+            y_m: 0.0,
+            yaw_rad: 0.0,
+        });
         let metric = evaluate(&relations, &stamps, &poses, 1e-3);
         assert_eq!(metric.relations, 4);
-        assert_eq!(metric.matched, 3, "the relation at t = 99 s matches nothing");
-        assert!(metric.translation_m.mean < 1e-5 && metric.rotation_deg.mean < 1e-4, "{metric:?}");
+        assert_eq!(
+            metric.matched, 3,
+            "the relation at t = 99 s matches nothing"
+        );
+        assert!(
+            metric.translation_m.mean < 1e-5 && metric.rotation_deg.mean < 1e-4,
+            "{metric:?}"
+        );
         // Shift the last pose by 1 m: the two relations ending there have 1 m error.
         let mut shifted = poses;
         shifted[2].x += 1.0;
         let metric = evaluate(&relations, &stamps, &shifted, 1e-3);
-        assert!((metric.translation_m.median - 1.0).abs() < 1e-5, "{metric:?}");
+        assert!(
+            (metric.translation_m.median - 1.0).abs() < 1e-5,
+            "{metric:?}"
+        );
         assert!((metric.share_translation_above_half_m - 2.0 / 3.0).abs() < 1e-9);
     }
 

@@ -58,7 +58,14 @@ impl SegmentWorld {
 
     /// A scan from `world_from_sensor`: `beams` beams from `angle_min_rad` over `fov_rad`, ranges
     /// beyond `range_max_m` reported as no return (`INFINITY`).
-    pub fn scan(&self, world_from_sensor: &Pose2, beams: usize, angle_min_rad: Real, fov_rad: Real, range_max_m: Real) -> LaserScan {
+    pub fn scan(
+        &self,
+        world_from_sensor: &Pose2,
+        beams: usize,
+        angle_min_rad: Real,
+        fov_rad: Real,
+        range_max_m: Real,
+    ) -> LaserScan {
         let increment = fov_rad / (beams.max(2) - 1) as Real;
         let ranges_m = (0..beams)
             .map(|i| {

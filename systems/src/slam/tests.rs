@@ -16,21 +16,33 @@ impl Rng {
         ((self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 40) as f32) / (1u64 << 24) as f32
     }
 
-    /// Roughly normal, mean 0, std `sigma` (sum of uniforms).
+    /// Roughly normal, mean 0, std `sigma` (sum of six uniforms, variance 1/2).
     fn normal(&mut self, sigma: f32) -> f32 {
         let s: f32 = (0..6).map(|_| self.uniform()).sum::<f32>() - 3.0;
-        s * sigma / 0.7071
+        s * sigma / core::f32::consts::FRAC_1_SQRT_2
     }
 }
 
 /// A loop through the room around the free-standing wall, with turns on the spot.
 fn ground_truth_path() -> Vec<Pose2> {
     let mut poses = Vec::new();
-    let waypoints =
-        [(-6.0, -4.0), (5.5, -4.0), (8.0, -1.0), (8.5, 0.5), (0.0, 0.5), (-0.5, 4.5), (-7.5, 4.0), (-8.5, -3.0), (-6.0, -4.0)];
+    let waypoints = [
+        (-6.0, -4.0),
+        (5.5, -4.0),
+        (8.0, -1.0),
+        (8.5, 0.5),
+        (0.0, 0.5),
+        (-0.5, 4.5),
+        (-7.5, 4.0),
+        (-8.5, -3.0),
+        (-6.0, -4.0),
+    ];
     let step_m = 0.08;
     for pair in waypoints.windows(2) {
-        let (a, b) = (Vec2::new(pair[0].0, pair[0].1), Vec2::new(pair[1].0, pair[1].1));
+        let (a, b) = (
+            Vec2::new(pair[0].0, pair[0].1),
+            Vec2::new(pair[1].0, pair[1].1),
+        );
         let heading = (b - a).to_angle();
         let steps = ((b - a).length() / step_m) as usize;
         // Turn on the spot first.
@@ -39,7 +51,11 @@ fn ground_truth_path() -> Vec<Pose2> {
             let turn = wrap_angle(heading - last.theta);
             let turn_steps = (turn.abs() / 0.08).ceil() as usize;
             for k in 1..=turn_steps {
-                poses.push(Pose2::new(last.x, last.y, last.theta + turn * k as f32 / turn_steps as f32));
+                poses.push(Pose2::new(
+                    last.x,
+                    last.y,
+                    last.theta + turn * k as f32 / turn_steps as f32,
+                ));
             }
         }
         for k in 0..steps {
@@ -93,11 +109,17 @@ fn synthetic_room_tracks_pose_with_noisy_odometry() {
             update.pose
         );
     }
-    assert!(worst_odom > 1.0, "the test's odometry must drift to be meaningful: {worst_odom}");
+    assert!(
+        worst_odom > 1.0,
+        "the test's odometry must drift to be meaningful: {worst_odom}"
+    );
     println!("worst SLAM error {worst_slam:.3} m, worst odometry error {worst_odom:.3} m");
     let map = slam.to_occupancy_grid(0.5, 0.5).expect("a map after scans");
     let (free, occupied, _) = map.counts();
-    assert!(free > 10_000 && occupied > 1_000, "map has content: free {free}, occupied {occupied}");
+    assert!(
+        free > 10_000 && occupied > 1_000,
+        "map has content: free {free}, occupied {occupied}"
+    );
 }
 
 #[test]
@@ -105,7 +127,10 @@ fn pure_hector_without_odometry_tracks_slow_motion() {
     let world = SegmentWorld::indoor();
     let truth = ground_truth_path();
     let mut rng = Rng(7);
-    let config = HectorConfig { use_odometry_guess: false, ..HectorConfig::default() };
+    let config = HectorConfig {
+        use_odometry_guess: false,
+        ..HectorConfig::default()
+    };
     let mut slam = HectorSlam::new(config).expect("valid config");
     // Without odometry the map frame starts at the identity: compare relative to the first pose.
     for (i, pose) in truth.iter().take(300).enumerate() {
@@ -120,7 +145,11 @@ fn pure_hector_without_odometry_tracks_slow_motion() {
 fn bad_input_never_panics() {
     let world = SegmentWorld::indoor();
     let mut rng = Rng(99);
-    let config = HectorConfig { max_map_side_cells: 1024, initial_map_size_m: 10.0, ..HectorConfig::default() };
+    let config = HectorConfig {
+        max_map_side_cells: 1024,
+        initial_map_size_m: 10.0,
+        ..HectorConfig::default()
+    };
     let mut slam = HectorSlam::new(config).expect("valid config");
     let good = scan_at(&world, &Pose2::new(0.0, 0.0, 0.0), &mut rng);
     slam.update(&good, Some(Pose2::IDENTITY));
@@ -152,8 +181,14 @@ fn bad_input_never_panics() {
     }
     let mut nan_angles = good.clone();
     nan_angles.angle_min_rad = f32::NAN;
-    assert_eq!(slam.update(&nan_angles, None).status, MatchStatus::InvalidInput);
-    let empty = LaserScan { ranges_m: Vec::new(), ..good.clone() };
+    assert_eq!(
+        slam.update(&nan_angles, None).status,
+        MatchStatus::InvalidInput
+    );
+    let empty = LaserScan {
+        ranges_m: Vec::new(),
+        ..good.clone()
+    };
     assert_eq!(slam.update(&empty, None).status, MatchStatus::TooFewPoints);
     let map = slam.map().expect("map exists");
     assert!(map.finest().geometry().width <= 1024 && map.finest().geometry().height <= 1024);
@@ -163,7 +198,11 @@ fn bad_input_never_panics() {
 fn driving_off_the_map_grows_it_then_clips() {
     let world = SegmentWorld::indoor();
     let mut rng = Rng(3);
-    let config = HectorConfig { initial_map_size_m: 8.0, max_map_side_cells: 2048, ..HectorConfig::default() };
+    let config = HectorConfig {
+        initial_map_size_m: 8.0,
+        max_map_side_cells: 2048,
+        ..HectorConfig::default()
+    };
     let mut slam = HectorSlam::new(config).expect("valid config");
     let scan = scan_at(&world, &Pose2::new(0.0, 0.0, 0.3), &mut rng);
     // Odometry claims a straight run of 2 m per scan for 200 m: the map grows to its limit, then
@@ -173,7 +212,10 @@ fn driving_off_the_map_grows_it_then_clips() {
         assert!(update.pose.is_finite());
     }
     let g = *slam.map().expect("map").finest().geometry();
-    assert!(g.width <= 2048 && g.height <= 2048 && g.width > 160, "grew within the limit: {g:?}");
+    assert!(
+        g.width <= 2048 && g.height <= 2048 && g.width > 160,
+        "grew within the limit: {g:?}"
+    );
 }
 
 #[test]

@@ -54,8 +54,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let bar = indicatif::ProgressBar::new(0);
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} scans {elapsed_precise} (eta {eta})")
-            .context("progress bar template")?,
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} scans {elapsed_precise} (eta {eta})",
+        )
+        .context("progress bar template")?,
     );
     let report = offline::run_log(&args.log, &options, &mut |done, total| {
         if done == 1 {
@@ -67,16 +69,27 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     });
     bar.finish_and_clear();
     let report = match report {
-        Err(err @ offline::OfflineError::Log(rove_engine::formats::carmen::CarmenError::Malformed { .. })) => {
+        Err(
+            err @ offline::OfflineError::Log(rove_engine::formats::carmen::CarmenError::Malformed {
+                ..
+            }),
+        ) => {
             anyhow::bail!("{err} (fix the line, or pass --skip-bad-lines to skip malformed lines)")
         }
         other => other?,
     };
-    std::fs::create_dir_all(&args.out).with_context(|| format!("{}: cannot create output folder", args.out.display()))?;
-    let map = report.slam.to_occupancy_grid(0.5, 0.5).context("no usable scan in the log: no map to write")?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("{}: cannot create output folder", args.out.display()))?;
+    let map = report
+        .slam
+        .to_occupancy_grid(0.5, 0.5)
+        .context("no usable scan in the log: no map to write")?;
     let yaml = offline::write_nav2_map(&map, &args.out, "map")?;
     let csv_path = args.out.join("trajectory.csv");
-    offline::write_atomically(&csv_path, offline::trajectory_csv(&report.trajectory).as_bytes())?;
+    offline::write_atomically(
+        &csv_path,
+        offline::trajectory_csv(&report.trajectory).as_bytes(),
+    )?;
     println!(
         "{} scans, {} map updates, {} rejected, {} degenerate matches, {:.3} ms per scan (SLAM only){}",
         report.trajectory.len(),
@@ -84,11 +97,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         report.rejected,
         report.degenerate,
         report.ms_per_scan(),
-        if report.skipped_lines > 0 { format!(", {} malformed lines skipped", report.skipped_lines) } else { String::new() }
+        if report.skipped_lines > 0 {
+            format!(", {} malformed lines skipped", report.skipped_lines)
+        } else {
+            String::new()
+        }
     );
-    println!("map: {}\ntrajectory: {}", yaml.display(), csv_path.display());
+    println!(
+        "map: {}\ntrajectory: {}",
+        yaml.display(),
+        csv_path.display()
+    );
     if let (Some(slam), Some(odom)) = (&report.slam_metric, &report.odom_metric) {
-        for line in metric_lines("SLAM", slam).iter().chain(&metric_lines("odometry (baseline)", odom)) {
+        for line in metric_lines("SLAM", slam)
+            .iter()
+            .chain(&metric_lines("odometry (baseline)", odom))
+        {
             println!("{line}");
         }
     }
