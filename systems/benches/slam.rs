@@ -26,18 +26,31 @@ fn run(scans: &[(LaserScan, Option<Pose2>)]) -> Pose2 {
     slam.pose()
 }
 
+/// Time this thread has spent on a CPU, seconds (Linux `/proc/thread-self/schedstat`): on a
+/// shared, loaded machine it excludes the time other processes hold the core.
+fn thread_cpu_secs() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let nanos: u64 = text.split_whitespace().next()?.parse().ok()?;
+    Some(nanos as f64 * 1e-9)
+}
+
 fn report_ms_per_scan(name: &str, scans: &[(LaserScan, Option<Pose2>)]) {
-    let mut best = f64::INFINITY;
+    let (mut best_wall, mut best_cpu) = (f64::INFINITY, f64::INFINITY);
     for _ in 0..5 {
+        let cpu_before = thread_cpu_secs();
         let started = Instant::now();
         std::hint::black_box(run(scans));
-        best = best.min(started.elapsed().as_secs_f64());
+        best_wall = best_wall.min(started.elapsed().as_secs_f64());
+        if let (Some(before), Some(after)) = (cpu_before, thread_cpu_secs()) {
+            best_cpu = best_cpu.min(after - before);
+        }
     }
+    let per_scan = |secs: f64| secs * 1e3 / scans.len() as f64;
     println!(
-        "{name}: best of 5 runs {:.4} ms per scan ({} scans, {:.3} s)",
-        best * 1e3 / scans.len() as f64,
-        scans.len(),
-        best
+        "{name}: best of 5 runs {:.4} ms per scan wall, {:.4} ms per scan on-CPU ({} scans)",
+        per_scan(best_wall),
+        per_scan(best_cpu),
+        scans.len()
     );
 }
 
