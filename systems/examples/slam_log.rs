@@ -62,6 +62,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "iterations_finest" => c.iterations_finest = v as usize,
             "no_return_clear_range_m" => c.no_return_clear_range_m = v,
             "cell_m" => c.cell_m = v,
+            "match_range_margin_m" => c.match_range_margin_m = v,
+            "hit_free_gap_m" => c.hit_free_gap_m = v,
+            "degenerate_eigen_ratio" => c.degenerate_eigen_ratio = v as f64,
             "levels" => c.levels = v as usize,
             _ => return Err(format!("unknown setting {key}").into()),
         }

@@ -49,6 +49,16 @@ pub struct HectorConfig {
     /// for matching and mapping, metres; 0 keeps all. Dense beams on near walls add cost but no
     /// information at the finest cell size. Default 0.05 (one finest cell); hector keeps all.
     pub min_point_spacing_m: Real,
+    /// A beam that hits leaves the cells within this distance before its end cell unmarked
+    /// instead of free, metres. A beam grazing a wall runs through several cells of the wall's
+    /// row before its end; marking them free erodes the wall into dots, which fakes information
+    /// along corridors. Default 0 (hector marks them free).
+    pub hit_free_gap_m: Real,
+    /// Hits within this distance of [`Self::range_max_m`] are mapped but not matched, metres.
+    /// They fall where the map built from earlier poses ends, and the edge between mapped wall and
+    /// unknown cells pulls the match back: the classic stickiness of hector in long corridors.
+    /// Default 1.0.
+    pub match_range_margin_m: Real,
     /// A beam with no return clears the cells along it up to this range (marking nothing
     /// occupied), metres; 0 disables. Default 0 (hector ignores such beams).
     pub no_return_clear_range_m: Real,
@@ -63,7 +73,10 @@ pub struct HectorConfig {
     pub max_map_side_cells: u32,
     /// Translational degeneracy: when the smaller eigenvalue of the translational Hessian block is
     /// below this share of the larger one (a featureless corridor), the match is kept only along
-    /// the well-constrained direction and the prediction along the other. Default 0.02.
+    /// the well-constrained direction and the odometry prediction along the other (only with
+    /// odometry). Grazing beams leave a corridor's walls dotted in the grid, which fakes some
+    /// information along it, so the ratio of a real corridor is about 0.1, not 0; on MIT CSAIL
+    /// 0.15 flags 7 of 1988 scans. Default 0.15.
     pub degenerate_eigen_ratio: f64,
     /// When the odometry guess and the constant-velocity guess (previous estimate + last estimated
     /// motion) differ by more than this rotation, radians, or [`Self::alternative_guess_m`],
@@ -108,11 +121,13 @@ impl Default for HectorConfig {
             range_min_m: 0.1,
             range_max_m: 30.0,
             min_point_spacing_m: 0.05,
+            hit_free_gap_m: 0.0,
+            match_range_margin_m: 1.0,
             no_return_clear_range_m: 0.0,
             min_points: 20,
             initial_map_size_m: 40.0,
             max_map_side_cells: 8192,
-            degenerate_eigen_ratio: 0.02,
+            degenerate_eigen_ratio: 0.15,
             alternative_guess_rad: 0.05,
             alternative_guess_m: 0.1,
             alternative_rotation_step_rad: 0.15,
@@ -160,6 +175,12 @@ impl HectorConfig {
         let coarse_factor = 1u32 << (self.levels - 1);
         if self.max_map_side_cells < 16 * coarse_factor || self.max_map_side_cells > 16384 {
             return fail("max_map_side_cells must be in 16 * 2^(levels - 1) ..= 16384");
+        }
+        if !(self.match_range_margin_m.is_finite() && self.match_range_margin_m >= 0.0) {
+            return fail("match_range_margin_m must be finite and >= 0");
+        }
+        if !(self.hit_free_gap_m.is_finite() && self.hit_free_gap_m >= 0.0) {
+            return fail("hit_free_gap_m must be finite and >= 0");
         }
         if !(self.min_point_spacing_m.is_finite() && self.min_point_spacing_m >= 0.0) {
             return fail("min_point_spacing_m must be finite and >= 0");

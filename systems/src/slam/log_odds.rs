@@ -18,6 +18,9 @@ pub struct UpdateParams {
     pub log_odds_min: Real,
     /// Upper clamp.
     pub log_odds_max: Real,
+    /// A beam that hits leaves the cells within this distance before its end cell unmarked (not
+    /// free), metres; see [`crate::slam::HectorConfig::hit_free_gap_m`]. Default 0.
+    pub hit_free_gap_m: Real,
     probability_table: Vec<Real>,
 }
 
@@ -42,6 +45,7 @@ impl UpdateParams {
             log_odds_occupied,
             log_odds_min,
             log_odds_max,
+            hit_free_gap_m: 0.0,
             probability_table,
         }
     }
@@ -240,14 +244,23 @@ impl LogOddsGrid {
         };
         let mut frac = ONE / 2;
         let mut cell_index = y0 as isize * width as isize + x0 as isize;
-        for _ in 0..n {
-            self.mark_free(cell_index as usize, params, stamps);
+        let hit = end_is_hit && !end_clipped;
+        let gap_cells = if hit {
+            (params.hit_free_gap_m / self.geometry.cell_m).round() as i32
+        } else {
+            0
+        };
+        let free_steps = (n - gap_cells.clamp(0, n)).max(0);
+        for step in 0..n {
+            if step < free_steps {
+                self.mark_free(cell_index as usize, params, stamps);
+            }
             frac += slope;
             let carry = (frac >> 32) as isize;
             frac &= ONE - 1;
             cell_index += major + carry * minor;
         }
-        if end_is_hit && !end_clipped {
+        if hit {
             self.mark_occupied(cell_index as usize, params, stamps);
         } else {
             self.mark_free(cell_index as usize, params, stamps);

@@ -12,6 +12,9 @@ use super::config::HectorConfig;
 use super::pyramid::MapPyramid;
 use rove_engine::math::{Pose2, Real, Vec2, wrap_angle};
 
+/// Relative score gain an alternative guess needs over the first one to replace it.
+pub const ALTERNATIVE_MIN_GAIN: f64 = 0.01;
+
 /// The result of one scan match.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ScanMatch {
@@ -73,8 +76,10 @@ impl HectorMatcher {
     }
 
     /// Like [`HectorMatcher::match_scan`] from several guesses: each is refined on the coarsest
-    /// level, and only the best fit there (highest score) is refined down to the finest. Returns
-    /// the match and the index of the guess it came from. `guesses` must not be empty.
+    /// level, and only the best fit there is refined down to the finest. The first guess is the
+    /// preferred one: another replaces it only with a score higher by [`ALTERNATIVE_MIN_GAIN`]
+    /// (relative), so that ties (a corridor, where the score is flat along it) keep the first.
+    /// Returns the match and the index of the guess it came from.
     pub fn match_scan_from(
         &self,
         points_in_sensor: &[Vec2],
@@ -89,7 +94,7 @@ impl HectorMatcher {
             iterations += result.iterations;
             let better = match &best {
                 None => true,
-                Some((b, _)) => result.score() > b.score(),
+                Some((b, _)) => result.score() > b.score() * (1.0 + ALTERNATIVE_MIN_GAIN),
             };
             if better {
                 best = Some((result, index));

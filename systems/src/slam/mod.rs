@@ -139,6 +139,8 @@ pub struct HectorSlam {
     /// Scratch: the initial guesses of one match.
     guesses: Vec<Pose2>,
     hits_in_sensor: Vec<Vec2>,
+    /// The hits used for matching: those not near the range limit.
+    match_points_in_sensor: Vec<Vec2>,
     clears_in_sensor: Vec<Vec2>,
     scans: usize,
 }
@@ -158,6 +160,7 @@ impl HectorSlam {
             beams: BeamTable::default(),
             guesses: Vec::new(),
             hits_in_sensor: Vec::new(),
+            match_points_in_sensor: Vec::new(),
             clears_in_sensor: Vec::new(),
             scans: 0,
         })
@@ -204,6 +207,8 @@ impl HectorSlam {
     fn extract_points(&mut self, scan: &LaserScan) {
         self.beams.update(scan);
         self.hits_in_sensor.clear();
+        self.match_points_in_sensor.clear();
+        let match_range_max = self.config.range_max_m - self.config.match_range_margin_m;
         self.clears_in_sensor.clear();
         let range_min = self.config.range_min_m.max(scan.range_min_m);
         let range_max = self.config.range_max_m;
@@ -219,6 +224,9 @@ impl HectorSlam {
                     }
                     last_kept = point;
                     self.hits_in_sensor.push(point);
+                    if range <= match_range_max {
+                        self.match_points_in_sensor.push(point);
+                    }
                 } else if clear_range > 0.0 {
                     self.clears_in_sensor
                         .push(direction * clear_range.min(range_max));
@@ -272,7 +280,7 @@ impl HectorSlam {
             };
         }
         self.extract_points(scan);
-        let points = self.hits_in_sensor.len();
+        let points = self.match_points_in_sensor.len();
 
         let Some(pyramid) = self.pyramid.as_mut() else {
             // First usable scan: start the map frame at the first odometry pose.
@@ -350,7 +358,7 @@ impl HectorSlam {
         }
         let (matched, guess_index) =
             self.matcher
-                .match_scan_from(&self.hits_in_sensor, pyramid, &guesses);
+                .match_scan_from(&self.match_points_in_sensor, pyramid, &guesses);
         let chosen_guess = guesses[guess_index];
         self.guesses = guesses;
         let alternative = guess_index > 0;
@@ -358,6 +366,7 @@ impl HectorSlam {
             &self.config,
             &matched,
             chosen_guess,
+            prediction,
             delta.is_some(),
             points,
         );
@@ -388,10 +397,13 @@ impl HectorSlam {
     }
 }
 
-/// Checks a match against the prediction and its Hessian; returns the status and the pose to use.
+/// Checks a match against the guess it started from and its Hessian; returns the status and the
+/// pose to use: the match, the guess (rejected), or along an unconstrained direction the
+/// odometry `prediction` (degenerate).
 fn judge_match(
     config: &HectorConfig,
     matched: &ScanMatch,
+    guess: Pose2,
     prediction: Pose2,
     has_odometry: bool,
     points: usize,
@@ -399,8 +411,8 @@ fn judge_match(
     let h = &matched.hessian;
     let per_point = 1.0 / matched.points_in_map.max(1) as f64;
     let (small, large, strong_dir) = matcher::eigen_sym2(h[0][0], h[0][1], h[1][1]);
-    let correction = matched.pose.translation() - prediction.translation();
-    let correction_rad = wrap_angle(matched.pose.theta - prediction.theta);
+    let correction = matched.pose.translation() - guess.translation();
+    let correction_rad = wrap_angle(matched.pose.theta - guess.theta);
     let quality = MatchQuality {
         translation_eigenvalues: (small * per_point, large * per_point),
         rotation_information: h[2][2] * per_point,
@@ -422,13 +434,13 @@ fn judge_match(
         || matched.mean_residual > config.max_mean_residual
         || too_far
     {
-        return (MatchStatus::Rejected, prediction, quality);
+        return (MatchStatus::Rejected, guess, quality);
     }
     if has_odometry && small < config.degenerate_eigen_ratio * large {
         // Keep the correction only along the well-constrained direction.
         let dir = Vec2::new(strong_dir[0] as Real, strong_dir[1] as Real);
-        let along = dir * correction.dot(dir);
-        let t = prediction.translation() + along;
+        let from_prediction = matched.pose.translation() - prediction.translation();
+        let t = prediction.translation() + dir * from_prediction.dot(dir);
         return (
             MatchStatus::Degenerate,
             Pose2::new(t.x, t.y, matched.pose.theta),

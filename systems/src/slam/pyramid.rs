@@ -51,12 +51,16 @@ impl MapPyramid {
             origin_coarse,
             size_coarse: (side, side),
             max_side_coarse,
-            params: UpdateParams::new(
-                config.log_odds_free(),
-                config.log_odds_occupied(),
-                config.log_odds_min,
-                config.log_odds_max,
-            ),
+            params: {
+                let mut params = UpdateParams::new(
+                    config.log_odds_free(),
+                    config.log_odds_occupied(),
+                    config.log_odds_min,
+                    config.log_odds_max,
+                );
+                params.hit_free_gap_m = config.hit_free_gap_m;
+                params
+            },
             update_counter: 0,
             ends_in_world: Vec::new(),
         };

@@ -223,3 +223,59 @@ fn slam_is_send() {
     fn assert_send<T: Send + Sync>() {}
     assert_send::<HectorSlam>();
 }
+
+/// A featureless corridor: across it the scan fixes the pose; along it only odometry can. The
+/// grid still holds some false information along the walls (grazing beams hit them sparsely, so
+/// the mapped walls are dotted), which makes hector "stick" at first; once the Hessian shows the
+/// weak direction (ratio below `degenerate_eigen_ratio`) the update is flagged degenerate and
+/// follows the odometry along the corridor.
+#[test]
+fn featureless_corridor_is_reported_degenerate_and_follows_odometry_along_it() {
+    let mut world = SegmentWorld::default();
+    world
+        .segments
+        .push((Vec2::new(-200.0, -1.525), Vec2::new(200.0, -1.525)));
+    world
+        .segments
+        .push((Vec2::new(-200.0, 1.525), Vec2::new(200.0, 1.525)));
+    let mut rng = Rng(11);
+    let config = HectorConfig {
+        range_max_m: 8.0,
+        ..HectorConfig::default()
+    };
+    let mut slam = HectorSlam::new(config).expect("valid config");
+    let mut degenerate = 0;
+    let steps = 150;
+    let mut previous: Option<(Pose2, Pose2)> = None;
+    for k in 0..steps {
+        let truth = Pose2::new(0.1 * k as f32, 0.2 * (k as f32 * 0.05).sin(), 0.0);
+        // Odometry overestimates the distance by 5 % but is otherwise right.
+        let odom = Pose2::new(truth.x * 1.05, truth.y, 0.0);
+        let update = slam.update(&scan_at(&world, &truth, &mut rng), Some(odom));
+        assert!(
+            (update.pose.y - truth.y).abs() < 0.1,
+            "scan {k}: lateral error {:?} vs {truth:?}",
+            update.pose
+        );
+        assert!(
+            update.pose.theta.abs() < 0.03,
+            "scan {k}: heading error {:?}",
+            update.pose
+        );
+        if update.status == MatchStatus::Degenerate {
+            degenerate += 1;
+            let (last_pose, last_odom) = previous.expect("the first scan is never degenerate");
+            let moved = update.pose.x - last_pose.x;
+            let odom_moved = odom.x - last_odom.x;
+            assert!(
+                (moved - odom_moved).abs() < 0.02,
+                "scan {k}: degenerate update follows odometry: {moved} vs {odom_moved}"
+            );
+        }
+        previous = Some((update.pose, odom));
+    }
+    assert!(
+        degenerate > steps / 4,
+        "the corridor is flagged degenerate: {degenerate} of {steps} scans"
+    );
+}
