@@ -233,6 +233,45 @@ pub fn nav2_map_bytes(grid: &OccupancyGrid, image_name: &str) -> (Vec<u8>, Strin
     (pgm, yaml)
 }
 
+/// The smallest sub-grid holding every known (free or occupied) cell, plus `margin_cells` of
+/// unknown around it; the grid itself when nothing is known.
+pub fn crop_to_known(grid: &OccupancyGrid, margin_cells: u32) -> OccupancyGrid {
+    let g = &grid.geometry;
+    let (mut x0, mut y0, mut x1, mut y1) = (u32::MAX, u32::MAX, 0u32, 0u32);
+    for y in 0..g.height {
+        for x in 0..g.width {
+            if grid.cells[g.index(x, y)] != Occupancy::Unknown {
+                x0 = x0.min(x);
+                y0 = y0.min(y);
+                x1 = x1.max(x);
+                y1 = y1.max(y);
+            }
+        }
+    }
+    if x0 > x1 {
+        return grid.clone();
+    }
+    let (x0, y0) = (
+        x0.saturating_sub(margin_cells),
+        y0.saturating_sub(margin_cells),
+    );
+    let (x1, y1) = (
+        (x1 + margin_cells).min(g.width - 1),
+        (y1 + margin_cells).min(g.height - 1),
+    );
+    let geometry = rove_engine::grid::GridGeometry::new(
+        g.origin_m + rove_engine::math::Vec2::new(x0 as f32, y0 as f32) * g.cell_m,
+        g.cell_m,
+        x1 - x0 + 1,
+        y1 - y0 + 1,
+    );
+    let mut cells = Vec::with_capacity(geometry.len());
+    for y in y0..=y1 {
+        cells.extend_from_slice(&grid.cells[g.index(x0, y)..=g.index(x1, y)]);
+    }
+    OccupancyGrid { geometry, cells }
+}
+
 /// Writes `<dir>/<stem>.pgm` and `<dir>/<stem>.yaml` (atomically); returns the YAML path.
 pub fn write_nav2_map(
     grid: &OccupancyGrid,
@@ -301,6 +340,29 @@ mod tests {
             yaml.contains("origin: [-1, 2, 0.0]") && yaml.contains("mode: trinary"),
             "{yaml}"
         );
+    }
+
+    #[test]
+    fn crop_keeps_known_cells_in_place() {
+        let mut grid = OccupancyGrid::filled(
+            GridGeometry::new(Vec2::new(-1.0, 2.0), 0.5, 10, 8),
+            Occupancy::Unknown,
+        );
+        grid.set(3, 2, Occupancy::Occupied);
+        grid.set(5, 4, Occupancy::Free);
+        let cropped = crop_to_known(&grid, 1);
+        assert_eq!((cropped.geometry.width, cropped.geometry.height), (5, 5));
+        let world = grid.geometry.cell_center(3, 2);
+        assert_eq!(
+            cropped.at_world(world),
+            Occupancy::Occupied,
+            "same world position"
+        );
+        assert_eq!(
+            cropped.at_world(grid.geometry.cell_center(5, 4)),
+            Occupancy::Free
+        );
+        assert_eq!(cropped.counts(), (1, 1, 23));
     }
 
     #[test]

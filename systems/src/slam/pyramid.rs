@@ -129,11 +129,11 @@ impl MapPyramid {
             return true;
         }
         let coarse_cell = self.coarse_cell_m();
-        // Grow geometrically (by at least the current size on a side that needs it) so that a map
-        // growing with exploration is copied O(log n) times, not once per scan.
+        // Grow geometrically (by at least half the current size on a side that needs it) so that
+        // a map growing with exploration is copied O(log n) times, not once per scan.
         let size = self.bounds_m().1 - self.bounds_m().0;
-        let margin_x = GROW_MARGIN_M.max(size.x);
-        let margin_y = GROW_MARGIN_M.max(size.y);
+        let margin_x = GROW_MARGIN_M.max(0.5 * size.x);
+        let margin_y = GROW_MARGIN_M.max(0.5 * size.y);
         let to_cells = |v: Real| (v as f64 / coarse_cell as f64).clamp(-1e12, 1e12);
         let want_lo_x = if lo.x < map_lo.x + 1.0 {
             to_cells(lo.x - margin_x).floor() as i64
