@@ -59,8 +59,10 @@ pub struct HectorConfig {
     /// unknown cells pulls the match back: the classic stickiness of hector in long corridors.
     /// Default 1.0.
     pub match_range_margin_m: Real,
-    /// A beam with no return clears the cells along it up to this range (marking nothing
-    /// occupied), metres; 0 disables. Default 0 (hector ignores such beams).
+    /// A beam with no return (or longer than [`Self::range_max_m`]) clears the cells along it up
+    /// to this range (marking nothing occupied), metres; 0 disables (as hector, which ignores
+    /// such beams). Open space then becomes known free, which exploration needs; kept short
+    /// because a dark or glass surface can fail to return. Default 5.
     pub no_return_clear_range_m: Real,
     /// Scans with fewer valid beams than this are not matched (the prediction is kept) and not
     /// mapped. Default 20.
@@ -123,7 +125,7 @@ impl Default for HectorConfig {
             min_point_spacing_m: 0.05,
             hit_free_gap_m: 0.0,
             match_range_margin_m: 1.0,
-            no_return_clear_range_m: 0.0,
+            no_return_clear_range_m: 5.0,
             min_points: 20,
             initial_map_size_m: 40.0,
             max_map_side_cells: 8192,

@@ -279,3 +279,49 @@ fn featureless_corridor_is_reported_degenerate_and_follows_odometry_along_it() {
         "the corridor is flagged degenerate: {degenerate} of {steps} scans"
     );
 }
+
+#[test]
+fn no_return_beams_clear_up_to_their_range_and_mark_nothing() {
+    let config = HectorConfig {
+        min_points: 1,
+        ..HectorConfig::default()
+    };
+    let clear_m = config.no_return_clear_range_m;
+    let mut slam = HectorSlam::new(config).expect("valid config");
+    // 181 beams over 180 degrees: a wall hit straight ahead (beam 90) at 3 m, nothing elsewhere.
+    let mut ranges_m = vec![Real::INFINITY; 181];
+    for r in &mut ranges_m[85..=95] {
+        *r = 3.0;
+    }
+    let scan = LaserScan {
+        angle_min_rad: -PI / 2.0,
+        angle_increment_rad: PI / 180.0,
+        range_min_m: 0.0,
+        range_max_m: 30.0,
+        ranges_m,
+        stamp_secs: 0.0,
+    };
+    let update = slam.update(&scan, None);
+    assert!(update.map_updated);
+    let map = slam.to_occupancy_grid(0.5, 0.5).expect("a map");
+    use rove_engine::grid::Occupancy;
+    // Beam 0 points along -y (no return): free to the clear range, unknown beyond.
+    assert_eq!(
+        map.at_world(Vec2::new(0.0, -0.5 * clear_m)),
+        Occupancy::Free
+    );
+    assert_eq!(
+        map.at_world(Vec2::new(0.0, -(clear_m + 1.0))),
+        Occupancy::Unknown
+    );
+    assert_eq!(
+        map.at_world(Vec2::new(3.02, 0.0)),
+        Occupancy::Occupied,
+        "the wall hit"
+    );
+    let (_, occupied, _) = map.counts();
+    assert!(
+        occupied <= 12,
+        "only the 11 hits mark cells occupied: {occupied}"
+    );
+}
