@@ -251,14 +251,18 @@ impl LogOddsGrid {
             0
         };
         let free_steps = (n - gap_cells.clamp(0, n)).max(0);
-        for step in 0..n {
-            if step < free_steps {
-                self.mark_free(cell_index as usize, params, stamps);
-            }
+        let mut advance = |cell_index: &mut isize| {
             frac += slope;
             let carry = (frac >> 32) as isize;
             frac &= ONE - 1;
-            cell_index += major + carry * minor;
+            *cell_index += major + carry * minor;
+        };
+        for _ in 0..free_steps {
+            self.mark_free(cell_index as usize, params, stamps);
+            advance(&mut cell_index);
+        }
+        for _ in free_steps..n {
+            advance(&mut cell_index);
         }
         if hit {
             self.mark_occupied(cell_index as usize, params, stamps);
