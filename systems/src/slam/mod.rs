@@ -6,8 +6,16 @@
 //! - [`MapPyramid`] (`MapRepMultiMap`): the levels (0.05, 0.10, 0.20 m by default), each updated
 //!   from the scan, growing with the explored area;
 //! - [`HectorMatcher`] (`ScanMatcher`): Gauss-Newton matching coarse to fine (eq. 4-12);
-//! - [`HectorSlam`]: the orchestrator, one per robot, with one main method
-//!   [`HectorSlam::update`]. An ECS adapter (`match_scans`, `update_maps`) wraps it.
+//! - [`HectorSlam`]: the orchestrator, one per robot (`Send + Sync`, no globals), with one main
+//!   method [`HectorSlam::update`]. An ECS adapter stores it as a `Component` and calls `update`
+//!   from `match_scans`; the map update happens inside `update` (hector's design: the match and
+//!   the map update share the scan's points), so `update_maps` only needs to publish
+//!   [`HectorSlam::to_occupancy_grid`] when [`SlamUpdate::map_updated`] is set.
+//!
+//! Beyond hector_mapping, rove adds (each a [`HectorConfig`] field): a range filter and point
+//! spacing filter, alternative initial guesses when the odometry disagrees with the recent motion
+//! (MIT CSAIL's odometry stalls for a few scans during turns, then catches up in one jump),
+//! degeneracy handling (corridors), match rejection, clamped log-odds and map growth.
 //!
 //! [`relations`] holds the Kümmerle et al. (2009) relations metric and [`offline`] the runner
 //! over CARMEN logs.
@@ -43,8 +51,10 @@ pub enum MatchStatus {
     /// The translation was only constrained along one direction (a featureless corridor): the
     /// match was kept along that direction and the prediction along the other.
     Degenerate,
-    /// The match was rejected (too high a residual, too large a correction from the prediction, or
-    /// a singular Hessian): the pose is the prediction.
+    /// The match was rejected (too high a residual, too large a correction from its guess, too
+    /// few points in the map, or a singular Hessian): the pose is the guess the match started
+    /// from (the odometry prediction, unless an alternative guess fitted better), never the
+    /// rejected match.
     Rejected,
     /// Too few valid beams to match: the pose is the prediction and the map is not updated.
     TooFewPoints,
@@ -135,6 +145,8 @@ pub struct HectorSlam {
     /// The last estimated motion (for the constant-velocity guess).
     last_motion: Pose2,
     last_map_update_pose: Option<Pose2>,
+    /// The last `match_scan` produced a matched pose whose scan `update_map` may integrate.
+    map_update_pending: bool,
     beams: BeamTable,
     /// Scratch: the initial guesses of one match.
     guesses: Vec<Pose2>,
@@ -157,6 +169,7 @@ impl HectorSlam {
             last_odom: None,
             last_motion: Pose2::IDENTITY,
             last_map_update_pose: None,
+            map_update_pending: false,
             beams: BeamTable::default(),
             guesses: Vec::new(),
             hits_in_sensor: Vec::new(),
@@ -240,9 +253,23 @@ impl HectorSlam {
 
     /// Processes one scan taken at odometry pose `odom_pose` (of the sensor, in the odometry frame;
     /// `None` without odometry): predicts, matches against the map, checks the match, and updates
-    /// the map when the pose moved past the thresholds since the last update.
+    /// the map when the pose moved past the thresholds since the last update. The same as
+    /// [`HectorSlam::match_scan`] followed by [`HectorSlam::update_map`] (for ECS systems in two
+    /// phases).
     pub fn update(&mut self, scan: &LaserScan, odom_pose: Option<Pose2>) -> SlamUpdate {
+        let mut update = self.match_scan(scan, odom_pose);
+        if !update.map_updated {
+            update.map_updated = self.update_map();
+        }
+        update
+    }
+
+    /// The estimation half of [`HectorSlam::update`]: predicts, matches and judges the scan, and
+    /// sets the pose. Does not touch the map, except that the very first usable scan seeds it
+    /// (`map_updated` is then true).
+    pub fn match_scan(&mut self, scan: &LaserScan, odom_pose: Option<Pose2>) -> SlamUpdate {
         self.scans += 1;
+        self.map_update_pending = false;
         let odom_pose = odom_pose.filter(Self::valid_pose);
         // Prediction: previous estimate composed with the odometry delta.
         let delta = match (self.last_odom, odom_pose) {
@@ -374,6 +401,27 @@ impl HectorSlam {
         self.last_motion = self.pose.between(&pose);
         self.pose = pose;
 
+        self.map_update_pending = true;
+        SlamUpdate {
+            pose,
+            prediction,
+            status,
+            quality,
+            map_updated: false,
+        }
+    }
+
+    /// Integrates the scan of the last [`HectorSlam::match_scan`] into the map at its estimated
+    /// pose, if that scan was matched and the pose moved past the update thresholds since the last
+    /// map update. Returns whether the map changed. Idempotent until the next `match_scan`.
+    pub fn update_map(&mut self) -> bool {
+        if !std::mem::take(&mut self.map_update_pending) {
+            return false;
+        }
+        let Some(pyramid) = self.pyramid.as_mut() else {
+            return false;
+        };
+        let pose = self.pose;
         let moved = match self.last_map_update_pose {
             Some(last) => {
                 let d = last.between(&pose);
@@ -387,13 +435,7 @@ impl HectorSlam {
         if map_updated {
             self.last_map_update_pose = Some(pose);
         }
-        SlamUpdate {
-            pose,
-            prediction,
-            status,
-            quality,
-            map_updated,
-        }
+        map_updated
     }
 }
 

@@ -325,3 +325,22 @@ fn no_return_beams_clear_up_to_their_range_and_mark_nothing() {
         "only the 11 hits mark cells occupied: {occupied}"
     );
 }
+
+#[test]
+fn match_then_update_map_equals_update() {
+    let world = SegmentWorld::indoor();
+    let truth = ground_truth_path();
+    let (mut rng_a, mut rng_b) = (Rng(5), Rng(5));
+    let mut one = HectorSlam::new(HectorConfig::default()).expect("valid config");
+    let mut two = HectorSlam::new(HectorConfig::default()).expect("valid config");
+    for pose in truth.iter().take(120) {
+        let a = one.update(&scan_at(&world, pose, &mut rng_a), Some(*pose));
+        let mut b = two.match_scan(&scan_at(&world, pose, &mut rng_b), Some(*pose));
+        b.map_updated |= two.update_map();
+        assert!(
+            !two.update_map(),
+            "a second update_map for the same scan does nothing"
+        );
+        assert_eq!(a, b, "the two-phase API gives the same results");
+    }
+}
