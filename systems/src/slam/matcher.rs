@@ -270,10 +270,12 @@ fn accumulate(
                 continue;
             };
             let (p00, p10, p01, p11) = (lower[0], lower[1], upper[0], upper[1]);
-            let (gx, gy) = (1.0 - fx, 1.0 - fy);
-            let value = (p00 * gx + p10 * fx) * gy + (p01 * gx + p11 * fx) * fy;
-            let d_dx = (p10 - p00) * gy + (p11 - p01) * fy;
-            let d_dy = (p01 - p00) * gx + (p11 - p10) * fx;
+            // Eq. 1-3 regrouped: M = p00 + b fx + c fy + d fx fy, dM/dx = b + d fy, dM/dy = c + d fx.
+            let (b, c) = (p10 - p00, p01 - p00);
+            let d = p11 - p10 - c;
+            let d_dx = b + d * fy;
+            let d_dy = c + d * fx;
+            let value = p00 + b * fx + d_dy * fy;
             let residual = 1.0 - value;
             // d(R p)/d(theta) = (-ry, rx).
             let dtheta = rx * d_dy - ry * d_dx;
