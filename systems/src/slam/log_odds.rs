@@ -100,16 +100,9 @@ pub struct Interpolated {
 #[derive(Clone, Debug)]
 pub struct LogOddsGrid {
     geometry: GridGeometry,
-    /// Log-odds and update stamp side by side: a ray touches one cache line per cell for both.
-    cells: Vec<CellState>,
+    log_odds: Vec<Real>,
     probability: Vec<Real>,
-}
-
-/// The update state of one cell.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-struct CellState {
-    log_odds: Real,
-    stamp: u32,
+    stamps: Vec<u32>,
 }
 
 impl LogOddsGrid {
@@ -118,8 +111,9 @@ impl LogOddsGrid {
         let n = geometry.len();
         Self {
             geometry,
-            cells: vec![CellState::default(); n],
+            log_odds: vec![0.0; n],
             probability: vec![0.5; n],
+            stamps: vec![0; n],
         }
     }
 
@@ -129,9 +123,9 @@ impl LogOddsGrid {
         &self.geometry
     }
 
-    /// Row-major log-odds values (0 = unknown).
-    pub fn log_odds(&self) -> impl ExactSizeIterator<Item = Real> + '_ {
-        self.cells.iter().map(|c| c.log_odds)
+    /// Row-major log-odds values.
+    pub fn log_odds(&self) -> &[Real] {
+        &self.log_odds
     }
 
     /// Row-major occupancy probabilities (0.5 = unknown).
@@ -142,7 +136,7 @@ impl LogOddsGrid {
     /// Log-odds of cell `(x, y)`; 0 (unknown) outside.
     pub fn log_odds_at(&self, x: i64, y: i64) -> Real {
         if self.geometry.contains(x, y) {
-            self.cells[self.geometry.index(x as u32, y as u32)].log_odds
+            self.log_odds[self.geometry.index(x as u32, y as u32)]
         } else {
             0.0
         }
@@ -161,32 +155,31 @@ impl LogOddsGrid {
             let copy_w = old.width.min(geometry.width.saturating_sub(offset_cells.0)) as usize;
             let src = old.index(0, y);
             let dst = geometry.index(offset_cells.0, ny);
-            grown.cells[dst..dst + copy_w].copy_from_slice(&self.cells[src..src + copy_w]);
+            grown.log_odds[dst..dst + copy_w].copy_from_slice(&self.log_odds[src..src + copy_w]);
             grown.probability[dst..dst + copy_w]
                 .copy_from_slice(&self.probability[src..src + copy_w]);
+            grown.stamps[dst..dst + copy_w].copy_from_slice(&self.stamps[src..src + copy_w]);
         }
         *self = grown;
     }
 
     /// Sets every stamp to 0 (when the shared update counter wraps).
     pub fn reset_stamps(&mut self) {
-        for cell in &mut self.cells {
-            cell.stamp = 0;
-        }
+        self.stamps.fill(0);
     }
 
     #[inline(always)]
     fn set_log_odds(&mut self, cell_index: usize, log_odds: Real, params: &UpdateParams) {
-        self.cells[cell_index].log_odds = log_odds;
+        self.log_odds[cell_index] = log_odds;
         self.probability[cell_index] = params.probability(log_odds);
     }
 
     #[inline(always)]
     fn mark_free(&mut self, cell_index: usize, params: &UpdateParams, stamps: UpdateStamps) {
-        let cell = &mut self.cells[cell_index];
-        if cell.stamp < stamps.mark_free {
-            cell.stamp = stamps.mark_free;
-            let old = cell.log_odds;
+        let stamp = &mut self.stamps[cell_index];
+        if *stamp < stamps.mark_free {
+            *stamp = stamps.mark_free;
+            let old = self.log_odds[cell_index];
             // Most free cells of a revisited area sit at the clamp: nothing to recompute.
             if old > params.log_odds_min {
                 let l = (old + params.log_odds_free).max(params.log_odds_min);
@@ -197,16 +190,16 @@ impl LogOddsGrid {
 
     #[inline(always)]
     fn mark_occupied(&mut self, cell_index: usize, params: &UpdateParams, stamps: UpdateStamps) {
-        let stamp = self.cells[cell_index].stamp;
+        let stamp = self.stamps[cell_index];
         if stamp < stamps.mark_occupied {
-            let mut l = self.cells[cell_index].log_odds;
+            let mut l = self.log_odds[cell_index];
             if stamp == stamps.mark_free {
                 // Undo this scan's free mark: a cell is either free or occupied for one scan.
                 l -= params.log_odds_free;
             }
             l = (l + params.log_odds_occupied).clamp(params.log_odds_min, params.log_odds_max);
             self.set_log_odds(cell_index, l, params);
-            self.cells[cell_index].stamp = stamps.mark_occupied;
+            self.stamps[cell_index] = stamps.mark_occupied;
         }
     }
 
@@ -316,9 +309,8 @@ impl LogOddsGrid {
             cells: self
                 .probability
                 .iter()
-                .zip(&self.cells)
-                .map(|(&p, cell)| {
-                    let l = cell.log_odds;
+                .zip(&self.log_odds)
+                .map(|(&p, &l)| {
                     if l != 0.0 && p > occupied_above {
                         Occupancy::Occupied
                     } else if l != 0.0 && p < free_below {
