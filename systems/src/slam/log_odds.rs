@@ -38,7 +38,9 @@ impl UpdateParams {
         let span = (log_odds_max - log_odds_min).max(0.0);
         let steps = (span * TABLE_STEPS_PER_UNIT).ceil() as usize + 2;
         let probability_table = (0..steps)
-            .map(|i| probability_from_log_odds(log_odds_min + i as Real / TABLE_STEPS_PER_UNIT))
+            .map(|i| {
+                probability_from_log_odds(log_odds_min + i as Real / TABLE_STEPS_PER_UNIT) - 0.5
+            })
             .collect();
         Self {
             log_odds_free,
@@ -53,6 +55,12 @@ impl UpdateParams {
     /// The probability of a clamped log-odds value, from the table.
     #[inline]
     pub fn probability(&self, log_odds: Real) -> Real {
+        self.centred_probability(log_odds) + 0.5
+    }
+
+    /// `probability(log_odds) - 0.5`, from the table (the table stores centred values).
+    #[inline]
+    pub fn centred_probability(&self, log_odds: Real) -> Real {
         // NaN (never produced by the updates, which add finite increments and clamp) reads as unknown.
         let log_odds = if log_odds.is_nan() { 0.0 } else { log_odds };
         let x = (log_odds - self.log_odds_min) * TABLE_STEPS_PER_UNIT;
@@ -101,7 +109,9 @@ pub struct Interpolated {
 pub struct LogOddsGrid {
     geometry: GridGeometry,
     log_odds: Vec<Real>,
-    probability: Vec<Real>,
+    /// Occupancy probability minus 0.5 (so 0 = unknown and a new grid is zeroed memory, which the
+    /// allocator hands out without writing it).
+    centred: Vec<Real>,
     stamps: Vec<u32>,
 }
 
@@ -112,7 +122,7 @@ impl LogOddsGrid {
         Self {
             geometry,
             log_odds: vec![0.0; n],
-            probability: vec![0.5; n],
+            centred: vec![0.0; n],
             stamps: vec![0; n],
         }
     }
@@ -128,9 +138,18 @@ impl LogOddsGrid {
         &self.log_odds
     }
 
-    /// Row-major occupancy probabilities (0.5 = unknown).
-    pub fn probabilities(&self) -> &[Real] {
-        &self.probability
+    /// Row-major occupancy probabilities minus 0.5 (0 = unknown), as the matcher reads them.
+    pub fn centred_probabilities(&self) -> &[Real] {
+        &self.centred
+    }
+
+    /// Occupancy probability of cell `(x, y)`; 0.5 (unknown) outside.
+    pub fn probability_at(&self, x: i64, y: i64) -> Real {
+        if self.geometry.contains(x, y) {
+            self.centred[self.geometry.index(x as u32, y as u32)] + 0.5
+        } else {
+            0.5
+        }
     }
 
     /// Log-odds of cell `(x, y)`; 0 (unknown) outside.
@@ -156,8 +175,7 @@ impl LogOddsGrid {
             let src = old.index(0, y);
             let dst = geometry.index(offset_cells.0, ny);
             grown.log_odds[dst..dst + copy_w].copy_from_slice(&self.log_odds[src..src + copy_w]);
-            grown.probability[dst..dst + copy_w]
-                .copy_from_slice(&self.probability[src..src + copy_w]);
+            grown.centred[dst..dst + copy_w].copy_from_slice(&self.centred[src..src + copy_w]);
             grown.stamps[dst..dst + copy_w].copy_from_slice(&self.stamps[src..src + copy_w]);
         }
         *self = grown;
@@ -171,7 +189,7 @@ impl LogOddsGrid {
     #[inline(always)]
     fn set_log_odds(&mut self, cell_index: usize, log_odds: Real, params: &UpdateParams) {
         self.log_odds[cell_index] = log_odds;
-        self.probability[cell_index] = params.probability(log_odds);
+        self.centred[cell_index] = params.centred_probability(log_odds);
     }
 
     #[inline(always)]
@@ -290,12 +308,12 @@ impl LogOddsGrid {
         let fx = centre.x - ix as Real;
         let fy = centre.y - iy as Real;
         let i = iy as usize * w + ix as usize;
-        let lower = &self.probability[i..i + 2];
-        let upper = &self.probability[i + w..i + w + 2];
+        let lower = &self.centred[i..i + 2];
+        let upper = &self.centred[i + w..i + w + 2];
         let (p00, p10, p01, p11) = (lower[0], lower[1], upper[0], upper[1]);
         let (gx, gy) = (1.0 - fx, 1.0 - fy);
         Some(Interpolated {
-            value: (p00 * gx + p10 * fx) * gy + (p01 * gx + p11 * fx) * fy,
+            value: 0.5 + (p00 * gx + p10 * fx) * gy + (p01 * gx + p11 * fx) * fy,
             d_dx: (p10 - p00) * gy + (p11 - p01) * fy,
             d_dy: (p01 - p00) * gx + (p11 - p10) * fx,
         })
@@ -307,10 +325,11 @@ impl LogOddsGrid {
         OccupancyGrid {
             geometry: self.geometry,
             cells: self
-                .probability
+                .centred
                 .iter()
                 .zip(&self.log_odds)
-                .map(|(&p, &l)| {
+                .map(|(&centred, &l)| {
+                    let p = centred + 0.5;
                     if l != 0.0 && p > occupied_above {
                         Occupancy::Occupied
                     } else if l != 0.0 && p < free_below {

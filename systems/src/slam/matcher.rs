@@ -245,7 +245,7 @@ fn accumulate(
     let w = grid.geometry().width as usize;
     let max_x = (grid.geometry().width - 1) as Real;
     let max_y = (grid.geometry().height - 1) as Real;
-    let probability = grid.probabilities();
+    let probability = grid.centred_probabilities();
     for block in points_in_sensor.chunks(BLOCK) {
         let (mut h0, mut h1, mut h2, mut h3, mut h4, mut h5) =
             (0.0f32, 0.0f32, 0.0f32, 0.0f32, 0.0f32, 0.0f32);
@@ -275,8 +275,8 @@ fn accumulate(
             let d = p11 - p10 - c;
             let d_dx = b + d * fy;
             let d_dy = c + d * fx;
-            let value = p00 + b * fx + d_dy * fy;
-            let residual = 1.0 - value;
+            // The grid stores p - 0.5, so 1 - M = 0.5 - (interpolated centred value).
+            let residual = 0.5 - (p00 + b * fx + d_dy * fy);
             // d(R p)/d(theta) = (-ry, rx).
             let dtheta = rx * d_dy - ry * d_dx;
             g0 += d_dx * residual;
