@@ -3,7 +3,7 @@
 //! - `slam/csail_whole_log`: every scan of `$ROVE_DATA/carmen/mit-csail.clf` (361 beams, 180
 //!   degrees; default data folder `../shared/data`), in file order, with odometry; skipped with a
 //!   message when the log is absent. Parsing is outside the timing.
-//! - `slam/synthetic_1081`: 400 scans of 1081 beams over 270 degrees, 30 m range, ray cast in the
+//! - `slam/synthetic_1081`: 364 scans (a 36 m loop at 0.1 m per scan) of 1081 beams over 270 degrees, 30 m range, ray cast in the
 //!   synthetic indoor room along a loop, with noisy odometry. Always runs.
 //!
 //! Criterion reports the time per whole sequence; the throughput line is in scans per second, and

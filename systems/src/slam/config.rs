@@ -78,7 +78,7 @@ pub struct HectorConfig {
     /// the well-constrained direction and the odometry prediction along the other (only with
     /// odometry). Grazing beams leave a corridor's walls dotted in the grid, which fakes some
     /// information along it, so the ratio of a real corridor is about 0.1, not 0; on MIT CSAIL
-    /// 0.15 flags 7 of 1988 scans. Default 0.15.
+    /// 0.15 flags at most a handful of the 1988 scans. Default 0.15.
     pub degenerate_eigen_ratio: f64,
     /// When the odometry guess and the constant-velocity guess (previous estimate + last estimated
     /// motion) differ by more than this rotation, radians, or [`Self::alternative_guess_m`],
