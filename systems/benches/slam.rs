@@ -3,11 +3,13 @@
 //! - `slam/csail_whole_log`: every scan of `$ROVE_DATA/carmen/mit-csail.clf` (361 beams, 180
 //!   degrees; default data folder `../shared/data`), in file order, with odometry; skipped with a
 //!   message when the log is absent. Parsing is outside the timing.
-//! - `slam/synthetic_1081`: 364 scans (a 36 m loop at 0.1 m per scan) of 1081 beams over 270 degrees, 30 m range, ray cast in the
-//!   synthetic indoor room along a loop, with noisy odometry. Always runs.
+//! - `slam/synthetic_1081`: 364 scans (a 36 m path at 0.1 m per scan) of 1081 beams over 270
+//!   degrees, 30 m range, ray cast in the synthetic indoor room, with odometry off by 3 % and a
+//!   small turn bias. Always runs.
 //!
-//! Criterion reports the time per whole sequence; the throughput line is in scans per second, and
-//! the bench prints the mean milliseconds per scan.
+//! Criterion reports the time per whole sequence; the throughput line is in scans per second.
+//! Before that the bench prints the best of 5 runs in milliseconds per scan, wall and on-CPU (the
+//! latter excludes time other processes held the core on a shared machine).
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use rove_engine::formats::carmen::{self, CarmenOptions};
