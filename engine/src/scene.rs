@@ -500,7 +500,10 @@ impl LoadedScene {
             }
             WorldSpec::MovingAiMap { map, cell_m } => {
                 let grid = crate::formats::movingai::MovingAiMap::read(self.resolve(map))
-                    .map_err(|e| SceneError::Map { path: self.path.clone(), source: Box::new(e) })?
+                    .map_err(|e| SceneError::Map {
+                        path: self.path.clone(),
+                        source: Box::new(e),
+                    })?
                     .to_occupancy_grid(*cell_m, Vec2::ZERO);
                 (grid_boundary_segments(&grid), Some(grid))
             }

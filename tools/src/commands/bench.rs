@@ -137,7 +137,8 @@ fn tiled_office(robots: usize, lidar: LidarSpec) -> Result<LoadedScene> {
         behaviour: Behaviour::Idle,
         stop_at_coverage: None,
     };
-    let text = ron::ser::to_string(&scene).map_err(|e| anyhow::anyhow!("serialising the tiled scene: {e}"))?;
+    let text = ron::ser::to_string(&scene)
+        .map_err(|e| anyhow::anyhow!("serialising the tiled scene: {e}"))?;
     Ok(LoadedScene {
         scene,
         path: "<bench>/office_tiled.ron".into(),

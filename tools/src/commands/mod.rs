@@ -4,6 +4,7 @@ pub mod bench;
 pub mod plan_bench;
 pub mod run;
 pub mod scene;
+pub mod slam;
 
 use clap::Subcommand;
 
@@ -21,6 +22,8 @@ pub enum Command {
     /// Runs a Moving AI scenario file through the grid planner: optimality and timing.
     #[command(name = "plan-bench")]
     PlanBench(plan_bench::Args),
+    /// Hector SLAM over a CARMEN log: map, trajectory and (with relations) the accuracy metric.
+    Slam(slam::Args),
 }
 
 /// Runs one subcommand.
@@ -30,5 +33,6 @@ pub fn dispatch(command: Command) -> anyhow::Result<()> {
         Command::Scene(cmd) => scene::run(cmd),
         Command::Bench(cmd) => bench::run(cmd),
         Command::PlanBench(args) => plan_bench::run(args),
+        Command::Slam(args) => slam::run(args),
     }
 }
