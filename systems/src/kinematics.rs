@@ -110,9 +110,21 @@ pub fn move_robots(world: &StaticWorld, movers: &[MoverState]) -> Vec<MoveResult
             if m.candidate == m.pose {
                 return (1.0, m.pose);
             }
-            free_fraction(&m.pose, &m.candidate, |p| {
-                !world.collides_rectangle(p, m.half_extents_m)
-            })
+            let free = |p: &Pose2| !world.collides_rectangle(p, m.half_extents_m);
+            let (frac, pose) = free_fraction(&m.pose, &m.candidate, free);
+            // Wedged: keep what turning alone (or driving alone) allows, so a robot can turn
+            // away from a wall it touches instead of freezing.
+            if frac == 0.0 {
+                let turn_only = Pose2::new(m.pose.x, m.pose.y, m.candidate.theta);
+                let drive_only = Pose2::new(m.candidate.x, m.candidate.y, m.pose.theta);
+                if free(&turn_only) {
+                    return (0.0, turn_only);
+                }
+                if free(&drive_only) {
+                    return (0.0, drive_only);
+                }
+            }
+            (frac, pose)
         })
         .collect();
     let mut bins: std::collections::HashMap<(i32, i32), Vec<u32>> =

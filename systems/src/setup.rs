@@ -29,6 +29,8 @@ pub struct RunOptions {
     pub duration_secs: Option<f64>,
     /// Record a trajectory row every this many ticks (0 means every 4 ticks: 10 Hz at 40 Hz).
     pub trajectory_every_ticks: u32,
+    /// Only the core systems: no SLAM, no exploration (robots dead-reckon; for benchmarks).
+    pub core_only: bool,
 }
 
 /// A simulation ready to step, with what the runner needs to know about it.
@@ -332,6 +334,18 @@ pub fn build_simulation(loaded: &LoadedScene, options: &RunOptions) -> Result<Si
         }
     }
     add_core_systems(&mut sim.schedule);
+    if !options.core_only {
+        crate::slam::system::attach_slam(&mut sim.world, &crate::slam::HectorConfig::default());
+        crate::slam::system::add_slam_systems(&mut sim.schedule);
+        if scene.behaviour == rove_engine::scene::Behaviour::Explore {
+            let settings = crate::explore::system::ExplorationSettings {
+                stop_at_coverage: scene.stop_at_coverage,
+                ..Default::default()
+            };
+            crate::explore::system::attach_exploration(&mut sim.world, settings);
+            crate::explore::system::add_exploration_systems(&mut sim.schedule);
+        }
+    }
     let max_ticks = (duration / scene.dt_secs).ceil() as u64;
     Ok(SimRun {
         sim,

@@ -33,6 +33,7 @@ pub mod follow;
 pub mod frontier;
 pub mod goals;
 pub mod merge;
+pub mod system;
 
 #[cfg(test)]
 mod tests {

@@ -27,6 +27,7 @@ pub mod offline;
 pub mod pyramid;
 pub mod relations;
 pub mod synthetic;
+pub mod system;
 
 pub use config::{ConfigError, HectorConfig};
 pub use log_odds::LogOddsGrid;

@@ -163,7 +163,13 @@ fn measure_sim(
         .num_threads(threads)
         .build()?;
     pool.install(|| {
-        let mut run = build_simulation(&loaded, &RunOptions::default())?;
+        let mut run = build_simulation(
+            &loaded,
+            &RunOptions {
+                core_only: true,
+                ..Default::default()
+            },
+        )?;
         let entities: Vec<Entity> = run
             .sim
             .world

@@ -45,6 +45,7 @@ pub fn run(args: Args) -> Result<()> {
         seed: args.seed,
         duration_secs: args.duration,
         trajectory_every_ticks: 0,
+        core_only: false,
     };
     let mut run = build_simulation(&loaded, &options)?;
     let out = args
@@ -103,6 +104,8 @@ pub fn finish_run(
         .sim
         .outcome()
         .unwrap_or_else(|| "time limit".to_string());
+    let exploration = exploration_metrics(run, out)?;
+    let slam_error = slam_error_metrics(run);
     let metrics = json!({
         "scene": scene_name,
         "seed": run.seed,
@@ -116,6 +119,18 @@ pub fn finish_run(
         "distance_total_m": robots.values().map(|m| m.distance_m).sum::<f64>(),
         "per_robot": robots,
     });
+    let mut metrics = metrics;
+    if let (Some(map), Some(extra)) = (
+        metrics.as_object_mut(),
+        exploration.as_ref().and_then(|e| e.json.as_object()),
+    ) {
+        for (k, v) in extra {
+            map.insert(k.clone(), v.clone());
+        }
+    }
+    if let Some(map) = metrics.as_object_mut() {
+        map.insert("slam_error".into(), slam_error.clone());
+    }
     let names = run.robot_names();
     let log = run.sim.world.resource::<TrajectoryLog>();
     let traj_path = out.join("traj.csv");
@@ -149,4 +164,98 @@ pub fn finish_run(
         traj_path.display()
     ));
     Ok(s)
+}
+
+struct ExplorationReport {
+    json: serde_json::Value,
+    summary: String,
+}
+
+/// Coverage, T_90 / T_99, overlap and the coverage plot, when the run explored.
+fn exploration_metrics(
+    run: &mut SimRun,
+    out: &std::path::Path,
+) -> Result<Option<ExplorationReport>> {
+    use rove_systems::explore::coverage::CoveragePlotOptions;
+    use rove_systems::explore::system::{CoverageState, Explorer};
+    let Some(state) = run.sim.world.get_resource::<CoverageState>() else {
+        return Ok(None);
+    };
+    let coverage = state.tracker.latest();
+    let t90 = state.tracker.t90_secs();
+    let t99 = state.tracker.t99_secs();
+    let overlap = state.latest.overlap_rate;
+    let per_robot = state.latest.per_robot.clone();
+    let samples: Vec<(f64, f64)> = state.tracker.samples().to_vec();
+    let png = out.join("coverage.png");
+    state
+        .tracker
+        .write_png(&png, &CoveragePlotOptions::default())
+        .map_err(|e| anyhow::anyhow!("{}: cannot write the coverage plot: {e}", png.display()))?;
+    let names = run.robot_names();
+    let mut q = run
+        .sim
+        .world
+        .query::<(&rove_engine::components::Robot, &Explorer)>();
+    let mut goals: Vec<(u32, u32, u32)> = q
+        .iter(&run.sim.world)
+        .map(|(r, e)| (r.index, e.goals_chosen, e.plan_failures))
+        .collect();
+    goals.sort();
+    let fmt_t = |t: Option<f64>| {
+        t.map(|v| format!("{v:.1} s"))
+            .unwrap_or_else(|| "never".into())
+    };
+    let summary = format!(
+        "  coverage {:.1}% of the reachable free area; T_90 {}, T_99 {}; overlap {:.2}; goals {}\n  wrote {}\n",
+        coverage * 100.0,
+        fmt_t(t90),
+        fmt_t(t99),
+        overlap,
+        goals.iter().map(|g| g.1).sum::<u32>(),
+        png.display()
+    );
+    let json = json!({
+        "coverage": coverage,
+        "t90_secs": t90,
+        "t99_secs": t99,
+        "overlap": overlap,
+        "coverage_per_robot": names.iter().cloned().zip(per_robot).collect::<std::collections::BTreeMap<_, _>>(),
+        "goals_chosen": goals.iter().map(|g| g.1).sum::<u32>(),
+        "plan_failures": goals.iter().map(|g| g.2).sum::<u32>(),
+        "coverage_over_time": samples.iter().step_by(2).map(|(t, c)| json!([t, c])).collect::<Vec<_>>(),
+    });
+    Ok(Some(ExplorationReport { json, summary }))
+}
+
+/// RMSE of the robots' estimates against ground truth over the recorded trajectory.
+fn slam_error_metrics(run: &SimRun) -> serde_json::Value {
+    let log = run.sim.world.resource::<TrajectoryLog>();
+    if log.rows.is_empty() {
+        return serde_json::Value::Null;
+    }
+    let n = log.rows.len() as f64;
+    let pos = log
+        .rows
+        .iter()
+        .map(|r| (r.estimate.translation() - r.truth.translation()).length_squared() as f64)
+        .sum::<f64>()
+        / n;
+    let head = log
+        .rows
+        .iter()
+        .map(|r| (rove_engine::math::wrap_angle(r.estimate.theta - r.truth.theta) as f64).powi(2))
+        .sum::<f64>()
+        / n;
+    let odom = log
+        .rows
+        .iter()
+        .map(|r| (r.odometry.translation() - r.truth.translation()).length_squared() as f64)
+        .sum::<f64>()
+        / n;
+    json!({
+        "position_rmse_m": pos.sqrt(),
+        "heading_rmse_deg": head.sqrt().to_degrees(),
+        "odometry_position_rmse_m": odom.sqrt(),
+    })
 }
