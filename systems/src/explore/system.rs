@@ -153,7 +153,7 @@ pub struct CoverageState {
 pub fn merge_maps(
     settings: Res<ExplorationSettings>,
     mut shared: ResMut<SharedMap>,
-    robots: Query<(&Robot, &SlamState)>,
+    robots: Query<(&Robot, &SlamState, &EstimatedPose, &Body)>,
 ) {
     let mut rows: Vec<_> = robots.iter().collect();
     rows.sort_by_key(|r| r.0.index);
@@ -170,7 +170,16 @@ pub fn merge_maps(
     } else {
         merge_trinary(&grids).ok()
     };
-    let Some(merged) = merged else { return };
+    let Some(mut merged) = merged else { return };
+    // The robots see each other as obstacles; the team knows where its members are, so their
+    // bodies are not obstacles to plan around (their maps keep them until scans clear them).
+    for (_, _, estimate, body) in &rows {
+        clear_footprint(
+            &mut merged,
+            &estimate.0,
+            body.0.half_extents_m() + Vec2::splat(0.15),
+        );
+    }
     let frontiers = shared
         .frontiers
         .get_or_insert_with(|| FrontierMap::new(settings.frontier));
@@ -178,6 +187,34 @@ pub fn merge_maps(
     shared.grid = Some(merged);
     shared.versions = versions;
     shared.version += 1;
+}
+
+/// Marks the cells under a rectangle (pose, half extents) free.
+fn clear_footprint(
+    grid: &mut OccupancyGrid,
+    pose: &rove_engine::math::Pose2,
+    half_extents_m: Vec2,
+) {
+    let g = grid.geometry;
+    let reach = half_extents_m.length();
+    let lo = g
+        .world_to_grid(pose.translation() - Vec2::splat(reach))
+        .floor();
+    let hi = g
+        .world_to_grid(pose.translation() + Vec2::splat(reach))
+        .ceil();
+    let inverse = pose.inverse();
+    for y in lo.y as i64..=hi.y as i64 {
+        for x in lo.x as i64..=hi.x as i64 {
+            if !g.contains(x, y) {
+                continue;
+            }
+            let local = inverse.transform_point(g.cell_center(x as u32, y as u32));
+            if local.x.abs() <= half_extents_m.x && local.y.abs() <= half_extents_m.y {
+                grid.set(x, y, rove_engine::grid::Occupancy::Free);
+            }
+        }
+    }
 }
 
 fn exploring(tour: Option<&WaypointTour>) -> bool {
@@ -334,12 +371,39 @@ pub fn assign_goals(
                 }
             }
             None => {
-                // Nothing reachable for this robot (or more robots than frontiers).
-                explorer.exhausted = targets_m.is_empty()
-                    || (0..targets_m.len()).all(|i| costs[k * targets_m.len() + i].is_none());
-                explorer.target = None;
-                explorer.follower.clear();
-                explorer.path.clear();
+                // Not assigned (more robots than frontiers, or nothing reachable in the
+                // assignment): choose on its own rather than stand idle.
+                let mut field =
+                    std::mem::replace(&mut explorer.field, DistanceField::new(settings.field));
+                let decision = explorer.selector.decide(
+                    now,
+                    grid,
+                    frontiers,
+                    position,
+                    &mut field,
+                    GoalFeedback::None,
+                );
+                explorer.field = field;
+                match decision.goal() {
+                    Some(goal) => {
+                        explorer.exhausted = false;
+                        let goal_m = goal.goal_m;
+                        if explorer
+                            .target
+                            .is_none_or(|t| (t - goal_m).length() > match_m)
+                            || needs_plan
+                            || explorer.path.is_empty()
+                        {
+                            plan_to(explorer, cost, position, goal_m, now);
+                        }
+                    }
+                    None => {
+                        explorer.exhausted = true;
+                        explorer.target = None;
+                        explorer.follower.clear();
+                        explorer.path.clear();
+                    }
+                }
             }
         }
     }
