@@ -8,5 +8,6 @@ pub mod lidar;
 pub mod metrics;
 pub mod odometry;
 pub mod planning;
+pub mod record;
 pub mod setup;
 pub mod slam;

@@ -1,0 +1,324 @@
+//! The per-tick record frame, the sink trait the recorders implement, and the systems of the
+//! `Record` phase that fill the frame and hand it to the sinks.
+
+use bevy_ecs::prelude::*;
+use rove_engine::components::{
+    Body, BodyVelocity, EstimatedPose, GroundTruthMap, GroundTruthPose, Lidar, Odometry, Robot, SimClock,
+};
+use rove_engine::grid::{GridGeometry, Occupancy, OccupancyGrid};
+use rove_engine::math::{Pose2, Vec2};
+use rove_engine::scan::LaserScan;
+use rove_engine::sim::SimSystems;
+
+/// A map as the recorders store it: ROS `nav_msgs/OccupancyGrid` cell values (`-1` unknown,
+/// `0..=100` occupancy in percent), row-major, row 0 at the bottom (`geometry.origin_m` is the
+/// lower-left corner), exactly as `OccupancyGrid` in `rove_engine::grid`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MapSnapshot {
+    /// Placement and size.
+    pub geometry: GridGeometry,
+    /// Cell values, `geometry.len()` of them.
+    pub occupancy_percent: Vec<i8>,
+}
+
+impl MapSnapshot {
+    /// A trinary grid: unknown -1, free 0, occupied 100.
+    pub fn from_grid(grid: &OccupancyGrid) -> Self {
+        let occupancy_percent = grid
+            .cells
+            .iter()
+            .map(|c| match c {
+                Occupancy::Unknown => -1,
+                Occupancy::Free => 0,
+                Occupancy::Occupied => 100,
+            })
+            .collect();
+        Self { geometry: grid.geometry, occupancy_percent }
+    }
+
+    /// A probabilistic grid from log-odds (0 = never observed, shown as unknown).
+    pub fn from_log_odds(geometry: GridGeometry, log_odds: &[f32]) -> Self {
+        let occupancy_percent = log_odds
+            .iter()
+            .map(|l| {
+                if *l == 0.0 || !l.is_finite() {
+                    -1
+                } else {
+                    let p = 1.0 / (1.0 + (-l).exp());
+                    (p * 100.0).round().clamp(0.0, 100.0) as i8
+                }
+            })
+            .collect();
+        Self { geometry, occupancy_percent }
+    }
+}
+
+/// One robot's streams this tick.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RobotFrame {
+    /// Index in the scene (the order of `RecordFrame::robots`).
+    pub index: u32,
+    /// Unique name; the ROS namespace and the Rerun entity of the robot.
+    pub name: String,
+    /// Half length and half width of the body, m.
+    pub half_extents_m: Vec2,
+    /// True when the LiDAR fired this tick and `scan` is new.
+    pub scan_fresh: bool,
+    /// The latest scan (in the robot frame).
+    pub scan: LaserScan,
+    /// Time between scans, s.
+    pub scan_period_secs: f64,
+    /// Wheel odometry pose in the odometry frame.
+    pub odometry: Pose2,
+    /// Body velocity (forward m/s, turn rad/s).
+    pub velocity: BodyVelocity,
+    /// The robot's own pose estimate in the map frame.
+    pub estimate: Pose2,
+    /// The true pose in the map frame.
+    pub ground_truth: Pose2,
+    /// The current planned path in the map frame, when the planner has one (set every tick).
+    pub plan: Option<Vec<Vec2>>,
+    /// The robot's map, when it changed and maps are due this tick.
+    pub map: Option<MapSnapshot>,
+    /// The robot's current frontier targets in the map frame (set every tick it has any).
+    pub frontiers: Option<Vec<Vec2>>,
+}
+
+/// Everything recorded at one tick; a resource rebuilt in the `Record` phase.
+#[derive(Resource, Clone, Debug, Default, PartialEq)]
+pub struct RecordFrame {
+    /// Tick number.
+    pub tick: u64,
+    /// Simulation time of the tick, s (the poses are those at the end of the tick, stamped
+    /// with the tick's time, as in `traj.csv`).
+    pub time_secs: f64,
+    /// Fixed step, s.
+    pub dt_secs: f64,
+    /// The robots in index order.
+    pub robots: Vec<RobotFrame>,
+    /// The merged map (or, until SLAM provides one, the ground-truth map), when it changed and
+    /// maps are due this tick.
+    pub merged_map: Option<MapSnapshot>,
+    /// Fraction of the reachable free area mapped (0..1), when something measures it.
+    pub coverage_fraction: Option<f64>,
+    /// True when map producers should put their maps into the frame this tick (rate limit).
+    pub maps_due: bool,
+}
+
+impl RecordFrame {
+    /// The frame of robot `index`.
+    pub fn robot_mut(&mut self, index: u32) -> Option<&mut RobotFrame> {
+        self.robots.get_mut(index as usize).filter(|r| r.index == index)
+    }
+}
+
+/// Why a recorder failed.
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: {message}")]
+pub struct RecordError {
+    /// The file being written.
+    pub path: String,
+    /// What went wrong.
+    pub message: String,
+}
+
+/// Something that consumes record frames (an MCAP writer, a Rerun stream).
+pub trait FrameSink: Send + Sync {
+    /// Records one tick.
+    fn record(&mut self, frame: &RecordFrame) -> Result<(), RecordError>;
+}
+
+/// How often things are recorded.
+#[derive(Resource, Clone, Copy, Debug, PartialEq)]
+pub struct RecordConfig {
+    /// Minimum time between two map messages of one map, s. Default 1.0 (1 Hz).
+    pub map_period_secs: f64,
+}
+
+impl Default for RecordConfig {
+    fn default() -> Self {
+        Self { map_period_secs: 1.0 }
+    }
+}
+
+/// The sinks of a run, and the first error any of them had (a failing sink is dropped; the
+/// runner reports the error once at the end).
+#[derive(Resource, Default)]
+pub struct Recorders {
+    /// The sinks, fed in order.
+    pub sinks: Vec<Box<dyn FrameSink>>,
+    /// The first error; later frames skip the sink that failed.
+    pub error: Option<RecordError>,
+    last_map_tick: Option<u64>,
+}
+
+impl Recorders {
+    /// Recorders feeding these sinks.
+    pub fn new(sinks: Vec<Box<dyn FrameSink>>) -> Self {
+        Self { sinks, error: None, last_map_tick: None }
+    }
+
+    /// Takes the sinks back (to finish their files).
+    pub fn take_sinks(&mut self) -> Vec<Box<dyn FrameSink>> {
+        std::mem::take(&mut self.sinks)
+    }
+}
+
+/// The phases of recording inside `SimSystems::Record`.
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum RecordSet {
+    /// Systems that put streams into the `RecordFrame`.
+    Gather,
+    /// `record_tick`: the sinks consume the frame.
+    Write,
+}
+
+/// Fills the frame with what every run has: clock, scans, odometry, estimate, ground truth;
+/// resets the optional streams; decides whether maps are due.
+pub fn gather_core_streams(
+    clock: Res<SimClock>,
+    config: Res<RecordConfig>,
+    mut recorders: ResMut<Recorders>,
+    mut frame: ResMut<RecordFrame>,
+    robots: Query<(&Robot, &Body, &Lidar, &LaserScan, &Odometry, &BodyVelocity, &EstimatedPose, &GroundTruthPose)>,
+) {
+    let frame = &mut *frame;
+    frame.tick = clock.tick;
+    frame.dt_secs = clock.dt_secs;
+    frame.time_secs = clock.time_secs();
+    let period_ticks = (config.map_period_secs / clock.dt_secs).round().max(1.0) as u64;
+    frame.maps_due = recorders.last_map_tick.is_none_or(|t| clock.tick >= t + period_ticks);
+    if frame.maps_due {
+        recorders.last_map_tick = Some(clock.tick);
+    }
+    frame.merged_map = None;
+    frame.coverage_fraction = None;
+    let mut rows: Vec<_> = robots.iter().collect();
+    rows.sort_by_key(|r| r.0.index);
+    frame.robots.resize_with(rows.len(), RobotFrame::default);
+    for (slot, (robot, body, lidar, scan, odom, velocity, estimate, truth)) in frame.robots.iter_mut().zip(rows) {
+        slot.index = robot.index;
+        if slot.name != robot.name {
+            slot.name.clone_from(&robot.name);
+        }
+        slot.half_extents_m = body.0.half_extents_m();
+        slot.scan_fresh = !scan.ranges_m.is_empty() && clock.tick.is_multiple_of(lidar.period_ticks as u64);
+        if slot.scan_fresh {
+            slot.scan.clone_from(scan);
+        }
+        slot.scan_period_secs = lidar.period_ticks as f64 * clock.dt_secs;
+        slot.odometry = odom.pose;
+        slot.velocity = *velocity;
+        slot.estimate = estimate.0;
+        slot.ground_truth = truth.0;
+        slot.plan = None;
+        slot.map = None;
+        slot.frontiers = None;
+    }
+}
+
+/// Until SLAM provides a merged map: the ground-truth map, once at the start and whenever it
+/// changes (rate limited like every map).
+pub fn gather_ground_truth_map(truth: Res<GroundTruthMap>, mut frame: ResMut<RecordFrame>, mut sent: Local<bool>) {
+    if frame.maps_due && (!*sent || truth.is_changed()) {
+        frame.merged_map = Some(MapSnapshot::from_grid(&truth.grid));
+        *sent = true;
+    }
+}
+
+/// Hands the frame to every sink (the `Record` phase, last). A sink that fails is dropped and
+/// its error kept for the runner to report once.
+pub fn record_tick(frame: Res<RecordFrame>, mut recorders: ResMut<Recorders>) {
+    let recorders = &mut *recorders;
+    let mut failed = None;
+    for (i, sink) in recorders.sinks.iter_mut().enumerate() {
+        if let Err(err) = sink.record(&frame) {
+            failed = Some((i, err));
+            break;
+        }
+    }
+    if let Some((i, err)) = failed {
+        recorders.sinks.remove(i);
+        if recorders.error.is_none() {
+            recorders.error = Some(err);
+        }
+    }
+}
+
+/// Adds recording to a simulation: the frame, the config, the sinks and the systems. Without
+/// a merged-map producer, `with_ground_truth_map` records the ground-truth map as `/map`.
+pub fn add_recording(
+    schedule: &mut Schedule,
+    world: &mut World,
+    sinks: Vec<Box<dyn FrameSink>>,
+    with_ground_truth_map: bool,
+) {
+    world.insert_resource(RecordFrame::default());
+    world.init_resource::<RecordConfig>();
+    world.insert_resource(Recorders::new(sinks));
+    schedule.configure_sets((RecordSet::Gather, RecordSet::Write).chain().in_set(SimSystems::Record));
+    schedule.add_systems(gather_core_streams.in_set(RecordSet::Gather));
+    if with_ground_truth_map {
+        schedule.add_systems(gather_ground_truth_map.in_set(RecordSet::Gather).after(gather_core_streams));
+    }
+    schedule.add_systems(record_tick.in_set(RecordSet::Write));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::setup::{RunOptions, build_simulation};
+    use bevy_ecs::schedule::{LogLevel, ScheduleBuildSettings};
+    use rove_engine::scene::LoadedScene;
+    use std::path::Path;
+    use std::sync::{Arc, Mutex};
+
+    struct Capture(Arc<Mutex<Vec<RecordFrame>>>);
+    impl FrameSink for Capture {
+        fn record(&mut self, frame: &RecordFrame) -> Result<(), RecordError> {
+            self.0.lock().expect("test mutex").push(frame.clone());
+            Ok(())
+        }
+    }
+
+    const ROOM: &str = r#"Scene(
+        name: "room", seed: 3, duration_secs: 3.0,
+        world: Geometry(walls: [Polyline(points: [(-4, -3), (4, -3), (4, 3), (-4, 3)], closed: true)]),
+        robots: [Robot(name: "a", start: (x: -2, y: 0), waypoints: [(0, 1.5)]), Robot(name: "b", start: (x: 2, y: 0))],
+    )"#;
+
+    #[test]
+    fn frames_follow_the_world_and_maps_are_rate_limited() {
+        let loaded = LoadedScene::from_text(Path::new("room.ron"), ROOM.into()).expect("scene parses");
+        let mut run = build_simulation(&loaded, &RunOptions::default()).expect("builds");
+        let frames = Arc::new(Mutex::new(Vec::new()));
+        add_recording(&mut run.sim.schedule, &mut run.sim.world, vec![Box::new(Capture(frames.clone()))], true);
+        run.sim.schedule.set_build_settings(ScheduleBuildSettings { ambiguity_detection: LogLevel::Error, ..Default::default() });
+        for _ in 0..80 {
+            run.sim.step();
+        }
+        let frames = frames.lock().expect("test mutex");
+        assert_eq!(frames.len(), 80, "one frame per tick");
+        assert_eq!(frames[0].robots.iter().map(|r| r.name.as_str()).collect::<Vec<_>>(), ["a", "b"]);
+        assert!(frames.iter().all(|f| f.robots[0].scan_fresh), "the LiDAR fires every tick at 40 Hz");
+        let maps: Vec<u64> = frames.iter().filter(|f| f.merged_map.is_some()).map(|f| f.tick).collect();
+        assert_eq!(maps, vec![0], "the ground-truth map is sent once");
+        let due: Vec<u64> = frames.iter().filter(|f| f.maps_due).map(|f| f.tick).collect();
+        assert_eq!(due, vec![0, 40], "maps are due at 1 Hz");
+        let last = frames.last().expect("frames");
+        let mut q = run.sim.world.query::<(&Robot, &GroundTruthPose)>();
+        let truth = q.iter(&run.sim.world).find(|(r, _)| r.index == 0).expect("robot a").1.0;
+        assert_eq!(last.robots[0].ground_truth, truth, "the frame holds the world's pose");
+    }
+
+    #[test]
+    fn recording_adds_no_ambiguous_systems() {
+        let loaded = LoadedScene::from_text(Path::new("room.ron"), ROOM.into()).expect("scene parses");
+        let mut run = build_simulation(&loaded, &RunOptions::default()).expect("builds");
+        add_recording(&mut run.sim.schedule, &mut run.sim.world, Vec::new(), true);
+        run.sim.schedule.set_build_settings(ScheduleBuildSettings { ambiguity_detection: LogLevel::Error, ..Default::default() });
+        if let Err(err) = run.sim.schedule.initialize(&mut run.sim.world) {
+            panic!("ambiguous system pairs: {err}");
+        }
+    }
+}
