@@ -2,4 +2,5 @@
 //! call them in-process. Each subcommand is one small module in `commands/`.
 
 pub mod commands;
+pub mod record;
 pub mod scene_arg;

@@ -122,8 +122,9 @@ pub struct RecordError {
     pub message: String,
 }
 
-/// Something that consumes record frames (an MCAP writer, a Rerun stream).
-pub trait FrameSink: Send + Sync {
+/// Something that consumes record frames (an MCAP writer, a Rerun stream). The runner gets
+/// its concrete type back with `(sink.as_mut() as &mut dyn Any).downcast_mut::<T>()`.
+pub trait FrameSink: std::any::Any + Send + Sync {
     /// Records one tick.
     fn record(&mut self, frame: &RecordFrame) -> Result<(), RecordError>;
 }

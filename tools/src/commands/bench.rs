@@ -6,7 +6,7 @@
 //! reference, on the same poses.
 
 use crate::scene_arg::EMBEDDED_OFFICE;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Subcommand;
 use rove_engine::components::{GroundTruthMap, WorldGeometry};
 use rove_engine::grid::Occupancy;
@@ -98,7 +98,7 @@ fn tiled_office(robots: usize, lidar: LidarSpec) -> Result<LoadedScene> {
         behaviour: Behaviour::Idle,
         stop_at_coverage: None,
     };
-    let text = ron::ser::to_string(&scene).context("serialising the tiled scene")?;
+    let text = anyhow::Context::context(ron::ser::to_string(&scene), "serialising the tiled scene")?;
     Ok(LoadedScene { scene, path: "<bench>/office_tiled.ron".into(), text })
 }
 

@@ -1,6 +1,7 @@
 //! One module per subcommand.
 
 pub mod bench;
+pub mod replay;
 pub mod run;
 pub mod scene;
 
@@ -11,6 +12,8 @@ use clap::Subcommand;
 pub enum Command {
     /// Run a scene headless and write its metrics and trajectories.
     Run(run::Args),
+    /// Convert a recorded MCAP (rove's or ROS 2's) into a Rerun recording.
+    Replay(replay::Args),
     /// Work with scene files.
     #[command(subcommand)]
     Scene(scene::SceneCommand),
@@ -23,6 +26,7 @@ pub enum Command {
 pub fn dispatch(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Run(args) => run::run(args),
+        Command::Replay(args) => replay::run(args),
         Command::Scene(cmd) => scene::run(cmd),
         Command::Bench(cmd) => bench::run(cmd),
     }

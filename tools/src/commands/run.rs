@@ -1,6 +1,7 @@
 //! `rove run [SCENE]`: run a scene headless, as fast as possible (or paced with `--realtime`),
 //! with a progress bar and a one-screen summary; writes `metrics.json` and `traj.csv` into the
-//! run folder.
+//! run folder, and records the run into `run.mcap` (ROS 2 messages) and `run.rrd` (Rerun)
+//! unless `--no-record`.
 
 use crate::scene_arg::load_scene;
 use anyhow::{Context, Result};
@@ -9,7 +10,11 @@ use rove_engine::formats::nav2::write_atomically;
 use rove_systems::metrics::robot_metrics;
 use rove_systems::setup::{RunOptions, SimRun, TrajectoryLog, build_simulation};
 use serde_json::json;
-use std::path::PathBuf;
+use crate::record::{McapConfig, McapRecorder, RerunConfig, RerunRecorder};
+use rove_systems::record::{Recorders, add_recording};
+use std::any::Any;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 /// Arguments of `rove run`.
@@ -35,6 +40,12 @@ pub struct Args {
     /// No progress bar and no summary (for scripts).
     #[arg(long, short)]
     pub quiet: bool,
+    /// Do not write `run.mcap` and `run.rrd`.
+    #[arg(long)]
+    pub no_record: bool,
+    /// Open the recording in the Rerun viewer when the run ends (needs `rerun` on PATH).
+    #[arg(long)]
+    pub spawn: bool,
 }
 
 /// Runs `rove run`.
@@ -44,6 +55,9 @@ pub fn run(args: Args) -> Result<()> {
     let mut run = build_simulation(&loaded, &options)?;
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from(format!("runs/{}-{}", loaded.scene.name, run.seed)));
     std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create the output folder", out.display()))?;
+    if !args.no_record {
+        start_recording(&mut run, &loaded.scene.name, &out)?;
+    }
 
     let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(run.max_ticks) };
     bar.set_style(
@@ -66,11 +80,98 @@ pub fn run(args: Args) -> Result<()> {
     });
     bar.finish_and_clear();
     let wall_secs = started.elapsed().as_secs_f64();
-    let summary = finish_run(&mut run, &loaded.scene.name, dt, wall_secs, &out)?;
+    let recorded = if args.no_record { None } else { Some(finish_recording(&mut run, &out)?) };
+    let mut summary = finish_run(&mut run, &loaded.scene.name, dt, wall_secs, &out)?;
+    if let Some(line) = recorded {
+        summary.push('\n');
+        summary.push_str(&line);
+    }
     if !args.quiet {
         println!("{summary}");
     }
+    if args.spawn {
+        spawn_viewer(&out.join("run.rrd"), args.no_record)?;
+    }
     Ok(())
+}
+
+/// The recording id of a run: the same scene and seed give the same id (and recording).
+pub fn recording_id(scene_name: &str, seed: u64) -> String {
+    format!("rove-{scene_name}-seed{seed}")
+}
+
+/// Adds the MCAP and Rerun recorders (`run.mcap`, `run.rrd` in `out`) to a run.
+pub fn start_recording(run: &mut SimRun, scene_name: &str, out: &Path) -> Result<()> {
+    let id = recording_id(scene_name, run.seed);
+    let mut metadata = BTreeMap::from([
+        ("scene".to_string(), scene_name.to_string()),
+        ("seed".to_string(), run.seed.to_string()),
+        ("dt_secs".to_string(), run.sim.clock().dt_secs.to_string()),
+        ("recording_id".to_string(), id.clone()),
+    ]);
+    for r in &run.robots {
+        let h = r.model.half_extents_m();
+        metadata.insert(format!("robot.{}.half_extents_m", r.name), format!("{},{}", h.x, h.y));
+    }
+    let mcap = McapRecorder::create(&out.join("run.mcap"), McapConfig::default(), metadata)?;
+    let rerun = RerunRecorder::create(&out.join("run.rrd"), &id, RerunConfig::default())?;
+    add_recording(&mut run.sim.schedule, &mut run.sim.world, vec![Box::new(mcap), Box::new(rerun)], true);
+    Ok(())
+}
+
+/// Finishes both files, writes `record_stats.json`; returns the summary line.
+pub fn finish_recording(run: &mut SimRun, out: &Path) -> Result<String> {
+    let mut recorders = run.sim.world.resource_mut::<Recorders>();
+    let error = recorders.error.take();
+    let mut sinks = recorders.take_sinks();
+    let mut stats = None;
+    for sink in &mut sinks {
+        let any = sink.as_mut() as &mut dyn Any;
+        if let Some(m) = any.downcast_mut::<McapRecorder>() {
+            stats = Some(m.finish()?);
+        } else if let Some(r) = any.downcast_mut::<RerunRecorder>() {
+            r.finish()?;
+        }
+    }
+    if let Some(err) = error {
+        return Err(err).context("recording failed");
+    }
+    let stats = stats.context("the MCAP recorder is missing")?;
+    let rrd_bytes = std::fs::metadata(out.join("run.rrd")).map(|m| m.len()).unwrap_or(0);
+    let stats_path = out.join("record_stats.json");
+    let json = json!({ "mcap": stats, "rrd_bytes": rrd_bytes });
+    write_atomically(&stats_path, serde_json::to_string_pretty(&json)?.as_bytes())
+        .with_context(|| format!("{}: cannot write", stats_path.display()))?;
+    Ok(format!(
+        "  recorded {} messages on {} topics in {} chunks: {} ({:.1} MB), {} ({:.1} MB); counts in {}",
+        stats.messages,
+        stats.messages_per_topic.len(),
+        stats.chunks,
+        out.join("run.mcap").display(),
+        stats.file_bytes as f64 / 1e6,
+        out.join("run.rrd").display(),
+        rrd_bytes as f64 / 1e6,
+        stats_path.display()
+    ))
+}
+
+/// Opens `rrd` in the Rerun viewer if one is on PATH; otherwise says how to get one.
+pub fn spawn_viewer(rrd: &Path, no_record: bool) -> Result<()> {
+    if no_record {
+        eprintln!("--spawn: nothing to show with --no-record");
+        return Ok(());
+    }
+    match std::process::Command::new("rerun").arg(rrd).spawn() {
+        Ok(_) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            eprintln!(
+                "--spawn: no `rerun` viewer on PATH; install it with `pip install rerun-sdk==0.36.3` (or `cargo install rerun-cli --version 0.36.3`), then run `rerun {}`",
+                rrd.display()
+            );
+            Ok(())
+        }
+        Err(e) => Err(e).with_context(|| format!("cannot start `rerun {}`", rrd.display())),
+    }
 }
 
 /// Writes `metrics.json` and `traj.csv` for a finished run; returns the printed summary.

@@ -1,0 +1,343 @@
+//! `RerunRecorder`: a run as a Rerun `.rrd` recording, with `tick` (sequence) and `sim_time`
+//! (duration) timelines and no wall-clock timeline.
+//!
+//! Entities (the same from a live run and from `rove replay`):
+//! - `world/map`: the merged map (a `GridMap`, ROS cell values, rviz colours);
+//! - `world/robots/<name>/map`: the robot's own map;
+//! - `world/robots/<name>/footprint` and `footprint_gt`: the body at the estimated and the true pose;
+//! - `world/robots/<name>/scan`: the LiDAR hits in the world frame (at the estimated pose), 10 Hz;
+//! - `world/robots/<name>/path/estimate/<k>` and `path/ground_truth/<k>`: the trajectories, as
+//!   segments of at most 200 points so a long run stays linear in size;
+//! - `world/robots/<name>/plan` and `frontiers`;
+//! - `metrics/coverage` and `metrics/estimate_error_m/<name>`: scalars.
+//!
+//! Everything is 3D at z = 0 (`Points3D`, `LineStrips3D`) because `GridMap` is placed in 3D
+//! space; the default blueprint shows a 3D view of `world` beside the time series of `metrics`.
+//! Rerun keeps the current time per thread: all logging happens on the thread of `record_tick`.
+
+use rerun::RecordingStream;
+use rove_engine::math::{Pose2, Vec2};
+use rove_engine::scan::LaserScan;
+use rove_systems::record::{FrameSink, MapSnapshot, RecordError, RecordFrame};
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+/// Settings of the Rerun recorder.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RerunConfig {
+    /// Minimum time between two logs of poses, scans and scalars of one robot, s. Default 0.1 (10 Hz).
+    pub visual_period_secs: f64,
+    /// Minimum time between two logs of the growing trajectory segment, s. Default 0.5.
+    pub trail_period_secs: f64,
+    /// Points per trajectory segment. Default 200.
+    pub trail_segment_points: usize,
+}
+
+impl Default for RerunConfig {
+    fn default() -> Self {
+        Self { visual_period_secs: 0.1, trail_period_secs: 0.5, trail_segment_points: 200 }
+    }
+}
+
+/// Where a map goes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MapTarget<'a> {
+    /// The merged (or ground-truth) map, `world/map`.
+    Merged,
+    /// A robot's own map, `world/robots/<name>/map`.
+    Robot(&'a str),
+}
+
+fn due(last: Option<f64>, now: f64, period: f64) -> bool {
+    last.is_none_or(|l| now >= l + period - 1e-9)
+}
+
+fn p3(p: Vec2) -> [f32; 3] {
+    [p.x, p.y, 0.0]
+}
+
+struct Trail {
+    prefix: String,
+    segment: u32,
+    points: Vec<[f32; 3]>,
+    last_log_secs: Option<f64>,
+    dirty: bool,
+}
+
+impl Trail {
+    fn new(prefix: String) -> Self {
+        Self { prefix, segment: 0, points: Vec::new(), last_log_secs: None, dirty: false }
+    }
+}
+
+struct RobotViz {
+    name: String,
+    half_extents_m: Vec2,
+    last_pose_secs: Option<f64>,
+    last_scan_secs: Option<f64>,
+    estimate: Trail,
+    ground_truth: Trail,
+    last_plan: Option<Vec<Vec2>>,
+    last_frontiers: Option<Vec<Vec2>>,
+}
+
+/// Logs a run into a Rerun recording.
+pub struct RerunRecorder {
+    path: PathBuf,
+    rec: RecordingStream,
+    config: RerunConfig,
+    robots: Vec<RobotViz>,
+    by_name: HashMap<String, usize>,
+    last_coverage: Option<f64>,
+    hits: Vec<[f32; 3]>,
+}
+
+/// The default blueprint: the world in a 3D view, the metrics as time series beside it.
+pub fn default_blueprint() -> rerun::blueprint::Blueprint {
+    use rerun::blueprint::{Blueprint, Horizontal, Spatial3DView, TimeSeriesView};
+    Blueprint::new(
+        Horizontal::new([
+            Spatial3DView::new("world").with_origin("world").into(),
+            TimeSeriesView::new("metrics").with_origin("metrics").into(),
+        ])
+        .with_column_shares([3.0, 1.0]),
+    )
+}
+
+impl RerunRecorder {
+    /// A recording saved to `path`, with a fixed recording id (derive it from scene and seed so
+    /// equal runs give equal recordings) and the default blueprint.
+    pub fn create(path: &Path, recording_id: &str, config: RerunConfig) -> Result<Self, RecordError> {
+        let err = |e: &dyn std::fmt::Display| RecordError { path: path.display().to_string(), message: e.to_string() };
+        let rec = rerun::RecordingStreamBuilder::new("rove")
+            .recording_id(recording_id.to_string())
+            .with_default_blueprint(default_blueprint())
+            .save(path)
+            .map_err(|e| err(&e))?;
+        rec.set_log_time_enabled(false);
+        rec.set_log_tick_enabled(false);
+        Ok(Self {
+            path: path.to_path_buf(),
+            rec,
+            config,
+            robots: Vec::new(),
+            by_name: HashMap::new(),
+            last_coverage: None,
+            hits: Vec::new(),
+        })
+    }
+
+    fn error(&self, e: impl std::fmt::Display) -> RecordError {
+        RecordError { path: self.path.display().to_string(), message: e.to_string() }
+    }
+
+    /// Sets the time of everything logged next (on this thread).
+    pub fn set_time(&self, tick: u64, time_secs: f64) {
+        self.rec.set_time_sequence("tick", tick as i64);
+        self.rec.set_duration_secs("sim_time", time_secs);
+    }
+
+    /// The index of robot `name`, registering it (with its half extents, 0.3 x 0.2 m if unknown).
+    pub fn robot(&mut self, name: &str, half_extents_m: Option<Vec2>) -> usize {
+        if let Some(i) = self.by_name.get(name) {
+            if let Some(h) = half_extents_m {
+                self.robots[*i].half_extents_m = h;
+            }
+            return *i;
+        }
+        let base = format!("world/robots/{name}");
+        self.robots.push(RobotViz {
+            name: name.to_string(),
+            half_extents_m: half_extents_m.unwrap_or(Vec2::new(0.3, 0.2)),
+            last_pose_secs: None,
+            last_scan_secs: None,
+            estimate: Trail::new(format!("{base}/path/estimate")),
+            ground_truth: Trail::new(format!("{base}/path/ground_truth")),
+            last_plan: None,
+            last_frontiers: None,
+        });
+        self.by_name.insert(name.to_string(), self.robots.len() - 1);
+        self.robots.len() - 1
+    }
+
+    fn footprint(pose: &Pose2, half: Vec2) -> Vec<Vec<[f32; 3]>> {
+        let corners = [Vec2::new(half.x, half.y), Vec2::new(-half.x, half.y), Vec2::new(-half.x, -half.y), Vec2::new(half.x, -half.y)];
+        let mut outline: Vec<[f32; 3]> = corners.iter().map(|c| p3(*pose * *c)).collect();
+        outline.push(outline[0]);
+        let nose = vec![p3(pose.translation()), p3(*pose * Vec2::new(half.x, 0.0))];
+        vec![outline, nose]
+    }
+
+    fn log_trail(rec: &RecordingStream, trail: &mut Trail, now: f64, color: [u8; 3], force: bool) -> rerun::RecordingStreamResult<()> {
+        if trail.dirty && (force || due(trail.last_log_secs, now, 0.0)) {
+            rec.log(
+                format!("{}/{:04}", trail.prefix, trail.segment),
+                &rerun::LineStrips3D::new([trail.points.clone()]).with_colors([color]).with_radii([0.02]),
+            )?;
+            trail.dirty = false;
+            trail.last_log_secs = Some(now);
+        }
+        Ok(())
+    }
+
+    fn push_trail(
+        rec: &RecordingStream,
+        config: &RerunConfig,
+        trail: &mut Trail,
+        point: [f32; 3],
+        now: f64,
+        color: [u8; 3],
+    ) -> rerun::RecordingStreamResult<()> {
+        trail.points.push(point);
+        trail.dirty = true;
+        if trail.points.len() >= config.trail_segment_points {
+            Self::log_trail(rec, trail, now, color, true)?;
+            trail.segment += 1;
+            trail.points = vec![point];
+        } else if due(trail.last_log_secs, now, config.trail_period_secs) {
+            Self::log_trail(rec, trail, now, color, true)?;
+        }
+        Ok(())
+    }
+
+    /// Logs a robot's estimated (and, when known, true) pose: footprints, trajectories and the
+    /// estimate error; at most every `visual_period_secs`.
+    pub fn log_pose(&mut self, robot: usize, time_secs: f64, estimate: Pose2, truth: Option<Pose2>) -> Result<(), RecordError> {
+        let r = &mut self.robots[robot];
+        if !due(r.last_pose_secs, time_secs, self.config.visual_period_secs) {
+            return Ok(());
+        }
+        r.last_pose_secs = Some(time_secs);
+        let base = format!("world/robots/{}", r.name);
+        let result = (|| {
+            self.rec.log(
+                format!("{base}/footprint"),
+                &rerun::LineStrips3D::new(Self::footprint(&estimate, r.half_extents_m)).with_colors([[40, 120, 255]]).with_radii([0.02]),
+            )?;
+            Self::push_trail(&self.rec, &self.config, &mut r.estimate, p3(estimate.translation()), time_secs, [40, 120, 255])?;
+            if let Some(t) = truth {
+                self.rec.log(
+                    format!("{base}/footprint_gt"),
+                    &rerun::LineStrips3D::new(Self::footprint(&t, r.half_extents_m)).with_colors([[120, 120, 120]]).with_radii([0.01]),
+                )?;
+                Self::push_trail(&self.rec, &self.config, &mut r.ground_truth, p3(t.translation()), time_secs, [120, 120, 120])?;
+                let error_m = (estimate.translation() - t.translation()).length() as f64;
+                self.rec.log(format!("metrics/estimate_error_m/{}", r.name), &rerun::Scalars::single(error_m))?;
+            }
+            Ok::<(), rerun::RecordingStreamError>(())
+        })();
+        result.map_err(|e| self.error(e))
+    }
+
+    /// Logs a scan's hits in the world frame, placed with `map_from_robot`; at most every
+    /// `visual_period_secs`.
+    pub fn log_scan(&mut self, robot: usize, time_secs: f64, scan: &LaserScan, map_from_robot: Pose2) -> Result<(), RecordError> {
+        let r = &mut self.robots[robot];
+        if !due(r.last_scan_secs, time_secs, self.config.visual_period_secs) {
+            return Ok(());
+        }
+        r.last_scan_secs = Some(time_secs);
+        self.hits.clear();
+        self.hits.extend(scan.hits_in_robot().map(|p| p3(map_from_robot * p)));
+        let entity = format!("world/robots/{}/scan", r.name);
+        self.rec
+            .log(entity, &rerun::Points3D::new(self.hits.iter().copied()).with_colors([[255, 60, 40]]).with_radii([0.03]))
+            .map_err(|e| self.error(e))
+    }
+
+    /// Logs a robot's planned path when it changed (`None` clears it).
+    pub fn log_plan(&mut self, robot: usize, plan: Option<&[Vec2]>) -> Result<(), RecordError> {
+        let r = &mut self.robots[robot];
+        if r.last_plan.as_deref() == plan {
+            return Ok(());
+        }
+        r.last_plan = plan.map(<[Vec2]>::to_vec);
+        let strip: Vec<[f32; 3]> = plan.unwrap_or(&[]).iter().map(|p| p3(*p)).collect();
+        let entity = format!("world/robots/{}/plan", r.name);
+        self.rec
+            .log(entity, &rerun::LineStrips3D::new([strip]).with_colors([[40, 200, 80]]).with_radii([0.03]))
+            .map_err(|e| self.error(e))
+    }
+
+    /// Logs a robot's frontier targets when they changed (`None` clears them).
+    pub fn log_frontiers(&mut self, robot: usize, frontiers: Option<&[Vec2]>) -> Result<(), RecordError> {
+        let r = &mut self.robots[robot];
+        if r.last_frontiers.as_deref() == frontiers {
+            return Ok(());
+        }
+        r.last_frontiers = frontiers.map(<[Vec2]>::to_vec);
+        let points: Vec<[f32; 3]> = frontiers.unwrap_or(&[]).iter().map(|p| p3(*p)).collect();
+        let entity = format!("world/robots/{}/frontiers", r.name);
+        self.rec
+            .log(entity, &rerun::Points3D::new(points).with_colors([[250, 200, 0]]).with_radii([0.08]))
+            .map_err(|e| self.error(e))
+    }
+
+    /// Logs a map.
+    pub fn log_map(&mut self, target: MapTarget, map: &MapSnapshot) -> Result<(), RecordError> {
+        let g = map.geometry;
+        // ROS cell values as bytes: -1 (unknown) becomes 255, which the rviz colormap expects.
+        let data: Vec<u8> = map.occupancy_percent.iter().map(|v| *v as u8).collect();
+        let format = rerun::components::ImageFormat::from_color_model([g.width, g.height], rerun::ColorModel::L, rerun::ChannelDatatype::U8);
+        let (entity, z, order) = match target {
+            MapTarget::Merged => ("world/map".to_string(), -0.02, 0.0),
+            MapTarget::Robot(name) => (format!("world/robots/{name}/map"), -0.01, 1.0),
+        };
+        let grid = rerun::GridMap::new(data, format, g.cell_m)
+            .with_translation([g.origin_m.x, g.origin_m.y, z])
+            .with_colormap(rerun::components::Colormap::RvizMap)
+            .with_draw_order(order)
+            .with_opacity(if matches!(target, MapTarget::Merged) { 1.0 } else { 0.6 });
+        self.rec.log(entity, &grid).map_err(|e| self.error(e))
+    }
+
+    /// Logs the coverage fraction when it changed.
+    pub fn log_coverage(&mut self, fraction: f64) -> Result<(), RecordError> {
+        if self.last_coverage == Some(fraction) {
+            return Ok(());
+        }
+        self.last_coverage = Some(fraction);
+        self.rec.log("metrics/coverage", &rerun::Scalars::single(fraction)).map_err(|e| self.error(e))
+    }
+
+    /// Logs the last trajectory points and flushes the file.
+    pub fn finish(&mut self) -> Result<(), RecordError> {
+        let result = (|| {
+            for r in &mut self.robots {
+                let now = r.last_pose_secs.unwrap_or(0.0);
+                Self::log_trail(&self.rec, &mut r.estimate, now, [40, 120, 255], true)?;
+                Self::log_trail(&self.rec, &mut r.ground_truth, now, [120, 120, 120], true)?;
+            }
+            Ok::<(), rerun::RecordingStreamError>(())
+        })();
+        result.map_err(|e| self.error(e))?;
+        self.rec.flush_blocking().map_err(|e| self.error(e))?;
+        self.rec.disconnect();
+        Ok(())
+    }
+}
+
+impl FrameSink for RerunRecorder {
+    fn record(&mut self, frame: &RecordFrame) -> Result<(), RecordError> {
+        self.set_time(frame.tick, frame.time_secs);
+        if let Some(map) = &frame.merged_map {
+            self.log_map(MapTarget::Merged, map)?;
+        }
+        for r in &frame.robots {
+            let i = self.robot(&r.name, Some(r.half_extents_m));
+            self.log_pose(i, frame.time_secs, r.estimate, Some(r.ground_truth))?;
+            if r.scan_fresh {
+                self.log_scan(i, frame.time_secs, &r.scan, r.estimate)?;
+            }
+            self.log_plan(i, r.plan.as_deref())?;
+            self.log_frontiers(i, r.frontiers.as_deref())?;
+            if let Some(map) = &r.map {
+                self.log_map(MapTarget::Robot(&r.name), map)?;
+            }
+        }
+        if let Some(c) = frame.coverage_fraction {
+            self.log_coverage(c)?;
+        }
+        Ok(())
+    }
+}
