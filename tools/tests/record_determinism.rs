@@ -15,13 +15,20 @@ fn run(threads: &str, out: &Path, extra: &[&str]) {
         .arg(&scene)
         .status()
         .expect("rove runs");
-    assert!(status.success(), "rove run with {threads} threads {extra:?}");
+    assert!(
+        status.success(),
+        "rove run with {threads} threads {extra:?}"
+    );
 }
 
 #[test]
 fn recordings_are_identical_with_one_and_two_threads_and_change_nothing() {
     let dir = tempfile::tempdir().expect("temp dir");
-    let (one, two, off) = (dir.path().join("t1"), dir.path().join("t2"), dir.path().join("off"));
+    let (one, two, off) = (
+        dir.path().join("t1"),
+        dir.path().join("t2"),
+        dir.path().join("off"),
+    );
     run("1", &one, &[]);
     run("2", &two, &[]);
     run("2", &off, &["--no-record"]);
@@ -29,7 +36,10 @@ fn recordings_are_identical_with_one_and_two_threads_and_change_nothing() {
     let b = std::fs::read(two.join("run.mcap")).expect("run.mcap written");
     assert!(a.len() > 100_000, "a real recording ({} bytes)", a.len());
     assert!(a == b, "run.mcap differs between RAYON_NUM_THREADS=1 and 2");
-    assert!(one.join("run.rrd").exists() && !off.join("run.mcap").exists(), "--no-record writes no recording");
+    assert!(
+        one.join("run.rrd").exists() && !off.join("run.mcap").exists(),
+        "--no-record writes no recording"
+    );
     let traj = |d: &Path| std::fs::read(d.join("traj.csv")).expect("traj.csv");
     assert!(traj(&one) == traj(&off), "recording changed the simulation");
 }
@@ -40,12 +50,24 @@ fn replay_rejects_bad_input_with_one_line_and_writes_nothing() {
     let bad = dir.path().join("bad.mcap");
     std::fs::write(&bad, b"this is not an mcap file").expect("writes");
     let out = dir.path().join("out.rrd");
-    let output = Command::new(env!("CARGO_BIN_EXE_rove")).args(["replay"]).arg(&bad).arg("--rrd").arg(&out).output().expect("runs");
+    let output = Command::new(env!("CARGO_BIN_EXE_rove"))
+        .args(["replay"])
+        .arg(&bad)
+        .arg("--rrd")
+        .arg(&out)
+        .output()
+        .expect("runs");
     assert!(!output.status.success(), "bad input fails");
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert_eq!(stderr.trim().lines().count(), 1, "one line: {stderr}");
-    assert!(stderr.contains("bad.mcap") && stderr.contains("not an MCAP"), "{stderr}");
-    assert!(std::fs::read_dir(dir.path()).expect("dir").count() == 1, "nothing written next to the input");
+    assert!(
+        stderr.contains("bad.mcap") && stderr.contains("not an MCAP"),
+        "{stderr}"
+    );
+    assert!(
+        std::fs::read_dir(dir.path()).expect("dir").count() == 1,
+        "nothing written next to the input"
+    );
 
     // A real recording, truncated: damaged, named, nothing written.
     let run_dir = dir.path().join("run");
@@ -53,9 +75,18 @@ fn replay_rejects_bad_input_with_one_line_and_writes_nothing() {
     let bytes = std::fs::read(run_dir.join("run.mcap")).expect("run.mcap");
     let cut = dir.path().join("cut.mcap");
     std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).expect("writes");
-    let output = Command::new(env!("CARGO_BIN_EXE_rove")).args(["replay"]).arg(&cut).arg("--rrd").arg(&out).output().expect("runs");
+    let output = Command::new(env!("CARGO_BIN_EXE_rove"))
+        .args(["replay"])
+        .arg(&cut)
+        .arg("--rrd")
+        .arg(&out)
+        .output()
+        .expect("runs");
     let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(!output.status.success() && stderr.contains("cut.mcap") && stderr.contains("truncated"), "{stderr}");
+    assert!(
+        !output.status.success() && stderr.contains("cut.mcap") && stderr.contains("truncated"),
+        "{stderr}"
+    );
     assert!(!out.exists(), "no half-written output");
 
     // The whole recording converts.
@@ -66,6 +97,10 @@ fn replay_rejects_bad_input_with_one_line_and_writes_nothing() {
         .arg(&out)
         .output()
         .expect("runs");
-    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
     assert!(out.metadata().expect("written").len() > 10_000);
 }

@@ -19,15 +19,31 @@ const ROOM: &str = r#"Scene(
 fn record(path: &Path, ticks: u64, config: McapConfig) -> McapStats {
     let loaded = LoadedScene::from_text(Path::new("room.ron"), ROOM.into()).expect("scene parses");
     let mut run = build_simulation(&loaded, &RunOptions::default()).expect("builds");
-    let recorder = McapRecorder::create(path, config, BTreeMap::from([("scene".to_string(), "room".to_string())])).expect("creates");
-    add_recording(&mut run.sim.schedule, &mut run.sim.world, vec![Box::new(recorder)], true);
+    let recorder = McapRecorder::create(
+        path,
+        config,
+        BTreeMap::from([("scene".to_string(), "room".to_string())]),
+    )
+    .expect("creates");
+    add_recording(
+        &mut run.sim.schedule,
+        &mut run.sim.world,
+        vec![Box::new(recorder)],
+        true,
+    );
     for _ in 0..ticks {
         run.sim.step();
     }
     let mut recorders = run.sim.world.resource_mut::<Recorders>();
-    assert!(recorders.error.is_none(), "no recording error: {:?}", recorders.error);
+    assert!(
+        recorders.error.is_none(),
+        "no recording error: {:?}",
+        recorders.error
+    );
     let mut sinks = recorders.take_sinks();
-    let sink = (sinks[0].as_mut() as &mut dyn Any).downcast_mut::<McapRecorder>().expect("the MCAP recorder");
+    let sink = (sinks[0].as_mut() as &mut dyn Any)
+        .downcast_mut::<McapRecorder>()
+        .expect("the MCAP recorder");
     sink.finish().expect("finishes")
 }
 
@@ -37,20 +53,40 @@ fn the_mcap_reads_back_with_its_counts_and_schemas() {
     let path = dir.path().join("run.mcap");
     let stats = record(&path, 80, McapConfig::default());
     let bytes = std::fs::read(&path).expect("reads");
-    let summary = mcap::Summary::read(&bytes).expect("parses").expect("has a summary");
+    let summary = mcap::Summary::read(&bytes)
+        .expect("parses")
+        .expect("has a summary");
     let file_stats = summary.stats.as_ref().expect("statistics");
-    assert_eq!(file_stats.message_count, stats.messages, "summary count = recorder count");
+    assert_eq!(
+        file_stats.message_count, stats.messages,
+        "summary count = recorder count"
+    );
     assert_eq!(stats.messages_per_topic["/clock"], 80);
-    assert_eq!(stats.messages_per_topic["/a/scan"], 80, "40 Hz LiDAR, one scan per tick");
-    assert_eq!(stats.messages_per_topic["/map"], 1, "the ground-truth map once");
+    assert_eq!(
+        stats.messages_per_topic["/a/scan"], 80,
+        "40 Hz LiDAR, one scan per tick"
+    );
+    assert_eq!(
+        stats.messages_per_topic["/map"], 1,
+        "the ground-truth map once"
+    );
     let mut per_topic: BTreeMap<String, u64> = BTreeMap::new();
     let mut scans = 0;
     for message in mcap::MessageStream::new(&bytes).expect("stream") {
         let message = message.expect("message");
-        let schema = message.channel.schema.as_ref().expect("every channel has a schema");
+        let schema = message
+            .channel
+            .schema
+            .as_ref()
+            .expect("every channel has a schema");
         assert_eq!(schema.encoding, "ros2msg");
         assert_eq!(message.channel.message_encoding, "cdr");
-        assert!(message.channel.metadata.contains_key("offered_qos_profiles"));
+        assert!(
+            message
+                .channel
+                .metadata
+                .contains_key("offered_qos_profiles")
+        );
         assert_eq!(message.log_time, message.publish_time);
         *per_topic.entry(message.channel.topic.clone()).or_default() += 1;
         match schema.name.as_str() {
@@ -69,7 +105,10 @@ fn the_mcap_reads_back_with_its_counts_and_schemas() {
     assert_eq!(per_topic, stats.messages_per_topic);
     assert_eq!(scans, 160);
     let header_profile = &bytes[..64];
-    assert!(header_profile.windows(4).any(|w| w == b"ros2"), "profile ros2 in the header");
+    assert!(
+        header_profile.windows(4).any(|w| w == b"ros2"),
+        "profile ros2 in the header"
+    );
 }
 
 #[test]
@@ -78,20 +117,39 @@ fn the_same_run_gives_the_same_bytes() {
     let (a, b) = (dir.path().join("a.mcap"), dir.path().join("b.mcap"));
     record(&a, 40, McapConfig::default());
     record(&b, 40, McapConfig::default());
-    assert!(std::fs::read(&a).expect("a") == std::fs::read(&b).expect("b"), "byte-identical MCAP files");
+    assert!(
+        std::fs::read(&a).expect("a") == std::fs::read(&b).expect("b"),
+        "byte-identical MCAP files"
+    );
 }
 
 #[test]
 fn a_file_cut_mid_chunk_reads_up_to_its_last_complete_chunk() {
     let dir = tempfile::tempdir().expect("temp dir");
     let path = dir.path().join("run.mcap");
-    let stats = record(&path, 200, McapConfig { chunk_bytes: 64 * 1024, ..McapConfig::default() });
+    let stats = record(
+        &path,
+        200,
+        McapConfig {
+            chunk_bytes: 64 * 1024,
+            ..McapConfig::default()
+        },
+    );
     let bytes = std::fs::read(&path).expect("reads");
-    let summary = mcap::Summary::read(&bytes).expect("parses").expect("summary");
-    assert!(summary.chunk_indexes.len() >= 4, "small chunks: {} of them", summary.chunk_indexes.len());
+    let summary = mcap::Summary::read(&bytes)
+        .expect("parses")
+        .expect("summary");
+    assert!(
+        summary.chunk_indexes.len() >= 4,
+        "small chunks: {} of them",
+        summary.chunk_indexes.len()
+    );
     assert_eq!(summary.chunk_indexes.len() as u64, stats.chunks);
-    let per_chunk: Vec<usize> =
-        summary.chunk_indexes.iter().map(|c| summary.stream_chunk(&bytes, c).expect("chunk").count()).collect();
+    let per_chunk: Vec<usize> = summary
+        .chunk_indexes
+        .iter()
+        .map(|c| summary.stream_chunk(&bytes, c).expect("chunk").count())
+        .collect();
     let k = per_chunk.len() / 2;
     let chunk = &summary.chunk_indexes[k];
     let cut = (chunk.chunk_start_offset + chunk.chunk_length / 2) as usize;
@@ -108,5 +166,9 @@ fn a_file_cut_mid_chunk_reads_up_to_its_last_complete_chunk() {
         }
     }
     assert!(ended_with_error, "the cut is reported");
-    assert_eq!(read, per_chunk[..k].iter().sum::<usize>(), "every message of the {k} complete chunks, none after");
+    assert_eq!(
+        read,
+        per_chunk[..k].iter().sum::<usize>(),
+        "every message of the {k} complete chunks, none after"
+    );
 }

@@ -19,7 +19,9 @@ pub struct CdrWriter {
 impl CdrWriter {
     /// A writer whose buffer holds just the encapsulation header.
     pub fn new() -> Self {
-        let mut w = Self { buf: Vec::with_capacity(256) };
+        let mut w = Self {
+            buf: Vec::with_capacity(256),
+        };
         w.reset();
         w
     }
@@ -120,7 +122,9 @@ impl CdrWriter {
 #[derive(Debug, Error, PartialEq, Eq)]
 pub enum CdrError {
     /// The message ended before a field did.
-    #[error("CDR message truncated: needed {needed} bytes at offset {offset}, {len} in the message")]
+    #[error(
+        "CDR message truncated: needed {needed} bytes at offset {offset}, {len} in the message"
+    )]
     Truncated {
         /// Offset of the field, from the start of the message.
         offset: usize,
@@ -162,7 +166,11 @@ impl<'a> CdrReader<'a> {
 
     fn take(&mut self, n: usize) -> Result<&'a [u8], CdrError> {
         if self.pos + n > self.bytes.len() {
-            return Err(CdrError::Truncated { offset: self.pos, needed: n, len: self.bytes.len() });
+            return Err(CdrError::Truncated {
+                offset: self.pos,
+                needed: n,
+                len: self.bytes.len(),
+            });
         }
         let s = &self.bytes[self.pos..self.pos + n];
         self.pos += n;
@@ -228,7 +236,11 @@ impl<'a> CdrReader<'a> {
         let n = self.u32()? as usize;
         // A count larger than the bytes left cannot be honest: fail before allocating.
         if n > self.bytes.len().saturating_sub(self.pos) {
-            return Err(CdrError::Truncated { offset: at, needed: n, len: self.bytes.len() });
+            return Err(CdrError::Truncated {
+                offset: at,
+                needed: n,
+                len: self.bytes.len(),
+            });
         }
         Ok(n)
     }
@@ -271,7 +283,11 @@ mod tests {
         assert_eq!(b[4], 7);
         assert_eq!(&b[5..12], &[0; 7], "f64 aligned to 8 after the header");
         assert_eq!(&b[12..20], &1.5f64.to_le_bytes());
-        assert_eq!(&b[20..24], &3u32.to_le_bytes(), "string length counts the NUL");
+        assert_eq!(
+            &b[20..24],
+            &3u32.to_le_bytes(),
+            "string length counts the NUL"
+        );
         assert_eq!(&b[24..27], b"ab\0");
         let mut r = CdrReader::new(b).expect("header");
         assert_eq!(r.u8(), Ok(7));

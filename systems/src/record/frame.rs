@@ -3,7 +3,8 @@
 
 use bevy_ecs::prelude::*;
 use rove_engine::components::{
-    Body, BodyVelocity, EstimatedPose, GroundTruthMap, GroundTruthPose, Lidar, Odometry, Robot, SimClock,
+    Body, BodyVelocity, EstimatedPose, GroundTruthMap, GroundTruthPose, Lidar, Odometry, Robot,
+    SimClock,
 };
 use rove_engine::grid::{GridGeometry, Occupancy, OccupancyGrid};
 use rove_engine::math::{Pose2, Vec2};
@@ -33,7 +34,10 @@ impl MapSnapshot {
                 Occupancy::Occupied => 100,
             })
             .collect();
-        Self { geometry: grid.geometry, occupancy_percent }
+        Self {
+            geometry: grid.geometry,
+            occupancy_percent,
+        }
     }
 
     /// A probabilistic grid from log-odds (0 = never observed, shown as unknown).
@@ -49,7 +53,10 @@ impl MapSnapshot {
                 }
             })
             .collect();
-        Self { geometry, occupancy_percent }
+        Self {
+            geometry,
+            occupancy_percent,
+        }
     }
 }
 
@@ -108,7 +115,9 @@ pub struct RecordFrame {
 impl RecordFrame {
     /// The frame of robot `index`.
     pub fn robot_mut(&mut self, index: u32) -> Option<&mut RobotFrame> {
-        self.robots.get_mut(index as usize).filter(|r| r.index == index)
+        self.robots
+            .get_mut(index as usize)
+            .filter(|r| r.index == index)
     }
 }
 
@@ -138,7 +147,9 @@ pub struct RecordConfig {
 
 impl Default for RecordConfig {
     fn default() -> Self {
-        Self { map_period_secs: 1.0 }
+        Self {
+            map_period_secs: 1.0,
+        }
     }
 }
 
@@ -156,7 +167,11 @@ pub struct Recorders {
 impl Recorders {
     /// Recorders feeding these sinks.
     pub fn new(sinks: Vec<Box<dyn FrameSink>>) -> Self {
-        Self { sinks, error: None, last_map_tick: None }
+        Self {
+            sinks,
+            error: None,
+            last_map_tick: None,
+        }
     }
 
     /// Takes the sinks back (to finish their files).
@@ -174,6 +189,18 @@ pub enum RecordSet {
     Write,
 }
 
+/// The components `gather_core_streams` reads.
+type CoreStreams = (
+    &'static Robot,
+    &'static Body,
+    &'static Lidar,
+    &'static LaserScan,
+    &'static Odometry,
+    &'static BodyVelocity,
+    &'static EstimatedPose,
+    &'static GroundTruthPose,
+);
+
 /// Fills the frame with what every run has: clock, scans, odometry, estimate, ground truth;
 /// resets the optional streams; decides whether maps are due.
 pub fn gather_core_streams(
@@ -181,14 +208,16 @@ pub fn gather_core_streams(
     config: Res<RecordConfig>,
     mut recorders: ResMut<Recorders>,
     mut frame: ResMut<RecordFrame>,
-    robots: Query<(&Robot, &Body, &Lidar, &LaserScan, &Odometry, &BodyVelocity, &EstimatedPose, &GroundTruthPose)>,
+    robots: Query<CoreStreams>,
 ) {
     let frame = &mut *frame;
     frame.tick = clock.tick;
     frame.dt_secs = clock.dt_secs;
     frame.time_secs = clock.time_secs();
     let period_ticks = (config.map_period_secs / clock.dt_secs).round().max(1.0) as u64;
-    frame.maps_due = recorders.last_map_tick.is_none_or(|t| clock.tick >= t + period_ticks);
+    frame.maps_due = recorders
+        .last_map_tick
+        .is_none_or(|t| clock.tick >= t + period_ticks);
     if frame.maps_due {
         recorders.last_map_tick = Some(clock.tick);
     }
@@ -197,13 +226,16 @@ pub fn gather_core_streams(
     let mut rows: Vec<_> = robots.iter().collect();
     rows.sort_by_key(|r| r.0.index);
     frame.robots.resize_with(rows.len(), RobotFrame::default);
-    for (slot, (robot, body, lidar, scan, odom, velocity, estimate, truth)) in frame.robots.iter_mut().zip(rows) {
+    for (slot, (robot, body, lidar, scan, odom, velocity, estimate, truth)) in
+        frame.robots.iter_mut().zip(rows)
+    {
         slot.index = robot.index;
         if slot.name != robot.name {
             slot.name.clone_from(&robot.name);
         }
         slot.half_extents_m = body.0.half_extents_m();
-        slot.scan_fresh = !scan.ranges_m.is_empty() && clock.tick.is_multiple_of(lidar.period_ticks as u64);
+        slot.scan_fresh =
+            !scan.ranges_m.is_empty() && clock.tick.is_multiple_of(lidar.period_ticks as u64);
         if slot.scan_fresh {
             slot.scan.clone_from(scan);
         }
@@ -220,7 +252,11 @@ pub fn gather_core_streams(
 
 /// Until SLAM provides a merged map: the ground-truth map, once at the start and whenever it
 /// changes (rate limited like every map).
-pub fn gather_ground_truth_map(truth: Res<GroundTruthMap>, mut frame: ResMut<RecordFrame>, mut sent: Local<bool>) {
+pub fn gather_ground_truth_map(
+    truth: Res<GroundTruthMap>,
+    mut frame: ResMut<RecordFrame>,
+    mut sent: Local<bool>,
+) {
     if frame.maps_due && (!*sent || truth.is_changed()) {
         frame.merged_map = Some(MapSnapshot::from_grid(&truth.grid));
         *sent = true;
@@ -257,10 +293,18 @@ pub fn add_recording(
     world.insert_resource(RecordFrame::default());
     world.init_resource::<RecordConfig>();
     world.insert_resource(Recorders::new(sinks));
-    schedule.configure_sets((RecordSet::Gather, RecordSet::Write).chain().in_set(SimSystems::Record));
+    schedule.configure_sets(
+        (RecordSet::Gather, RecordSet::Write)
+            .chain()
+            .in_set(SimSystems::Record),
+    );
     schedule.add_systems(gather_core_streams.in_set(RecordSet::Gather));
     if with_ground_truth_map {
-        schedule.add_systems(gather_ground_truth_map.in_set(RecordSet::Gather).after(gather_core_streams));
+        schedule.add_systems(
+            gather_ground_truth_map
+                .in_set(RecordSet::Gather)
+                .after(gather_core_streams),
+        );
     }
     schedule.add_systems(record_tick.in_set(RecordSet::Write));
 }
@@ -290,34 +334,73 @@ mod tests {
 
     #[test]
     fn frames_follow_the_world_and_maps_are_rate_limited() {
-        let loaded = LoadedScene::from_text(Path::new("room.ron"), ROOM.into()).expect("scene parses");
+        let loaded =
+            LoadedScene::from_text(Path::new("room.ron"), ROOM.into()).expect("scene parses");
         let mut run = build_simulation(&loaded, &RunOptions::default()).expect("builds");
         let frames = Arc::new(Mutex::new(Vec::new()));
-        add_recording(&mut run.sim.schedule, &mut run.sim.world, vec![Box::new(Capture(frames.clone()))], true);
-        run.sim.schedule.set_build_settings(ScheduleBuildSettings { ambiguity_detection: LogLevel::Error, ..Default::default() });
+        add_recording(
+            &mut run.sim.schedule,
+            &mut run.sim.world,
+            vec![Box::new(Capture(frames.clone()))],
+            true,
+        );
+        run.sim.schedule.set_build_settings(ScheduleBuildSettings {
+            ambiguity_detection: LogLevel::Error,
+            ..Default::default()
+        });
         for _ in 0..80 {
             run.sim.step();
         }
         let frames = frames.lock().expect("test mutex");
         assert_eq!(frames.len(), 80, "one frame per tick");
-        assert_eq!(frames[0].robots.iter().map(|r| r.name.as_str()).collect::<Vec<_>>(), ["a", "b"]);
-        assert!(frames.iter().all(|f| f.robots[0].scan_fresh), "the LiDAR fires every tick at 40 Hz");
-        let maps: Vec<u64> = frames.iter().filter(|f| f.merged_map.is_some()).map(|f| f.tick).collect();
+        assert_eq!(
+            frames[0]
+                .robots
+                .iter()
+                .map(|r| r.name.as_str())
+                .collect::<Vec<_>>(),
+            ["a", "b"]
+        );
+        assert!(
+            frames.iter().all(|f| f.robots[0].scan_fresh),
+            "the LiDAR fires every tick at 40 Hz"
+        );
+        let maps: Vec<u64> = frames
+            .iter()
+            .filter(|f| f.merged_map.is_some())
+            .map(|f| f.tick)
+            .collect();
         assert_eq!(maps, vec![0], "the ground-truth map is sent once");
-        let due: Vec<u64> = frames.iter().filter(|f| f.maps_due).map(|f| f.tick).collect();
+        let due: Vec<u64> = frames
+            .iter()
+            .filter(|f| f.maps_due)
+            .map(|f| f.tick)
+            .collect();
         assert_eq!(due, vec![0, 40], "maps are due at 1 Hz");
         let last = frames.last().expect("frames");
         let mut q = run.sim.world.query::<(&Robot, &GroundTruthPose)>();
-        let truth = q.iter(&run.sim.world).find(|(r, _)| r.index == 0).expect("robot a").1.0;
-        assert_eq!(last.robots[0].ground_truth, truth, "the frame holds the world's pose");
+        let truth = q
+            .iter(&run.sim.world)
+            .find(|(r, _)| r.index == 0)
+            .expect("robot a")
+            .1
+            .0;
+        assert_eq!(
+            last.robots[0].ground_truth, truth,
+            "the frame holds the world's pose"
+        );
     }
 
     #[test]
     fn recording_adds_no_ambiguous_systems() {
-        let loaded = LoadedScene::from_text(Path::new("room.ron"), ROOM.into()).expect("scene parses");
+        let loaded =
+            LoadedScene::from_text(Path::new("room.ron"), ROOM.into()).expect("scene parses");
         let mut run = build_simulation(&loaded, &RunOptions::default()).expect("builds");
         add_recording(&mut run.sim.schedule, &mut run.sim.world, Vec::new(), true);
-        run.sim.schedule.set_build_settings(ScheduleBuildSettings { ambiguity_detection: LogLevel::Error, ..Default::default() });
+        run.sim.schedule.set_build_settings(ScheduleBuildSettings {
+            ambiguity_detection: LogLevel::Error,
+            ..Default::default()
+        });
         if let Err(err) = run.sim.schedule.initialize(&mut run.sim.world) {
             panic!("ambiguous system pairs: {err}");
         }

@@ -5,21 +5,45 @@
 use crate::record::cdr::{CdrError, CdrReader, CdrWriter};
 use rove_engine::math::Pose2;
 
-const SEPARATOR: &str = "================================================================================";
+const SEPARATOR: &str =
+    "================================================================================";
 
 const TIME: (&str, &str) = ("builtin_interfaces/Time", "int32 sec\nuint32 nanosec\n");
-const HEADER: (&str, &str) = ("std_msgs/Header", "builtin_interfaces/Time stamp\nstring frame_id\n");
+const HEADER: (&str, &str) = (
+    "std_msgs/Header",
+    "builtin_interfaces/Time stamp\nstring frame_id\n",
+);
 const POINT: (&str, &str) = ("geometry_msgs/Point", "float64 x\nfloat64 y\nfloat64 z\n");
 const VECTOR3: (&str, &str) = ("geometry_msgs/Vector3", "float64 x\nfloat64 y\nfloat64 z\n");
-const QUATERNION: (&str, &str) = ("geometry_msgs/Quaternion", "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n");
-const POSE: (&str, &str) = ("geometry_msgs/Pose", "Point position\nQuaternion orientation\n");
-const POSE_STAMPED: (&str, &str) = ("geometry_msgs/PoseStamped", "std_msgs/Header header\nPose pose\n");
-const TRANSFORM: (&str, &str) = ("geometry_msgs/Transform", "Vector3 translation\nQuaternion rotation\n");
-const TRANSFORM_STAMPED: (&str, &str) =
-    ("geometry_msgs/TransformStamped", "std_msgs/Header header\nstring child_frame_id\nTransform transform\n");
-const POSE_WITH_COVARIANCE: (&str, &str) = ("geometry_msgs/PoseWithCovariance", "Pose pose\nfloat64[36] covariance\n");
+const QUATERNION: (&str, &str) = (
+    "geometry_msgs/Quaternion",
+    "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n",
+);
+const POSE: (&str, &str) = (
+    "geometry_msgs/Pose",
+    "Point position\nQuaternion orientation\n",
+);
+const POSE_STAMPED: (&str, &str) = (
+    "geometry_msgs/PoseStamped",
+    "std_msgs/Header header\nPose pose\n",
+);
+const TRANSFORM: (&str, &str) = (
+    "geometry_msgs/Transform",
+    "Vector3 translation\nQuaternion rotation\n",
+);
+const TRANSFORM_STAMPED: (&str, &str) = (
+    "geometry_msgs/TransformStamped",
+    "std_msgs/Header header\nstring child_frame_id\nTransform transform\n",
+);
+const POSE_WITH_COVARIANCE: (&str, &str) = (
+    "geometry_msgs/PoseWithCovariance",
+    "Pose pose\nfloat64[36] covariance\n",
+);
 const TWIST: (&str, &str) = ("geometry_msgs/Twist", "Vector3  linear\nVector3  angular\n");
-const TWIST_WITH_COVARIANCE: (&str, &str) = ("geometry_msgs/TwistWithCovariance", "Twist twist\nfloat64[36] covariance\n");
+const TWIST_WITH_COVARIANCE: (&str, &str) = (
+    "geometry_msgs/TwistWithCovariance",
+    "Twist twist\nfloat64[36] covariance\n",
+);
 const MAP_META_DATA: (&str, &str) = (
     "nav_msgs/MapMetaData",
     "builtin_interfaces/Time map_load_time\nfloat32 resolution\nuint32 width\nuint32 height\ngeometry_msgs/Pose origin\n",
@@ -73,7 +97,10 @@ pub struct Time {
 impl Time {
     /// A time from nanoseconds.
     pub fn from_nanos(nanos: u64) -> Self {
-        Self { sec: (nanos / 1_000_000_000) as i32, nanosec: (nanos % 1_000_000_000) as u32 }
+        Self {
+            sec: (nanos / 1_000_000_000) as i32,
+            nanosec: (nanos % 1_000_000_000) as u32,
+        }
     }
 
     /// Nanoseconds (negative times clamp to zero).
@@ -87,7 +114,10 @@ impl Time {
     }
 
     fn decode(r: &mut CdrReader) -> Result<Self, CdrError> {
-        Ok(Self { sec: r.i32()?, nanosec: r.u32()? })
+        Ok(Self {
+            sec: r.i32()?,
+            nanosec: r.u32()?,
+        })
     }
 }
 
@@ -108,7 +138,10 @@ pub struct Header {
 impl Header {
     /// A header from a stamp in nanoseconds and a frame.
     pub fn new(stamp_nanos: u64, frame_id: impl Into<String>) -> Self {
-        Self { stamp: Time::from_nanos(stamp_nanos), frame_id: frame_id.into() }
+        Self {
+            stamp: Time::from_nanos(stamp_nanos),
+            frame_id: frame_id.into(),
+        }
     }
 
     fn encode(&self, w: &mut CdrWriter) {
@@ -117,7 +150,10 @@ impl Header {
     }
 
     fn decode(r: &mut CdrReader) -> Result<Self, CdrError> {
-        Ok(Self { stamp: Time::decode(r)?, frame_id: r.string()? })
+        Ok(Self {
+            stamp: Time::decode(r)?,
+            frame_id: r.string()?,
+        })
     }
 }
 
@@ -132,7 +168,10 @@ pub struct Pose {
 
 impl Default for Pose {
     fn default() -> Self {
-        Self { position: [0.0; 3], orientation: [0.0, 0.0, 0.0, 1.0] }
+        Self {
+            position: [0.0; 3],
+            orientation: [0.0, 0.0, 0.0, 1.0],
+        }
     }
 }
 
@@ -140,7 +179,10 @@ impl Pose {
     /// The 3D pose of a planar pose (z = 0, rotation about z).
     pub fn from_pose2(pose: &Pose2) -> Self {
         let half = pose.theta as f64 * 0.5;
-        Self { position: [pose.x as f64, pose.y as f64, 0.0], orientation: [0.0, 0.0, half.sin(), half.cos()] }
+        Self {
+            position: [pose.x as f64, pose.y as f64, 0.0],
+            orientation: [0.0, 0.0, half.sin(), half.cos()],
+        }
     }
 
     /// The planar part: x, y and the yaw of the quaternion.
@@ -157,7 +199,10 @@ impl Pose {
     }
 
     fn decode(r: &mut CdrReader) -> Result<Self, CdrError> {
-        Ok(Self { position: r.f64_array()?, orientation: r.f64_array()? })
+        Ok(Self {
+            position: r.f64_array()?,
+            orientation: r.f64_array()?,
+        })
     }
 }
 
@@ -177,7 +222,9 @@ impl Ros2Message for Clock {
         self.clock.encode(w);
     }
     fn decode(r: &mut CdrReader) -> Result<Self, CdrError> {
-        Ok(Self { clock: Time::decode(r)? })
+        Ok(Self {
+            clock: Time::decode(r)?,
+        })
     }
 }
 
@@ -219,7 +266,11 @@ impl TransformStamped {
         self.transform.encode(w);
     }
     fn decode_fields(r: &mut CdrReader) -> Result<Self, CdrError> {
-        Ok(Self { header: Header::decode(r)?, child_frame_id: r.string()?, transform: Pose::decode(r)? })
+        Ok(Self {
+            header: Header::decode(r)?,
+            child_frame_id: r.string()?,
+            transform: Pose::decode(r)?,
+        })
     }
 }
 
@@ -235,7 +286,14 @@ impl Ros2Message for TfMessage {
     fn definition() -> String {
         definition(
             "geometry_msgs/TransformStamped[] transforms\n",
-            &[TRANSFORM_STAMPED, HEADER, TIME, TRANSFORM, VECTOR3, QUATERNION],
+            &[
+                TRANSFORM_STAMPED,
+                HEADER,
+                TIME,
+                TRANSFORM,
+                VECTOR3,
+                QUATERNION,
+            ],
         )
     }
     fn encode(&self, w: &mut CdrWriter) {
@@ -246,7 +304,11 @@ impl Ros2Message for TfMessage {
     }
     fn decode(r: &mut CdrReader) -> Result<Self, CdrError> {
         let n = r.sequence_len()?;
-        Ok(Self { transforms: (0..n).map(|_| TransformStamped::decode_fields(r)).collect::<Result<_, _>>()? })
+        Ok(Self {
+            transforms: (0..n)
+                .map(|_| TransformStamped::decode_fields(r))
+                .collect::<Result<_, _>>()?,
+        })
     }
 }
 
@@ -354,14 +416,30 @@ impl Ros2Message for OdometryMsg {
     fn definition() -> String {
         definition(
             "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/PoseWithCovariance pose\ngeometry_msgs/TwistWithCovariance twist\n",
-            &[HEADER, TIME, POSE_WITH_COVARIANCE, POSE, POINT, QUATERNION, TWIST_WITH_COVARIANCE, TWIST, VECTOR3],
+            &[
+                HEADER,
+                TIME,
+                POSE_WITH_COVARIANCE,
+                POSE,
+                POINT,
+                QUATERNION,
+                TWIST_WITH_COVARIANCE,
+                TWIST,
+                VECTOR3,
+            ],
         )
     }
     fn encode(&self, w: &mut CdrWriter) {
         self.header.encode(w);
         w.string(&self.child_frame_id);
         self.pose.encode(w);
-        for v in self.pose_covariance.iter().chain(&self.linear).chain(&self.angular).chain(&self.twist_covariance) {
+        for v in self
+            .pose_covariance
+            .iter()
+            .chain(&self.linear)
+            .chain(&self.angular)
+            .chain(&self.twist_covariance)
+        {
             w.f64(*v);
         }
     }
@@ -390,14 +468,20 @@ pub struct PoseStamped {
 impl Ros2Message for PoseStamped {
     const SCHEMA_NAME: &'static str = "geometry_msgs/msg/PoseStamped";
     fn definition() -> String {
-        definition("std_msgs/Header header\nPose pose\n", &[HEADER, TIME, POSE, POINT, QUATERNION])
+        definition(
+            "std_msgs/Header header\nPose pose\n",
+            &[HEADER, TIME, POSE, POINT, QUATERNION],
+        )
     }
     fn encode(&self, w: &mut CdrWriter) {
         self.header.encode(w);
         self.pose.encode(w);
     }
     fn decode(r: &mut CdrReader) -> Result<Self, CdrError> {
-        Ok(Self { header: Header::decode(r)?, pose: Pose::decode(r)? })
+        Ok(Self {
+            header: Header::decode(r)?,
+            pose: Pose::decode(r)?,
+        })
     }
 }
 
@@ -428,7 +512,12 @@ impl Ros2Message for PathMsg {
     fn decode(r: &mut CdrReader) -> Result<Self, CdrError> {
         let header = Header::decode(r)?;
         let n = r.sequence_len()?;
-        Ok(Self { header, poses: (0..n).map(|_| PoseStamped::decode(r)).collect::<Result<_, _>>()? })
+        Ok(Self {
+            header,
+            poses: (0..n)
+                .map(|_| PoseStamped::decode(r))
+                .collect::<Result<_, _>>()?,
+        })
     }
 }
 
@@ -444,7 +533,10 @@ pub struct PoseArray {
 impl Ros2Message for PoseArray {
     const SCHEMA_NAME: &'static str = "geometry_msgs/msg/PoseArray";
     fn definition() -> String {
-        definition("std_msgs/Header header\nPose[] poses\n", &[HEADER, TIME, POSE, POINT, QUATERNION])
+        definition(
+            "std_msgs/Header header\nPose[] poses\n",
+            &[HEADER, TIME, POSE, POINT, QUATERNION],
+        )
     }
     fn encode(&self, w: &mut CdrWriter) {
         self.header.encode(w);
@@ -456,7 +548,10 @@ impl Ros2Message for PoseArray {
     fn decode(r: &mut CdrReader) -> Result<Self, CdrError> {
         let header = Header::decode(r)?;
         let n = r.sequence_len()?;
-        Ok(Self { header, poses: (0..n).map(|_| Pose::decode(r)).collect::<Result<_, _>>()? })
+        Ok(Self {
+            header,
+            poses: (0..n).map(|_| Pose::decode(r)).collect::<Result<_, _>>()?,
+        })
     }
 }
 
@@ -517,7 +612,10 @@ pub fn all_definitions() -> Vec<(&'static str, String)> {
         (TfMessage::SCHEMA_NAME, TfMessage::definition()),
         (LaserScanMsg::SCHEMA_NAME, LaserScanMsg::definition()),
         (OdometryMsg::SCHEMA_NAME, OdometryMsg::definition()),
-        (OccupancyGridMsg::SCHEMA_NAME, OccupancyGridMsg::definition()),
+        (
+            OccupancyGridMsg::SCHEMA_NAME,
+            OccupancyGridMsg::definition(),
+        ),
         (PathMsg::SCHEMA_NAME, PathMsg::definition()),
         (PoseStamped::SCHEMA_NAME, PoseStamped::definition()),
         (PoseArray::SCHEMA_NAME, PoseArray::definition()),
@@ -531,22 +629,59 @@ mod tests {
 
     fn round_trip<M: Ros2Message + PartialEq + std::fmt::Debug>(m: M) {
         let bytes = m.to_cdr();
-        assert_eq!(M::from_cdr(&bytes).as_ref(), Ok(&m), "{} round trips", M::SCHEMA_NAME);
+        assert_eq!(
+            M::from_cdr(&bytes).as_ref(),
+            Ok(&m),
+            "{} round trips",
+            M::SCHEMA_NAME
+        );
     }
 
     #[test]
     fn every_message_round_trips() {
         let h = Header::new(1_500_000_000, "r/base_link");
-        round_trip(Clock { clock: Time::from_nanos(2_000_000_001) });
+        round_trip(Clock {
+            clock: Time::from_nanos(2_000_000_001),
+        });
         round_trip(Float64 { data: 0.25 });
         round_trip(TfMessage {
-            transforms: vec![TransformStamped { header: h.clone(), child_frame_id: "r/odom".into(), transform: Pose::default() }],
+            transforms: vec![TransformStamped {
+                header: h.clone(),
+                child_frame_id: "r/odom".into(),
+                transform: Pose::default(),
+            }],
         });
-        round_trip(LaserScanMsg { header: h.clone(), ranges: vec![1.0, f32::INFINITY], range_max: 30.0, ..Default::default() });
-        round_trip(OdometryMsg { header: h.clone(), child_frame_id: "c".into(), linear: [0.5, 0.0, 0.0], ..Default::default() });
-        round_trip(PathMsg { header: h.clone(), poses: vec![PoseStamped { header: h.clone(), pose: Pose::default() }] });
-        round_trip(PoseArray { header: h.clone(), poses: vec![Pose::default(); 2] });
-        round_trip(OccupancyGridMsg { header: h, resolution: 0.05, width: 2, height: 1, data: vec![-1, 100], ..Default::default() });
+        round_trip(LaserScanMsg {
+            header: h.clone(),
+            ranges: vec![1.0, f32::INFINITY],
+            range_max: 30.0,
+            ..Default::default()
+        });
+        round_trip(OdometryMsg {
+            header: h.clone(),
+            child_frame_id: "c".into(),
+            linear: [0.5, 0.0, 0.0],
+            ..Default::default()
+        });
+        round_trip(PathMsg {
+            header: h.clone(),
+            poses: vec![PoseStamped {
+                header: h.clone(),
+                pose: Pose::default(),
+            }],
+        });
+        round_trip(PoseArray {
+            header: h.clone(),
+            poses: vec![Pose::default(); 2],
+        });
+        round_trip(OccupancyGridMsg {
+            header: h,
+            resolution: 0.05,
+            width: 2,
+            height: 1,
+            data: vec![-1, 100],
+            ..Default::default()
+        });
     }
 
     #[test]
@@ -554,14 +689,22 @@ mod tests {
         // std_msgs/Header{stamp: {sec: 1, nanosec: 2}, frame_id: "map"} as ROS 2 serialises it.
         let mut w = CdrWriter::new();
         Header::new(1_000_000_002, "map").encode(&mut w);
-        assert_eq!(w.bytes(), &[0, 1, 0, 0, 1, 0, 0, 0, 2, 0, 0, 0, 4, 0, 0, 0, b'm', b'a', b'p', 0]);
+        assert_eq!(
+            w.bytes(),
+            &[
+                0, 1, 0, 0, 1, 0, 0, 0, 2, 0, 0, 0, 4, 0, 0, 0, b'm', b'a', b'p', 0
+            ]
+        );
     }
 
     #[test]
     fn planar_pose_survives_the_quaternion() {
         let p = Pose2::new(1.0, -2.0, 2.5);
         let q = Pose::from_pose2(&p).to_pose2();
-        assert!((q.theta - p.theta).abs() < 1e-6 && q.x == p.x && q.y == p.y, "{q:?}");
+        assert!(
+            (q.theta - p.theta).abs() < 1e-6 && q.x == p.x && q.y == p.y,
+            "{q:?}"
+        );
         assert!(TfMessage::definition().contains("\nMSG: geometry_msgs/Quaternion\n"));
     }
 }

@@ -137,7 +137,8 @@ fn tiled_office(robots: usize, lidar: LidarSpec) -> Result<LoadedScene> {
         behaviour: Behaviour::Idle,
         stop_at_coverage: None,
     };
-    let text = anyhow::Context::context(ron::ser::to_string(&scene), "serialising the tiled scene")?;
+    let text =
+        anyhow::Context::context(ron::ser::to_string(&scene), "serialising the tiled scene")?;
     Ok(LoadedScene {
         scene,
         path: "<bench>/office_tiled.ron".into(),
@@ -216,7 +217,11 @@ fn bench_raycast() -> Result<()> {
             let i = free[(rng.uniform() * free.len() as f64) as usize];
             let (x, y) = truth.grid.geometry.coords(i);
             let c = truth.grid.geometry.cell_center(x, y);
-            Pose2::new(c.x, c.y, rng.uniform_range(-3.14, 3.14) as Real)
+            Pose2::new(
+                c.x,
+                c.y,
+                rng.uniform_range(-std::f64::consts::PI, std::f64::consts::PI) as Real,
+            )
         })
         .collect();
     let pattern = BeamPattern::new(-135f32.to_radians(), 135f32.to_radians(), 1081);

@@ -18,7 +18,10 @@ pub struct Args {
 
 /// Runs `rove replay`.
 pub fn run(args: Args) -> Result<()> {
-    let rrd = args.rrd.clone().unwrap_or_else(|| args.mcap.with_extension("rrd"));
+    let rrd = args
+        .rrd
+        .clone()
+        .unwrap_or_else(|| args.mcap.with_extension("rrd"));
     let stats = crate::record::replay(&args.mcap, &rrd, args.skip_unknown)?;
     let total: u64 = stats.messages_per_topic.values().sum();
     println!(
@@ -27,7 +30,11 @@ pub fn run(args: Args) -> Result<()> {
         total,
         stats.messages_per_topic.len(),
         stats.robots.join(", "),
-        if stats.skipped > 0 { format!(", {} skipped", stats.skipped) } else { String::new() },
+        if stats.skipped > 0 {
+            format!(", {} skipped", stats.skipped)
+        } else {
+            String::new()
+        },
         rrd.display()
     );
     Ok(())

@@ -3,15 +3,15 @@
 //! run folder, and records the run into `run.mcap` (ROS 2 messages) and `run.rrd` (Rerun)
 //! unless `--no-record`.
 
+use crate::record::{McapConfig, McapRecorder, RerunConfig, RerunRecorder};
 use crate::scene_arg::load_scene;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use rove_engine::formats::nav2::write_atomically;
 use rove_systems::metrics::robot_metrics;
+use rove_systems::record::{Recorders, add_recording};
 use rove_systems::setup::{RunOptions, SimRun, TrajectoryLog, build_simulation};
 use serde_json::json;
-use crate::record::{McapConfig, McapRecorder, RerunConfig, RerunRecorder};
-use rove_systems::record::{Recorders, add_recording};
 use std::any::Any;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -95,7 +95,11 @@ pub fn run(args: Args) -> Result<()> {
     });
     bar.finish_and_clear();
     let wall_secs = started.elapsed().as_secs_f64();
-    let recorded = if args.no_record { None } else { Some(finish_recording(&mut run, &out)?) };
+    let recorded = if args.no_record {
+        None
+    } else {
+        Some(finish_recording(&mut run, &out)?)
+    };
     let mut summary = finish_run(&mut run, &loaded.scene.name, dt, wall_secs, &out)?;
     if let Some(line) = recorded {
         summary.push('\n');
@@ -126,11 +130,19 @@ pub fn start_recording(run: &mut SimRun, scene_name: &str, out: &Path) -> Result
     ]);
     for r in &run.robots {
         let h = r.model.half_extents_m();
-        metadata.insert(format!("robot.{}.half_extents_m", r.name), format!("{},{}", h.x, h.y));
+        metadata.insert(
+            format!("robot.{}.half_extents_m", r.name),
+            format!("{},{}", h.x, h.y),
+        );
     }
     let mcap = McapRecorder::create(&out.join("run.mcap"), McapConfig::default(), metadata)?;
     let rerun = RerunRecorder::create(&out.join("run.rrd"), &id, RerunConfig::default())?;
-    add_recording(&mut run.sim.schedule, &mut run.sim.world, vec![Box::new(mcap), Box::new(rerun)], true);
+    add_recording(
+        &mut run.sim.schedule,
+        &mut run.sim.world,
+        vec![Box::new(mcap), Box::new(rerun)],
+        true,
+    );
     Ok(())
 }
 
@@ -152,7 +164,9 @@ pub fn finish_recording(run: &mut SimRun, out: &Path) -> Result<String> {
         return Err(err).context("recording failed");
     }
     let stats = stats.context("the MCAP recorder is missing")?;
-    let rrd_bytes = std::fs::metadata(out.join("run.rrd")).map(|m| m.len()).unwrap_or(0);
+    let rrd_bytes = std::fs::metadata(out.join("run.rrd"))
+        .map(|m| m.len())
+        .unwrap_or(0);
     let stats_path = out.join("record_stats.json");
     let json = json!({ "mcap": stats, "rrd_bytes": rrd_bytes });
     write_atomically(&stats_path, serde_json::to_string_pretty(&json)?.as_bytes())

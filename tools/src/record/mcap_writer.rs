@@ -27,7 +27,10 @@ pub struct McapConfig {
 
 impl Default for McapConfig {
     fn default() -> Self {
-        Self { chunk_bytes: 1024 * 1024, zstd_level: 3 }
+        Self {
+            chunk_bytes: 1024 * 1024,
+            zstd_level: 3,
+        }
     }
 }
 
@@ -66,8 +69,15 @@ pub struct McapWriter {
 
 impl McapWriter {
     /// Creates (truncates) the file and writes the header and `metadata` (a `rove` record).
-    pub fn create(path: &Path, config: McapConfig, metadata: BTreeMap<String, String>) -> Result<Self, RecordError> {
-        let err = |e: &dyn std::fmt::Display| RecordError { path: path.display().to_string(), message: e.to_string() };
+    pub fn create(
+        path: &Path,
+        config: McapConfig,
+        metadata: BTreeMap<String, String>,
+    ) -> Result<Self, RecordError> {
+        let err = |e: &dyn std::fmt::Display| RecordError {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        };
         let file = File::create(path).map_err(|e| err(&e))?;
         let mut writer = mcap::WriteOptions::new()
             .profile("ros2")
@@ -77,7 +87,12 @@ impl McapWriter {
             .chunk_size(None)
             .create(BufWriter::with_capacity(1 << 20, file))
             .map_err(|e| err(&e))?;
-        writer.write_metadata(&mcap::records::Metadata { name: "rove".into(), metadata }).map_err(|e| err(&e))?;
+        writer
+            .write_metadata(&mcap::records::Metadata {
+                name: "rove".into(),
+                metadata,
+            })
+            .map_err(|e| err(&e))?;
         Ok(Self {
             path: path.to_path_buf(),
             writer: Some(writer),
@@ -91,11 +106,19 @@ impl McapWriter {
     }
 
     fn error(&self, e: impl std::fmt::Display) -> RecordError {
-        RecordError { path: self.path.display().to_string(), message: e.to_string() }
+        RecordError {
+            path: self.path.display().to_string(),
+            message: e.to_string(),
+        }
     }
 
     /// Publishes one message on `topic` at `stamp_nanos` (log and publish time).
-    pub fn publish<M: Ros2Message>(&mut self, topic: &str, stamp_nanos: u64, message: &M) -> Result<(), RecordError> {
+    pub fn publish<M: Ros2Message>(
+        &mut self,
+        topic: &str,
+        stamp_nanos: u64,
+        message: &M,
+    ) -> Result<(), RecordError> {
         self.cdr.reset();
         message.encode(&mut self.cdr);
         let Some(writer) = self.writer.as_mut() else {
@@ -112,25 +135,46 @@ impl McapWriter {
                     None => {
                         let id = writer
                             .add_schema(M::SCHEMA_NAME, "ros2msg", M::definition().as_bytes())
-                            .map_err(|e| RecordError { path: self.path.display().to_string(), message: e.to_string() })?;
+                            .map_err(|e| RecordError {
+                                path: self.path.display().to_string(),
+                                message: e.to_string(),
+                            })?;
                         self.schemas.insert(M::SCHEMA_NAME, id);
                         id
                     }
                 };
                 let transient_local = M::SCHEMA_NAME == OccupancyGridMsg::SCHEMA_NAME;
-                let metadata = BTreeMap::from([("offered_qos_profiles".to_string(), offered_qos_profiles(transient_local))]);
+                let metadata = BTreeMap::from([(
+                    "offered_qos_profiles".to_string(),
+                    offered_qos_profiles(transient_local),
+                )]);
                 let id = writer
                     .add_channel(schema_id, topic, "cdr", &metadata)
-                    .map_err(|e| RecordError { path: self.path.display().to_string(), message: e.to_string() })?;
+                    .map_err(|e| RecordError {
+                        path: self.path.display().to_string(),
+                        message: e.to_string(),
+                    })?;
                 self.channels.insert(topic.to_string(), (id, 0));
                 (id, 0)
             }
         };
-        let header = mcap::records::MessageHeader { channel_id, sequence, log_time: stamp_nanos, publish_time: stamp_nanos };
+        let header = mcap::records::MessageHeader {
+            channel_id,
+            sequence,
+            log_time: stamp_nanos,
+            publish_time: stamp_nanos,
+        };
         writer
             .write_to_known_channel(&header, self.cdr.bytes())
-            .map_err(|e| RecordError { path: self.path.display().to_string(), message: e.to_string() })?;
-        *self.stats.messages_per_topic.entry(topic.to_string()).or_insert(0) += 1;
+            .map_err(|e| RecordError {
+                path: self.path.display().to_string(),
+                message: e.to_string(),
+            })?;
+        *self
+            .stats
+            .messages_per_topic
+            .entry(topic.to_string())
+            .or_insert(0) += 1;
         self.stats.messages += 1;
         self.bytes_since_flush += self.cdr.bytes().len() as u64 + 31;
         Ok(())
@@ -150,7 +194,10 @@ impl McapWriter {
             return Ok(());
         }
         if let Some(w) = self.writer.as_mut() {
-            w.flush().map_err(|e| RecordError { path: self.path.display().to_string(), message: e.to_string() })?;
+            w.flush().map_err(|e| RecordError {
+                path: self.path.display().to_string(),
+                message: e.to_string(),
+            })?;
         }
         self.bytes_since_flush = 0;
         self.stats.chunks += 1;
@@ -228,7 +275,11 @@ pub struct McapRecorder {
 
 impl McapRecorder {
     /// A recorder writing to `path`; `metadata` goes into the file's `rove` metadata record.
-    pub fn create(path: &Path, config: McapConfig, metadata: BTreeMap<String, String>) -> Result<Self, RecordError> {
+    pub fn create(
+        path: &Path,
+        config: McapConfig,
+        metadata: BTreeMap<String, String>,
+    ) -> Result<Self, RecordError> {
         Ok(Self {
             writer: McapWriter::create(path, config, metadata)?,
             topics: Vec::new(),
@@ -275,8 +326,15 @@ impl McapRecorder {
                     Some(n) if *n != *p => *n - *p,
                     _ => *p - prev,
                 };
-                let theta = if dir == Vec2::ZERO { 0.0 } else { dir.y.atan2(dir.x) };
-                PoseStamped { header: header.clone(), pose: Pose::from_pose2(&Pose2::new(p.x, p.y, theta)) }
+                let theta = if dir == Vec2::ZERO {
+                    0.0
+                } else {
+                    dir.y.atan2(dir.x)
+                };
+                PoseStamped {
+                    header: header.clone(),
+                    pose: Pose::from_pose2(&Pose2::new(p.x, p.y, theta)),
+                }
             })
             .collect();
         PathMsg { header, poses }
@@ -290,9 +348,16 @@ impl McapRecorder {
             self.last_plan.push(None);
             self.last_frontiers.push(None);
         }
-        self.writer.publish("/clock", stamp, &Clock { clock: Time::from_nanos(stamp) })?;
+        self.writer.publish(
+            "/clock",
+            stamp,
+            &Clock {
+                clock: Time::from_nanos(stamp),
+            },
+        )?;
         if let Some(map) = &frame.merged_map {
-            self.writer.publish("/map", stamp, &Self::map_msg(map, stamp))?;
+            self.writer
+                .publish("/map", stamp, &Self::map_msg(map, stamp))?;
         }
         let mut tf = TfMessage::default();
         for (r, t) in frame.robots.iter().zip(&self.topics) {
@@ -345,28 +410,46 @@ impl McapRecorder {
             odom.pose_covariance[0] = -1.0;
             odom.twist_covariance[0] = -1.0;
             self.writer.publish(&t.odom, stamp, &odom)?;
-            let gt = PoseStamped { header: Header::new(stamp, MAP_FRAME), pose: Pose::from_pose2(&r.ground_truth) };
+            let gt = PoseStamped {
+                header: Header::new(stamp, MAP_FRAME),
+                pose: Pose::from_pose2(&r.ground_truth),
+            };
             self.writer.publish(&t.ground_truth, stamp, &gt)?;
             let error_m = (r.estimate.translation() - r.ground_truth.translation()).length() as f64;
-            self.writer.publish(&t.estimate_error, stamp, &Float64 { data: error_m })?;
+            self.writer
+                .publish(&t.estimate_error, stamp, &Float64 { data: error_m })?;
             if r.plan != self.last_plan[i] {
                 let path = Self::points_to_path(r.plan.as_deref().unwrap_or(&[]), stamp);
                 self.writer.publish(&t.plan, stamp, &path)?;
                 self.last_plan[i].clone_from(&r.plan);
             }
             if r.frontiers != self.last_frontiers[i] {
-                let poses = r.frontiers.iter().flatten().map(|p| Pose::from_pose2(&Pose2::new(p.x, p.y, 0.0))).collect();
-                self.writer.publish(&t.frontiers, stamp, &PoseArray { header: Header::new(stamp, MAP_FRAME), poses })?;
+                let poses = r
+                    .frontiers
+                    .iter()
+                    .flatten()
+                    .map(|p| Pose::from_pose2(&Pose2::new(p.x, p.y, 0.0)))
+                    .collect();
+                self.writer.publish(
+                    &t.frontiers,
+                    stamp,
+                    &PoseArray {
+                        header: Header::new(stamp, MAP_FRAME),
+                        poses,
+                    },
+                )?;
                 self.last_frontiers[i].clone_from(&r.frontiers);
             }
             if let Some(map) = &r.map {
-                self.writer.publish(&t.map, stamp, &Self::map_msg(map, stamp))?;
+                self.writer
+                    .publish(&t.map, stamp, &Self::map_msg(map, stamp))?;
             }
         }
         if let Some(c) = frame.coverage_fraction
             && self.last_coverage != Some(c)
         {
-            self.writer.publish("/coverage", stamp, &Float64 { data: c })?;
+            self.writer
+                .publish("/coverage", stamp, &Float64 { data: c })?;
             self.last_coverage = Some(c);
         }
         self.writer.flush_if_full()

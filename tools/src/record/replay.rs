@@ -47,7 +47,9 @@ pub enum ReplayError {
         message: String,
     },
     /// A channel whose schema is not one of the supported ROS 2 types.
-    #[error("{path}: topic {topic} has unsupported schema \"{schema}\" (encoding {encoding}); supported: {supported}; pass --skip-unknown to ignore it")]
+    #[error(
+        "{path}: topic {topic} has unsupported schema \"{schema}\" (encoding {encoding}); supported: {supported}; pass --skip-unknown to ignore it"
+    )]
     UnknownSchema {
         /// Input.
         path: PathBuf,
@@ -110,14 +112,22 @@ const SUPPORTED: [&str; 9] = [
 /// Schema names are written `pkg/msg/Name` by rosbag2 and sometimes `pkg/Name`.
 fn canonical_schema(name: &str) -> String {
     let parts: Vec<&str> = name.split('/').collect();
-    if parts.len() == 2 { format!("{}/msg/{}", parts[0], parts[1]) } else { name.to_string() }
+    if parts.len() == 2 {
+        format!("{}/msg/{}", parts[0], parts[1])
+    } else {
+        name.to_string()
+    }
 }
 
 /// The robot a topic or frame belongs to: its first path element when there are two or more.
 fn namespace_of(name: &str) -> Option<&str> {
     let trimmed = name.trim_start_matches('/');
     let (ns, rest) = trimmed.split_once('/')?;
-    if ns.is_empty() || rest.is_empty() { None } else { Some(ns) }
+    if ns.is_empty() || rest.is_empty() {
+        None
+    } else {
+        Some(ns)
+    }
 }
 
 #[derive(Default)]
@@ -140,25 +150,51 @@ impl RobotTf {
 fn map_snapshot(m: &OccupancyGridMsg) -> MapSnapshot {
     let origin = m.origin.to_pose2();
     MapSnapshot {
-        geometry: GridGeometry::new(Vec2::new(origin.x, origin.y), m.resolution, m.width, m.height),
+        geometry: GridGeometry::new(
+            Vec2::new(origin.x, origin.y),
+            m.resolution,
+            m.width,
+            m.height,
+        ),
         occupancy_percent: m.data.clone(),
     }
 }
 
 /// Converts `mcap_path` into a Rerun recording at `rrd_path`, written to a temporary file and
 /// renamed at the end, so a failure leaves nothing behind.
-pub fn replay(mcap_path: &Path, rrd_path: &Path, skip_unknown: bool) -> Result<ReplayStats, ReplayError> {
+pub fn replay(
+    mcap_path: &Path,
+    rrd_path: &Path,
+    skip_unknown: bool,
+) -> Result<ReplayStats, ReplayError> {
     let path = mcap_path.to_path_buf();
-    let bytes = std::fs::read(mcap_path).map_err(|e| ReplayError::Read { path: path.clone(), message: e.to_string() })?;
+    let bytes = std::fs::read(mcap_path).map_err(|e| ReplayError::Read {
+        path: path.clone(),
+        message: e.to_string(),
+    })?;
     if !bytes.starts_with(mcap::MAGIC) {
         return Err(ReplayError::NotMcap { path });
     }
     // Check the whole file before writing anything: schemas known, stream complete.
-    let mut messages = 0u64;
-    for m in mcap::MessageStream::new(&bytes).map_err(|e| ReplayError::Damaged { path: path.clone(), messages: 0, message: e.to_string() })? {
-        let m = m.map_err(|e| ReplayError::Damaged { path: path.clone(), messages, message: e.to_string() })?;
-        let schema = m.channel.schema.as_ref().map(|s| s.name.as_str()).unwrap_or("");
-        let supported = m.channel.message_encoding == "cdr" && SUPPORTED.contains(&canonical_schema(schema).as_str());
+    let stream = mcap::MessageStream::new(&bytes).map_err(|e| ReplayError::Damaged {
+        path: path.clone(),
+        messages: 0,
+        message: e.to_string(),
+    })?;
+    for (messages, m) in (0u64..).zip(stream) {
+        let m = m.map_err(|e| ReplayError::Damaged {
+            path: path.clone(),
+            messages,
+            message: e.to_string(),
+        })?;
+        let schema = m
+            .channel
+            .schema
+            .as_ref()
+            .map(|s| s.name.as_str())
+            .unwrap_or("");
+        let supported = m.channel.message_encoding == "cdr"
+            && SUPPORTED.contains(&canonical_schema(schema).as_str());
         if !supported && !skip_unknown {
             return Err(ReplayError::UnknownSchema {
                 path,
@@ -168,11 +204,16 @@ pub fn replay(mcap_path: &Path, rrd_path: &Path, skip_unknown: bool) -> Result<R
                 supported: SUPPORTED.join(", "),
             });
         }
-        messages += 1;
     }
     let mut dt_secs = 0.025;
     let mut half_extents: HashMap<String, Vec2> = HashMap::new();
-    let mut recording_id = format!("replay-{}", mcap_path.file_stem().and_then(|s| s.to_str()).unwrap_or("run"));
+    let mut recording_id = format!(
+        "replay-{}",
+        mcap_path
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or("run")
+    );
     if let Ok(Some(summary)) = mcap::Summary::read(&bytes) {
         for index in summary.metadata_indexes.iter().filter(|i| i.name == "rove") {
             if let Ok(meta) = mcap::read::metadata(&bytes, index) {
@@ -183,8 +224,14 @@ pub fn replay(mcap_path: &Path, rrd_path: &Path, skip_unknown: bool) -> Result<R
                     recording_id = format!("{id}-replay");
                 }
                 for (key, value) in &meta.metadata {
-                    if let Some(name) = key.strip_prefix("robot.").and_then(|k| k.strip_suffix(".half_extents_m")) {
-                        let v: Vec<f32> = value.split(',').filter_map(|s| s.trim().parse().ok()).collect();
+                    if let Some(name) = key
+                        .strip_prefix("robot.")
+                        .and_then(|k| k.strip_suffix(".half_extents_m"))
+                    {
+                        let v: Vec<f32> = value
+                            .split(',')
+                            .filter_map(|s| s.trim().parse().ok())
+                            .collect();
                         if v.len() == 2 {
                             half_extents.insert(name.to_string(), Vec2::new(v[0], v[1]));
                         }
@@ -195,22 +242,42 @@ pub fn replay(mcap_path: &Path, rrd_path: &Path, skip_unknown: bool) -> Result<R
     }
 
     let tmp = rrd_path.with_extension(format!("rrd.tmp-{}", std::process::id()));
-    let write_err = |e: &dyn std::fmt::Display| ReplayError::Write { path: rrd_path.to_path_buf(), message: e.to_string() };
+    let write_err = |e: &dyn std::fmt::Display| ReplayError::Write {
+        path: rrd_path.to_path_buf(),
+        message: e.to_string(),
+    };
     let result = (|| {
-        let mut rec = RerunRecorder::create(&tmp, &recording_id, RerunConfig::default()).map_err(|e| write_err(&e))?;
+        let mut rec = RerunRecorder::create(&tmp, &recording_id, RerunConfig::default())
+            .map_err(|e| write_err(&e))?;
         let mut tfs: HashMap<String, RobotTf> = HashMap::new();
         let mut stats = ReplayStats::default();
-        let mut index = 0u64;
-        for m in mcap::MessageStream::new(&bytes).map_err(|e| ReplayError::Damaged { path: path.clone(), messages: 0, message: e.to_string() })? {
-            let m = m.map_err(|e| ReplayError::Damaged { path: path.clone(), messages: index, message: e.to_string() })?;
-            index += 1;
-            let schema = canonical_schema(m.channel.schema.as_ref().map(|s| s.name.as_str()).unwrap_or(""));
+        let stream = mcap::MessageStream::new(&bytes).map_err(|e| ReplayError::Damaged {
+            path: path.clone(),
+            messages: 0,
+            message: e.to_string(),
+        })?;
+        for (index, m) in (0u64..).zip(stream) {
+            let m = m.map_err(|e| ReplayError::Damaged {
+                path: path.clone(),
+                messages: index,
+                message: e.to_string(),
+            })?;
+            let schema = canonical_schema(
+                m.channel
+                    .schema
+                    .as_ref()
+                    .map(|s| s.name.as_str())
+                    .unwrap_or(""),
+            );
             if m.channel.message_encoding != "cdr" || !SUPPORTED.contains(&schema.as_str()) {
                 stats.skipped += 1;
                 continue;
             }
             let topic = m.channel.topic.as_str();
-            *stats.messages_per_topic.entry(topic.to_string()).or_insert(0) += 1;
+            *stats
+                .messages_per_topic
+                .entry(topic.to_string())
+                .or_insert(0) += 1;
             let time_secs = m.log_time as f64 * 1e-9;
             let tick = (time_secs / dt_secs).round() as u64;
             rec.set_time(tick, time_secs);
@@ -219,7 +286,7 @@ pub fn replay(mcap_path: &Path, rrd_path: &Path, skip_unknown: bool) -> Result<R
                 path: path.clone(),
                 topic: topic.to_string(),
                 schema: schema.clone(),
-                index: index - 1,
+                index,
                 message: e.to_string(),
             };
             let data = &m.data[..];
@@ -231,12 +298,16 @@ pub fn replay(mcap_path: &Path, rrd_path: &Path, skip_unknown: bool) -> Result<R
                     for t in &tf.transforms {
                         let child = t.child_frame_id.trim_start_matches('/');
                         let parent = t.header.frame_id.trim_start_matches('/');
-                        let Some(name) = namespace_of(child).map(str::to_string) else { continue };
+                        let Some(name) = namespace_of(child).map(str::to_string) else {
+                            continue;
+                        };
                         let pose = t.transform.to_pose2();
                         let entry = tfs.entry(name.clone()).or_default();
                         if child.ends_with("/base_link_gt") {
                             entry.truth = Some(pose);
-                        } else if child.ends_with("/base_link") || child.ends_with("/base_footprint") {
+                        } else if child.ends_with("/base_link")
+                            || child.ends_with("/base_footprint")
+                        {
                             entry.odom_from_base = Some(pose);
                         } else if child.ends_with("/odom") && namespace_of(parent).is_none() {
                             entry.map_from_odom = Some(pose);
@@ -249,13 +320,16 @@ pub fn replay(mcap_path: &Path, rrd_path: &Path, skip_unknown: bool) -> Result<R
                         let state = &tfs[&name];
                         if let Some(est) = state.estimate() {
                             let i = rec.robot(&name, half_extents.get(&name).copied());
-                            rec.log_pose(i, time_secs, est, state.truth).map_err(&mut rec_err)?;
+                            rec.log_pose(i, time_secs, est, state.truth)
+                                .map_err(&mut rec_err)?;
                         }
                     }
                 }
                 s if s == LaserScanMsg::SCHEMA_NAME => {
                     let msg = LaserScanMsg::from_cdr(data).map_err(bad)?;
-                    let name = namespace_of(&msg.header.frame_id).unwrap_or(&robot_name).to_string();
+                    let name = namespace_of(&msg.header.frame_id)
+                        .unwrap_or(&robot_name)
+                        .to_string();
                     let scan = LaserScan {
                         angle_min_rad: msg.angle_min,
                         angle_increment_rad: msg.angle_increment,
@@ -264,9 +338,13 @@ pub fn replay(mcap_path: &Path, rrd_path: &Path, skip_unknown: bool) -> Result<R
                         ranges_m: msg.ranges,
                         stamp_secs: msg.header.stamp.as_nanos() as f64 * 1e-9,
                     };
-                    let at = tfs.get(&name).and_then(RobotTf::estimate).unwrap_or(Pose2::IDENTITY);
+                    let at = tfs
+                        .get(&name)
+                        .and_then(RobotTf::estimate)
+                        .unwrap_or(Pose2::IDENTITY);
                     let i = rec.robot(&name, half_extents.get(&name).copied());
-                    rec.log_scan(i, time_secs, &scan, at).map_err(&mut rec_err)?;
+                    rec.log_scan(i, time_secs, &scan, at)
+                        .map_err(&mut rec_err)?;
                 }
                 s if s == OdometryMsg::SCHEMA_NAME => {
                     // Odometry poses reach the recording through /tf; without a tf tree, use them.
@@ -274,32 +352,62 @@ pub fn replay(mcap_path: &Path, rrd_path: &Path, skip_unknown: bool) -> Result<R
                     let entry = tfs.entry(robot_name.clone()).or_default();
                     if entry.odom_from_base.is_none() {
                         let i = rec.robot(&robot_name, half_extents.get(&robot_name).copied());
-                        rec.log_pose(i, time_secs, msg.pose.to_pose2(), entry.truth).map_err(&mut rec_err)?;
+                        rec.log_pose(i, time_secs, msg.pose.to_pose2(), entry.truth)
+                            .map_err(&mut rec_err)?;
                     }
                 }
                 s if s == PoseStamped::SCHEMA_NAME => {
                     let msg = PoseStamped::from_cdr(data).map_err(bad)?;
                     if topic.ends_with("/ground_truth") {
-                        tfs.entry(robot_name.clone()).or_default().truth = Some(msg.pose.to_pose2());
+                        tfs.entry(robot_name.clone()).or_default().truth =
+                            Some(msg.pose.to_pose2());
                     }
                 }
                 s if s == OccupancyGridMsg::SCHEMA_NAME => {
                     let msg = OccupancyGridMsg::from_cdr(data).map_err(bad)?;
                     let snapshot = map_snapshot(&msg);
-                    let target = if namespace_of(topic).is_none() { MapTarget::Merged } else { MapTarget::Robot(&robot_name) };
+                    let target = if namespace_of(topic).is_none() {
+                        MapTarget::Merged
+                    } else {
+                        MapTarget::Robot(&robot_name)
+                    };
                     rec.log_map(target, &snapshot).map_err(&mut rec_err)?;
                 }
                 s if s == PathMsg::SCHEMA_NAME => {
                     let msg = PathMsg::from_cdr(data).map_err(bad)?;
-                    let points: Vec<Vec2> = msg.poses.iter().map(|p| p.pose.to_pose2().translation()).collect();
+                    let points: Vec<Vec2> = msg
+                        .poses
+                        .iter()
+                        .map(|p| p.pose.to_pose2().translation())
+                        .collect();
                     let i = rec.robot(&robot_name, half_extents.get(&robot_name).copied());
-                    rec.log_plan(i, if points.is_empty() { None } else { Some(&points) }).map_err(&mut rec_err)?;
+                    rec.log_plan(
+                        i,
+                        if points.is_empty() {
+                            None
+                        } else {
+                            Some(&points)
+                        },
+                    )
+                    .map_err(&mut rec_err)?;
                 }
                 s if s == PoseArray::SCHEMA_NAME => {
                     let msg = PoseArray::from_cdr(data).map_err(bad)?;
-                    let points: Vec<Vec2> = msg.poses.iter().map(|p| p.to_pose2().translation()).collect();
+                    let points: Vec<Vec2> = msg
+                        .poses
+                        .iter()
+                        .map(|p| p.to_pose2().translation())
+                        .collect();
                     let i = rec.robot(&robot_name, half_extents.get(&robot_name).copied());
-                    rec.log_frontiers(i, if points.is_empty() { None } else { Some(&points) }).map_err(&mut rec_err)?;
+                    rec.log_frontiers(
+                        i,
+                        if points.is_empty() {
+                            None
+                        } else {
+                            Some(&points)
+                        },
+                    )
+                    .map_err(&mut rec_err)?;
                 }
                 s if s == Float64::SCHEMA_NAME => {
                     let msg = Float64::from_cdr(data).map_err(bad)?;

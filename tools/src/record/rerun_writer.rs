@@ -35,7 +35,11 @@ pub struct RerunConfig {
 
 impl Default for RerunConfig {
     fn default() -> Self {
-        Self { visual_period_secs: 0.1, trail_period_secs: 0.5, trail_segment_points: 200 }
+        Self {
+            visual_period_secs: 0.1,
+            trail_period_secs: 0.5,
+            trail_segment_points: 200,
+        }
     }
 }
 
@@ -66,7 +70,13 @@ struct Trail {
 
 impl Trail {
     fn new(prefix: String) -> Self {
-        Self { prefix, segment: 0, points: Vec::new(), last_log_secs: None, dirty: false }
+        Self {
+            prefix,
+            segment: 0,
+            points: Vec::new(),
+            last_log_secs: None,
+            dirty: false,
+        }
     }
 }
 
@@ -107,8 +117,15 @@ pub fn default_blueprint() -> rerun::blueprint::Blueprint {
 impl RerunRecorder {
     /// A recording saved to `path`, with a fixed recording id (derive it from scene and seed so
     /// equal runs give equal recordings) and the default blueprint.
-    pub fn create(path: &Path, recording_id: &str, config: RerunConfig) -> Result<Self, RecordError> {
-        let err = |e: &dyn std::fmt::Display| RecordError { path: path.display().to_string(), message: e.to_string() };
+    pub fn create(
+        path: &Path,
+        recording_id: &str,
+        config: RerunConfig,
+    ) -> Result<Self, RecordError> {
+        let err = |e: &dyn std::fmt::Display| RecordError {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        };
         let rec = rerun::RecordingStreamBuilder::new("rove")
             .recording_id(recording_id.to_string())
             .with_default_blueprint(default_blueprint())
@@ -128,7 +145,10 @@ impl RerunRecorder {
     }
 
     fn error(&self, e: impl std::fmt::Display) -> RecordError {
-        RecordError { path: self.path.display().to_string(), message: e.to_string() }
+        RecordError {
+            path: self.path.display().to_string(),
+            message: e.to_string(),
+        }
     }
 
     /// Sets the time of everything logged next (on this thread).
@@ -161,18 +181,31 @@ impl RerunRecorder {
     }
 
     fn footprint(pose: &Pose2, half: Vec2) -> Vec<Vec<[f32; 3]>> {
-        let corners = [Vec2::new(half.x, half.y), Vec2::new(-half.x, half.y), Vec2::new(-half.x, -half.y), Vec2::new(half.x, -half.y)];
+        let corners = [
+            Vec2::new(half.x, half.y),
+            Vec2::new(-half.x, half.y),
+            Vec2::new(-half.x, -half.y),
+            Vec2::new(half.x, -half.y),
+        ];
         let mut outline: Vec<[f32; 3]> = corners.iter().map(|c| p3(*pose * *c)).collect();
         outline.push(outline[0]);
         let nose = vec![p3(pose.translation()), p3(*pose * Vec2::new(half.x, 0.0))];
         vec![outline, nose]
     }
 
-    fn log_trail(rec: &RecordingStream, trail: &mut Trail, now: f64, color: [u8; 3], force: bool) -> rerun::RecordingStreamResult<()> {
+    fn log_trail(
+        rec: &RecordingStream,
+        trail: &mut Trail,
+        now: f64,
+        color: [u8; 3],
+        force: bool,
+    ) -> rerun::RecordingStreamResult<()> {
         if trail.dirty && (force || due(trail.last_log_secs, now, 0.0)) {
             rec.log(
                 format!("{}/{:04}", trail.prefix, trail.segment),
-                &rerun::LineStrips3D::new([trail.points.clone()]).with_colors([color]).with_radii([0.02]),
+                &rerun::LineStrips3D::new([trail.points.clone()])
+                    .with_colors([color])
+                    .with_radii([0.02]),
             )?;
             trail.dirty = false;
             trail.last_log_secs = Some(now);
@@ -202,7 +235,13 @@ impl RerunRecorder {
 
     /// Logs a robot's estimated (and, when known, true) pose: footprints, trajectories and the
     /// estimate error; at most every `visual_period_secs`.
-    pub fn log_pose(&mut self, robot: usize, time_secs: f64, estimate: Pose2, truth: Option<Pose2>) -> Result<(), RecordError> {
+    pub fn log_pose(
+        &mut self,
+        robot: usize,
+        time_secs: f64,
+        estimate: Pose2,
+        truth: Option<Pose2>,
+    ) -> Result<(), RecordError> {
         let r = &mut self.robots[robot];
         if !due(r.last_pose_secs, time_secs, self.config.visual_period_secs) {
             return Ok(());
@@ -212,17 +251,38 @@ impl RerunRecorder {
         let result = (|| {
             self.rec.log(
                 format!("{base}/footprint"),
-                &rerun::LineStrips3D::new(Self::footprint(&estimate, r.half_extents_m)).with_colors([[40, 120, 255]]).with_radii([0.02]),
+                &rerun::LineStrips3D::new(Self::footprint(&estimate, r.half_extents_m))
+                    .with_colors([[40, 120, 255]])
+                    .with_radii([0.02]),
             )?;
-            Self::push_trail(&self.rec, &self.config, &mut r.estimate, p3(estimate.translation()), time_secs, [40, 120, 255])?;
+            Self::push_trail(
+                &self.rec,
+                &self.config,
+                &mut r.estimate,
+                p3(estimate.translation()),
+                time_secs,
+                [40, 120, 255],
+            )?;
             if let Some(t) = truth {
                 self.rec.log(
                     format!("{base}/footprint_gt"),
-                    &rerun::LineStrips3D::new(Self::footprint(&t, r.half_extents_m)).with_colors([[120, 120, 120]]).with_radii([0.01]),
+                    &rerun::LineStrips3D::new(Self::footprint(&t, r.half_extents_m))
+                        .with_colors([[120, 120, 120]])
+                        .with_radii([0.01]),
                 )?;
-                Self::push_trail(&self.rec, &self.config, &mut r.ground_truth, p3(t.translation()), time_secs, [120, 120, 120])?;
+                Self::push_trail(
+                    &self.rec,
+                    &self.config,
+                    &mut r.ground_truth,
+                    p3(t.translation()),
+                    time_secs,
+                    [120, 120, 120],
+                )?;
                 let error_m = (estimate.translation() - t.translation()).length() as f64;
-                self.rec.log(format!("metrics/estimate_error_m/{}", r.name), &rerun::Scalars::single(error_m))?;
+                self.rec.log(
+                    format!("metrics/estimate_error_m/{}", r.name),
+                    &rerun::Scalars::single(error_m),
+                )?;
             }
             Ok::<(), rerun::RecordingStreamError>(())
         })();
@@ -231,17 +291,29 @@ impl RerunRecorder {
 
     /// Logs a scan's hits in the world frame, placed with `map_from_robot`; at most every
     /// `visual_period_secs`.
-    pub fn log_scan(&mut self, robot: usize, time_secs: f64, scan: &LaserScan, map_from_robot: Pose2) -> Result<(), RecordError> {
+    pub fn log_scan(
+        &mut self,
+        robot: usize,
+        time_secs: f64,
+        scan: &LaserScan,
+        map_from_robot: Pose2,
+    ) -> Result<(), RecordError> {
         let r = &mut self.robots[robot];
         if !due(r.last_scan_secs, time_secs, self.config.visual_period_secs) {
             return Ok(());
         }
         r.last_scan_secs = Some(time_secs);
         self.hits.clear();
-        self.hits.extend(scan.hits_in_robot().map(|p| p3(map_from_robot * p)));
+        self.hits
+            .extend(scan.hits_in_robot().map(|p| p3(map_from_robot * p)));
         let entity = format!("world/robots/{}/scan", r.name);
         self.rec
-            .log(entity, &rerun::Points3D::new(self.hits.iter().copied()).with_colors([[255, 60, 40]]).with_radii([0.03]))
+            .log(
+                entity,
+                &rerun::Points3D::new(self.hits.iter().copied())
+                    .with_colors([[255, 60, 40]])
+                    .with_radii([0.03]),
+            )
             .map_err(|e| self.error(e))
     }
 
@@ -255,12 +327,21 @@ impl RerunRecorder {
         let strip: Vec<[f32; 3]> = plan.unwrap_or(&[]).iter().map(|p| p3(*p)).collect();
         let entity = format!("world/robots/{}/plan", r.name);
         self.rec
-            .log(entity, &rerun::LineStrips3D::new([strip]).with_colors([[40, 200, 80]]).with_radii([0.03]))
+            .log(
+                entity,
+                &rerun::LineStrips3D::new([strip])
+                    .with_colors([[40, 200, 80]])
+                    .with_radii([0.03]),
+            )
             .map_err(|e| self.error(e))
     }
 
     /// Logs a robot's frontier targets when they changed (`None` clears them).
-    pub fn log_frontiers(&mut self, robot: usize, frontiers: Option<&[Vec2]>) -> Result<(), RecordError> {
+    pub fn log_frontiers(
+        &mut self,
+        robot: usize,
+        frontiers: Option<&[Vec2]>,
+    ) -> Result<(), RecordError> {
         let r = &mut self.robots[robot];
         if r.last_frontiers.as_deref() == frontiers {
             return Ok(());
@@ -269,7 +350,12 @@ impl RerunRecorder {
         let points: Vec<[f32; 3]> = frontiers.unwrap_or(&[]).iter().map(|p| p3(*p)).collect();
         let entity = format!("world/robots/{}/frontiers", r.name);
         self.rec
-            .log(entity, &rerun::Points3D::new(points).with_colors([[250, 200, 0]]).with_radii([0.08]))
+            .log(
+                entity,
+                &rerun::Points3D::new(points)
+                    .with_colors([[250, 200, 0]])
+                    .with_radii([0.08]),
+            )
             .map_err(|e| self.error(e))
     }
 
@@ -278,7 +364,11 @@ impl RerunRecorder {
         let g = map.geometry;
         // ROS cell values as bytes: -1 (unknown) becomes 255, which the rviz colormap expects.
         let data: Vec<u8> = map.occupancy_percent.iter().map(|v| *v as u8).collect();
-        let format = rerun::components::ImageFormat::from_color_model([g.width, g.height], rerun::ColorModel::L, rerun::ChannelDatatype::U8);
+        let format = rerun::components::ImageFormat::from_color_model(
+            [g.width, g.height],
+            rerun::ColorModel::L,
+            rerun::ChannelDatatype::U8,
+        );
         let (entity, z, order) = match target {
             MapTarget::Merged => ("world/map".to_string(), -0.02, 0.0),
             MapTarget::Robot(name) => (format!("world/robots/{name}/map"), -0.01, 1.0),
@@ -287,7 +377,11 @@ impl RerunRecorder {
             .with_translation([g.origin_m.x, g.origin_m.y, z])
             .with_colormap(rerun::components::Colormap::RvizMap)
             .with_draw_order(order)
-            .with_opacity(if matches!(target, MapTarget::Merged) { 1.0 } else { 0.6 });
+            .with_opacity(if matches!(target, MapTarget::Merged) {
+                1.0
+            } else {
+                0.6
+            });
         self.rec.log(entity, &grid).map_err(|e| self.error(e))
     }
 
@@ -297,7 +391,9 @@ impl RerunRecorder {
             return Ok(());
         }
         self.last_coverage = Some(fraction);
-        self.rec.log("metrics/coverage", &rerun::Scalars::single(fraction)).map_err(|e| self.error(e))
+        self.rec
+            .log("metrics/coverage", &rerun::Scalars::single(fraction))
+            .map_err(|e| self.error(e))
     }
 
     /// Logs the last trajectory points and flushes the file.
