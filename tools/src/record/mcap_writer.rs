@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 pub struct McapConfig {
     /// Uncompressed bytes after which a chunk is finished and flushed. Default 1 MiB.
     pub chunk_bytes: u64,
-    /// zstd level. Default 3.
+    /// zstd level. Default 3 (level 1 is no faster here: the time goes elsewhere).
     pub zstd_level: u32,
 }
 
