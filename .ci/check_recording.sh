@@ -15,8 +15,10 @@ PY="$VENV/bin/python"
 RERUN="$VENV/bin/rerun"
 "$RERUN" analytics disable >/dev/null 2>&1 || true
 if [ -z "${ROVE:-}" ]; then
-    cargo build --release -p rove_tools --bin rove
-    ROVE="$CARGO_TARGET_DIR/release/rove"
+    # The dev profile (deps at opt-level 2) is what `cargo test` already built: no second
+    # build of rerun in release mode inside CI's time budget.
+    cargo build -p rove_tools --bin rove
+    ROVE="$CARGO_TARGET_DIR/debug/rove"
 fi
 WORK="$(mktemp -d)"
 trap 'rm -rf "$WORK"' EXIT
