@@ -524,3 +524,39 @@ pub fn add_exploration_systems(schedule: &mut Schedule) {
     schedule.add_systems(follow_paths.in_set(SimSystems::Act).after(follow_waypoints));
     schedule.add_systems(measure_coverage.in_set(SimSystems::Record));
 }
+
+/// Puts the exploration streams into the recording frame: each robot's plan, SLAM map and the
+/// frontiers it may choose from, the merged map and the coverage (the `Record` phase, gather set).
+pub fn gather_exploration_streams(
+    mut frame: ResMut<crate::record::RecordFrame>,
+    shared: Option<Res<SharedMap>>,
+    coverage: Option<Res<CoverageState>>,
+    robots: Query<(&Robot, &SlamState, Option<&Explorer>)>,
+) {
+    let frame = &mut *frame;
+    let frontier_points: Option<Vec<Vec2>> = shared
+        .as_ref()
+        .and_then(|s| s.frontiers.as_ref())
+        .map(|f| f.frontiers().iter().map(|f| f.goal_m).collect());
+    let maps_due = frame.maps_due;
+    for (robot, slam, explorer) in &robots {
+        let Some(r) = frame.robot_mut(robot.index) else {
+            continue;
+        };
+        if let Some(explorer) = explorer {
+            r.plan = Some(explorer.path.clone());
+            r.frontiers = frontier_points.clone();
+        }
+        if maps_due && let Some(grid) = &slam.grid {
+            r.map = Some(crate::record::MapSnapshot::from_grid(grid));
+        }
+    }
+    if maps_due && let Some(grid) = shared.as_ref().and_then(|s| s.grid.as_ref()) {
+        frame.merged_map = Some(crate::record::MapSnapshot::from_grid(grid));
+    }
+    if let Some(coverage) = coverage
+        && !coverage.tracker.samples().is_empty()
+    {
+        frame.coverage_fraction = Some(coverage.tracker.latest());
+    }
+}

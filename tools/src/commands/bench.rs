@@ -223,7 +223,11 @@ fn bench_raycast() -> Result<()> {
             let i = free[(rng.uniform() * free.len() as f64) as usize];
             let (x, y) = truth.grid.geometry.coords(i);
             let c = truth.grid.geometry.cell_center(x, y);
-            Pose2::new(c.x, c.y, rng.uniform_range(-3.14, 3.14) as Real)
+            Pose2::new(
+                c.x,
+                c.y,
+                rng.uniform_range(-std::f64::consts::PI, std::f64::consts::PI) as Real,
+            )
         })
         .collect();
     let pattern = BeamPattern::new(-135f32.to_radians(), 135f32.to_radians(), 1081);

@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod plan_bench;
+pub mod replay;
 pub mod run;
 pub mod scene;
 pub mod slam;
@@ -13,6 +14,8 @@ use clap::Subcommand;
 pub enum Command {
     /// Run a scene headless and write its metrics and trajectories.
     Run(run::Args),
+    /// Convert a recorded MCAP (rove's or ROS 2's) into a Rerun recording.
+    Replay(replay::Args),
     /// Work with scene files.
     #[command(subcommand)]
     Scene(scene::SceneCommand),
@@ -30,6 +33,7 @@ pub enum Command {
 pub fn dispatch(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Run(args) => run::run(args),
+        Command::Replay(args) => replay::run(args),
         Command::Scene(cmd) => scene::run(cmd),
         Command::Bench(cmd) => bench::run(cmd),
         Command::PlanBench(args) => plan_bench::run(args),

@@ -1,0 +1,59 @@
+#!/usr/bin/env bash
+# Checks rove's recordings with the real clients: the Python `mcap` + `mcap-ros2-support`
+# readers decode every message, `rerun rrd verify` / `rerun mcap info` read the files, two runs
+# with 1 and 2 threads give identical recordings, and a killed run leaves a readable MCAP.
+# Needs the `rove` binary built (ROVE=path overrides) and Python 3 with venv.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/rove-target}"
+VENV="${ROVE_VENV:-$HOME/.cache/rove-venv}"
+if [ ! -x "$VENV/bin/rerun" ] || ! "$VENV/bin/python" -c "import mcap, mcap_ros2" 2>/dev/null; then
+    python3 -m venv "$VENV"
+    "$VENV/bin/pip" install --quiet "rerun-sdk==0.36.3" mcap mcap-ros2-support
+fi
+PY="$VENV/bin/python"
+RERUN="$VENV/bin/rerun"
+"$RERUN" analytics disable >/dev/null 2>&1 || true
+if [ -z "${ROVE:-}" ]; then
+    # The dev profile (deps at opt-level 2) is what `cargo test` already built: no second
+    # build of rerun in release mode inside CI's time budget.
+    cargo build -p rove_tools --bin rove
+    ROVE="$CARGO_TARGET_DIR/debug/rove"
+fi
+WORK="$(mktemp -d)"
+trap 'rm -rf "$WORK"' EXIT
+passed=0
+failed=0
+step() {
+    local name="$1"
+    shift
+    if "$@"; then
+        echo "ok: $name"
+        passed=$((passed + 1))
+    else
+        echo "FAILED: $name"
+        failed=$((failed + 1))
+    fi
+}
+
+RAYON_NUM_THREADS=1 "$ROVE" run scenes/office_team.ron --duration 5 --quiet --out "$WORK/t1"
+RAYON_NUM_THREADS=2 "$ROVE" run scenes/office_team.ron --duration 5 --quiet --out "$WORK/t2"
+step "python mcap + mcap-ros2-support decode every message, counts and poses match" \
+    "$PY" tools/tests/record_clients.py check "$WORK/t1" --beams 1081
+step "rerun rrd verify (run)" "$RERUN" rrd verify "$WORK/t1/run.rrd"
+step "rerun mcap info" bash -c "'$RERUN' mcap info '$WORK/t1/run.mcap' > '$WORK/info.txt' && grep -q 'sensor_msgs/msg/LaserScan' '$WORK/info.txt'"
+step "rove replay" "$ROVE" replay "$WORK/t1/run.mcap" --rrd "$WORK/t1/replay.rrd"
+step "rerun rrd verify (replay)" "$RERUN" rrd verify "$WORK/t1/replay.rrd"
+step "MCAP byte-identical with RAYON_NUM_THREADS=1 and 2" cmp "$WORK/t1/run.mcap" "$WORK/t2/run.mcap"
+step "rerun rrd compare --unordered (1 vs 2 threads)" "$RERUN" rrd compare --unordered "$WORK/t1/run.rrd" "$WORK/t2/run.rrd"
+
+# Fault tolerance: SIGKILL a long run after a few seconds.
+"$ROVE" run scenes/office_team.ron --duration 3600 --quiet --out "$WORK/killed" &
+pid=$!
+sleep 4
+kill -KILL "$pid"
+wait "$pid" 2>/dev/null || true
+step "killed run: MCAP readable up to its last complete chunk" "$PY" tools/tests/record_clients.py partial "$WORK/killed/run.mcap"
+
+echo "recording client checks: $passed passed, $failed failed"
+[ "$failed" -eq 0 ]
