@@ -50,6 +50,9 @@ pub struct ExplorationSettings {
     pub coverage_period_secs: f64,
     /// End the run once the union coverage reaches this fraction. Default none.
     pub stop_at_coverage: Option<f64>,
+    /// The run ends when every robot has found nothing to explore for this long, seconds.
+    /// Default 65 (longer than the goal blacklist lasts, so blacklisted goals get retried).
+    pub exhausted_for_secs: f64,
 }
 
 impl Default for ExplorationSettings {
@@ -69,12 +72,14 @@ impl Default for ExplorationSettings {
             },
             field: DistanceFieldConfig {
                 inflation_m: 0.5,
+                start_search_m: 1.0,
                 ..DistanceFieldConfig::default()
             },
             cost,
             replan_period_secs: 1.0,
             coverage_period_secs: 0.5,
             stop_at_coverage: None,
+            exhausted_for_secs: 65.0,
         }
     }
 }
@@ -112,6 +117,8 @@ pub struct Explorer {
     needs_plan: bool,
     /// True once no reachable frontier is left for this robot.
     pub exhausted: bool,
+    /// Since when (sim seconds) the robot has found nothing to explore.
+    pub exhausted_since: Option<f64>,
     /// Goals chosen so far.
     pub goals_chosen: u32,
     /// Plans that failed (no path).
@@ -131,6 +138,7 @@ impl Explorer {
             feedback: GoalFeedback::None,
             needs_plan: true,
             exhausted: false,
+            exhausted_since: None,
             goals_chosen: 0,
             plan_failures: 0,
         }
@@ -170,7 +178,9 @@ pub fn merge_maps(
     } else {
         merge_trinary(&grids).ok()
     };
-    let Some(mut merged) = merged else { return };
+    let Some(merged) = merged else { return };
+    // A SLAM map ends where observation ends; frontiers at its edge need unknown cells beyond.
+    let mut merged = pad_with_unknown(&merged, 8);
     // The robots see each other as obstacles; the team knows where its members are, so their
     // bodies are not obstacles to plan around (their maps keep them until scans clear them).
     for (_, _, estimate, body) in &rows {
@@ -187,6 +197,25 @@ pub fn merge_maps(
     shared.grid = Some(merged);
     shared.versions = versions;
     shared.version += 1;
+}
+
+/// `grid` with `margin` unknown cells added on every side.
+fn pad_with_unknown(grid: &OccupancyGrid, margin: u32) -> OccupancyGrid {
+    let g = grid.geometry;
+    let geometry = rove_engine::grid::GridGeometry::new(
+        g.origin_m - Vec2::splat(margin as Real * g.cell_m),
+        g.cell_m,
+        g.width + 2 * margin,
+        g.height + 2 * margin,
+    );
+    let mut out = OccupancyGrid::filled(geometry, rove_engine::grid::Occupancy::Unknown);
+    for y in 0..g.height {
+        let src = g.index(0, y);
+        let dst = geometry.index(margin, y + margin);
+        out.cells[dst..dst + g.width as usize]
+            .copy_from_slice(&grid.cells[src..src + g.width as usize]);
+    }
+    out
 }
 
 /// Marks the cells under a rectangle (pose, half extents) free.
@@ -427,6 +456,11 @@ pub fn follow_paths(
         if !exploring(tour) {
             continue;
         }
+        if explorer.exhausted {
+            explorer.exhausted_since.get_or_insert(now);
+        } else {
+            explorer.exhausted_since = None;
+        }
         let out = explorer
             .follower
             .step(now, &estimate.0, *velocity, Some(scan));
@@ -488,7 +522,13 @@ pub fn measure_coverage(
         .filter(|r| exploring(r.3))
         .filter_map(|r| r.2)
         .collect();
-    if !explorers.is_empty() && explorers.iter().all(|e| e.exhausted) {
+    // Exhaustion must last: a robot briefly boxed in by its own inflated map, or whose goals are
+    // all blacklisted for a while, finds nothing for a moment; that is not the end.
+    let settled = |e: &&Explorer| {
+        e.exhausted_since
+            .is_some_and(|t| now - t >= settings.exhausted_for_secs)
+    };
+    if !explorers.is_empty() && explorers.iter().all(settled) {
         outcome.0 = Some("explored: no reachable frontier left".to_string());
     }
 }

@@ -327,6 +327,18 @@ fn exploration_metrics(
     let overlap = state.latest.overlap_rate;
     let per_robot = state.latest.per_robot.clone();
     let samples: Vec<(f64, f64)> = state.tracker.samples().to_vec();
+    if let Some(grid) = run
+        .sim
+        .world
+        .get_resource::<rove_systems::explore::system::SharedMap>()
+        .and_then(|m| m.grid.clone())
+    {
+        rove_engine::formats::nav2::write_map(&grid, out, "slam_map")
+            .map_err(|e| anyhow::anyhow!("cannot write the final SLAM map: {e}"))?;
+    }
+    let Some(state) = run.sim.world.get_resource::<CoverageState>() else {
+        return Ok(None);
+    };
     let png = out.join("coverage.png");
     state
         .tracker
