@@ -52,13 +52,16 @@ impl SlamState {
 /// phase). Robots without a fresh scan dead-reckon from their last SLAM pose.
 pub fn match_scans(
     clock: Res<SimClock>,
-    mut robots: Query<(
-        &Robot,
-        &LaserScan,
-        &Odometry,
-        &mut SlamState,
-        &mut EstimatedPose,
-    )>,
+    mut robots: Query<
+        (
+            &Robot,
+            &LaserScan,
+            &Odometry,
+            &mut SlamState,
+            &mut EstimatedPose,
+        ),
+        With<HasPoseEstimator>,
+    >,
 ) {
     let now = clock.time_secs();
     let mut rows: Vec<_> = robots.iter_mut().collect();
