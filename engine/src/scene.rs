@@ -365,6 +365,10 @@ impl LoadedScene {
     }
 
     /// Checks the numbers that serde cannot: positive steps and ranges, beams, unique names.
+    #[expect(
+        clippy::neg_cmp_op_on_partial_ord,
+        reason = "`!(x > 0.0)` also rejects NaN, which `x <= 0.0` would let through"
+    )]
     pub fn validate(&self) -> Result<(), SceneError> {
         let s = &self.scene;
         if !(s.dt_secs > 0.0 && s.dt_secs <= 1.0) {

@@ -129,7 +129,7 @@ pub fn cast_lidar_rays(
     rows.par_iter_mut().enumerate().for_each_init(
         || (ScanScratch::default(), Vec::new()),
         |(scratch, others), (i, (_, pose, _, lidar, scan, rngs))| {
-            if tick % lidar.period_ticks as u64 != 0 {
+            if !tick.is_multiple_of(lidar.period_ticks as u64) {
                 return;
             }
             obstacles.segments_near(pose.0.translation(), lidar.spec.range_max_m, i, others);

@@ -440,6 +440,10 @@ pub fn assign_goals(
 
 /// Drives every exploring robot along its path (the `Act` phase), reading only its estimate
 /// and its own scan.
+#[expect(
+    clippy::type_complexity,
+    reason = "a system's query names the components it touches"
+)]
 pub fn follow_paths(
     clock: Res<SimClock>,
     mut robots: Query<(
