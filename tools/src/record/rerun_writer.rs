@@ -126,8 +126,15 @@ impl RerunRecorder {
             path: path.display().to_string(),
             message: e.to_string(),
         };
+        // Chunks are cut by size only, never by wall-clock time, so the same run gives the same
+        // chunks (the default batcher also flushes every 200 ms of wall time).
+        let batcher = rerun::log::ChunkBatcherConfig {
+            flush_tick: std::time::Duration::MAX,
+            ..rerun::log::ChunkBatcherConfig::DEFAULT
+        };
         let rec = rerun::RecordingStreamBuilder::new("rove")
             .recording_id(recording_id.to_string())
+            .batcher_config(batcher)
             .with_default_blueprint(default_blueprint())
             .save(path)
             .map_err(|e| err(&e))?;
@@ -382,7 +389,10 @@ impl RerunRecorder {
             } else {
                 0.6
             });
-        self.rec.log(entity, &grid).map_err(|e| self.error(e))
+        self.rec.log(entity, &grid).map_err(|e| self.error(e))?;
+        // A map is a large row: the batcher would cut it into chunks wherever its byte budget
+        // ran out, which depends on timing. Flushing here makes the cut points part of the data.
+        self.rec.flush_blocking().map_err(|e| self.error(e))
     }
 
     /// Logs the coverage fraction when it changed.
