@@ -209,18 +209,28 @@ pub fn read_map(yaml_path: &Path) -> Result<OccupancyGrid, Nav2Error> {
     Ok(grid)
 }
 
-/// Writes `contents` to `path` through a temporary file in the same folder and a rename, so a
-/// reader never sees a half-written file and an existing file is replaced only when complete.
+/// Writes `contents` to `path` through a temporary file in the same folder, synced, then a
+/// rename, so a reader never sees a half-written file and an existing file is replaced only when
+/// the new one is complete. The temporary file is removed when anything fails; the folder must
+/// exist.
 pub fn write_atomically(path: &Path, contents: &[u8]) -> std::io::Result<()> {
+    use std::io::Write;
     let dir = path
         .parent()
         .filter(|d| !d.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir)?;
     let file_name = path.file_name().and_then(|n| n.to_str()).unwrap_or("out");
     let tmp = dir.join(format!(".{file_name}.tmp{}", std::process::id()));
-    std::fs::write(&tmp, contents)?;
-    std::fs::rename(&tmp, path)
+    let result = (|| {
+        let mut file = std::fs::File::create(&tmp)?;
+        file.write_all(contents)?;
+        file.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
 }
 
 /// The PGM shade map_server reads back as each state (trinary, negate 0).
@@ -232,25 +242,37 @@ pub fn shade_of(cell: Occupancy) -> u8 {
     }
 }
 
-/// Writes `grid` as `<stem>.pgm` + `<stem>.yaml` in `dir`; returns the YAML path.
-pub fn write_map(grid: &OccupancyGrid, dir: &Path, stem: &str) -> Result<PathBuf, Nav2Error> {
+/// The map_server files of a trinary grid: a binary PGM (254 free, 0 occupied, 205 unknown;
+/// image row 0 is the top, so grid rows are flipped) and its YAML, which names `image_name`.
+pub fn map_bytes(grid: &OccupancyGrid, image_name: &str) -> (Vec<u8>, String) {
     let g = grid.geometry;
-    let mut pgm = format!("P5\n{} {}\n255\n", g.width, g.height).into_bytes();
+    let mut pgm = format!(
+        "P5\n# rove map, {} m/cell\n{} {}\n255\n",
+        g.cell_m, g.width, g.height
+    )
+    .into_bytes();
     pgm.reserve(g.len());
     for row in (0..g.height).rev() {
         for col in 0..g.width {
             pgm.push(shade_of(grid.cells[g.index(col, row)]));
         }
     }
-    let pgm_path = dir.join(format!("{stem}.pgm"));
+    let yaml = format!(
+        "image: {image_name}\nmode: trinary\nresolution: {}\norigin: [{}, {}, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
+        g.cell_m, g.origin_m.x, g.origin_m.y
+    );
+    (pgm, yaml)
+}
+
+/// Writes `grid` as `<stem>.pgm` + `<stem>.yaml` in `dir` (each atomically); returns the YAML path.
+pub fn write_map(grid: &OccupancyGrid, dir: &Path, stem: &str) -> Result<PathBuf, Nav2Error> {
+    let image_name = format!("{stem}.pgm");
+    let (pgm, yaml) = map_bytes(grid, &image_name);
+    let pgm_path = dir.join(&image_name);
     write_atomically(&pgm_path, &pgm).map_err(|source| Nav2Error::Io {
         path: pgm_path.clone(),
         source,
     })?;
-    let yaml = format!(
-        "image: {stem}.pgm\nmode: trinary\nresolution: {}\norigin: [{}, {}, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
-        g.cell_m, g.origin_m.x, g.origin_m.y
-    );
     let yaml_path = dir.join(format!("{stem}.yaml"));
     write_atomically(&yaml_path, yaml.as_bytes()).map_err(|source| Nav2Error::Io {
         path: yaml_path.clone(),

@@ -4,9 +4,9 @@
 use super::relations::{self, RelationsError, RelationsMetric};
 use super::{ConfigError, HectorConfig, HectorSlam, MatchQuality, MatchStatus};
 use rove_engine::formats::carmen::{self, CarmenError, CarmenOptions, CarmenRecord};
+use rove_engine::formats::nav2;
 use rove_engine::grid::{Occupancy, OccupancyGrid};
 use rove_engine::math::Pose2;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// Settings of [`run_log`].
@@ -183,54 +183,17 @@ pub fn run_log(
     })
 }
 
-/// Writes `contents` to `path` through a temporary file in the same folder and a rename, so that
-/// `path` is never half-written.
+/// Writes `contents` to `path` atomically (the engine's [`nav2::write_atomically`]).
 pub fn write_atomically(path: &Path, contents: &[u8]) -> Result<(), OfflineError> {
-    let wrap = |source| OfflineError::Write {
+    nav2::write_atomically(path, contents).map_err(|source| OfflineError::Write {
         path: path.to_path_buf(),
         source,
-    };
-    let file_name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{file_name}.tmp{}", std::process::id()));
-    let result = (|| {
-        let mut file = std::fs::File::create(&tmp)?;
-        file.write_all(contents)?;
-        file.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result.map_err(wrap)
+    })
 }
 
-/// The Nav2 map_server files of a trinary grid: a binary PGM (254 free, 0 occupied, 205 unknown;
-/// image row 0 is the top, so grid rows are flipped) and its YAML, naming `image_name`.
+/// The Nav2 map_server files of a trinary grid (the engine's [`nav2::map_bytes`]).
 pub fn nav2_map_bytes(grid: &OccupancyGrid, image_name: &str) -> (Vec<u8>, String) {
-    let g = &grid.geometry;
-    let mut pgm = format!(
-        "P5\n# rove slam map, {} m/cell\n{} {}\n255\n",
-        g.cell_m, g.width, g.height
-    )
-    .into_bytes();
-    pgm.reserve(g.len());
-    for y in (0..g.height).rev() {
-        for x in 0..g.width {
-            pgm.push(match grid.cells[g.index(x, y)] {
-                Occupancy::Free => 254,
-                Occupancy::Occupied => 0,
-                Occupancy::Unknown => 205,
-            });
-        }
-    }
-    let yaml = format!(
-        "image: {image_name}\nmode: trinary\nresolution: {}\norigin: [{}, {}, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.25\n",
-        g.cell_m, g.origin_m.x, g.origin_m.y
-    );
-    (pgm, yaml)
+    nav2::map_bytes(grid, image_name)
 }
 
 /// The smallest sub-grid holding every known (free or occupied) cell, plus `margin_cells` of
