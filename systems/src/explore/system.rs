@@ -305,11 +305,14 @@ pub fn assign_goals(
         let position = estimate.0.translation();
         let feedback = std::mem::replace(&mut explorer.feedback, GoalFeedback::None);
         let needs_plan = std::mem::replace(&mut explorer.needs_plan, false);
-        let mut field = std::mem::replace(&mut explorer.field, DistanceField::new(settings.field));
-        let decision = explorer
-            .selector
-            .decide(now, grid, frontiers, position, &mut field, feedback);
-        explorer.field = field;
+        let decision = explorer.selector.decide(
+            now,
+            grid,
+            frontiers,
+            position,
+            &mut explorer.field,
+            feedback,
+        );
         match decision {
             GoalDecision::New { goal, .. } => {
                 explorer.exhausted = false;
@@ -402,17 +405,14 @@ pub fn assign_goals(
             None => {
                 // Not assigned (more robots than frontiers, or nothing reachable in the
                 // assignment): choose on its own rather than stand idle.
-                let mut field =
-                    std::mem::replace(&mut explorer.field, DistanceField::new(settings.field));
                 let decision = explorer.selector.decide(
                     now,
                     grid,
                     frontiers,
                     position,
-                    &mut field,
+                    &mut explorer.field,
                     GoalFeedback::None,
                 );
-                explorer.field = field;
                 match decision.goal() {
                     Some(goal) => {
                         explorer.exhausted = false;

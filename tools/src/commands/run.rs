@@ -336,9 +336,6 @@ fn exploration_metrics(
         rove_engine::formats::nav2::write_map(&grid, out, "slam_map")
             .map_err(|e| anyhow::anyhow!("cannot write the final SLAM map: {e}"))?;
     }
-    let Some(state) = run.sim.world.get_resource::<CoverageState>() else {
-        return Ok(None);
-    };
     let png = out.join("coverage.png");
     state
         .tracker
