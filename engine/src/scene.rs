@@ -127,6 +127,24 @@ pub enum WorldSpec {
         /// Side of one map cell, metres.
         cell_m: Real,
     },
+    /// A floor-plan image (PNG): dark opaque pixels are solid, light or transparent ones free
+    /// (see [`crate::formats::floor_plan`]).
+    FloorPlan {
+        /// The image file, relative to the scene file.
+        image: PathBuf,
+        /// Side of one pixel, metres.
+        resolution_m: Real,
+        /// World position of the image's lower-left corner, metres. Default (0, 0).
+        #[serde(default)]
+        origin: (Real, Real),
+        /// Grey level (0-255) below which a pixel is solid. Default 128.
+        #[serde(default = "default_dark_below")]
+        dark_below: u8,
+    },
+}
+
+fn default_dark_below() -> u8 {
+    crate::formats::floor_plan::DEFAULT_DARK_BELOW
 }
 
 /// One piece of wall geometry.
@@ -399,6 +417,14 @@ impl LoadedScene {
                 format!("cell_m must be positive, found {cell_m}"),
             ));
         }
+        if let WorldSpec::FloorPlan { resolution_m, .. } = &s.world
+            && !(*resolution_m > 0.0 && resolution_m.is_finite())
+        {
+            return Err(self.invalid(
+                Some("resolution_m"),
+                format!("resolution_m (metres per pixel) must be positive, found {resolution_m}"),
+            ));
+        }
         for (i, r) in s.robots.iter().enumerate() {
             let at = format!("\"{}\"", r.name);
             let here = Some(at.as_str());
@@ -509,6 +535,23 @@ impl LoadedScene {
                         source: Box::new(e),
                     })?
                     .to_occupancy_grid(*cell_m, Vec2::ZERO);
+                (grid_boundary_segments(&grid), Some(grid))
+            }
+            WorldSpec::FloorPlan {
+                image,
+                resolution_m,
+                origin,
+                dark_below,
+            } => {
+                use crate::formats::floor_plan::{FloorPlanOptions, read_floor_plan};
+                let options = FloorPlanOptions {
+                    resolution_m: *resolution_m,
+                    origin_m: v(*origin),
+                    dark_below: *dark_below,
+                };
+                // Reported as `Invalid` with the line of `FloorPlan`, so the message points at what to fix.
+                let grid = read_floor_plan(&self.resolve(image), &options)
+                    .map_err(|e| self.invalid(Some("FloorPlan"), format!("world map: {e}")))?;
                 (grid_boundary_segments(&grid), Some(grid))
             }
         };

@@ -18,6 +18,9 @@ use rove_engine::world::{StaticWorld, reachable_free, rectangles_overlap};
 /// Cell size of the ground-truth grid that coverage is measured on, metres.
 pub const GROUND_TRUTH_CELL_M: Real = 0.05;
 
+/// Free margin around the walls' bounds in the ground-truth grid, metres.
+pub const GROUND_TRUTH_MARGIN_M: Real = 1.0;
+
 /// Overrides of a scene for one run.
 #[derive(Clone, Debug, Default)]
 pub struct RunOptions {
@@ -237,7 +240,9 @@ pub fn build_simulation(loaded: &LoadedScene, options: &RunOptions) -> Result<Si
         .iter()
         .map(|r| Vec2::new(r.start.x, r.start.y))
         .collect();
-    let raster = built.world.rasterize(GROUND_TRUTH_CELL_M, 1.0);
+    let raster = built
+        .world
+        .rasterize(GROUND_TRUTH_CELL_M, GROUND_TRUTH_MARGIN_M);
     let (free, free_cells) = reachable_free(&raster, &starts);
     if let Some(n) = options.robots
         && n > robots.len()

@@ -1,11 +1,13 @@
 //! One module per subcommand.
 
 pub mod bench;
+pub mod map;
 pub mod plan_bench;
 pub mod replay;
 pub mod run;
 pub mod scene;
 pub mod slam;
+pub mod sweep;
 
 use clap::Subcommand;
 
@@ -14,6 +16,11 @@ use clap::Subcommand;
 pub enum Command {
     /// Run a scene headless and write its metrics and trajectories.
     Run(run::Args),
+    /// Run a scene over seeds x robot counts, several runs at a time, with a summary table.
+    Sweep(sweep::Args),
+    /// Export maps: a scene's ground truth or a run's SLAM map, as a Nav2 map_server map.
+    #[command(subcommand)]
+    Map(map::MapCommand),
     /// Convert a recorded MCAP (rove's or ROS 2's) into a Rerun recording.
     Replay(replay::Args),
     /// Work with scene files.
@@ -33,6 +40,8 @@ pub enum Command {
 pub fn dispatch(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Run(args) => run::run(args),
+        Command::Sweep(args) => sweep::run(args),
+        Command::Map(cmd) => map::run(cmd),
         Command::Replay(args) => replay::run(args),
         Command::Scene(cmd) => scene::run(cmd),
         Command::Bench(cmd) => bench::run(cmd),

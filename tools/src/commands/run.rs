@@ -8,6 +8,7 @@ use crate::scene_arg::load_scene;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use rove_engine::formats::nav2::write_atomically;
+use rove_engine::scene::LoadedScene;
 use rove_systems::metrics::robot_metrics;
 use rove_systems::record::{Recorders, add_recording};
 use rove_systems::setup::{RunOptions, SimRun, TrajectoryLog, build_simulation};
@@ -58,22 +59,70 @@ pub fn run(args: Args) -> Result<()> {
         trajectory_every_ticks: 0,
         core_only: false,
     };
-    let mut run = build_simulation(&loaded, &options)?;
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(format!("runs/{}-{}", loaded.scene.name, run.seed)));
-    std::fs::create_dir_all(&out)
-        .with_context(|| format!("{}: cannot create the output folder", out.display()))?;
-    if !args.no_record {
-        start_recording(&mut run, &loaded.scene.name, &out)?;
-    }
-
+    let out = args.out.clone().unwrap_or_else(|| {
+        PathBuf::from(format!(
+            "runs/{}-{}",
+            loaded.scene.name,
+            options.seed.unwrap_or(loaded.scene.seed)
+        ))
+    });
     let bar = if args.quiet {
         ProgressBar::hidden()
     } else {
-        ProgressBar::new(run.max_ticks)
+        ProgressBar::no_length()
     };
+    let config = RunConfig {
+        record: !args.no_record,
+        realtime: args.realtime,
+    };
+    let report = execute_run(&loaded, &options, &out, &config, &bar)?;
+    if !args.quiet {
+        println!("{}", report.summary);
+    }
+    if args.spawn {
+        spawn_viewer(&out.join("run.rrd"), args.no_record)?;
+    }
+    Ok(())
+}
+
+/// How one run is carried out (what `rove run` and `rove sweep` share).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RunConfig {
+    /// Write `run.mcap`, `run.rrd` and `record_stats.json`.
+    pub record: bool,
+    /// Pace the simulation to wall-clock time.
+    pub realtime: bool,
+}
+
+/// What a finished run reports.
+#[derive(Debug)]
+pub struct RunReport {
+    /// The one-screen summary `rove run` prints.
+    pub summary: String,
+    /// Wall-clock time of the simulation loop, seconds.
+    pub wall_secs: f64,
+    /// The final merged SLAM map, when the robots explored (the grid `slam_map.pgm` holds).
+    pub slam_map: Option<rove_engine::grid::OccupancyGrid>,
+}
+
+/// Runs one scene to its end and writes its files into `out` (created if missing):
+/// `traj.csv`, `coverage.png` and `slam_map.pgm/.yaml` when exploring, the recording when
+/// `config.record`, and `metrics.json` last, atomically, so a run whose `metrics.json` exists
+/// is complete. `bar` shows ticks (pass [`ProgressBar::hidden`] for none).
+pub fn execute_run(
+    loaded: &LoadedScene,
+    options: &RunOptions,
+    out: &Path,
+    config: &RunConfig,
+    bar: &ProgressBar,
+) -> Result<RunReport> {
+    let mut run = build_simulation(loaded, options)?;
+    std::fs::create_dir_all(out)
+        .with_context(|| format!("{}: cannot create the output folder", out.display()))?;
+    if config.record {
+        start_recording(&mut run, &loaded.scene.name, out)?;
+    }
+    bar.set_length(run.max_ticks);
     bar.set_style(
         ProgressStyle::with_template(
             "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} ticks {msg}",
@@ -82,7 +131,7 @@ pub fn run(args: Args) -> Result<()> {
     );
     let started = Instant::now();
     let dt = loaded.scene.dt_secs;
-    let realtime = args.realtime;
+    let realtime = config.realtime;
     run.run_to_end(|sim| {
         let tick = sim.clock().tick;
         if tick.is_multiple_of(40) {
@@ -96,23 +145,26 @@ pub fn run(args: Args) -> Result<()> {
     });
     bar.finish_and_clear();
     let wall_secs = started.elapsed().as_secs_f64();
-    let recorded = if args.no_record {
-        None
+    let recorded = if config.record {
+        Some(finish_recording(&mut run, out)?)
     } else {
-        Some(finish_recording(&mut run, &out)?)
+        None
     };
-    let mut summary = finish_run(&mut run, &loaded.scene.name, dt, wall_secs, &out)?;
+    let mut summary = finish_run(&mut run, &loaded.scene.name, dt, wall_secs, out)?;
     if let Some(line) = recorded {
         summary.push('\n');
         summary.push_str(&line);
     }
-    if !args.quiet {
-        println!("{summary}");
-    }
-    if args.spawn {
-        spawn_viewer(&out.join("run.rrd"), args.no_record)?;
-    }
-    Ok(())
+    let slam_map = run
+        .sim
+        .world
+        .get_resource::<rove_systems::explore::system::SharedMap>()
+        .and_then(|m| m.grid.clone());
+    Ok(RunReport {
+        summary,
+        wall_secs,
+        slam_map,
+    })
 }
 
 /// The recording id of a run: the same scene and seed give the same id (and recording).

@@ -1,0 +1,529 @@
+//! `rove sweep SCENE --seeds 1..20 --robots 1,2,4 --out DIR`: the cross product of seeds and
+//! robot counts as independent runs, several at a time, one folder per run
+//! (`DIR/r{robots}-s{seed}/`, the files of `rove run`), then `DIR/summary.csv` and
+//! `DIR/summary.json` over every completed run in `DIR`.
+//!
+//! Each run is simulated on a rayon pool of its own with one thread, so a run's results do not
+//! depend on `--jobs` (and runs are deterministic whatever the thread count anyway). A run is
+//! complete when its `metrics.json` exists and parses; `rove run` writes that file last and
+//! atomically, so a killed run is redone by the next sweep and a complete one is skipped.
+//! `--shard i/n` (0-based: `0/n` .. `{n-1}/n`) runs only the runs whose index in the sweep's
+//! order (robots, then seed) is `i` modulo `n`.
+
+use crate::commands::run::{RunConfig, execute_run};
+use crate::scene_arg::load_scene;
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use rove_engine::formats::nav2::write_atomically;
+use rove_engine::scene::LoadedScene;
+use rove_systems::setup::RunOptions;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// Arguments of `rove sweep`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct Args {
+    /// Scene file or shipped scene name; default: the embedded office scene.
+    pub scene: Option<PathBuf>,
+    /// Seeds: `A..B` (inclusive at both ends), a comma list, or both: `1..20`, `1,5,9`, `1..3,10`.
+    #[arg(long)]
+    pub seeds: String,
+    /// Robot counts, the same syntax as --seeds: `1,2,4` (default: the scene's robots).
+    #[arg(long)]
+    pub robots: Option<String>,
+    /// Simulated duration limit of every run, seconds (default: the scene's).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Runs at the same time (default: the available cores); each run uses one thread.
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Run only shard `i` of `n` (`i` from 0 to n-1): the runs whose index is i modulo n.
+    #[arg(long)]
+    pub shard: Option<String>,
+    /// Output folder: one sub-folder per run plus summary.csv and summary.json.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Record every run (run.mcap, run.rrd); off by default in sweeps.
+    #[arg(long)]
+    pub record: bool,
+    /// No progress bar and no summary line.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// One run of a sweep.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub struct RunKey {
+    /// Robot count.
+    pub robots: usize,
+    /// Seed.
+    pub seed: u64,
+}
+
+impl RunKey {
+    /// The run's folder name inside the sweep folder: `r{robots}-s{seed}`.
+    pub fn folder(&self) -> String {
+        format!("r{}-s{}", self.robots, self.seed)
+    }
+}
+
+/// A shard of a sweep: runs whose index is `index` modulo `count`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shard {
+    /// 0-based shard index, below `count`.
+    pub index: usize,
+    /// Number of shards, at least 1.
+    pub count: usize,
+}
+
+/// Parses `A..B` (inclusive), `A` and comma lists of them into a sorted list without repeats.
+pub fn parse_list(flag: &str, text: &str) -> Result<Vec<u64>> {
+    let mut values = Vec::new();
+    let number = |s: &str| -> Result<u64> {
+        s.trim().parse::<u64>().map_err(|_| {
+            anyhow::anyhow!(
+                "{flag} {text}: `{}` is not a non-negative whole number; write `A..B` (inclusive) or `A,B,C`",
+                s.trim()
+            )
+        })
+    };
+    for item in text.split(',') {
+        if item.trim().is_empty() {
+            anyhow::bail!("{flag} {text}: an empty item; write `A..B` (inclusive) or `A,B,C`");
+        }
+        if let Some((low, high)) = item.split_once("..") {
+            let (low, high) = (number(low)?, number(high.trim_start_matches('='))?);
+            if low > high {
+                anyhow::bail!(
+                    "{flag} {text}: the range {low}..{high} is empty; write LOW..HIGH (both included)"
+                );
+            }
+            if high - low >= 1_000_000 {
+                anyhow::bail!("{flag} {text}: more than a million values; that is a typo");
+            }
+            values.extend(low..=high);
+        } else {
+            values.push(number(item)?);
+        }
+    }
+    values.sort_unstable();
+    values.dedup();
+    Ok(values)
+}
+
+/// Parses `--shard i/n` (0-based `i`, `0 <= i < n`).
+pub fn parse_shard(text: &str) -> Result<Shard> {
+    let bad =
+        || anyhow::anyhow!("--shard {text}: write INDEX/COUNT with 0 <= INDEX < COUNT, e.g. 0/4");
+    let (i, n) = text.split_once('/').ok_or_else(bad)?;
+    let index: usize = i.trim().parse().map_err(|_| bad())?;
+    let count: usize = n.trim().parse().map_err(|_| bad())?;
+    if count == 0 {
+        anyhow::bail!("--shard {text}: the shard count must be at least 1");
+    }
+    if index >= count {
+        anyhow::bail!(
+            "--shard {text}: the index is 0-based and must be below {count} (0/{count} .. {}/{count})",
+            count - 1
+        );
+    }
+    Ok(Shard { index, count })
+}
+
+/// Every run of the sweep in its fixed order (robot count, then seed), paired with its index.
+pub fn plan_runs(robot_counts: &[usize], seeds: &[u64]) -> Vec<RunKey> {
+    let mut runs: Vec<RunKey> = robot_counts
+        .iter()
+        .flat_map(|&robots| seeds.iter().map(move |&seed| RunKey { robots, seed }))
+        .collect();
+    runs.sort();
+    runs.dedup();
+    runs
+}
+
+/// The runs of `shard` (all when `None`).
+pub fn shard_runs(runs: &[RunKey], shard: Option<Shard>) -> Vec<RunKey> {
+    runs.iter()
+        .enumerate()
+        .filter(|(i, _)| shard.is_none_or(|s| i % s.count == s.index))
+        .map(|(_, k)| *k)
+        .collect()
+}
+
+/// The parsed `metrics.json` of a complete run folder, or `None` when the run is missing or
+/// unfinished (no file, or one that does not parse).
+pub fn completed_metrics(run_dir: &Path) -> Option<serde_json::Value> {
+    let text = std::fs::read_to_string(run_dir.join("metrics.json")).ok()?;
+    serde_json::from_str::<serde_json::Value>(&text)
+        .ok()
+        .filter(|v| v.is_object())
+}
+
+/// Runs `rove sweep`.
+pub fn run(args: Args) -> Result<()> {
+    let seeds = parse_list("--seeds", &args.seeds)?;
+    let loaded = load_scene(args.scene.as_deref())?;
+    let robot_counts: Vec<usize> = match &args.robots {
+        Some(text) => {
+            let counts = parse_list("--robots", text)?;
+            if counts.contains(&0) {
+                anyhow::bail!("--robots {text}: robot counts must be at least 1");
+            }
+            counts.into_iter().map(|n| n as usize).collect()
+        }
+        None => vec![loaded.scene.robots.len().max(1)],
+    };
+    let shard = args.shard.as_deref().map(parse_shard).transpose()?;
+    if let Some(d) = args.duration
+        && !(d > 0.0 && d.is_finite())
+    {
+        anyhow::bail!("--duration {d}: give a positive number of seconds");
+    }
+    let jobs = match args.jobs {
+        Some(0) => anyhow::bail!("--jobs 0: give at least 1"),
+        Some(n) => n,
+        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    };
+    let all = plan_runs(&robot_counts, &seeds);
+    let mine = shard_runs(&all, shard);
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("{}: cannot create the sweep folder", args.out.display()))?;
+
+    let mut pending = Vec::new();
+    let mut skipped = 0usize;
+    for key in &mine {
+        let dir = args.out.join(key.folder());
+        match completed_metrics(&dir) {
+            Some(m) => {
+                check_same_run(&dir, &m, &loaded.scene.name, key)?;
+                skipped += 1;
+            }
+            None => pending.push(*key),
+        }
+    }
+
+    let bar = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(pending.len() as u64)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} runs {msg}",
+        )
+        .expect("the progress template is valid"),
+    );
+    let config = RunConfig {
+        record: args.record,
+        realtime: false,
+    };
+    let failures = run_all(
+        &loaded,
+        &pending,
+        &args.out,
+        args.duration,
+        &config,
+        jobs,
+        &bar,
+    );
+    bar.finish_and_clear();
+
+    let rows = write_summary(&args.out)?;
+    if !args.quiet {
+        let shard_text = shard
+            .map(|s| format!(" (shard {}/{} of {} runs)", s.index, s.count, all.len()))
+            .unwrap_or_default();
+        println!(
+            "sweep {}: {} runs{shard_text}: ran {}, skipped {skipped} already complete, failed {} ({} at a time)\n  summary of {rows} completed runs in {} and {}",
+            loaded.scene.name,
+            mine.len(),
+            pending.len() - failures.len(),
+            failures.len(),
+            jobs.min(pending.len()).max(1),
+            args.out.join("summary.csv").display(),
+            args.out.join("summary.json").display(),
+        );
+    }
+    if !failures.is_empty() {
+        let list: Vec<String> = failures
+            .iter()
+            .map(|(k, e)| format!("{}: {e}", k.folder()))
+            .collect();
+        anyhow::bail!(
+            "{} of {} runs failed: {}",
+            failures.len(),
+            pending.len(),
+            list.join("; ")
+        );
+    }
+    Ok(())
+}
+
+/// A complete folder must hold the run its name says, of this scene (not an older sweep's).
+fn check_same_run(
+    dir: &Path,
+    metrics: &serde_json::Value,
+    scene: &str,
+    key: &RunKey,
+) -> Result<()> {
+    let found_scene = metrics.get("scene").and_then(|v| v.as_str()).unwrap_or("");
+    let found_seed = metrics.get("seed").and_then(|v| v.as_u64());
+    let found_robots = metrics.get("robots").and_then(|v| v.as_u64());
+    if found_scene != scene
+        || found_seed != Some(key.seed)
+        || found_robots != Some(key.robots as u64)
+    {
+        anyhow::bail!(
+            "{}: holds a run of scene `{found_scene}` (seed {found_seed:?}, robots {found_robots:?}), not `{scene}` seed {} with {} robots; sweep into another --out",
+            dir.display(),
+            key.seed,
+            key.robots
+        );
+    }
+    Ok(())
+}
+
+/// Runs `pending` with `jobs` workers, each on a one-thread rayon pool; returns the failures in
+/// run order.
+fn run_all(
+    loaded: &LoadedScene,
+    pending: &[RunKey],
+    out: &Path,
+    duration_secs: Option<f64>,
+    config: &RunConfig,
+    jobs: usize,
+    bar: &ProgressBar,
+) -> Vec<(RunKey, String)> {
+    let next = AtomicUsize::new(0);
+    let failures = Mutex::new(Vec::new());
+    std::thread::scope(|scope| {
+        for _ in 0..jobs.min(pending.len()) {
+            scope.spawn(|| {
+                let pool = match rayon::ThreadPoolBuilder::new().num_threads(1).build() {
+                    Ok(pool) => pool,
+                    Err(e) => {
+                        let mut f = failures
+                            .lock()
+                            .expect("no worker panicked holding the lock");
+                        f.push((
+                            pending[0],
+                            format!("cannot start a worker thread pool: {e}"),
+                        ));
+                        return;
+                    }
+                };
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(key) = pending.get(i) else { break };
+                    let options = RunOptions {
+                        robots: Some(key.robots),
+                        seed: Some(key.seed),
+                        duration_secs,
+                        trajectory_every_ticks: 0,
+                        core_only: false,
+                    };
+                    let dir = out.join(key.folder());
+                    let result = pool.install(|| {
+                        execute_run(loaded, &options, &dir, config, &ProgressBar::hidden())
+                    });
+                    match result {
+                        Ok(report) => bar.set_message(format!(
+                            "{} done in {:.1} s",
+                            key.folder(),
+                            report.wall_secs
+                        )),
+                        Err(e) => {
+                            bar.println(format!("{}: failed: {e:#}", key.folder()));
+                            failures
+                                .lock()
+                                .expect("no worker panicked holding the lock")
+                                .push((*key, format!("{e:#}")));
+                        }
+                    }
+                    bar.inc(1);
+                }
+            });
+        }
+    });
+    let mut failures = failures
+        .into_inner()
+        .expect("no worker panicked holding the lock");
+    failures.sort_by_key(|f| f.0);
+    failures
+}
+
+/// One row of the sweep summary.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SummaryRow {
+    /// The run's folder name.
+    pub run: String,
+    /// Scene name.
+    pub scene: String,
+    /// Seed.
+    pub seed: u64,
+    /// Robot count.
+    pub robots: u64,
+    /// Simulated time to 90% coverage, seconds (`None`: never).
+    pub t90_secs: Option<f64>,
+    /// Simulated time to 99% coverage, seconds (`None`: never).
+    pub t99_secs: Option<f64>,
+    /// Final coverage of the reachable free area, 0..1.
+    pub coverage: Option<f64>,
+    /// Distance driven by all robots, metres.
+    pub distance_total_m: Option<f64>,
+    /// RMSE of the SLAM position estimate against ground truth, metres.
+    pub slam_translation_rmse_m: Option<f64>,
+    /// RMSE of the SLAM heading estimate against ground truth, degrees.
+    pub slam_rotation_rmse_deg: Option<f64>,
+    /// Wall-clock time of the run, seconds.
+    pub wall_secs: Option<f64>,
+    /// Why the run ended.
+    pub outcome: String,
+}
+
+impl SummaryRow {
+    /// The row of a run folder's `metrics.json`.
+    pub fn from_metrics(run: &str, m: &serde_json::Value) -> Self {
+        let f = |key: &str| m.get(key).and_then(|v| v.as_f64());
+        let slam = |key: &str| {
+            m.get("slam_error")
+                .and_then(|e| e.get(key))
+                .and_then(|v| v.as_f64())
+        };
+        Self {
+            run: run.to_string(),
+            scene: m
+                .get("scene")
+                .and_then(|v| v.as_str())
+                .unwrap_or("")
+                .to_string(),
+            seed: m.get("seed").and_then(|v| v.as_u64()).unwrap_or(0),
+            robots: m.get("robots").and_then(|v| v.as_u64()).unwrap_or(0),
+            t90_secs: f("t90_secs"),
+            t99_secs: f("t99_secs"),
+            coverage: f("coverage"),
+            distance_total_m: f("distance_total_m"),
+            slam_translation_rmse_m: slam("position_rmse_m"),
+            slam_rotation_rmse_deg: slam("heading_rmse_deg"),
+            wall_secs: f("wall_secs"),
+            outcome: m
+                .get("outcome")
+                .and_then(|v| v.as_str())
+                .unwrap_or("")
+                .to_string(),
+        }
+    }
+}
+
+/// The rows of every complete run folder directly inside `sweep_dir`, sorted by scene, robot
+/// count, seed and folder name.
+pub fn collect_summary(sweep_dir: &Path) -> Result<Vec<SummaryRow>> {
+    let entries = std::fs::read_dir(sweep_dir)
+        .with_context(|| format!("{}: cannot list the sweep folder", sweep_dir.display()))?;
+    let mut rows = Vec::new();
+    for entry in entries {
+        let entry = entry.with_context(|| format!("{}: cannot list", sweep_dir.display()))?;
+        let path = entry.path();
+        if !path.is_dir() {
+            continue;
+        }
+        if let Some(m) = completed_metrics(&path) {
+            let name = entry.file_name().to_string_lossy().to_string();
+            rows.push(SummaryRow::from_metrics(&name, &m));
+        }
+    }
+    rows.sort_by(|a, b| {
+        (&a.scene, a.robots, a.seed, &a.run).cmp(&(&b.scene, b.robots, b.seed, &b.run))
+    });
+    Ok(rows)
+}
+
+/// The summary as CSV, one header line then one line per row; empty cells for "never" / absent.
+pub fn summary_csv(rows: &[SummaryRow]) -> String {
+    let mut out = String::from(
+        "run,scene,seed,robots,t90_secs,t99_secs,coverage,distance_total_m,slam_translation_rmse_m,slam_rotation_rmse_deg,wall_secs,outcome\n",
+    );
+    let num = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
+    for r in rows {
+        let cells = [
+            csv_field(&r.run),
+            csv_field(&r.scene),
+            r.seed.to_string(),
+            r.robots.to_string(),
+            num(r.t90_secs),
+            num(r.t99_secs),
+            num(r.coverage),
+            num(r.distance_total_m),
+            num(r.slam_translation_rmse_m),
+            num(r.slam_rotation_rmse_deg),
+            num(r.wall_secs),
+            csv_field(&r.outcome),
+        ];
+        out.push_str(&cells.join(","));
+        out.push('\n');
+    }
+    out
+}
+
+fn csv_field(text: &str) -> String {
+    if text.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", text.replace('"', "\"\""))
+    } else {
+        text.to_string()
+    }
+}
+
+/// Writes `summary.csv` and `summary.json` (atomically) over every complete run in `sweep_dir`;
+/// returns the number of rows.
+pub fn write_summary(sweep_dir: &Path) -> Result<usize> {
+    let rows = collect_summary(sweep_dir)?;
+    let csv_path = sweep_dir.join("summary.csv");
+    write_atomically(&csv_path, summary_csv(&rows).as_bytes())
+        .with_context(|| format!("{}: cannot write", csv_path.display()))?;
+    let json_path = sweep_dir.join("summary.json");
+    write_atomically(&json_path, serde_json::to_string_pretty(&rows)?.as_bytes())
+        .with_context(|| format!("{}: cannot write", json_path.display()))?;
+    Ok(rows.len())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lists_and_ranges_parse_inclusive_sorted_unique() {
+        assert_eq!(parse_list("--seeds", "1..3").unwrap(), vec![1, 2, 3]);
+        assert_eq!(parse_list("--seeds", "5,1..2,2").unwrap(), vec![1, 2, 5]);
+        assert_eq!(parse_list("--seeds", "7").unwrap(), vec![7]);
+        for bad in ["5..1", "a..3", "1,,2", "", "1..", "-1", "1.5"] {
+            let err = parse_list("--seeds", bad).unwrap_err().to_string();
+            assert!(err.starts_with("--seeds"), "{bad}: {err}");
+        }
+    }
+
+    #[test]
+    fn shards_are_zero_based_and_partition_the_runs() {
+        assert_eq!(parse_shard("1/3").unwrap(), Shard { index: 1, count: 3 });
+        for bad in ["3/2", "2/2", "0/0", "1", "a/2", "1/b"] {
+            assert!(parse_shard(bad).is_err(), "{bad}");
+        }
+        let runs = plan_runs(&[1, 2, 4], &[1, 2, 3, 4, 5]);
+        assert_eq!(runs.len(), 15);
+        let mut union: Vec<RunKey> = (0..4)
+            .flat_map(|i| shard_runs(&runs, Some(Shard { index: i, count: 4 })))
+            .collect();
+        union.sort();
+        assert_eq!(
+            union, runs,
+            "the shards together are the whole sweep, once each"
+        );
+    }
+
+    #[test]
+    fn csv_quotes_what_needs_it() {
+        assert_eq!(csv_field("time limit"), "time limit");
+        assert_eq!(csv_field("a, \"b\""), "\"a, \"\"b\"\"\"");
+    }
+}
