@@ -1,0 +1,224 @@
+//! `rove sweep`: a tiny sweep (2 seeds x robots 1,2, 5 s on the embedded office) writes one
+//! folder per run and a summary of every completed run; a re-run skips complete runs; two
+//! shards together give what one unsharded sweep gives; --jobs 1 and 2 give identical results;
+//! bad input gets one line and a non-zero exit.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::Command;
+
+const FOLDERS: [&str; 4] = ["r1-s1", "r1-s2", "r2-s1", "r2-s2"];
+
+/// Runs `rove sweep --seeds 1..2 --robots 1,2 --duration 5 --out OUT EXTRA...`; returns stdout.
+fn sweep(out: &Path, extra: &[&str]) -> String {
+    let output = Command::new(env!("CARGO_BIN_EXE_rove"))
+        .args([
+            "sweep",
+            "--seeds",
+            "1..2",
+            "--robots",
+            "1,2",
+            "--duration",
+            "5",
+            "--out",
+        ])
+        .arg(out)
+        .args(extra)
+        .output()
+        .expect("rove runs");
+    let stdout = String::from_utf8_lossy(&output.stdout).to_string();
+    assert!(
+        output.status.success(),
+        "rove sweep {extra:?} failed: {stdout}{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    stdout
+}
+
+/// Every run folder's metrics.json without the wall-clock fields, and its traj.csv.
+fn results(out: &Path) -> BTreeMap<String, (serde_json::Value, String)> {
+    let mut map = BTreeMap::new();
+    for entry in std::fs::read_dir(out).expect("the sweep folder") {
+        let path = entry.expect("entry").path();
+        if !path.is_dir() {
+            continue;
+        }
+        let text = std::fs::read_to_string(path.join("metrics.json")).expect("metrics.json");
+        let mut metrics: serde_json::Value = serde_json::from_str(&text).expect("parses");
+        let object = metrics.as_object_mut().expect("an object");
+        object.remove("wall_secs");
+        object.remove("real_time_factor");
+        let traj = std::fs::read_to_string(path.join("traj.csv")).expect("traj.csv");
+        let name = path
+            .file_name()
+            .expect("a name")
+            .to_string_lossy()
+            .to_string();
+        map.insert(name, (metrics, traj));
+    }
+    map
+}
+
+/// The summary.csv rows without the wall-clock column.
+fn summary_rows(out: &Path) -> Vec<String> {
+    let csv = std::fs::read_to_string(out.join("summary.csv")).expect("summary.csv");
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().expect("a header").split(',').collect();
+    let wall = header
+        .iter()
+        .position(|h| *h == "wall_secs")
+        .expect("a wall_secs column");
+    lines
+        .map(|l| {
+            let mut cells: Vec<&str> = l.split(',').collect();
+            cells.remove(wall);
+            cells.join(",")
+        })
+        .collect()
+}
+
+#[test]
+fn tiny_sweep_writes_every_run_then_skips_them_and_jobs_do_not_matter() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let two = dir.path().join("jobs2");
+    let printed = sweep(&two, &["--jobs", "2"]);
+    assert!(printed.contains("ran 4"), "{printed}");
+    for folder in FOLDERS {
+        for file in ["metrics.json", "traj.csv", "coverage.png", "slam_map.yaml"] {
+            assert!(
+                two.join(folder).join(file).exists(),
+                "{folder}/{file} written"
+            );
+        }
+        assert!(
+            !two.join(folder).join("run.mcap").exists(),
+            "no recording unless --record"
+        );
+    }
+    let rows = summary_rows(&two);
+    assert_eq!(rows.len(), 4, "{rows:?}");
+    assert!(
+        rows[0].starts_with("r1-s1,office,1,1,"),
+        "sorted by robots then seed: {rows:?}"
+    );
+    assert!(rows[3].starts_with("r2-s2,office,2,2,"), "{rows:?}");
+    let json: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(two.join("summary.json")).expect("summary.json"),
+    )
+    .expect("parses");
+    let first = &json.as_array().expect("an array of rows")[0];
+    for key in [
+        "scene",
+        "seed",
+        "robots",
+        "t90_secs",
+        "t99_secs",
+        "coverage",
+        "distance_total_m",
+        "slam_translation_rmse_m",
+        "slam_rotation_rmse_deg",
+        "wall_secs",
+        "outcome",
+    ] {
+        assert!(
+            first.get(key).is_some(),
+            "summary.json rows have {key}: {first}"
+        );
+    }
+
+    // A re-run finds every run complete and touches none of them.
+    let mtime = |folder: &str| {
+        std::fs::metadata(two.join(folder).join("metrics.json"))
+            .and_then(|m| m.modified())
+            .expect("mtime")
+    };
+    let before: Vec<_> = FOLDERS.iter().map(|f| mtime(f)).collect();
+    let printed = sweep(&two, &["--jobs", "2"]);
+    assert!(printed.contains("ran 0, skipped 4"), "{printed}");
+    let after: Vec<_> = FOLDERS.iter().map(|f| mtime(f)).collect();
+    assert_eq!(before, after, "complete runs are not redone");
+
+    // A run without metrics.json (killed) is redone; the others are still skipped.
+    std::fs::remove_file(two.join("r2-s1/metrics.json")).expect("remove");
+    let printed = sweep(&two, &["--jobs", "2"]);
+    assert!(printed.contains("ran 1, skipped 3"), "{printed}");
+
+    // One job at a time gives the same results (wall-clock time aside).
+    let one = dir.path().join("jobs1");
+    sweep(&one, &["--jobs", "1"]);
+    let (a, b) = (results(&one), results(&two));
+    assert_eq!(
+        a.keys().collect::<Vec<_>>(),
+        FOLDERS.iter().collect::<Vec<_>>()
+    );
+    for (name, (metrics, traj)) in &a {
+        let (other_metrics, other_traj) = &b[name];
+        assert_eq!(
+            metrics, other_metrics,
+            "{name}: metrics.json differ between --jobs 1 and 2"
+        );
+        assert!(
+            traj == other_traj,
+            "{name}: traj.csv differs between --jobs 1 and 2"
+        );
+    }
+}
+
+#[test]
+fn two_shards_together_equal_one_unsharded_sweep() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let whole = dir.path().join("whole");
+    sweep(&whole, &[]);
+    let sharded = dir.path().join("sharded");
+    let printed = sweep(&sharded, &["--shard", "0/2"]);
+    assert!(
+        printed.contains("shard 0/2 of 4 runs") && printed.contains("ran 2"),
+        "{printed}"
+    );
+    assert_eq!(
+        summary_rows(&sharded).len(),
+        2,
+        "the summary covers the runs done so far"
+    );
+    sweep(&sharded, &["--shard", "1/2"]);
+    assert_eq!(
+        summary_rows(&sharded),
+        summary_rows(&whole),
+        "after both shards the summary covers every run in the folder"
+    );
+    assert_eq!(results(&sharded), results(&whole));
+}
+
+#[test]
+fn bad_sweep_input_gets_one_line() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    for (args, needle) in [
+        (vec!["--seeds", "5..1"], "5..1"),
+        (vec!["--seeds", "1..x"], "`x`"),
+        (vec!["--seeds", "1,,2"], "empty item"),
+        (vec!["--seeds", "1", "--robots", "0"], "at least 1"),
+        (vec!["--seeds", "1", "--robots", "two"], "--robots"),
+        (vec!["--seeds", "1", "--shard", "3/2"], "--shard 3/2"),
+        (vec!["--seeds", "1", "--shard", "1"], "INDEX/COUNT"),
+        (vec!["--seeds", "1", "--shard", "0/0"], "at least 1"),
+        (vec!["--seeds", "1", "--jobs", "0"], "--jobs"),
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_rove"))
+            .arg("sweep")
+            .args(&args)
+            .arg("--out")
+            .arg(dir.path().join("out"))
+            .output()
+            .expect("rove runs");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} must fail");
+        assert_eq!(
+            stderr.trim().lines().count(),
+            1,
+            "{args:?}: one line: {stderr}"
+        );
+        assert!(stderr.contains(needle), "{args:?}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{stderr}");
+    }
+    assert!(!dir.path().join("out").exists(), "bad input writes nothing");
+}
