@@ -132,7 +132,8 @@ pub fn parse_shard(text: &str) -> Result<Shard> {
     Ok(Shard { index, count })
 }
 
-/// Every run of the sweep in its fixed order (robot count, then seed), paired with its index.
+/// Every run of the sweep in its fixed order (robot count, then seed); a run's index is its
+/// position in this list.
 pub fn plan_runs(robot_counts: &[usize], seeds: &[u64]) -> Vec<RunKey> {
     let mut runs: Vec<RunKey> = robot_counts
         .iter()
@@ -334,13 +335,11 @@ fn run_all(
                             key.folder(),
                             report.wall_secs
                         )),
-                        Err(e) => {
-                            bar.println(format!("{}: failed: {e:#}", key.folder()));
-                            failures
-                                .lock()
-                                .expect("no worker panicked holding the lock")
-                                .push((*key, format!("{e:#}")));
-                        }
+                        // Reported once, with every other failure, when the sweep ends.
+                        Err(e) => failures
+                            .lock()
+                            .expect("no worker panicked holding the lock")
+                            .push((*key, format!("{e:#}"))),
                     }
                     bar.inc(1);
                 }
