@@ -64,9 +64,14 @@ pub struct HectorConfig {
     /// such beams). Open space then becomes known free, which exploration needs; kept short
     /// because a dark or glass surface can fail to return. Default 5.
     pub no_return_clear_range_m: Real,
-    /// Scans with fewer valid beams than this are not matched (the prediction is kept) and not
-    /// mapped. Default 20.
+    /// Scans with fewer valid beams than this are not matched (the prediction is kept). Default 20.
     pub min_points: usize,
+    /// Scans with too few points to match are still mapped at the odometry prediction (when there
+    /// is odometry), and may seed the map. A robot in open space beyond its LiDAR's reach then
+    /// still clears the space around it with its no-return beams: with a short-range LiDAR
+    /// (Explore-Bench's 3.5 m) the frontier it drives to would otherwise never clear. Hector
+    /// ignores such scans (false). Default true.
+    pub map_unmatched_scans: bool,
     /// Side of the initial square map, metres; it grows when the robot or the scan approaches the
     /// border. Default 40.
     pub initial_map_size_m: Real,
@@ -102,6 +107,13 @@ pub struct HectorConfig {
     pub max_correction_m: Real,
     /// ... or turns it more than this, radians. Default 0.35.
     pub max_correction_rad: Real,
+    /// Weight of the odometry prediction in the match, per point, 1/m² (Cartographer's
+    /// `translation_weight` squared): the cost gains `w |t - t_predicted|^2` per point. Resists
+    /// the slide of a match along a corridor towards where the map ends. 0 disables (hector).
+    /// Default 0.
+    pub prior_translation_weight: f64,
+    /// The same for the heading, 1/rad². Default 0.
+    pub prior_rotation_weight: f64,
 }
 
 impl Default for HectorConfig {
@@ -127,6 +139,7 @@ impl Default for HectorConfig {
             match_range_margin_m: 1.0,
             no_return_clear_range_m: 5.0,
             min_points: 20,
+            map_unmatched_scans: true,
             initial_map_size_m: 40.0,
             max_map_side_cells: 8192,
             degenerate_eigen_ratio: 0.15,
@@ -137,6 +150,8 @@ impl Default for HectorConfig {
             max_mean_residual: 0.8,
             max_correction_m: 0.5,
             max_correction_rad: 0.35,
+            prior_translation_weight: 0.0,
+            prior_rotation_weight: 0.0,
         }
     }
 }

@@ -43,6 +43,8 @@ pub struct HectorMatcher {
     iterations_finest: usize,
     convergence_epsilon: Real,
     max_rotation_step_rad: Real,
+    prior_translation_weight: f64,
+    prior_rotation_weight: f64,
 }
 
 /// The sums of one Gauss-Newton iteration.
@@ -61,6 +63,8 @@ impl HectorMatcher {
             iterations_finest: config.iterations_finest.max(1),
             convergence_epsilon: config.convergence_epsilon.max(0.0),
             max_rotation_step_rad: config.max_rotation_step_rad.abs(),
+            prior_translation_weight: config.prior_translation_weight.max(0.0),
+            prior_rotation_weight: config.prior_rotation_weight.max(0.0),
         }
     }
 
@@ -72,7 +76,8 @@ impl HectorMatcher {
         pyramid: &MapPyramid,
         guess: Pose2,
     ) -> ScanMatch {
-        self.match_scan_from(points_in_sensor, pyramid, &[guess]).0
+        self.match_scan_from(points_in_sensor, pyramid, &[guess], None)
+            .0
     }
 
     /// Like [`HectorMatcher::match_scan`] from several guesses: each is refined on the coarsest
@@ -80,17 +85,23 @@ impl HectorMatcher {
     /// preferred one: another replaces it only with a score higher by [`ALTERNATIVE_MIN_GAIN`]
     /// (relative), so that ties (a corridor, where the score is flat along it) keep the first.
     /// Returns the match and the index of the guess it came from.
+    ///
+    /// With a `prior` pose (the odometry prediction) and non-zero prior weights, each step also
+    /// pulls towards the prior, as Cartographer's `CeresScanMatcher2D` does: the cost is
+    /// `sum_i (1 - M_i)^2 + N (w_t |t - t_prior|^2 + w_r (phi - phi_prior)^2)` for `N` points.
+    /// The returned Hessian holds the scan terms only.
     pub fn match_scan_from(
         &self,
         points_in_sensor: &[Vec2],
         pyramid: &MapPyramid,
         guesses: &[Pose2],
+        prior: Option<Pose2>,
     ) -> (ScanMatch, usize) {
         let coarsest = pyramid.num_levels() - 1;
         let mut iterations = 0;
         let mut best: Option<(LevelResult, usize)> = None;
         for (index, guess) in guesses.iter().enumerate() {
-            let result = self.run_level(points_in_sensor, pyramid, coarsest, *guess);
+            let result = self.run_level(points_in_sensor, pyramid, coarsest, *guess, prior);
             iterations += result.iterations;
             let better = match &best {
                 None => true,
@@ -118,7 +129,7 @@ impl HectorMatcher {
             return (result.into_match(0), 0);
         };
         for level in (0..coarsest).rev() {
-            let next = self.run_level(points_in_sensor, pyramid, level, result.pose);
+            let next = self.run_level(points_in_sensor, pyramid, level, result.pose, prior);
             iterations += next.iterations;
             result = next;
         }
@@ -132,6 +143,7 @@ impl HectorMatcher {
         pyramid: &MapPyramid,
         level: usize,
         guess: Pose2,
+        prior: Option<Pose2>,
     ) -> LevelResult {
         let grid = pyramid.level(level);
         let geometry = *grid.geometry();
@@ -154,10 +166,39 @@ impl HectorMatcher {
         };
         let eps = self.convergence_epsilon as f64;
         let max_rot = self.max_rotation_step_rad as f64;
+        let prior_in_cells = prior
+            .filter(|_| self.prior_translation_weight > 0.0 || self.prior_rotation_weight > 0.0)
+            .map(|p| {
+                let c = (p.translation() - geometry.origin_m) * inv_cell - Vec2::splat(0.5);
+                (c, p.theta)
+            });
+        // Per point, in this level's cell units: w_t is per square metre.
+        let cell_sq = (geometry.cell_m as f64) * (geometry.cell_m as f64);
         for _ in 0..max_iterations {
             iterations += 1;
             last = accumulate(points_in_sensor, grid, t, theta, inv_cell);
-            let Some(mut step) = solve(&last) else { break };
+            let step = match prior_in_cells {
+                Some((prior_t, prior_theta)) if last.count > 0 => {
+                    let n = last.count as f64;
+                    let wt = n * self.prior_translation_weight * cell_sq;
+                    let wr = n * self.prior_rotation_weight;
+                    let mut with_prior = Normal {
+                        h: last.h,
+                        g: last.g,
+                        residual_sum: last.residual_sum,
+                        count: last.count,
+                    };
+                    with_prior.h[0][0] += wt;
+                    with_prior.h[1][1] += wt;
+                    with_prior.h[2][2] += wr;
+                    with_prior.g[0] += wt * (prior_t.x - t.x) as f64;
+                    with_prior.g[1] += wt * (prior_t.y - t.y) as f64;
+                    with_prior.g[2] += wr * wrap_angle(prior_theta - theta) as f64;
+                    solve(&with_prior)
+                }
+                _ => solve(&last),
+            };
+            let Some(mut step) = step else { break };
             step[2] = step[2].clamp(-max_rot, max_rot);
             t += Vec2::new(step[0] as Real, step[1] as Real);
             theta = wrap_angle(theta + step[2] as Real);

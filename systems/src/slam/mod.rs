@@ -313,7 +313,10 @@ impl HectorSlam {
         let Some(pyramid) = self.pyramid.as_mut() else {
             // First usable scan: start the map frame at the first odometry pose.
             let start = odom_pose.unwrap_or(Pose2::IDENTITY);
-            if points < self.config.min_points {
+            let can_seed_unmatched = self.config.map_unmatched_scans
+                && odom_pose.is_some()
+                && !(self.hits_in_sensor.is_empty() && self.clears_in_sensor.is_empty());
+            if points < self.config.min_points && !can_seed_unmatched {
                 self.pose = start;
                 return SlamUpdate {
                     pose: start,
@@ -345,6 +348,8 @@ impl HectorSlam {
 
         if points < self.config.min_points {
             self.pose = prediction;
+            // Mapped at the prediction (dead reckoning) when configured and there is odometry.
+            self.map_update_pending = self.config.map_unmatched_scans && delta.is_some();
             return SlamUpdate {
                 pose: prediction,
                 prediction,
@@ -384,9 +389,12 @@ impl HectorSlam {
                 }
             }
         }
-        let (matched, guess_index) =
-            self.matcher
-                .match_scan_from(&self.match_points_in_sensor, pyramid, &guesses);
+        let (matched, guess_index) = self.matcher.match_scan_from(
+            &self.match_points_in_sensor,
+            pyramid,
+            &guesses,
+            delta.is_some().then_some(prediction),
+        );
         let chosen_guess = guesses[guess_index];
         self.guesses = guesses;
         let alternative = guess_index > 0;
@@ -468,29 +476,35 @@ fn judge_match(
         correction_rad,
     };
     let finite = matched.pose.is_finite() && small.is_finite() && large.is_finite();
-    let too_far = has_odometry
-        && (quality.correction_m > config.max_correction_m
-            || correction_rad.abs() > config.max_correction_rad);
     if !finite
         || large <= 0.0
         || matched.points_in_map < config.min_points
         || matched.mean_residual > config.max_mean_residual
-        || too_far
     {
         return (MatchStatus::Rejected, guess, quality);
     }
-    if has_odometry && small < config.degenerate_eigen_ratio * large {
+    let (status, pose) = if has_odometry && small < config.degenerate_eigen_ratio * large {
         // Keep the correction only along the well-constrained direction.
         let dir = Vec2::new(strong_dir[0] as Real, strong_dir[1] as Real);
         let from_prediction = matched.pose.translation() - prediction.translation();
         let t = prediction.translation() + dir * from_prediction.dot(dir);
-        return (
+        (
             MatchStatus::Degenerate,
             Pose2::new(t.x, t.y, matched.pose.theta),
-            quality,
-        );
+        )
+    } else {
+        (MatchStatus::Matched, matched.pose)
+    };
+    // The correction limit applies to what is kept: a corridor match that slid along the
+    // corridor still corrects the heading and the distance to the walls.
+    let kept_m = (pose.translation() - guess.translation()).length();
+    let kept_rad = wrap_angle(pose.theta - guess.theta);
+    let too_far = has_odometry
+        && (kept_m > config.max_correction_m || kept_rad.abs() > config.max_correction_rad);
+    if too_far {
+        return (MatchStatus::Rejected, guess, quality);
     }
-    (MatchStatus::Matched, matched.pose, quality)
+    (status, pose, quality)
 }
 
 #[cfg(test)]

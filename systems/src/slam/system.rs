@@ -6,9 +6,9 @@ use super::{HectorConfig, HectorSlam, MatchStatus, SlamUpdate};
 use crate::setup::HasPoseEstimator;
 use bevy_ecs::prelude::*;
 use rayon::prelude::*;
-use rove_engine::components::{EstimatedPose, Lidar, Odometry, Robot, SimClock};
+use rove_engine::components::{Body, EstimatedPose, Lidar, Odometry, Robot, SimClock};
 use rove_engine::grid::OccupancyGrid;
-use rove_engine::math::Pose2;
+use rove_engine::math::{Pose2, Real, Vec2};
 use rove_engine::scan::LaserScan;
 use rove_engine::sim::SimSystems;
 
@@ -28,13 +28,39 @@ pub struct SlamState {
     pub map_version: u64,
     /// Scans whose match was degenerate or rejected (fell back to odometry).
     pub poor_matches: u32,
+    /// The last scan with teammates' returns masked out (reused buffer).
+    masked_scan: LaserScan,
 }
 
 impl SlamState {
-    /// SLAM for a robot with `lidar`, using `config` with the range limits set from the LiDAR.
+    /// SLAM for a robot with `lidar`, using `config` with the range limits set from the LiDAR and
+    /// tuned for a simulated LiDAR at its scan rate with odometry that never stalls (see below).
     pub fn new(mut config: HectorConfig, lidar: &Lidar) -> Self {
         config.range_max_m = config.range_max_m.min(lidar.spec.range_max_m);
         config.range_min_m = config.range_min_m.max(lidar.spec.range_min_m);
+        // A short-range LiDAR (3.5 m) would match only hits within 2.5 m with the default 1 m
+        // margin: keep the margin to at most 15% of the range.
+        config.match_range_margin_m = config.match_range_margin_m.min(0.15 * config.range_max_m);
+        // Between two scans the odometry prediction is off by millimetres; a match that moves it
+        // by decimetres has slid along a wall it only half sees. Cap the correction per scan at
+        // what 4 m/s and 4 rad/s of error could do in one scan period (40 Hz: 0.1 m, 0.1 rad).
+        let period_secs = 1.0 / lidar.spec.rate_hz.max(1e-3);
+        config.max_correction_m = config.max_correction_m.min(4.0 * period_secs);
+        config.max_correction_rad = config.max_correction_rad.min(4.0 * period_secs);
+        // The alternative starting guesses guard against odometry that stalls and then jumps (MIT
+        // CSAIL's). Simulated odometry never stalls, and a poor match from a guess turned by
+        // 0.15 rad throws the heading off by that much: match from the odometry prediction only.
+        config.alternative_guess_m = Real::INFINITY;
+        config.alternative_guess_rad = Real::INFINITY;
+        // A short-range LiDAR (Explore-Bench's 3.5 m) often sees one wall or a corridor only:
+        // match against the odometry prediction too (Cartographer's prior terms), so that what
+        // the scan leaves loose does not drag the estimate along. A long-range scan holds the
+        // pose on its own, and there the prior only slows real corrections (office: 0.036 m
+        // RMSE without, 0.064 m with).
+        if config.range_max_m < SHORT_RANGE_LIDAR_M {
+            config.prior_translation_weight = 1.0;
+            config.prior_rotation_weight = 5.0;
+        }
         let slam = HectorSlam::new(config)
             .expect("HectorConfig::default with LiDAR ranges from a validated scene is valid");
         Self {
@@ -44,8 +70,64 @@ impl SlamState {
             grid: None,
             map_version: 0,
             poor_matches: 0,
+            masked_scan: LaserScan::default(),
         }
     }
+}
+
+/// A LiDAR shorter than this, metres, gets the odometry prior in its scan matching (see
+/// [`SlamState::new`]).
+pub const SHORT_RANGE_LIDAR_M: Real = 10.0;
+
+/// Extra margin around a teammate's footprint inside which returns are taken for the teammate,
+/// metres (covers a tick of motion and the estimates' errors).
+pub const TEAMMATE_MASK_MARGIN_M: Real = 0.25;
+
+/// Copies `scan` into `out` with every return that falls on a teammate marked invalid (NaN: not
+/// mapped, not matched, not clearing). `sensor_in_world` is the scanning robot's pose estimate;
+/// `teammates` are the others' estimated poses and half extents. Returns whether any return was
+/// masked. A moving teammate mapped as a wall would otherwise leave trails that close corridors
+/// in the shared map.
+pub fn mask_teammates(
+    scan: &LaserScan,
+    sensor_in_world: &Pose2,
+    teammates: &[(Pose2, Vec2)],
+    out: &mut LaserScan,
+) -> bool {
+    out.clone_from(scan);
+    if teammates.is_empty() {
+        return false;
+    }
+    let reach = scan.range_max_m
+        + teammates
+            .iter()
+            .map(|(_, h)| h.length() + TEAMMATE_MASK_MARGIN_M)
+            .fold(0.0, Real::max);
+    let near: Vec<(Pose2, Vec2)> = teammates
+        .iter()
+        .filter(|(p, _)| (p.translation() - sensor_in_world.translation()).length() <= reach)
+        .map(|(p, h)| (p.inverse(), *h + Vec2::splat(TEAMMATE_MASK_MARGIN_M)))
+        .collect();
+    if near.is_empty() {
+        return false;
+    }
+    let mut masked = false;
+    for (i, range) in out.ranges_m.iter_mut().enumerate() {
+        if !scan.is_hit(i) {
+            continue;
+        }
+        let (sin, cos) = scan.beam_angle_rad(i).sin_cos();
+        let hit_in_world = sensor_in_world.transform_point(Vec2::new(cos, sin) * *range);
+        let on_teammate = near.iter().any(|(world_to_mate, half)| {
+            let local = world_to_mate.transform_point(hit_in_world);
+            local.x.abs() <= half.x && local.y.abs() <= half.y
+        });
+        if on_teammate {
+            *range = Real::NAN;
+            masked = true;
+        }
+    }
+    masked
 }
 
 /// Matches every fresh scan against its robot's map and writes the estimate (the `Estimate`
@@ -57,6 +139,7 @@ pub fn match_scans(
             &Robot,
             &LaserScan,
             &Odometry,
+            &Body,
             &mut SlamState,
             &mut EstimatedPose,
         ),
@@ -64,12 +147,27 @@ pub fn match_scans(
     >,
 ) {
     let now = clock.time_secs();
+    // Where the teammates believe they are (what a team would share), before any moves.
+    let mut team: Vec<(u32, Pose2, Vec2)> = robots
+        .iter()
+        .map(|(robot, _, _, body, _, estimate)| (robot.index, estimate.0, body.0.half_extents_m()))
+        .collect();
+    team.sort_by_key(|t| t.0);
     let mut rows: Vec<_> = robots.iter_mut().collect();
     rows.sort_by_key(|r| r.0.index);
     rows.par_iter_mut()
-        .for_each(|(_, scan, odom, state, estimate)| {
+        .for_each(|(robot, scan, odom, _, state, estimate)| {
             if scan.stamp_secs == now && !scan.ranges_m.is_empty() {
-                let update = state.slam.match_scan(scan, Some(odom.pose));
+                let teammates: Vec<(Pose2, Vec2)> = team
+                    .iter()
+                    .filter(|t| t.0 != robot.index)
+                    .map(|t| (t.1, t.2))
+                    .collect();
+                let state = &mut **state;
+                let mut masked = std::mem::take(&mut state.masked_scan);
+                mask_teammates(scan, &estimate.0, &teammates, &mut masked);
+                let update = state.slam.match_scan(&masked, Some(odom.pose));
+                state.masked_scan = masked;
                 if matches!(
                     update.status,
                     MatchStatus::Degenerate | MatchStatus::Rejected
@@ -122,4 +220,41 @@ pub fn attach_slam(world: &mut World, config: &HectorConfig) {
 pub fn add_slam_systems(schedule: &mut Schedule) {
     schedule.add_systems(match_scans.in_set(SimSystems::Estimate));
     schedule.add_systems(update_maps.in_set(SimSystems::Map));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn returns_on_a_teammate_are_masked_and_the_rest_kept() {
+        // Beams straight ahead and to the left, both hitting at 3 m; a teammate stands 3 m ahead.
+        let scan = LaserScan {
+            angle_min_rad: 0.0,
+            angle_increment_rad: std::f32::consts::FRAC_PI_2,
+            range_min_m: 0.1,
+            range_max_m: 30.0,
+            ranges_m: vec![3.0, 3.0],
+            stamp_secs: 0.0,
+        };
+        let teammate = (Pose2::new(3.3, 0.0, 0.0), Vec2::new(0.49, 0.285));
+        let mut out = LaserScan::default();
+        assert!(mask_teammates(
+            &scan,
+            &Pose2::IDENTITY,
+            &[teammate],
+            &mut out
+        ));
+        assert!(
+            out.ranges_m[0].is_nan(),
+            "the hit on the teammate is dropped"
+        );
+        assert_eq!(out.ranges_m[1], 3.0, "the wall to the left is kept");
+        // Alone, or with a teammate out of reach, the scan is unchanged.
+        assert!(!mask_teammates(&scan, &Pose2::IDENTITY, &[], &mut out));
+        assert_eq!(out, scan);
+        let far = (Pose2::new(100.0, 0.0, 0.0), Vec2::new(0.49, 0.285));
+        assert!(!mask_teammates(&scan, &Pose2::IDENTITY, &[far], &mut out));
+        assert_eq!(out, scan);
+    }
 }

@@ -344,3 +344,49 @@ fn match_then_update_map_equals_update() {
         assert_eq!(a, b, "the two-phase API gives the same results");
     }
 }
+
+/// A scan of `beams` no-return beams over 180 degrees.
+fn empty_scan(beams: usize) -> LaserScan {
+    LaserScan {
+        angle_min_rad: -PI / 2.0,
+        angle_increment_rad: PI / (beams - 1) as Real,
+        range_min_m: 0.0,
+        range_max_m: 30.0,
+        ranges_m: vec![Real::INFINITY; beams],
+        stamp_secs: 0.0,
+    }
+}
+
+#[test]
+fn open_space_beyond_the_lidar_is_mapped_at_the_odometry_pose() {
+    // Nothing within reach (Explore-Bench's 3.5 m LiDAR in a large room): no point to match,
+    // but the no-return beams still clear the space around the robot, at the odometry pose.
+    let mut slam = HectorSlam::new(HectorConfig::default()).expect("valid config");
+    let clear_m = HectorConfig::default().no_return_clear_range_m;
+    let first = slam.update(&empty_scan(181), Some(Pose2::IDENTITY));
+    assert!(first.map_updated, "the first scan seeds the map: {first:?}");
+    let moved = Pose2::new(2.0, 0.0, 0.0);
+    let second = slam.update(&empty_scan(181), Some(moved));
+    assert_eq!(second.status, MatchStatus::TooFewPoints);
+    assert!(second.map_updated, "mapped although unmatched: {second:?}");
+    assert!(
+        (second.pose.x - 2.0).abs() < 1e-6,
+        "follows odometry: {second:?}"
+    );
+    let map = slam.to_occupancy_grid(0.5, 0.5).expect("a map");
+    assert_eq!(
+        map.at_world(Vec2::new(clear_m + 1.0, 0.0)),
+        rove_engine::grid::Occupancy::Free,
+        "cleared from the second pose, beyond the first scan's reach"
+    );
+
+    // Hector's behaviour: such scans are ignored and no map starts.
+    let mut hector = HectorSlam::new(HectorConfig {
+        map_unmatched_scans: false,
+        ..HectorConfig::default()
+    })
+    .expect("valid config");
+    let update = hector.update(&empty_scan(181), Some(Pose2::IDENTITY));
+    assert!(!update.map_updated);
+    assert!(hector.to_occupancy_grid(0.5, 0.5).is_none());
+}
