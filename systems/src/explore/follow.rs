@@ -38,6 +38,11 @@ pub struct FollowConfig {
     pub turn_in_place_exit_rad: Real,
     /// Turn-rate gain on the heading error while turning in place, 1/s. Default 2.5.
     pub heading_gain: Real,
+    /// A turn in place that turns less than [`Self::turn_progress_rad`] in this long is blocked
+    /// and starts a back-off recovery, seconds. Default 1.0.
+    pub turn_stall_secs: f64,
+    /// See [`Self::turn_stall_secs`], radians. Default 0.1.
+    pub turn_progress_rad: Real,
     /// The path is done when the robot is this close to its end, metres. Default 0.2.
     pub goal_tolerance_m: Real,
     /// Distance to the end over which the speed ramps down, metres. Default 0.8.
@@ -85,6 +90,8 @@ impl Default for FollowConfig {
             turn_in_place_rad: 0.9,
             turn_in_place_exit_rad: 0.3,
             heading_gain: 2.5,
+            turn_stall_secs: 1.0,
+            turn_progress_rad: 0.1,
             goal_tolerance_m: 0.2,
             slowdown_m: 0.8,
             min_speed_mps: 0.1,
@@ -111,6 +118,8 @@ pub enum RecoveryKind {
     RotateInPlace,
     /// Reversing a short distance.
     BackOff,
+    /// Creeping forward a short distance (when wedged with the rear against something).
+    CreepForward,
 }
 
 /// What the follower is doing.
@@ -169,6 +178,15 @@ pub struct PathFollower {
     recovery: Option<Recovery>,
     escalation: u32,
     progress_at_recovery_m: Real,
+    /// Where the last recovery started: escalation survives new paths until the robot has
+    /// moved away from there (a robot wedged in one place must not restart at the first step
+    /// with every replan).
+    recovery_anchor_m: Option<Vec2>,
+    /// While turning in place: when and at which heading the turn was last seen to progress.
+    turn_check: Option<(f64, Real)>,
+    /// While turning in place: turn this way (+1 counter-clockwise, -1 clockwise) instead of
+    /// the short way, which was blocked.
+    turn_the_long_way: Option<Real>,
     latched: Option<FollowStatus>,
 }
 
@@ -189,12 +207,16 @@ impl PathFollower {
             recovery: None,
             escalation: 0,
             progress_at_recovery_m: 0.0,
+            recovery_anchor_m: None,
+            turn_check: None,
+            turn_the_long_way: None,
             latched: None,
         }
     }
 
-    /// Starts following `path_m` (world points, first near the robot); resets progress and
-    /// recovery. An empty path makes the follower idle.
+    /// Starts following `path_m` (world points, first near the robot); resets progress and any
+    /// running recovery (the escalation level is kept until the robot has moved away from where
+    /// its last recovery started). An empty path makes the follower idle.
     pub fn set_path(&mut self, path_m: &[Vec2]) {
         self.path.clear();
         self.path.extend_from_slice(path_m);
@@ -213,8 +235,9 @@ impl PathFollower {
         self.last_progress_secs = None;
         self.blocked_since_secs = None;
         self.recovery = None;
-        self.escalation = 0;
         self.progress_at_recovery_m = 0.0;
+        self.turn_check = None;
+        self.turn_the_long_way = None;
         self.latched = None;
     }
 
@@ -367,30 +390,55 @@ impl PathFollower {
         }
     }
 
+    /// Starts the next recovery step. The steps escalate: rotate in place towards the open side;
+    /// then, cycling while the robot is still near where this began, back off, rotate the other
+    /// way, creep forward and give up (replan). A step that cannot move the robot ends early.
+    /// `turn_blocked` skips the first rotation (it is what failed).
     fn start_recovery(
         &mut self,
         now_secs: f64,
         pose: &Pose2,
         scan: Option<&LaserScan>,
+        turn_blocked: bool,
     ) -> FollowStatus {
-        if self.progress_m - self.progress_at_recovery_m > self.config.recovery_reset_m {
+        let position = pose.translation();
+        let moved_away = self
+            .recovery_anchor_m
+            .is_none_or(|a| (position - a).length() > self.config.recovery_reset_m);
+        if moved_away
+            || self.progress_m - self.progress_at_recovery_m > self.config.recovery_reset_m
+        {
             self.escalation = 0;
         }
+        self.recovery_anchor_m = Some(position);
         self.progress_at_recovery_m = self.progress_m;
-        let kind = match self.escalation {
-            0 => RecoveryKind::RotateInPlace,
-            1 => RecoveryKind::BackOff,
+        if turn_blocked && self.escalation == 0 {
+            self.escalation = 1;
+        }
+        // 0: rotate towards the open side; then, cycling while the robot stays here: back off,
+        // rotate the other way, creep forward, give up (replan).
+        let open_side = Self::open_side(scan);
+        let step = if self.escalation == 0 {
+            0
+        } else {
+            1 + (self.escalation - 1) % 4
+        };
+        self.escalation += 1;
+        let (kind, direction) = match step {
+            0 => (RecoveryKind::RotateInPlace, open_side),
+            1 => (RecoveryKind::BackOff, open_side),
+            2 => (RecoveryKind::RotateInPlace, -open_side),
+            3 => (RecoveryKind::CreepForward, open_side),
             _ => {
                 self.latched = Some(FollowStatus::NeedsReplan);
                 return FollowStatus::NeedsReplan;
             }
         };
-        self.escalation += 1;
         self.recovery = Some(Recovery {
             kind,
             start_pose: *pose,
             started_secs: now_secs,
-            direction: Self::open_side(scan),
+            direction,
         });
         FollowStatus::Recovering(kind)
     }
@@ -438,10 +486,20 @@ impl PathFollower {
                 RecoveryKind::RotateInPlace => {
                     wrap_angle(pose.theta - rec.start_pose.theta).abs() >= cfg.recovery_rotate_rad
                 }
-                RecoveryKind::BackOff => {
+                RecoveryKind::BackOff | RecoveryKind::CreepForward => {
                     (position - rec.start_pose.translation()).length() >= cfg.backoff_m
                 }
             };
+            // A step that has not moved the robot at all after a while is blocked too: go on
+            // to the next one at once.
+            let stalled = elapsed > cfg.turn_stall_secs
+                && (position - rec.start_pose.translation()).length() < 0.02
+                && wrap_angle(pose.theta - rec.start_pose.theta).abs() < 0.05;
+            if stalled {
+                self.recovery = None;
+                let status = self.start_recovery(now_secs, pose, scan, true);
+                return self.output(stop, status);
+            }
             if !done && elapsed < cfg.recovery_timeout_secs {
                 let command = match rec.kind {
                     RecoveryKind::RotateInPlace => VelocityCommand {
@@ -450,6 +508,14 @@ impl PathFollower {
                     },
                     RecoveryKind::BackOff => VelocityCommand {
                         v_mps: -cfg.backoff_speed_mps.min(self.model.max_reverse_mps),
+                        omega_rps: 0.0,
+                    },
+                    RecoveryKind::CreepForward => VelocityCommand {
+                        v_mps: if scan.is_none_or(|s| self.clearance_ahead_m(s) > 0.05) {
+                            cfg.backoff_speed_mps
+                        } else {
+                            0.0
+                        },
                         omega_rps: 0.0,
                     },
                 };
@@ -461,7 +527,7 @@ impl PathFollower {
             self.best_progress_m = self.progress_m;
             self.turning_in_place = false;
         } else if now_secs - last_progress > cfg.progress_timeout_secs {
-            let status = self.start_recovery(now_secs, pose, scan);
+            let status = self.start_recovery(now_secs, pose, scan, false);
             return self.output(stop, status);
         }
 
@@ -495,30 +561,58 @@ impl PathFollower {
         } else if alpha.abs() > cfg.turn_in_place_rad {
             self.turning_in_place = true;
         }
-        let max_w = self.model.max_turn_rate_rps;
-        let mut command = if self.turning_in_place {
-            VelocityCommand {
-                v_mps: 0.0,
-                omega_rps: (cfg.heading_gain * alpha).clamp(-max_w, max_w),
+        // A turn in place that does not turn is blocked (a corner of the footprint touches
+        // something, as in a doorway): turn the long way round; if that is blocked too, back
+        // off instead of waiting for the progress timeout.
+        if self.turning_in_place {
+            let (since, theta) = *self.turn_check.get_or_insert((now_secs, pose.theta));
+            if wrap_angle(pose.theta - theta).abs() > cfg.turn_progress_rad {
+                self.turn_check = Some((now_secs, pose.theta));
+            } else if now_secs - since > cfg.turn_stall_secs {
+                self.turn_check = None;
+                if self.turn_the_long_way.is_none() {
+                    self.turn_the_long_way = Some(if alpha >= 0.0 { -1.0 } else { 1.0 });
+                } else {
+                    self.turn_the_long_way = None;
+                    self.turning_in_place = false;
+                    let status = self.start_recovery(now_secs, pose, scan, true);
+                    return self.output(stop, status);
+                }
             }
         } else {
-            let curvature = 2.0 * alpha.sin() / distance;
-            let mut v = self.model.max_speed_mps;
-            if curvature.abs() > 1e-6 {
-                v = v
-                    .min(max_w / curvature.abs())
-                    .min((cfg.max_lateral_accel_mps2 / curvature.abs()).sqrt());
-            }
-            let to_go = remaining.max(to_end_m);
-            v = v.min(self.model.max_speed_mps * (to_go / cfg.slowdown_m).min(1.0));
-            v = v.min((2.0 * 0.8 * self.model.max_accel_mps2 * to_go).sqrt());
-            v *= alpha.cos().max(0.3);
-            v = v.max(cfg.min_speed_mps).min(self.model.max_speed_mps);
-            VelocityCommand {
-                v_mps: v,
-                omega_rps: (v * curvature).clamp(-max_w, max_w),
-            }
-        };
+            self.turn_check = None;
+            self.turn_the_long_way = None;
+        }
+        let max_w = self.model.max_turn_rate_rps;
+        let mut command =
+            if let Some(direction) = self.turn_the_long_way.filter(|_| self.turning_in_place) {
+                VelocityCommand {
+                    v_mps: 0.0,
+                    omega_rps: direction * max_w,
+                }
+            } else if self.turning_in_place {
+                VelocityCommand {
+                    v_mps: 0.0,
+                    omega_rps: (cfg.heading_gain * alpha).clamp(-max_w, max_w),
+                }
+            } else {
+                let curvature = 2.0 * alpha.sin() / distance;
+                let mut v = self.model.max_speed_mps;
+                if curvature.abs() > 1e-6 {
+                    v = v
+                        .min(max_w / curvature.abs())
+                        .min((cfg.max_lateral_accel_mps2 / curvature.abs()).sqrt());
+                }
+                let to_go = remaining.max(to_end_m);
+                v = v.min(self.model.max_speed_mps * (to_go / cfg.slowdown_m).min(1.0));
+                v = v.min((2.0 * 0.8 * self.model.max_accel_mps2 * to_go).sqrt());
+                v *= alpha.cos().max(0.3);
+                v = v.max(cfg.min_speed_mps).min(self.model.max_speed_mps);
+                VelocityCommand {
+                    v_mps: v,
+                    omega_rps: (v * curvature).clamp(-max_w, max_w),
+                }
+            };
 
         // Safety: stop or slow for something close ahead.
         let mut status = FollowStatus::Following;
@@ -538,7 +632,7 @@ impl PathFollower {
             let since = *self.blocked_since_secs.get_or_insert(now_secs);
             if now_secs - since > cfg.blocked_timeout_secs {
                 self.blocked_since_secs = None;
-                let status = self.start_recovery(now_secs, pose, scan);
+                let status = self.start_recovery(now_secs, pose, scan, false);
                 return self.output(stop, status);
             }
         } else {
@@ -737,7 +831,9 @@ mod tests {
             (slow - (0.9 - model.length_m / 2.0)).abs() < 1e-3,
             "clearance from the front: {slow}"
         );
-        // The robot never moves: it escalates through both recoveries to a replan.
+        // The robot never moves: every recovery step stalls at once and it escalates through
+        // them all (rotate to the open side, back off, rotate the other way, creep forward) to a
+        // replan.
         let mut seen = Vec::new();
         let mut t = 0.0;
         while t < 60.0 {
@@ -755,11 +851,49 @@ mod tests {
             vec![
                 FollowStatus::Blocked,
                 FollowStatus::Recovering(RecoveryKind::RotateInPlace),
-                FollowStatus::Blocked,
                 FollowStatus::Recovering(RecoveryKind::BackOff),
-                FollowStatus::Blocked,
+                FollowStatus::Recovering(RecoveryKind::RotateInPlace),
+                FollowStatus::Recovering(RecoveryKind::CreepForward),
                 FollowStatus::NeedsReplan
             ]
+        );
+        // A new path from the same place continues the escalation instead of starting over
+        // with the rotation that already failed.
+        follower.set_path(&[Vec2::ZERO, Vec2::new(5.0, 0.0)]);
+        let mut first_recovery = None;
+        let mut t = 60.0;
+        while t < 120.0 && first_recovery.is_none() {
+            let out = follower.step(t, &pose, BodyVelocity::default(), Some(&scan));
+            if let FollowStatus::Recovering(kind) = out.status {
+                first_recovery = Some(kind);
+            }
+            t += 0.025;
+        }
+        assert_eq!(first_recovery, Some(RecoveryKind::BackOff));
+    }
+
+    #[test]
+    fn a_blocked_turn_in_place_turns_the_long_way_round() {
+        let model = RobotModel::default();
+        let mut follower = PathFollower::new(FollowConfig::default(), model);
+        // The path leads behind the robot's right: the short way is clockwise.
+        follower.set_path(&[Vec2::ZERO, Vec2::new(-0.5, -3.0)]);
+        let pose = Pose2::new(0.0, 0.0, 0.0);
+        let first = follower.step(0.0, &pose, BodyVelocity::default(), None);
+        assert!(
+            first.command.omega_rps < 0.0,
+            "turns clockwise first: {first:?}"
+        );
+        // The robot cannot turn (a doorway): after the stall time it turns counter-clockwise.
+        let mut t = 0.0;
+        let mut last = first;
+        while t < 2.0 * FollowConfig::default().turn_stall_secs {
+            t += 0.025;
+            last = follower.step(t, &pose, BodyVelocity::default(), None);
+        }
+        assert!(
+            last.command.omega_rps > 0.0 && last.command.v_mps == 0.0,
+            "turns the long way: {last:?}"
         );
     }
 }
