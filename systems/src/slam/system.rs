@@ -132,6 +132,10 @@ pub fn mask_teammates(
 
 /// Matches every fresh scan against its robot's map and writes the estimate (the `Estimate`
 /// phase). Robots without a fresh scan dead-reckon from their last SLAM pose.
+#[expect(
+    clippy::type_complexity,
+    reason = "a system's query names the components it touches"
+)]
 pub fn match_scans(
     clock: Res<SimClock>,
     mut robots: Query<
