@@ -31,10 +31,36 @@ pub enum BenchCommand {
         /// Largest robot count to run (1, 16, 256, 1024 up to this).
         #[arg(long, default_value_t = 1024)]
         max_robots: usize,
-        /// Simulated seconds per measurement.
+        /// Simulated seconds per measurement (at least; a row runs on until `min_wall_secs`).
         #[arg(long, default_value_t = 2.0)]
         sim_secs: f64,
+        /// Shortest wall-clock time of a row, seconds: fast rows run more ticks so that a row
+        /// is not a few milliseconds of noise. Default 1.
+        #[arg(long, default_value_t = 1.0)]
+        min_wall_secs: f64,
+        /// Only these robot counts (comma separated); default 1,16,256,1024 up to `max_robots`.
+        #[arg(long, value_delimiter = ',')]
+        robots: Vec<usize>,
+        /// Only these thread counts (comma separated); default 1,2.
+        #[arg(long, value_delimiter = ',', default_values_t = [1usize, 2])]
+        threads: Vec<usize>,
+        /// Which LiDAR rows: `full`, `stage` or `all` (default).
+        #[arg(long, default_value = "all")]
+        lidar: String,
+        /// Skip the sweep-against-parry2d ray casting comparison.
+        #[arg(long)]
+        no_raycast: bool,
     },
+}
+
+/// Which rows of the simulation table to run.
+struct SimRows {
+    robots: Vec<usize>,
+    threads: Vec<usize>,
+    full: bool,
+    stage: bool,
+    sim_secs: f64,
+    min_wall_secs: f64,
 }
 
 /// Runs a benchmark.
@@ -43,7 +69,38 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
         BenchCommand::Sim {
             max_robots,
             sim_secs,
-        } => bench_sim(max_robots, sim_secs),
+            min_wall_secs,
+            robots,
+            threads,
+            lidar,
+            no_raycast,
+        } => {
+            let robots = if robots.is_empty() {
+                [1usize, 16, 256, 1024]
+                    .into_iter()
+                    .filter(|n| *n <= max_robots)
+                    .collect()
+            } else {
+                robots
+            };
+            let (full, stage) = match lidar.as_str() {
+                "all" => (true, true),
+                "full" => (true, false),
+                "stage" => (false, true),
+                other => anyhow::bail!("--lidar {other}: expected full, stage or all"),
+            };
+            if !no_raycast {
+                bench_raycast()?;
+            }
+            bench_sim(&SimRows {
+                robots,
+                threads,
+                full,
+                stage,
+                sim_secs,
+                min_wall_secs,
+            })
+        }
     }
 }
 
@@ -157,6 +214,7 @@ fn measure_sim(
     lidar: LidarSpec,
     threads: usize,
     sim_secs: f64,
+    min_wall_secs: f64,
 ) -> Result<SimMeasurement> {
     let loaded = tiled_office(robots, lidar)?;
     let pool = rayon::ThreadPoolBuilder::new()
@@ -187,11 +245,15 @@ fn measure_sim(
         for _ in 0..10 {
             run.sim.step();
         }
-        let ticks = (sim_secs / dt).ceil() as u64;
+        let batch = (sim_secs / dt).ceil() as u64;
         let start_tick = run.sim.clock().tick;
         let started = Instant::now();
-        for _ in 0..ticks {
-            run.sim.step();
+        let mut ticks = 0;
+        while ticks == 0 || started.elapsed().as_secs_f64() < min_wall_secs {
+            for _ in 0..batch {
+                run.sim.step();
+            }
+            ticks += batch;
         }
         let wall = started.elapsed().as_secs_f64();
         let firing_ticks = (start_tick..start_tick + ticks)
@@ -287,11 +349,10 @@ fn bench_raycast() -> Result<()> {
     Ok(())
 }
 
-fn bench_sim(max_robots: usize, sim_secs: f64) -> Result<()> {
+fn bench_sim(rows: &SimRows) -> Result<()> {
     if cfg!(debug_assertions) {
         println!("warning: this is a debug build; build with --release for meaningful numbers");
     }
-    bench_raycast()?;
     let full = LidarSpec::default();
     let stage = LidarSpec {
         angle_min_deg: -90.0,
@@ -303,22 +364,21 @@ fn bench_sim(max_robots: usize, sim_secs: f64) -> Result<()> {
     };
     println!();
     println!(
-        "full simulation (LiDAR + motion + collisions + odometry), robots wandering, {sim_secs} s simulated per row:"
+        "full simulation (LiDAR + motion + collisions + odometry), robots wandering, at least {} s simulated and {} s wall time per row:",
+        rows.sim_secs, rows.min_wall_secs
     );
     println!(
         "{:<34} {:>7} {:>8} {:>14} {:>18} {:>14}",
         "lidar", "robots", "threads", "M rays/s", "robot-ticks/s", "x real time"
     );
-    for (label, lidar) in [
-        ("full 1081 beams 30 m 40 Hz", full),
-        ("Stage 180 beams 8 m 10 Hz", stage),
-    ] {
-        for robots in [1usize, 16, 256, 1024]
-            .into_iter()
-            .filter(|n| *n <= max_robots)
-        {
-            for threads in [1usize, 2] {
-                let m = measure_sim(robots, lidar, threads, sim_secs)?;
+    let lidars = [
+        ("full 1081 beams 30 m 40 Hz", full, rows.full),
+        ("Stage 180 beams 8 m 10 Hz", stage, rows.stage),
+    ];
+    for (label, lidar, _) in lidars.into_iter().filter(|l| l.2) {
+        for &robots in &rows.robots {
+            for &threads in &rows.threads {
+                let m = measure_sim(robots, lidar, threads, rows.sim_secs, rows.min_wall_secs)?;
                 println!(
                     "{:<34} {:>7} {:>8} {:>14.1} {:>18.0} {:>14.1}",
                     label,
