@@ -132,6 +132,8 @@ pub struct StaticWorld {
     bins_h: usize,
     bin_start: Vec<u32>,
     bin_items: Vec<u32>,
+    /// The lowest bin (x, y) of each segment's bounding box, to report a segment once only.
+    segment_bin_lo: Vec<(u32, u32)>,
     /// Lower-left corner of the bounds of all walls, metres.
     pub min_m: Vec2,
     /// Upper-right corner of the bounds of all walls, metres.
@@ -202,6 +204,13 @@ impl StaticWorld {
             counts[i] += counts[i - 1];
         }
         let bin_start = counts.clone();
+        let segment_bin_lo = segments
+            .iter()
+            .map(|s| {
+                let (x0, y0, _, _) = bin_range(s);
+                (x0 as u32, y0 as u32)
+            })
+            .collect();
         let mut fill = counts;
         let mut bin_items = vec![0u32; *bin_start.last().unwrap_or(&0) as usize];
         for (i, s) in segments.iter().enumerate() {
@@ -222,6 +231,7 @@ impl StaticWorld {
             bins_h,
             bin_start,
             bin_items,
+            segment_bin_lo,
             min_m,
             max_m,
         }
@@ -260,6 +270,49 @@ impl StaticWorld {
         }
         out.sort_unstable();
         out.dedup();
+    }
+
+    /// Calls `visit` once for each segment whose bins overlap the square of half side
+    /// `radius_m` around `center`, in bin order (not sorted). A segment listed in several bins
+    /// of the square is reported only from the lowest of them, so nothing is deduplicated.
+    pub fn for_each_segment_near(
+        &self,
+        center: Vec2,
+        radius_m: Real,
+        mut visit: impl FnMut(&Segment),
+    ) {
+        if self.segments.is_empty() {
+            return;
+        }
+        let lo = ((center - Vec2::splat(radius_m) - self.bins_origin) / BIN_M).floor();
+        let hi = ((center + Vec2::splat(radius_m) - self.bins_origin) / BIN_M).floor();
+        if hi.x < 0.0 || hi.y < 0.0 || !(lo.is_finite() && hi.is_finite()) {
+            return;
+        }
+        let x0 = lo.x.max(0.0) as usize;
+        let y0 = lo.y.max(0.0) as usize;
+        let x1 = (hi.x as usize).min(self.bins_w - 1);
+        let y1 = (hi.y as usize).min(self.bins_h - 1);
+        if x0 > x1 || y0 > y1 {
+            return;
+        }
+        if (x1 - x0 + 1) * (y1 - y0 + 1) >= self.bins_w * self.bins_h {
+            self.segments.iter().for_each(visit);
+            return;
+        }
+        for by in y0..=y1 {
+            for bx in x0..=x1 {
+                let b = by * self.bins_w + bx;
+                let items =
+                    &self.bin_items[self.bin_start[b] as usize..self.bin_start[b + 1] as usize];
+                for &i in items {
+                    let (sx, sy) = self.segment_bin_lo[i as usize];
+                    if (sx as usize).max(x0) == bx && (sy as usize).max(y0) == by {
+                        visit(&self.segments[i as usize]);
+                    }
+                }
+            }
+        }
     }
 
     /// True when a rectangle of half extents `half_extents_m` at `pose` touches a wall.
@@ -420,18 +473,86 @@ impl BeamPattern {
     }
 }
 
+/// Beams per block of the coarse depth bound used to cull hidden segments.
+const BLOCK_BEAMS: usize = 32;
+
+/// Angular margin around a segment's ends, radians: beams this close to an end (or beyond it)
+/// get the exact ray-segment test, the beams strictly between get the fast one (range only).
+/// It covers the error of [`fast_atan2`] (below 1e-5 rad) and the f32 rounding of angles up to
+/// a full turn (about 5e-7 rad) with a wide safety factor.
+const END_MARGIN_RAD: Real = 1e-4;
+
 /// Reusable buffers for [`cast_scan`], one per worker thread.
 #[derive(Default, Debug)]
 pub struct ScanScratch {
-    near: Vec<u32>,
-    dirs_in_world: Vec<Vec2>,
+    candidates: Vec<Candidate>,
+    block_max_m: Vec<Real>,
+    block_dirty: Vec<bool>,
+}
+
+/// A segment in range of the sensor, in the sensor frame.
+#[derive(Clone, Copy, Debug)]
+struct Candidate {
+    /// Distance from the sensor to the closest point of the segment, metres.
+    dist_m: Real,
+    /// First end point, sensor frame.
+    ra: Vec2,
+    /// From the first end point to the second.
+    e: Vec2,
+    /// Start of the angular span, counter-clockwise from the first beam, in `[0, TAU)`.
+    start_rad: Real,
+    /// Width of the angular span, radians (below half a turn).
+    span_rad: Real,
+}
+
+/// `atan2(y, x)` by a degree-11 odd polynomial on the first octant, error below 1e-5 rad
+/// (checked by a test); 0 at the origin. The sweep only uses it to choose which beams to test,
+/// with [`END_MARGIN_RAD`] of slack, so the ranges stay exact.
+#[inline]
+pub fn fast_atan2(y: Real, x: Real) -> Real {
+    use core::f32::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    let (num, den) = if ay > ax { (ax, ay) } else { (ay, ax) };
+    if den == 0.0 {
+        return 0.0;
+    }
+    let z = num / den;
+    let z2 = z * z;
+    let mut r = z
+        * (0.999_977_26
+            + z2 * (-0.332_623_47
+                + z2 * (0.193_543_46
+                    + z2 * (-0.116_432_87 + z2 * (0.052_653_32 + z2 * -0.011_721_20)))));
+    if ay > ax {
+        r = FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = PI - r;
+    }
+    if y < 0.0 { -r } else { r }
+}
+
+/// `floor` for values well inside the `i32` range (no libm call on baseline x86-64).
+#[inline]
+fn floor_i32(x: Real) -> i32 {
+    let i = x as i32;
+    if (i as Real) > x { i - 1 } else { i }
+}
+
+/// `ceil` for values well inside the `i32` range.
+#[inline]
+fn ceil_i32(x: Real) -> i32 {
+    let i = x as i32;
+    if (i as Real) < x { i + 1 } else { i }
 }
 
 /// Casts every beam of `pattern` from `world_from_sensor` against the static walls plus
 /// `extra` segments (other robots), writing the range to the first hit into `ranges_m`
 /// (`INFINITY` when nothing lies within `range_max_m`). Exact, by an angular sweep: each
 /// segment in range is projected onto the beam angles it subtends and intersected with just
-/// those beams (a 1D depth buffer).
+/// those beams (a 1D depth buffer). Segments are taken nearest first, and one whose beams are
+/// all already closer than the segment's nearest point (by a per-block bound on the depth
+/// buffer) is skipped: the culling never changes a range.
 pub fn cast_scan(
     world: &StaticWorld,
     extra: &[Segment],
@@ -441,34 +562,150 @@ pub fn cast_scan(
     scratch: &mut ScanScratch,
     ranges_m: &mut Vec<Real>,
 ) {
+    use core::f32::consts::{PI, TAU};
     let n = pattern.len();
+    // Start just beyond the range so that a hit at exactly `range_max_m` still counts.
+    let far_m = range_max_m.next_up();
     ranges_m.clear();
-    ranges_m.resize(n, Real::INFINITY);
+    ranges_m.resize(n, far_m);
     if n == 0 {
         return;
     }
     let origin = world_from_sensor.translation();
-    scratch.dirs_in_world.clear();
-    scratch.dirs_in_world.extend(
-        pattern
-            .dirs_in_sensor
-            .iter()
-            .map(|d| world_from_sensor.rotate_vector(*d)),
-    );
-    world.segments_near(origin, range_max_m, &mut scratch.near);
-    let sweep = Sweep {
-        origin,
-        base_angle: world_from_sensor.theta + pattern.angle_min_rad,
-        inc: pattern.angle_increment_rad,
-        range_max_m,
-        dirs: &scratch.dirs_in_world,
+    let (sin, cos) = world_from_sensor.theta.sin_cos();
+    let to_sensor = |p: Vec2| {
+        let d = p - origin;
+        Vec2::new(cos * d.x + sin * d.y, cos * d.y - sin * d.x)
     };
+    // The first beam's angle, wrapped into [-PI, PI] so that two corrections wrap any
+    // endpoint angle (in [-PI, PI]) into [0, TAU).
+    let base_rad = (pattern.angle_min_rad + PI).rem_euclid(TAU) - PI;
+    let range2 = range_max_m * range_max_m;
+    let candidates = &mut scratch.candidates;
+    candidates.clear();
+    let mut consider = |s: &Segment| {
+        let ra = to_sensor(s.a);
+        let rb = to_sensor(s.b);
+        let e = rb - ra;
+        let len2 = e.length_squared();
+        let t = if len2 > 0.0 {
+            (-ra.dot(e) / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let dist2 = (ra + e * t).length_squared();
+        if dist2 > range2 {
+            return; // Range culling: the whole segment is out of range.
+        }
+        let cross_ab = ra.perp_dot(rb);
+        if cross_ab.abs() < 1e-12 {
+            return; // The segment points at the sensor: it is seen edge-on.
+        }
+        let (mut ang_a, mut ang_b) = (fast_atan2(ra.y, ra.x), fast_atan2(rb.y, rb.x));
+        if cross_ab < 0.0 {
+            core::mem::swap(&mut ang_a, &mut ang_b);
+        }
+        // Now the segment spans counter-clockwise from ang_a to ang_b (less than half a turn).
+        let mut start_rad = ang_a - base_rad;
+        if start_rad < 0.0 {
+            start_rad += TAU;
+        }
+        if start_rad < 0.0 {
+            start_rad += TAU;
+        }
+        if start_rad >= TAU {
+            start_rad -= TAU;
+        }
+        let mut span_rad = ang_b - ang_a;
+        if span_rad < 0.0 {
+            span_rad += TAU;
+        }
+        candidates.push(Candidate {
+            dist_m: dist2.sqrt(),
+            ra,
+            e,
+            start_rad,
+            span_rad,
+        });
+    };
+    world.for_each_segment_near(origin, range_max_m, |s| consider(s));
+    extra.iter().for_each(consider);
+    // Nearest first, so that near walls hide far ones before those are visited. (The order
+    // never changes a range, only how much is culled.)
+    candidates.sort_unstable_by(|a, b| a.dist_m.total_cmp(&b.dist_m));
+    let dirs = &pattern.dirs_in_sensor[..];
     let depth = &mut ranges_m[..];
-    for &i in &scratch.near {
-        sweep.add_segment(&world.segments[i as usize], depth);
-    }
-    for s in extra {
-        sweep.add_segment(s, depth);
+    let inc = pattern.angle_increment_rad;
+    if !(inc > 0.0) || n == 1 {
+        // All beams share one direction: test every beam of every candidate exactly.
+        for c in candidates.iter() {
+            for i in 0..n {
+                exact_hit(c.ra, c.e, dirs[i], &mut depth[i]);
+            }
+        }
+    } else {
+        let blocks = n.div_ceil(BLOCK_BEAMS);
+        scratch.block_max_m.clear();
+        scratch.block_max_m.resize(blocks, far_m);
+        scratch.block_dirty.clear();
+        scratch.block_dirty.resize(blocks, false);
+        let inv_inc = 1.0 / inc;
+        let last = n as i32 - 1;
+        for c in candidates.iter() {
+            // The beams of the span, in up to three copies of it a turn apart (a span across
+            // the seam of a full circle). Each as (exact from, fast from, fast to, exact to).
+            let mut runs = [(0usize, 0usize, 0usize, 0usize); 3];
+            let mut run_count = 0;
+            for shift in [-TAU, 0.0, TAU] {
+                let lo = c.start_rad + shift;
+                let hi = lo + c.span_rad;
+                let i0 = floor_i32((lo - END_MARGIN_RAD) * inv_inc).max(0);
+                let i1 = ceil_i32((hi + END_MARGIN_RAD) * inv_inc).min(last);
+                if i0 > i1 {
+                    continue;
+                }
+                let j0 = ceil_i32((lo + END_MARGIN_RAD) * inv_inc).max(i0);
+                let j1 = floor_i32((hi - END_MARGIN_RAD) * inv_inc).min(i1);
+                let (j0, j1) = if j0 <= j1 {
+                    (j0, j1 + 1)
+                } else {
+                    (i1 + 1, i1 + 1)
+                };
+                runs[run_count] = (i0 as usize, j0 as usize, j1 as usize, i1 as usize + 1);
+                run_count += 1;
+            }
+            let runs = &runs[..run_count];
+            // Occlusion culling: skip when every beam of the span is already closer.
+            let mut visible = false;
+            for &(i0, _, _, i1) in runs {
+                for b in i0 / BLOCK_BEAMS..=(i1 - 1) / BLOCK_BEAMS {
+                    if scratch.block_dirty[b] {
+                        let beams = &depth[b * BLOCK_BEAMS..((b + 1) * BLOCK_BEAMS).min(n)];
+                        scratch.block_max_m[b] = beams.iter().copied().fold(0.0, Real::max);
+                        scratch.block_dirty[b] = false;
+                    }
+                    visible |= scratch.block_max_m[b] > c.dist_m;
+                }
+            }
+            if !visible {
+                continue;
+            }
+            let num = c.ra.perp_dot(c.e);
+            for &(i0, j0, j1, i1) in runs {
+                for i in (i0..j0).chain(j1..i1) {
+                    exact_hit(c.ra, c.e, dirs[i], &mut depth[i]);
+                }
+                // Strictly inside the span: every beam meets the segment, only the range
+                // decides (a loop the compiler vectorises).
+                for (d, r) in dirs[j0..j1].iter().zip(&mut depth[j0..j1]) {
+                    let t = num / d.perp_dot(c.e);
+                    *r = if t > 0.0 && t < *r { t } else { *r };
+                }
+                for b in i0 / BLOCK_BEAMS..=(i1 - 1) / BLOCK_BEAMS {
+                    scratch.block_dirty[b] = true;
+                }
+            }
+        }
     }
     for r in depth.iter_mut() {
         if *r > range_max_m {
@@ -477,79 +714,19 @@ pub fn cast_scan(
     }
 }
 
-struct Sweep<'a> {
-    origin: Vec2,
-    base_angle: Real,
-    inc: Real,
-    range_max_m: Real,
-    dirs: &'a [Vec2],
-}
-
-impl Sweep<'_> {
-    #[inline]
-    fn add_segment(&self, s: &Segment, depth: &mut [Real]) {
-        use core::f32::consts::TAU;
-        let ra = s.a - self.origin;
-        let rb = s.b - self.origin;
-        let e = rb - ra;
-        // Range culling: skip segments entirely out of range.
-        let len2 = e.length_squared();
-        let t = (-ra.dot(e) / len2).clamp(0.0, 1.0);
-        if (ra + e * t).length_squared() > self.range_max_m * self.range_max_m {
-            return;
-        }
-        let cross_ab = ra.perp_dot(rb);
-        if cross_ab.abs() < 1e-12 {
-            return; // The segment points at the sensor: it is seen edge-on.
-        }
-        let n = depth.len();
-        let mut ang_a = (ra.y.atan2(ra.x) - self.base_angle).rem_euclid(TAU);
-        let mut ang_b = (rb.y.atan2(rb.x) - self.base_angle).rem_euclid(TAU);
-        if cross_ab < 0.0 {
-            core::mem::swap(&mut ang_a, &mut ang_b);
-        }
-        // Now the segment spans counter-clockwise from ang_a to ang_b (less than half a turn).
-        let mut span = ang_b - ang_a;
-        if span < 0.0 {
-            span += TAU;
-        }
-        let mut visit = |lo: Real, hi: Real| {
-            if self.inc <= 0.0 {
-                if lo <= 0.0 && hi >= 0.0 {
-                    self.hit(0, ra, e, depth);
-                }
-                return;
-            }
-            // One beam of slack on both sides; the exact test below decides.
-            let i0 = ((lo / self.inc).floor() as i64 - 1).max(0);
-            let i1 = ((hi / self.inc).ceil() as i64 + 1).min(n as i64 - 1);
-            for i in i0..=i1 {
-                self.hit(i as usize, ra, e, depth);
-            }
-        };
-        let end = ang_a + span;
-        visit(ang_a, end.min(TAU));
-        if end > TAU {
-            visit(0.0, end - TAU);
-        } else if ang_a < self.inc {
-            // Near the seam the slack beam below zero wraps to the top of the circle.
-            visit(TAU - self.inc, TAU);
-        }
+/// The exact ray-segment test of one beam: lowers `depth_m` to the hit distance when the beam
+/// along `dir` meets the segment `ra + u e` (`u` in `[0, 1]`, with 1e-6 of slack) closer.
+#[inline]
+fn exact_hit(ra: Vec2, e: Vec2, dir: Vec2, depth_m: &mut Real) {
+    let denom = dir.perp_dot(e);
+    if denom.abs() < 1e-12 {
+        return;
     }
-
-    #[inline]
-    fn hit(&self, i: usize, ra: Vec2, e: Vec2, depth: &mut [Real]) {
-        let d = self.dirs[i];
-        let denom = d.perp_dot(e);
-        if denom.abs() < 1e-12 {
-            return;
-        }
-        // origin + t d = a + u e  =>  t = (ra x e) / (d x e), u = (ra x d) / (d x e)
-        let t = ra.perp_dot(e) / denom;
-        let u = ra.perp_dot(d) / denom;
-        if t > 0.0 && (-1e-6..=1.0 + 1e-6).contains(&u) && t < depth[i] {
-            depth[i] = t;
-        }
+    // origin + t d = a + u e  =>  t = (ra x e) / (d x e), u = (ra x d) / (d x e)
+    let t = ra.perp_dot(e) / denom;
+    let u = ra.perp_dot(dir) / denom;
+    if t > 0.0 && (-1e-6..=1.0 + 1e-6).contains(&u) && t < *depth_m {
+        *depth_m = t;
     }
 }
 
@@ -598,6 +775,110 @@ mod tests {
                 assert!(
                     (r - reference).abs() < 1e-3,
                     "pose {k} beam {i}: sweep {r} parry {reference}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn fast_atan2_is_within_its_error_bound() {
+        let mut worst = 0.0f64;
+        for i in 0..20_000 {
+            let a = i as f64 / 20_000.0 * std::f64::consts::TAU - std::f64::consts::PI;
+            for r in [1e-3f64, 0.7, 31.0] {
+                let (y, x) = ((a.sin() * r) as Real, (a.cos() * r) as Real);
+                let reference = (y as f64).atan2(x as f64);
+                let mut err = (fast_atan2(y, x) as f64 - reference).abs();
+                if err > std::f64::consts::PI {
+                    err = std::f64::consts::TAU - err; // -PI and PI are the same direction
+                }
+                worst = worst.max(err);
+            }
+        }
+        assert!(worst < 1e-5, "fast_atan2 error {worst:e} rad");
+        assert_eq!(fast_atan2(0.0, 0.0), 0.0);
+    }
+
+    /// The range of every beam by testing every segment exactly (no culling, no fast path),
+    /// in the same sensor frame as `cast_scan`.
+    fn brute_force_scan(
+        segments: &[Segment],
+        pose: &Pose2,
+        pattern: &BeamPattern,
+        range_max_m: Real,
+    ) -> Vec<Real> {
+        let origin = pose.translation();
+        let (sin, cos) = pose.theta.sin_cos();
+        let to_sensor = |p: Vec2| {
+            let d = p - origin;
+            Vec2::new(cos * d.x + sin * d.y, cos * d.y - sin * d.x)
+        };
+        pattern
+            .dirs_in_sensor
+            .iter()
+            .map(|d| {
+                let mut r = range_max_m.next_up();
+                for s in segments {
+                    let ra = to_sensor(s.a);
+                    let rb = to_sensor(s.b);
+                    if ra.perp_dot(rb).abs() >= 1e-12 {
+                        exact_hit(ra, rb - ra, *d, &mut r);
+                    }
+                }
+                if r > range_max_m { Real::INFINITY } else { r }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn sweep_equals_brute_force_bit_for_bit() {
+        // Random clutter (many hidden segments, so the culling is exercised), full circles
+        // (the seam) and narrow patterns.
+        let mut rng = crate::rng::RngStream::from_seed(11);
+        let mut u = |lo: f64, hi: f64| rng.uniform_range(lo, hi) as Real;
+        let mut segs = square_room(12.0).segments().to_vec();
+        for _ in 0..300 {
+            let a = Vec2::new(u(-12.0, 12.0), u(-12.0, 12.0));
+            let b = a + Vec2::new(u(-2.0, 2.0), u(-2.0, 2.0));
+            segs.push(Segment::new(a, b));
+        }
+        let extra: Vec<Segment> = (0..20)
+            .flat_map(|_| {
+                let pose = Pose2::new(u(-10.0, 10.0), u(-10.0, 10.0), u(-3.2, 3.2));
+                rectangle_segments(&pose, Vec2::new(0.5, 0.3))
+            })
+            .collect();
+        let world = StaticWorld::new(segs.clone());
+        let mut all = world.segments().to_vec();
+        all.extend(&extra);
+        let patterns = [
+            BeamPattern::new(-135f32.to_radians(), 135f32.to_radians(), 1081),
+            BeamPattern::new(-PI, PI, 720),
+            BeamPattern::new(0.0, core::f32::consts::TAU * 719.0 / 720.0, 720),
+            BeamPattern::new(-0.1, 0.1, 7),
+            BeamPattern::new(0.3, 0.3, 1),
+        ];
+        let mut scratch = ScanScratch::default();
+        let mut ranges = Vec::new();
+        for k in 0..60 {
+            let pose = Pose2::new(u(-11.0, 11.0), u(-11.0, 11.0), u(-7.0, 7.0));
+            let pattern = &patterns[k % patterns.len()];
+            let range = [30.0, 8.0, 3.5][k % 3];
+            cast_scan(
+                &world,
+                &extra,
+                &pose,
+                pattern,
+                range,
+                &mut scratch,
+                &mut ranges,
+            );
+            let reference = brute_force_scan(&all, &pose, pattern, range);
+            for (i, (r, b)) in ranges.iter().zip(&reference).enumerate() {
+                assert_eq!(
+                    r.to_bits(),
+                    b.to_bits(),
+                    "case {k} beam {i}: sweep {r} exact {b}"
                 );
             }
         }
