@@ -9,4 +9,5 @@ pub mod rng;
 pub mod scan;
 pub mod scene;
 pub mod sim;
+pub mod spatial;
 pub mod world;

@@ -5,6 +5,7 @@
 //! could change between versions and silently change every recorded run.
 
 use bevy_ecs::component::Component;
+use std::sync::LazyLock;
 
 /// What a stream is used for; each purpose of each robot gets its own independent stream.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -24,7 +25,6 @@ pub enum StreamPurpose {
 #[derive(Component, Clone, Debug, PartialEq, Eq)]
 pub struct RngStream {
     state: [u64; 4],
-    spare_normal: Option<u64>,
 }
 
 fn splitmix64(state: &mut u64) -> u64 {
@@ -45,10 +45,7 @@ impl RngStream {
             splitmix64(&mut sm),
             splitmix64(&mut sm),
         ];
-        Self {
-            state,
-            spare_normal: None,
-        }
+        Self { state }
     }
 
     /// The stream for one purpose of one robot of a scene run with `scene_seed`.
@@ -86,19 +83,82 @@ impl RngStream {
         lo + (hi - lo) * self.uniform()
     }
 
-    /// A standard normal sample (Box-Muller, the spare sample is kept for the next call).
+    /// Uniform in `(0, 1]`.
+    #[inline]
+    fn uniform_open_low(&mut self) -> f64 {
+        1.0 - self.uniform()
+    }
+
+    /// A standard normal sample, exact, by Marsaglia and Tsang's ziggurat with 256 layers (as
+    /// `rand_distr` does it): one 64-bit draw and a table look-up for about 99% of the samples,
+    /// no logarithm or sine.
+    #[inline]
     pub fn normal(&mut self) -> f64 {
-        if let Some(bits) = self.spare_normal.take() {
-            return f64::from_bits(bits);
+        let zig = &*ZIGGURAT;
+        loop {
+            let bits = self.next_u64();
+            let layer = (bits & 0xff) as usize;
+            // 52 bits (independent of the layer's 8) as a uniform in [0, 1), then (-1, 1).
+            let f = (bits >> 12) as f64 * (1.0 / (1u64 << 52) as f64);
+            let u = 2.0 * f - 1.0;
+            let x = u * zig.x[layer];
+            if x.abs() < zig.x[layer + 1] {
+                return x; // Inside the layer's rectangle that lies wholly under the curve.
+            }
+            if layer == 0 {
+                return self.normal_tail(u < 0.0);
+            }
+            let y = zig.f[layer + 1] + (zig.f[layer] - zig.f[layer + 1]) * self.uniform();
+            if y < (-0.5 * x * x).exp() {
+                return x;
+            }
         }
-        let u1 = 1.0 - self.uniform(); // (0, 1]
-        let u2 = self.uniform();
-        let radius = (-2.0 * u1.ln()).sqrt();
-        let (s, c) = (core::f64::consts::TAU * u2).sin_cos();
-        self.spare_normal = Some((radius * s).to_bits());
-        radius * c
+    }
+
+    /// A sample of the normal tail beyond `ZIGGURAT_R` (Marsaglia's method), negated when
+    /// `negative`.
+    #[cold]
+    fn normal_tail(&mut self, negative: bool) -> f64 {
+        loop {
+            let x = self.uniform_open_low().ln() / ZIGGURAT_R;
+            let y = self.uniform_open_low().ln();
+            if -2.0 * y >= x * x {
+                return if negative {
+                    x - ZIGGURAT_R
+                } else {
+                    ZIGGURAT_R - x
+                };
+            }
+        }
     }
 }
+
+/// Where the ziggurat's base layer meets the tail (256 layers).
+const ZIGGURAT_R: f64 = 3.654_152_885_361_009;
+
+/// The area of each ziggurat layer under `exp(-x^2 / 2)` (256 layers).
+const ZIGGURAT_V: f64 = 0.004_928_673_233_99;
+
+/// Layer edges `x[i]` (decreasing, `x[0]` the base layer's equivalent width, `x[1] = R`,
+/// `x[256] = 0`) and `f[i] = exp(-x[i]^2 / 2)`.
+struct Ziggurat {
+    x: [f64; 257],
+    f: [f64; 257],
+}
+
+/// The tables, built once from the layer recurrence (the same on every thread).
+static ZIGGURAT: LazyLock<Ziggurat> = LazyLock::new(|| {
+    let pdf = |x: f64| (-0.5 * x * x).exp();
+    let mut x = [0.0; 257];
+    x[0] = ZIGGURAT_V / pdf(ZIGGURAT_R);
+    x[1] = ZIGGURAT_R;
+    for i in 2..256 {
+        x[i] = (-2.0 * (ZIGGURAT_V / x[i - 1] + pdf(x[i - 1])).ln()).sqrt();
+    }
+    x[256] = 0.0;
+    let f = x.map(pdf);
+    Ziggurat { x, f }
+});
 
 #[cfg(test)]
 mod tests {
@@ -128,5 +188,35 @@ mod tests {
         let var = samples.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64;
         assert!(mean.abs() < 0.01, "mean {mean}");
         assert!((var - 1.0).abs() < 0.02, "variance {var}");
+        // The shape, not just two moments: the fraction below a few points of the CDF, and the
+        // tail beyond the ziggurat's base layer.
+        for (z, cdf) in [
+            (-3.0, 0.001_35),
+            (-1.5, 0.066_81),
+            (-0.5, 0.308_54),
+            (0.0, 0.5),
+            (1.0, 0.841_34),
+            (2.0, 0.977_25),
+        ] {
+            let below = samples.iter().filter(|x| **x < z).count() as f64 / n as f64;
+            assert!(
+                (below - cdf).abs() < 4.0 * (cdf * (1.0 - cdf) / n as f64).sqrt() + 1e-4,
+                "P(x < {z}) = {below}, expected {cdf}"
+            );
+        }
+        let tail = samples.iter().filter(|x| x.abs() > ZIGGURAT_R).count() as f64 / n as f64;
+        assert!((tail - 2.58e-4).abs() < 1.5e-4, "tail beyond R: {tail}");
+    }
+
+    #[test]
+    fn ziggurat_layers_close_at_zero() {
+        let zig = &*ZIGGURAT;
+        // The recurrence ends near 0 at layer 255 when R and V belong together.
+        let top_area = zig.x[255] * (1.0 - zig.f[255]);
+        assert!(
+            (top_area - ZIGGURAT_V).abs() < 1e-6 * ZIGGURAT_V + 1e-9,
+            "top layer area {top_area} vs {ZIGGURAT_V}"
+        );
+        assert!(zig.x.windows(2).all(|w| w[0] > w[1]), "edges decrease");
     }
 }

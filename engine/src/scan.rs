@@ -36,6 +36,31 @@ impl LaserScan {
         self.angle_min_rad + self.angle_increment_rad * beam_index as Real
     }
 
+    /// The beams whose angle lies strictly within `limit_rad` of straight ahead, exactly those
+    /// with `beam_angle_rad(i).abs() < limit_rad` (they are contiguous: the angles are
+    /// monotonic in the index), found by bisection rather than by visiting every beam.
+    pub fn beams_within_rad(&self, limit_rad: Real) -> core::ops::Range<usize> {
+        let n = self.ranges_m.len();
+        let inside = |i: usize| self.beam_angle_rad(i).abs() < limit_rad;
+        if self.angle_increment_rad < 0.0 {
+            let lo = (0..n).find(|&i| inside(i)).unwrap_or(n);
+            let hi = (lo..n).find(|&i| !inside(i)).unwrap_or(n);
+            return lo..hi;
+        }
+        // The first index for which `beyond` holds, for a predicate false then true.
+        let partition = |beyond: &dyn Fn(usize) -> bool| {
+            let (mut lo, mut hi) = (0, n);
+            while lo < hi {
+                let mid = (lo + hi) / 2;
+                if beyond(mid) { hi = mid } else { lo = mid + 1 }
+            }
+            lo
+        };
+        let lo = partition(&|i| self.beam_angle_rad(i) > -limit_rad);
+        let hi = partition(&|i| self.beam_angle_rad(i) >= limit_rad);
+        lo..hi.max(lo)
+    }
+
     /// True when beam `beam_index` returned a valid range.
     #[inline]
     pub fn is_hit(&self, beam_index: usize) -> bool {
@@ -51,5 +76,36 @@ impl LaserScan {
                 let (s, c) = self.beam_angle_rad(i).sin_cos();
                 Vec2::new(c, s) * self.ranges_m[i]
             })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn beams_within_match_the_angle_filter() {
+        for (angle_min_rad, inc, beams) in [
+            (-2.356_194_5, 0.004_363_323, 1081usize),
+            (-1.570_796_4, 0.017_453_292, 180),
+            (0.2, 0.01, 50),
+            (1.0, -0.01, 300),
+            (0.0, 0.0, 3),
+            (0.0, 0.1, 0),
+        ] {
+            let scan = LaserScan {
+                angle_min_rad,
+                angle_increment_rad: inc,
+                ranges_m: vec![1.0; beams],
+                ..Default::default()
+            };
+            for limit in [0.0, 0.3, 0.5, 2.0, 4.0] {
+                let expected: Vec<usize> = (0..beams)
+                    .filter(|&i| scan.beam_angle_rad(i).abs() < limit)
+                    .collect();
+                let got: Vec<usize> = scan.beams_within_rad(limit).collect();
+                assert_eq!(got, expected, "min {angle_min_rad} inc {inc} limit {limit}");
+            }
+        }
     }
 }

@@ -170,12 +170,9 @@ pub fn wander(
     )>,
 ) {
     for (body, scan, status, mut rngs, mut state, mut command) in &mut robots {
-        let front_clear = scan
-            .ranges_m
+        let front_clear = scan.ranges_m[scan.beams_within_rad(0.5)]
             .iter()
-            .enumerate()
-            .filter(|(i, _)| scan.beam_angle_rad(*i).abs() < 0.5)
-            .all(|(_, r)| !(r.is_finite() && *r < 0.6 + body.0.length_m * 0.5));
+            .all(|r| !(r.is_finite() && *r < 0.6 + body.0.length_m * 0.5));
         if state.turn_ticks == 0 && (!front_clear || status.blocked) {
             state.turn_ticks = 10 + (rngs.behaviour.uniform() * 40.0) as u32;
             state.turn_sign = if rngs.behaviour.uniform() < 0.5 {

@@ -8,8 +8,8 @@ use rove_engine::components::{
 };
 use rove_engine::math::{Pose2, Real, Vec2};
 use rove_engine::scan::LaserScan;
+use rove_engine::spatial::PointGrid;
 use rove_engine::world::{ScanScratch, Segment, StaticWorld, cast_scan, rectangle_segments};
-use std::collections::HashMap;
 
 /// Side of the bins used to find robots near a sensor, metres.
 const BIN_M: Real = 4.0;
@@ -17,54 +17,48 @@ const BIN_M: Real = 4.0;
 /// Every robot's footprint this tick, binned for range queries.
 pub struct RobotObstacles {
     footprints: Vec<(Pose2, Vec2)>,
-    bins: HashMap<(i32, i32), Vec<u32>>,
+    grid: PointGrid,
+    /// The largest half diagonal of any footprint, metres.
+    max_reach_m: Real,
 }
 
 impl RobotObstacles {
     /// Bins the footprints (pose, half extents), indexed by robot order.
     pub fn new(footprints: Vec<(Pose2, Vec2)>) -> Self {
-        let mut bins: HashMap<(i32, i32), Vec<u32>> = HashMap::new();
-        for (i, (p, _)) in footprints.iter().enumerate() {
-            bins.entry(bin_of(p.translation()))
-                .or_default()
-                .push(i as u32);
+        let grid = PointGrid::new(footprints.iter().map(|(p, _)| p.translation()), BIN_M);
+        let max_reach_m = footprints
+            .iter()
+            .map(|(_, h)| h.length())
+            .fold(0.0, Real::max);
+        Self {
+            footprints,
+            grid,
+            max_reach_m,
         }
-        Self { footprints, bins }
     }
 
-    /// The edges of every footprint except `skip` that may lie within `range_m` of `center`.
+    /// The edges of every footprint except `skip` that may lie within `range_m` of `center`
+    /// and face it (seen from outside a rectangle, its far edges are always hidden by its near
+    /// ones, so they are left out).
     pub fn segments_near(&self, center: Vec2, range_m: Real, skip: usize, out: &mut Vec<Segment>) {
         out.clear();
-        let reach = range_m + 1.0;
-        let lo = bin_of(center - Vec2::splat(reach));
-        let hi = bin_of(center + Vec2::splat(reach));
-        let mut ids: Vec<u32> = Vec::new();
-        if ((hi.0 - lo.0 + 1) as usize) * ((hi.1 - lo.1 + 1) as usize) > self.bins.len() {
-            ids.extend(0..self.footprints.len() as u32);
-        } else {
-            for bx in lo.0..=hi.0 {
-                for by in lo.1..=hi.1 {
-                    if let Some(list) = self.bins.get(&(bx, by)) {
-                        ids.extend_from_slice(list);
-                    }
+        self.grid
+            .for_each_near_unsorted(center, range_m + self.max_reach_m, |j| {
+                let (pose, half) = self.footprints[j as usize];
+                if j as usize == skip
+                    || (pose.translation() - center).length() > range_m + half.length()
+                {
+                    return;
                 }
-            }
-            ids.sort_unstable();
-        }
-        for j in ids {
-            let (pose, half) = self.footprints[j as usize];
-            if j as usize == skip
-                || (pose.translation() - center).length() > range_m + half.length()
-            {
-                continue;
-            }
-            out.extend(rectangle_segments(&pose, half));
-        }
+                // The rectangle's edges run counter-clockwise: an edge faces the sensor when
+                // the sensor lies on its right (outer) side.
+                out.extend(
+                    rectangle_segments(&pose, half)
+                        .into_iter()
+                        .filter(|s| (s.a - center).perp_dot(s.b - center) < 0.0),
+                );
+            });
     }
-}
-
-fn bin_of(p: Vec2) -> (i32, i32) {
-    ((p.x / BIN_M).floor() as i32, (p.y / BIN_M).floor() as i32)
 }
 
 /// Simulates one scan: exact ranges from the geometry, then noise from the robot's own stream.
@@ -117,6 +111,11 @@ pub fn cast_lidar_rays(
         &mut RobotRngs,
     )>,
 ) {
+    let tick = clock.tick;
+    let fires = |lidar: &Lidar| tick.is_multiple_of(lidar.period_ticks as u64);
+    if !robots.iter().any(|r| fires(r.3)) {
+        return;
+    }
     let mut rows: Vec<_> = robots.iter_mut().collect();
     rows.sort_by_key(|r| r.0.index);
     let obstacles = RobotObstacles::new(
@@ -124,12 +123,11 @@ pub fn cast_lidar_rays(
             .map(|r| (r.1.0, r.2.0.half_extents_m()))
             .collect(),
     );
-    let tick = clock.tick;
     let stamp = clock.time_secs();
     rows.par_iter_mut().enumerate().for_each_init(
         || (ScanScratch::default(), Vec::new()),
         |(scratch, others), (i, (_, pose, _, lidar, scan, rngs))| {
-            if !tick.is_multiple_of(lidar.period_ticks as u64) {
+            if !fires(lidar) {
                 return;
             }
             obstacles.segments_near(pose.0.translation(), lidar.spec.range_max_m, i, others);
@@ -173,7 +171,11 @@ mod tests {
         ]);
         let mut others = Vec::new();
         obstacles.segments_near(Vec2::ZERO, 30.0, 0, &mut others);
-        assert_eq!(others.len(), 4, "one other robot, four edges");
+        assert_eq!(
+            others.len(),
+            1,
+            "one other robot, the one edge that faces the sensor"
+        );
         let mut scan = LaserScan::default();
         let mut rng = RngStream::from_seed(3);
         simulate_scan(

@@ -1,0 +1,160 @@
+//! A uniform grid over points (robot positions), rebuilt every tick by one counting sort:
+//! flat arrays instead of a hash map of vectors, and a square query is one slice per row.
+
+use crate::math::{Real, Vec2};
+
+/// Points binned into square cells covering their bounding box. Cells hold point indices in
+/// increasing order.
+#[derive(Clone, Debug)]
+pub struct PointGrid {
+    origin_m: Vec2,
+    cell_m: Real,
+    width: usize,
+    height: usize,
+    /// `cell_start[c]..cell_start[c + 1]` are the items of cell `c` (row-major).
+    cell_start: Vec<u32>,
+    items: Vec<u32>,
+}
+
+impl PointGrid {
+    /// Bins `points` (indexed in iteration order) into cells of side `cell_m` metres, widened
+    /// when the points are so spread out that the grid would have many more cells than points.
+    /// A non-finite point lands in an arbitrary cell (queries filter by distance anyway).
+    pub fn new(points: impl IntoIterator<Item = Vec2> + Clone, cell_m: Real) -> Self {
+        let (mut lo, mut hi) = (Vec2::splat(Real::MAX), Vec2::splat(Real::MIN));
+        let mut count = 0usize;
+        for p in points.clone() {
+            lo = lo.min(p);
+            hi = hi.max(p);
+            count += 1;
+        }
+        if count == 0 || !(lo.is_finite() && hi.is_finite()) {
+            lo = Vec2::ZERO;
+            hi = Vec2::ZERO;
+        }
+        let mut cell_m = cell_m.max(1e-3);
+        let cells_for = |cell_m: Real| {
+            let size = (hi - lo) / cell_m;
+            (size.x as usize + 1, size.y as usize + 1)
+        };
+        let mut dims = cells_for(cell_m);
+        while dims.0 * dims.1 > 4 * count + 64 {
+            cell_m *= 2.0;
+            dims = cells_for(cell_m);
+        }
+        let (width, height) = dims;
+        let cell_of = |p: Vec2| {
+            let c = (p - lo) / cell_m;
+            let x = (c.x as usize).min(width - 1);
+            let y = (c.y as usize).min(height - 1);
+            y * width + x
+        };
+        let mut cell_start = vec![0u32; width * height + 1];
+        for p in points.clone() {
+            cell_start[cell_of(p) + 1] += 1;
+        }
+        for c in 1..cell_start.len() {
+            cell_start[c] += cell_start[c - 1];
+        }
+        let mut fill = cell_start.clone();
+        let mut items = vec![0u32; count];
+        for (i, p) in points.into_iter().enumerate() {
+            let c = cell_of(p);
+            items[fill[c] as usize] = i as u32;
+            fill[c] += 1;
+        }
+        Self {
+            origin_m: lo,
+            cell_m,
+            width,
+            height,
+            cell_start,
+            items,
+        }
+    }
+
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.items.len()
+    }
+
+    /// True when there are no points.
+    pub fn is_empty(&self) -> bool {
+        self.items.is_empty()
+    }
+
+    /// Calls `visit` with the index of every point in the cells overlapping the square of half
+    /// side `radius_m` around `center` (a superset of the points within `radius_m`), cell by
+    /// cell, row by row: not sorted by index.
+    pub fn for_each_near_unsorted(&self, center: Vec2, radius_m: Real, mut visit: impl FnMut(u32)) {
+        if self.items.is_empty() {
+            return;
+        }
+        let lo = (center - Vec2::splat(radius_m) - self.origin_m) / self.cell_m;
+        let hi = (center + Vec2::splat(radius_m) - self.origin_m) / self.cell_m;
+        if !(lo.is_finite() && hi.is_finite()) || hi.x < 0.0 || hi.y < 0.0 {
+            return;
+        }
+        let x0 = lo.x.max(0.0) as usize;
+        let y0 = lo.y.max(0.0) as usize;
+        let x1 = (hi.x as usize).min(self.width - 1);
+        let y1 = (hi.y as usize).min(self.height - 1);
+        if x0 > x1 || y0 > y1 {
+            return;
+        }
+        for y in y0..=y1 {
+            let row = y * self.width;
+            let start = self.cell_start[row + x0] as usize;
+            let end = self.cell_start[row + x1 + 1] as usize;
+            self.items[start..end].iter().for_each(|&i| visit(i));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn square_queries_find_every_point_in_range() {
+        let mut rng = crate::rng::RngStream::from_seed(5);
+        let points: Vec<Vec2> = (0..500)
+            .map(|_| {
+                Vec2::new(
+                    rng.uniform_range(-50.0, 90.0) as Real,
+                    rng.uniform_range(-20.0, 30.0) as Real,
+                )
+            })
+            .collect();
+        let grid = PointGrid::new(points.iter().copied(), 2.0);
+        assert_eq!(grid.len(), 500);
+        for q in 0..100 {
+            let center = points[q * 5] + Vec2::new(0.3, -0.7);
+            let radius = [0.5, 3.0, 31.0][q % 3];
+            let mut found = Vec::new();
+            grid.for_each_near_unsorted(center, radius, |i| found.push(i));
+            let mut sorted = found.clone();
+            sorted.sort_unstable();
+            sorted.dedup();
+            assert_eq!(sorted.len(), found.len(), "each point once");
+            for (i, p) in points.iter().enumerate() {
+                if (*p - center).abs().max_element() <= radius {
+                    assert!(
+                        sorted.binary_search(&(i as u32)).is_ok(),
+                        "query {q} misses {i}"
+                    );
+                }
+            }
+        }
+        // Far-flung points widen the cells instead of allocating a huge grid.
+        let sparse = PointGrid::new([Vec2::ZERO, Vec2::splat(1e6)], 2.0);
+        assert!(
+            sparse.cell_start.len() < 200,
+            "{} cells",
+            sparse.cell_start.len()
+        );
+        let mut found = Vec::new();
+        sparse.for_each_near_unsorted(Vec2::splat(1e6), 1.0, |i| found.push(i));
+        assert!(found.contains(&1));
+    }
+}
