@@ -482,27 +482,34 @@ const BLOCK_BEAMS: usize = 32;
 /// a full turn (about 5e-7 rad) with a wide safety factor.
 const END_MARGIN_RAD: Real = 1e-4;
 
+/// Relative slack of the culling tests: a segment (or the rest of the scan) is culled only when
+/// the depth buffer is closer than its nearest point by more than float rounding could blur.
+const CULL_SLACK: Real = 1e-5;
+
+/// Distance buckets of the nearest-first order (a counting sort, not a full sort).
+const DIST_BUCKETS: usize = 32;
+
 /// Reusable buffers for [`cast_scan`], one per worker thread.
 #[derive(Default, Debug)]
 pub struct ScanScratch {
     candidates: Vec<Candidate>,
+    by_distance: Vec<Candidate>,
+    bucket_start: Vec<u32>,
     block_max_m: Vec<Real>,
     block_dirty: Vec<bool>,
 }
 
 /// A segment in range of the sensor, in the sensor frame.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Default)]
 struct Candidate {
     /// Distance from the sensor to the closest point of the segment, metres.
     dist_m: Real,
     /// First end point, sensor frame.
     ra: Vec2,
-    /// From the first end point to the second.
-    e: Vec2,
-    /// Start of the angular span, counter-clockwise from the first beam, in `[0, TAU)`.
-    start_rad: Real,
-    /// Width of the angular span, radians (below half a turn).
-    span_rad: Real,
+    /// Second end point, sensor frame.
+    rb: Vec2,
+    /// `ra x rb`: its sign tells which way the segment turns around the sensor.
+    cross_ab: Real,
 }
 
 /// `atan2(y, x)` by a degree-11 odd polynomial on the first octant, error below 1e-5 rad
@@ -601,108 +608,137 @@ pub fn cast_scan(
         if cross_ab.abs() < 1e-12 {
             return; // The segment points at the sensor: it is seen edge-on.
         }
-        let (mut ang_a, mut ang_b) = (fast_atan2(ra.y, ra.x), fast_atan2(rb.y, rb.x));
-        if cross_ab < 0.0 {
-            core::mem::swap(&mut ang_a, &mut ang_b);
-        }
-        // Now the segment spans counter-clockwise from ang_a to ang_b (less than half a turn).
-        let mut start_rad = ang_a - base_rad;
-        if start_rad < 0.0 {
-            start_rad += TAU;
-        }
-        if start_rad < 0.0 {
-            start_rad += TAU;
-        }
-        if start_rad >= TAU {
-            start_rad -= TAU;
-        }
-        let mut span_rad = ang_b - ang_a;
-        if span_rad < 0.0 {
-            span_rad += TAU;
-        }
         candidates.push(Candidate {
             dist_m: dist2.sqrt(),
             ra,
-            e,
-            start_rad,
-            span_rad,
+            rb,
+            cross_ab,
         });
     };
     world.for_each_segment_near(origin, range_max_m, |s| consider(s));
     extra.iter().for_each(consider);
-    // Nearest first, so that near walls hide far ones before those are visited. (The order
-    // never changes a range, only how much is culled.)
-    candidates.sort_unstable_by(|a, b| a.dist_m.total_cmp(&b.dist_m));
+    // Nearest first (by buckets of distance), so that near walls hide far ones before those
+    // are visited. The order never changes a range, only how much is culled.
+    let bucket_m = range_max_m.max(1e-6) / DIST_BUCKETS as Real;
+    let bucket_of = |c: &Candidate| ((c.dist_m / bucket_m) as usize).min(DIST_BUCKETS - 1);
+    let starts = &mut scratch.bucket_start;
+    starts.clear();
+    starts.resize(DIST_BUCKETS + 1, 0);
+    for c in candidates.iter() {
+        starts[bucket_of(c) + 1] += 1;
+    }
+    for k in 1..starts.len() {
+        starts[k] += starts[k - 1];
+    }
+    let sorted = &mut scratch.by_distance;
+    sorted.clear();
+    sorted.resize(candidates.len(), Candidate::default());
+    let mut fill: [u32; DIST_BUCKETS] = core::array::from_fn(|k| starts[k]);
+    for c in candidates.iter() {
+        let k = bucket_of(c);
+        sorted[fill[k] as usize] = *c;
+        fill[k] += 1;
+    }
     let dirs = &pattern.dirs_in_sensor[..];
     let depth = &mut ranges_m[..];
     let inc = pattern.angle_increment_rad;
     if !(inc > 0.0) || n == 1 {
         // All beams share one direction: test every beam of every candidate exactly.
-        for c in candidates.iter() {
+        for c in sorted.iter() {
             for i in 0..n {
-                exact_hit(c.ra, c.e, dirs[i], &mut depth[i]);
+                exact_hit(c.ra, c.rb - c.ra, dirs[i], &mut depth[i]);
             }
         }
     } else {
         let blocks = n.div_ceil(BLOCK_BEAMS);
-        scratch.block_max_m.clear();
-        scratch.block_max_m.resize(blocks, far_m);
-        scratch.block_dirty.clear();
-        scratch.block_dirty.resize(blocks, false);
+        let block_max = &mut scratch.block_max_m;
+        let block_dirty = &mut scratch.block_dirty;
+        block_max.clear();
+        block_max.resize(blocks, far_m);
+        block_dirty.clear();
+        block_dirty.resize(blocks, false);
         let inv_inc = 1.0 / inc;
         let last = n as i32 - 1;
-        for c in candidates.iter() {
-            // The beams of the span, in up to three copies of it a turn apart (a span across
-            // the seam of a full circle). Each as (exact from, fast from, fast to, exact to).
-            let mut runs = [(0usize, 0usize, 0usize, 0usize); 3];
-            let mut run_count = 0;
-            for shift in [-TAU, 0.0, TAU] {
-                let lo = c.start_rad + shift;
-                let hi = lo + c.span_rad;
-                let i0 = floor_i32((lo - END_MARGIN_RAD) * inv_inc).max(0);
-                let i1 = ceil_i32((hi + END_MARGIN_RAD) * inv_inc).min(last);
-                if i0 > i1 {
-                    continue;
-                }
-                let j0 = ceil_i32((lo + END_MARGIN_RAD) * inv_inc).max(i0);
-                let j1 = floor_i32((hi - END_MARGIN_RAD) * inv_inc).min(i1);
-                let (j0, j1) = if j0 <= j1 {
-                    (j0, j1 + 1)
-                } else {
-                    (i1 + 1, i1 + 1)
-                };
-                runs[run_count] = (i0 as usize, j0 as usize, j1 as usize, i1 as usize + 1);
-                run_count += 1;
-            }
-            let runs = &runs[..run_count];
-            // Occlusion culling: skip when every beam of the span is already closer.
-            let mut visible = false;
-            for &(i0, _, _, i1) in runs {
-                for b in i0 / BLOCK_BEAMS..=(i1 - 1) / BLOCK_BEAMS {
-                    if scratch.block_dirty[b] {
-                        let beams = &depth[b * BLOCK_BEAMS..((b + 1) * BLOCK_BEAMS).min(n)];
-                        scratch.block_max_m[b] = beams.iter().copied().fold(0.0, Real::max);
-                        scratch.block_dirty[b] = false;
-                    }
-                    visible |= scratch.block_max_m[b] > c.dist_m;
-                }
-            }
-            if !visible {
+        for k in 0..DIST_BUCKETS {
+            let bucket = &sorted[starts[k] as usize..starts[k + 1] as usize];
+            if bucket.is_empty() {
                 continue;
             }
-            let num = c.ra.perp_dot(c.e);
-            for &(i0, j0, j1, i1) in runs {
-                for i in (i0..j0).chain(j1..i1) {
-                    exact_hit(c.ra, c.e, dirs[i], &mut depth[i]);
+            // Early stop: every beam is already closer than anything left.
+            let deepest = (0..blocks).map(|b| block_bound(block_max, block_dirty, depth, b)).fold(0.0, Real::max);
+            if deepest <= k as Real * bucket_m * (1.0 - CULL_SLACK) {
+                break;
+            }
+            for c in bucket {
+                let (mut ang_a, mut ang_b) =
+                    (fast_atan2(c.ra.y, c.ra.x), fast_atan2(c.rb.y, c.rb.x));
+                if c.cross_ab < 0.0 {
+                    core::mem::swap(&mut ang_a, &mut ang_b);
                 }
-                // Strictly inside the span: every beam meets the segment, only the range
-                // decides (a loop the compiler vectorises).
-                for (d, r) in dirs[j0..j1].iter().zip(&mut depth[j0..j1]) {
-                    let t = num / d.perp_dot(c.e);
-                    *r = if t > 0.0 && t < *r { t } else { *r };
+                // Now the segment spans counter-clockwise from ang_a to ang_b (less than half
+                // a turn).
+                let mut start_rad = ang_a - base_rad;
+                if start_rad < 0.0 {
+                    start_rad += TAU;
                 }
-                for b in i0 / BLOCK_BEAMS..=(i1 - 1) / BLOCK_BEAMS {
-                    scratch.block_dirty[b] = true;
+                if start_rad < 0.0 {
+                    start_rad += TAU;
+                }
+                if start_rad >= TAU {
+                    start_rad -= TAU;
+                }
+                let mut span_rad = ang_b - ang_a;
+                if span_rad < 0.0 {
+                    span_rad += TAU;
+                }
+                // The beams of the span, in up to three copies of it a turn apart (a span
+                // across the seam of a full circle). Each as (exact from, fast from, fast to,
+                // exact to).
+                let mut runs = [(0usize, 0usize, 0usize, 0usize); 3];
+                let mut run_count = 0;
+                for shift in [-TAU, 0.0, TAU] {
+                    let lo = start_rad + shift;
+                    let hi = lo + span_rad;
+                    let i0 = floor_i32((lo - END_MARGIN_RAD) * inv_inc).max(0);
+                    let i1 = ceil_i32((hi + END_MARGIN_RAD) * inv_inc).min(last);
+                    if i0 > i1 {
+                        continue;
+                    }
+                    let j0 = ceil_i32((lo + END_MARGIN_RAD) * inv_inc).max(i0);
+                    let j1 = floor_i32((hi - END_MARGIN_RAD) * inv_inc).min(i1);
+                    let (j0, j1) = if j0 <= j1 {
+                        (j0, j1 + 1)
+                    } else {
+                        (i1 + 1, i1 + 1)
+                    };
+                    runs[run_count] = (i0 as usize, j0 as usize, j1 as usize, i1 as usize + 1);
+                    run_count += 1;
+                }
+                let runs = &runs[..run_count];
+                // Occlusion culling: skip when every beam of the span is already closer.
+                let cull_below_m = c.dist_m * (1.0 - CULL_SLACK);
+                let visible = runs.iter().any(|&(i0, _, _, i1)| {
+                    (i0 / BLOCK_BEAMS..=(i1 - 1) / BLOCK_BEAMS)
+                        .any(|b| block_bound(block_max, block_dirty, depth, b) > cull_below_m)
+                });
+                if !visible {
+                    continue;
+                }
+                let e = c.rb - c.ra;
+                let num = c.ra.perp_dot(e);
+                for &(i0, j0, j1, i1) in runs {
+                    for i in (i0..j0).chain(j1..i1) {
+                        exact_hit(c.ra, e, dirs[i], &mut depth[i]);
+                    }
+                    // Strictly inside the span: every beam meets the segment, only the range
+                    // decides (a loop the compiler vectorises).
+                    for (d, r) in dirs[j0..j1].iter().zip(&mut depth[j0..j1]) {
+                        let t = num / d.perp_dot(e);
+                        *r = if t > 0.0 && t < *r { t } else { *r };
+                    }
+                    for b in i0 / BLOCK_BEAMS..=(i1 - 1) / BLOCK_BEAMS {
+                        block_dirty[b] = true;
+                    }
                 }
             }
         }
@@ -712,6 +748,17 @@ pub fn cast_scan(
             *r = Real::INFINITY;
         }
     }
+}
+
+/// The largest depth of block `b` of beams, recomputed if the block changed since last asked.
+#[inline]
+fn block_bound(block_max: &mut [Real], block_dirty: &mut [bool], depth: &[Real], b: usize) -> Real {
+    if block_dirty[b] {
+        let beams = &depth[b * BLOCK_BEAMS..((b + 1) * BLOCK_BEAMS).min(depth.len())];
+        block_max[b] = beams.iter().copied().fold(0.0, Real::max);
+        block_dirty[b] = false;
+    }
+    block_max[b]
 }
 
 /// The exact ray-segment test of one beam: lowers `depth_m` to the hit distance when the beam
