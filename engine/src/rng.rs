@@ -94,7 +94,18 @@ impl RngStream {
     /// no logarithm or sine.
     #[inline]
     pub fn normal(&mut self) -> f64 {
-        let zig = &*ZIGGURAT;
+        self.normal_from(&ZIGGURAT)
+    }
+
+    /// An endless iterator of standard normal samples, the same sequence as calling
+    /// [`RngStream::normal`] repeatedly (it looks the tables up once, for hot loops).
+    pub fn normals(&mut self) -> impl Iterator<Item = f64> + '_ {
+        let zig: &Ziggurat = &ZIGGURAT;
+        core::iter::repeat_with(move || self.normal_from(zig))
+    }
+
+    #[inline]
+    fn normal_from(&mut self, zig: &Ziggurat) -> f64 {
         loop {
             let bits = self.next_u64();
             let layer = (bits & 0xff) as usize;
@@ -206,6 +217,16 @@ mod tests {
         }
         let tail = samples.iter().filter(|x| x.abs() > ZIGGURAT_R).count() as f64 / n as f64;
         assert!((tail - 2.58e-4).abs() < 1.5e-4, "tail beyond R: {tail}");
+    }
+
+    #[test]
+    fn the_iterator_is_the_same_sequence() {
+        let mut a = RngStream::from_seed(9);
+        let mut b = a.clone();
+        let batch: Vec<f64> = a.normals().take(1000).collect();
+        let single: Vec<f64> = (0..1000).map(|_| b.normal()).collect();
+        assert_eq!(batch, single);
+        assert_eq!(a, b, "both streams advanced alike");
     }
 
     #[test]

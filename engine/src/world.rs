@@ -659,13 +659,16 @@ pub fn cast_scan(
         block_dirty.resize(blocks, false);
         let inv_inc = 1.0 / inc;
         let last = n as i32 - 1;
+        let last_beam_rad = last as Real * inc;
         for k in 0..DIST_BUCKETS {
             let bucket = &sorted[starts[k] as usize..starts[k + 1] as usize];
             if bucket.is_empty() {
                 continue;
             }
             // Early stop: every beam is already closer than anything left.
-            let deepest = (0..blocks).map(|b| block_bound(block_max, block_dirty, depth, b)).fold(0.0, Real::max);
+            let deepest = (0..blocks)
+                .map(|b| block_bound(block_max, block_dirty, depth, b))
+                .fold(0.0, Real::max);
             if deepest <= k as Real * bucket_m * (1.0 - CULL_SLACK) {
                 break;
             }
@@ -697,6 +700,13 @@ pub fn cast_scan(
                 let mut runs = [(0usize, 0usize, 0usize, 0usize); 3];
                 let mut run_count = 0;
                 for shift in [-TAU, 0.0, TAU] {
+                    // Cheap rejection of the copies a turn away, which only matter for spans
+                    // across the seam of a (nearly) full-circle pattern.
+                    if (shift < 0.0 && start_rad + span_rad + END_MARGIN_RAD < TAU)
+                        || (shift > 0.0 && start_rad + TAU - END_MARGIN_RAD > last_beam_rad)
+                    {
+                        continue;
+                    }
                     let lo = start_rad + shift;
                     let hi = lo + span_rad;
                     let i0 = floor_i32((lo - END_MARGIN_RAD) * inv_inc).max(0);

@@ -82,15 +82,14 @@ pub fn simulate_scan(
         &mut scan.ranges_m,
     );
     let noise = lidar.spec.noise_std_m as f64;
-    for r in scan.ranges_m.iter_mut() {
-        if r.is_finite() {
-            let noisy = *r + (rng.normal() * noise) as Real;
-            *r = if noisy < lidar.spec.range_min_m || noisy >= lidar.spec.range_max_m {
-                Real::INFINITY
-            } else {
-                noisy
-            };
-        }
+    let returns = scan.ranges_m.iter_mut().filter(|r| r.is_finite());
+    for (r, z) in returns.zip(rng.normals()) {
+        let noisy = *r + (z * noise) as Real;
+        *r = if noisy < lidar.spec.range_min_m || noisy >= lidar.spec.range_max_m {
+            Real::INFINITY
+        } else {
+            noisy
+        };
     }
     scan.angle_min_rad = lidar.pattern.angle_min_rad;
     scan.angle_increment_rad = lidar.pattern.angle_increment_rad;
