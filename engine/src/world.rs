@@ -39,11 +39,19 @@ impl Segment {
 /// The four edges of a rectangle of half extents `half_extents_m` placed at `pose`.
 pub fn rectangle_segments(pose: &Pose2, half_extents_m: Vec2) -> [Segment; 4] {
     let h = half_extents_m;
+    // `Pose2::transform_point`'s arithmetic, with one sin_cos for the four corners.
+    let (sin, cos) = pose.theta.sin_cos();
+    let corner = |p: Vec2| {
+        Vec2::new(
+            pose.x + cos * p.x - sin * p.y,
+            pose.y + sin * p.x + cos * p.y,
+        )
+    };
     let c = [
-        pose.transform_point(Vec2::new(h.x, h.y)),
-        pose.transform_point(Vec2::new(-h.x, h.y)),
-        pose.transform_point(Vec2::new(-h.x, -h.y)),
-        pose.transform_point(Vec2::new(h.x, -h.y)),
+        corner(Vec2::new(h.x, h.y)),
+        corner(Vec2::new(-h.x, h.y)),
+        corner(Vec2::new(-h.x, -h.y)),
+        corner(Vec2::new(h.x, -h.y)),
     ];
     [
         Segment::new(c[0], c[1]),
@@ -588,11 +596,26 @@ pub fn cast_scan(
     // endpoint angle (in [-PI, PI]) into [0, TAU).
     let base_rad = (pattern.angle_min_rad + PI).rem_euclid(TAU) - PI;
     let range2 = range_max_m * range_max_m;
+    // A pattern of at most half a turn sees nothing strictly behind the line through the
+    // sensor across its middle beam: segments wholly behind it are dropped at once.
+    let pattern_span_rad = pattern.angle_increment_rad * n.saturating_sub(1) as Real;
+    let behind = (pattern.angle_increment_rad >= 0.0 && pattern_span_rad <= PI).then(|| {
+        let middle_rad = pattern.angle_min_rad + 0.5 * pattern_span_rad;
+        -Vec2::new(middle_rad.cos(), middle_rad.sin())
+    });
     let candidates = &mut scratch.candidates;
     candidates.clear();
     let mut consider = |s: &Segment| {
         let ra = to_sensor(s.a);
         let rb = to_sensor(s.b);
+        // (With 1e-4 rad of margin for the rounding of the beam directions.)
+        let is_behind = |p: Vec2, back: Vec2| p.dot(back) > 1e-4 * (p.x.abs() + p.y.abs());
+        if let Some(back) = behind
+            && is_behind(ra, back)
+            && is_behind(rb, back)
+        {
+            return;
+        }
         let e = rb - ra;
         let len2 = e.length_squared();
         let t = if len2 > 0.0 {
@@ -913,11 +936,12 @@ mod tests {
             BeamPattern::new(-PI, PI, 720),
             BeamPattern::new(0.0, core::f32::consts::TAU * 719.0 / 720.0, 720),
             BeamPattern::new(-0.1, 0.1, 7),
+            BeamPattern::new(-90f32.to_radians(), 90f32.to_radians(), 180),
             BeamPattern::new(0.3, 0.3, 1),
         ];
         let mut scratch = ScanScratch::default();
         let mut ranges = Vec::new();
-        for k in 0..60 {
+        for k in 0..120 {
             let pose = Pose2::new(u(-11.0, 11.0), u(-11.0, 11.0), u(-7.0, 7.0));
             let pattern = &patterns[k % patterns.len()];
             let range = [30.0, 8.0, 3.5][k % 3];

@@ -207,6 +207,21 @@ struct SimMeasurement {
     rays_per_sec: f64,
     robot_ticks_per_sec: f64,
     real_time_factor: f64,
+    /// CPU time of the whole process over the wall time of the row, percent (`None` where
+    /// Linux's per-thread schedstat is not available). On a shared machine it shows how much
+    /// of the cores the row actually got.
+    cpu_percent: Option<f64>,
+}
+
+/// CPU time used so far by all threads of this process, seconds, from
+/// `/proc/self/task/*/schedstat` (nanosecond resolution; Linux only).
+fn process_cpu_secs() -> Option<f64> {
+    let mut total_ns = 0u64;
+    for task in std::fs::read_dir("/proc/self/task").ok()? {
+        let stat = std::fs::read_to_string(task.ok()?.path().join("schedstat")).ok()?;
+        total_ns += stat.split_whitespace().next()?.parse::<u64>().ok()?;
+    }
+    Some(total_ns as f64 * 1e-9)
 }
 
 fn measure_sim(
@@ -247,6 +262,7 @@ fn measure_sim(
         }
         let batch = (sim_secs / dt).ceil() as u64;
         let start_tick = run.sim.clock().tick;
+        let cpu_started = process_cpu_secs();
         let started = Instant::now();
         let mut ticks = 0;
         while ticks == 0 || started.elapsed().as_secs_f64() < min_wall_secs {
@@ -256,6 +272,9 @@ fn measure_sim(
             ticks += batch;
         }
         let wall = started.elapsed().as_secs_f64();
+        let cpu_percent = cpu_started
+            .zip(process_cpu_secs())
+            .map(|(a, b)| (b - a) / wall * 100.0);
         let firing_ticks = (start_tick..start_tick + ticks)
             .filter(|t| t % period == 0)
             .count() as f64;
@@ -264,6 +283,7 @@ fn measure_sim(
             rays_per_sec: rays / wall,
             robot_ticks_per_sec: (ticks as f64 * robots as f64) / wall,
             real_time_factor: ticks as f64 * dt / wall,
+            cpu_percent,
         })
     })
 }
@@ -368,8 +388,8 @@ fn bench_sim(rows: &SimRows) -> Result<()> {
         rows.sim_secs, rows.min_wall_secs
     );
     println!(
-        "{:<34} {:>7} {:>8} {:>14} {:>18} {:>14}",
-        "lidar", "robots", "threads", "M rays/s", "robot-ticks/s", "x real time"
+        "{:<34} {:>7} {:>8} {:>14} {:>18} {:>14} {:>6}",
+        "lidar", "robots", "threads", "M rays/s", "robot-ticks/s", "x real time", "cpu %"
     );
     let lidars = [
         ("full 1081 beams 30 m 40 Hz", full, rows.full),
@@ -379,14 +399,18 @@ fn bench_sim(rows: &SimRows) -> Result<()> {
         for &robots in &rows.robots {
             for &threads in &rows.threads {
                 let m = measure_sim(robots, lidar, threads, rows.sim_secs, rows.min_wall_secs)?;
+                let cpu = m
+                    .cpu_percent
+                    .map_or_else(|| "-".to_string(), |p| format!("{p:.0}"));
                 println!(
-                    "{:<34} {:>7} {:>8} {:>14.1} {:>18.0} {:>14.1}",
+                    "{:<34} {:>7} {:>8} {:>14.1} {:>18.0} {:>14.1} {:>6}",
                     label,
                     robots,
                     threads,
                     m.rays_per_sec / 1e6,
                     m.robot_ticks_per_sec,
-                    m.real_time_factor
+                    m.real_time_factor,
+                    cpu
                 );
             }
         }
