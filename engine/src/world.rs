@@ -328,6 +328,25 @@ impl StaticWorld {
         let Some(polyline) = &self.polyline else {
             return false;
         };
+        // Quick exact answer in open space: no wall within the circumscribed circle (plus a
+        // millimetre, far beyond parry's rounding) cannot touch the rectangle. The binned
+        // look-up is much cheaper than parry's BVH traversal of every wall.
+        let center = pose.translation();
+        let clear_m = half_extents_m.length() + 1e-3;
+        let mut near_wall = false;
+        if center.is_finite() {
+            self.for_each_segment_near(center, clear_m, |s| {
+                near_wall |= s.distance_to(center) <= clear_m;
+            });
+            if !near_wall {
+                return false;
+            }
+        }
+        Self::polyline_touches_rectangle(polyline, pose, half_extents_m)
+    }
+
+    /// parry2d's exact rectangle-polyline intersection test.
+    fn polyline_touches_rectangle(polyline: &Polyline, pose: &Pose2, half_extents_m: Vec2) -> bool {
         let cuboid = Cuboid::new(half_extents_m);
         parry2d::query::intersection_test(
             &pose.to_parry(),
@@ -992,6 +1011,35 @@ mod tests {
             &mut ranges,
         );
         assert!((ranges[1] - 1.0).abs() < 1e-5, "{ranges:?}");
+    }
+
+    #[test]
+    fn binned_collision_check_agrees_with_parry() {
+        let mut rng = crate::rng::RngStream::from_seed(17);
+        let mut u = |lo: f64, hi: f64| rng.uniform_range(lo, hi) as Real;
+        let mut segs = square_room(10.0).segments().to_vec();
+        for _ in 0..200 {
+            let a = Vec2::new(u(-10.0, 10.0), u(-10.0, 10.0));
+            segs.push(Segment::new(a, a + Vec2::new(u(-1.5, 1.5), u(-1.5, 1.5))));
+        }
+        let world = StaticWorld::new(segs);
+        let polyline = world.polyline.as_ref().expect("walls");
+        let mut hits = 0;
+        for k in 0..5000 {
+            let pose = Pose2::new(u(-11.0, 11.0), u(-11.0, 11.0), u(-3.2, 3.2));
+            let half = Vec2::new(u(0.05, 0.6), u(0.05, 0.4));
+            let reference = StaticWorld::polyline_touches_rectangle(polyline, &pose, half);
+            assert_eq!(
+                world.collides_rectangle(&pose, half),
+                reference,
+                "pose {k}: {pose:?}"
+            );
+            hits += reference as usize;
+        }
+        assert!(
+            (500..4500).contains(&hits),
+            "both outcomes exercised: {hits}"
+        );
     }
 
     #[test]

@@ -8,6 +8,7 @@ use rove_engine::components::{
 };
 use rove_engine::math::{Pose2, Real, Vec2};
 use rove_engine::scene::RobotModel;
+use rove_engine::spatial::PointGrid;
 use rove_engine::world::{StaticWorld, rectangles_overlap};
 
 /// Clamps a command to the model's speed limits and moves the current velocity towards it
@@ -127,55 +128,43 @@ pub fn move_robots(world: &StaticWorld, movers: &[MoverState]) -> Vec<MoveResult
             (frac, pose)
         })
         .collect();
-    let mut bins: std::collections::HashMap<(i32, i32), Vec<u32>> =
-        std::collections::HashMap::new();
-    let bin_of = |p: Vec2| {
-        (
-            (p.x / ROBOT_BIN_M).floor() as i32,
-            (p.y / ROBOT_BIN_M).floor() as i32,
-        )
-    };
-    for (i, m) in movers.iter().enumerate() {
-        bins.entry(bin_of(m.pose.translation()))
-            .or_default()
-            .push(i as u32);
-    }
+    let grid = PointGrid::new(movers.iter().map(|m| m.pose.translation()), ROBOT_BIN_M);
     let max_reach = movers
         .iter()
         .map(|m| m.half_extents_m.length())
         .fold(0.0, Real::max);
     let mut results: Vec<MoveResult> = Vec::with_capacity(movers.len());
     let mut neighbours = Vec::new();
+    let mut others: Vec<(Pose2, Vec2)> = Vec::new();
     for (i, m) in movers.iter().enumerate() {
         let (frac, target) = wall_limited[i];
         neighbours.clear();
         let reach = m.half_extents_m.length() + max_reach + 0.5;
-        let lo = bin_of(target.translation() - Vec2::splat(reach));
-        let hi = bin_of(target.translation() + Vec2::splat(reach));
-        for bx in lo.0..=hi.0 {
-            for by in lo.1..=hi.1 {
-                if let Some(list) = bins.get(&(bx, by)) {
-                    neighbours.extend(list.iter().copied().filter(|&j| j as usize != i));
-                }
+        grid.for_each_near_unsorted(target.translation(), reach, |j| {
+            if j as usize != i {
+                neighbours.push(j);
             }
-        }
+        });
         neighbours.sort_unstable();
-        let others: Vec<(Pose2, Vec2)> = neighbours
-            .iter()
-            .map(|&j| {
-                let j = j as usize;
-                let pose = if j < i {
-                    results[j].pose
-                } else {
-                    movers[j].pose
-                };
-                (pose, movers[j].half_extents_m)
-            })
-            .collect();
+        others.clear();
+        others.extend(neighbours.iter().map(|&j| {
+            let j = j as usize;
+            let pose = if j < i {
+                results[j].pose
+            } else {
+                movers[j].pose
+            };
+            (pose, movers[j].half_extents_m)
+        }));
+        let reach_m = m.half_extents_m.length();
         let clear = |p: &Pose2| {
-            others
-                .iter()
-                .all(|(q, h)| !rectangles_overlap(p, m.half_extents_m, q, *h))
+            others.iter().all(|(q, h)| {
+                // Apart by more than the circumscribed circles (plus a millimetre, far beyond
+                // parry's rounding): no overlap, no SAT needed.
+                let apart_m = reach_m + h.length() + 1e-3;
+                (p.translation() - q.translation()).length_squared() > apart_m * apart_m
+                    || !rectangles_overlap(p, m.half_extents_m, q, *h)
+            })
         };
         let (frac2, pose) = if target == m.pose || clear(&target) {
             (1.0, target)
