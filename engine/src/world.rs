@@ -662,7 +662,8 @@ pub fn cast_scan(
     // Nearest first (by buckets of distance), so that near walls hide far ones before those
     // are visited. The order never changes a range, only how much is culled.
     let bucket_m = range_max_m.max(1e-6) / DIST_BUCKETS as Real;
-    let bucket_of = |c: &Candidate| ((c.dist_m / bucket_m) as usize).min(DIST_BUCKETS - 1);
+    let per_bucket = 1.0 / bucket_m;
+    let bucket_of = |c: &Candidate| ((c.dist_m * per_bucket) as usize).min(DIST_BUCKETS - 1);
     let starts = &mut scratch.bucket_start;
     starts.clear();
     starts.resize(DIST_BUCKETS + 1, 0);
@@ -751,8 +752,9 @@ pub fn cast_scan(
                     }
                     let lo = start_rad + shift;
                     let hi = lo + span_rad;
-                    let i0 = floor_i32((lo - END_MARGIN_RAD) * inv_inc).max(0);
-                    let i1 = ceil_i32((hi + END_MARGIN_RAD) * inv_inc).min(last);
+                    // Beams more than the margin outside the span cannot meet the segment.
+                    let i0 = ceil_i32((lo - END_MARGIN_RAD) * inv_inc).max(0);
+                    let i1 = floor_i32((hi + END_MARGIN_RAD) * inv_inc).min(last);
                     if i0 > i1 {
                         continue;
                     }
