@@ -556,7 +556,7 @@ pub fn fast_atan2(y: Real, x: Real) -> Real {
         * (0.999_977_26
             + z2 * (-0.332_623_47
                 + z2 * (0.193_543_46
-                    + z2 * (-0.116_432_87 + z2 * (0.052_653_32 + z2 * -0.011_721_20)))));
+                    + z2 * (-0.116_432_87 + z2 * (0.052_653_32 + z2 * -0.011_721_2)))));
     if ay > ax {
         r = FRAC_PI_2 - r;
     }
@@ -685,7 +685,8 @@ pub fn cast_scan(
     let dirs = &pattern.dirs_in_sensor[..];
     let depth = &mut ranges_m[..];
     let inc = pattern.angle_increment_rad;
-    if !(inc > 0.0) || n == 1 {
+    let sweepable = inc > 0.0 && n > 1;
+    if !sweepable {
         // All beams share one direction: test every beam of every candidate exactly.
         for c in sorted.iter() {
             for i in 0..n {
@@ -790,9 +791,7 @@ pub fn cast_scan(
                         let t = num / d.perp_dot(e);
                         *r = if t > 0.0 && t < *r { t } else { *r };
                     }
-                    for b in i0 / BLOCK_BEAMS..=(i1 - 1) / BLOCK_BEAMS {
-                        block_dirty[b] = true;
-                    }
+                    block_dirty[i0 / BLOCK_BEAMS..=(i1 - 1) / BLOCK_BEAMS].fill(true);
                 }
             }
         }
