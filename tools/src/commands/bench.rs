@@ -213,15 +213,32 @@ struct SimMeasurement {
     cpu_percent: Option<f64>,
 }
 
-/// CPU time used so far by all threads of this process, seconds, from
+/// CPU time used so far by each live thread of this process (thread id, seconds), from
 /// `/proc/self/task/*/schedstat` (nanosecond resolution; Linux only).
-fn process_cpu_secs() -> Option<f64> {
-    let mut total_ns = 0u64;
+fn thread_cpu_secs() -> Option<Vec<(u64, f64)>> {
+    let mut threads = Vec::new();
     for task in std::fs::read_dir("/proc/self/task").ok()? {
-        let stat = std::fs::read_to_string(task.ok()?.path().join("schedstat")).ok()?;
-        total_ns += stat.split_whitespace().next()?.parse::<u64>().ok()?;
+        let path = task.ok()?.path();
+        let tid = path.file_name()?.to_str()?.parse::<u64>().ok()?;
+        // A thread may end between listing and reading: skip it.
+        let Ok(stat) = std::fs::read_to_string(path.join("schedstat")) else {
+            continue;
+        };
+        let ns = stat.split_whitespace().next()?.parse::<u64>().ok()?;
+        threads.push((tid, ns as f64 * 1e-9));
     }
-    Some(total_ns as f64 * 1e-9)
+    Some(threads)
+}
+
+/// CPU seconds the threads alive at `end` used since `start` (threads that ended in between,
+/// such as a previous row's pool, are left out; threads started in between count in full).
+fn cpu_secs_between(start: &[(u64, f64)], end: &[(u64, f64)]) -> f64 {
+    end.iter()
+        .map(|(tid, secs)| {
+            let before = start.iter().find(|(t, _)| t == tid).map_or(0.0, |s| s.1);
+            secs - before
+        })
+        .sum()
 }
 
 fn measure_sim(
@@ -262,7 +279,7 @@ fn measure_sim(
         }
         let batch = (sim_secs / dt).ceil() as u64;
         let start_tick = run.sim.clock().tick;
-        let cpu_started = process_cpu_secs();
+        let cpu_started = thread_cpu_secs();
         let started = Instant::now();
         let mut ticks = 0;
         while ticks == 0 || started.elapsed().as_secs_f64() < min_wall_secs {
@@ -273,8 +290,8 @@ fn measure_sim(
         }
         let wall = started.elapsed().as_secs_f64();
         let cpu_percent = cpu_started
-            .zip(process_cpu_secs())
-            .map(|(a, b)| (b - a) / wall * 100.0);
+            .zip(thread_cpu_secs())
+            .map(|(a, b)| cpu_secs_between(&a, &b) / wall * 100.0);
         let firing_ticks = (start_tick..start_tick + ticks)
             .filter(|t| t % period == 0)
             .count() as f64;
