@@ -31,10 +31,36 @@ pub enum BenchCommand {
         /// Largest robot count to run (1, 16, 256, 1024 up to this).
         #[arg(long, default_value_t = 1024)]
         max_robots: usize,
-        /// Simulated seconds per measurement.
+        /// Simulated seconds per measurement (at least; a row runs on until `min_wall_secs`).
         #[arg(long, default_value_t = 2.0)]
         sim_secs: f64,
+        /// Shortest wall-clock time of a row, seconds: fast rows run more ticks so that a row
+        /// is not a few milliseconds of noise. Default 1.
+        #[arg(long, default_value_t = 1.0)]
+        min_wall_secs: f64,
+        /// Only these robot counts (comma separated); default 1,16,256,1024 up to `max_robots`.
+        #[arg(long, value_delimiter = ',')]
+        robots: Vec<usize>,
+        /// Only these thread counts (comma separated); default 1,2.
+        #[arg(long, value_delimiter = ',', default_values_t = [1usize, 2])]
+        threads: Vec<usize>,
+        /// Which LiDAR rows: `full`, `stage` or `all` (default).
+        #[arg(long, default_value = "all")]
+        lidar: String,
+        /// Skip the sweep-against-parry2d ray casting comparison.
+        #[arg(long)]
+        no_raycast: bool,
     },
+}
+
+/// Which rows of the simulation table to run.
+struct SimRows {
+    robots: Vec<usize>,
+    threads: Vec<usize>,
+    full: bool,
+    stage: bool,
+    sim_secs: f64,
+    min_wall_secs: f64,
 }
 
 /// Runs a benchmark.
@@ -43,7 +69,38 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
         BenchCommand::Sim {
             max_robots,
             sim_secs,
-        } => bench_sim(max_robots, sim_secs),
+            min_wall_secs,
+            robots,
+            threads,
+            lidar,
+            no_raycast,
+        } => {
+            let robots = if robots.is_empty() {
+                [1usize, 16, 256, 1024]
+                    .into_iter()
+                    .filter(|n| *n <= max_robots)
+                    .collect()
+            } else {
+                robots
+            };
+            let (full, stage) = match lidar.as_str() {
+                "all" => (true, true),
+                "full" => (true, false),
+                "stage" => (false, true),
+                other => anyhow::bail!("--lidar {other}: expected full, stage or all"),
+            };
+            if !no_raycast {
+                bench_raycast()?;
+            }
+            bench_sim(&SimRows {
+                robots,
+                threads,
+                full,
+                stage,
+                sim_secs,
+                min_wall_secs,
+            })
+        }
     }
 }
 
@@ -150,6 +207,38 @@ struct SimMeasurement {
     rays_per_sec: f64,
     robot_ticks_per_sec: f64,
     real_time_factor: f64,
+    /// CPU time of the whole process over the wall time of the row, percent (`None` where
+    /// Linux's per-thread schedstat is not available). On a shared machine it shows how much
+    /// of the cores the row actually got.
+    cpu_percent: Option<f64>,
+}
+
+/// CPU time used so far by each live thread of this process (thread id, seconds), from
+/// `/proc/self/task/*/schedstat` (nanosecond resolution; Linux only).
+fn thread_cpu_secs() -> Option<Vec<(u64, f64)>> {
+    let mut threads = Vec::new();
+    for task in std::fs::read_dir("/proc/self/task").ok()? {
+        let path = task.ok()?.path();
+        let tid = path.file_name()?.to_str()?.parse::<u64>().ok()?;
+        // A thread may end between listing and reading: skip it.
+        let Ok(stat) = std::fs::read_to_string(path.join("schedstat")) else {
+            continue;
+        };
+        let ns = stat.split_whitespace().next()?.parse::<u64>().ok()?;
+        threads.push((tid, ns as f64 * 1e-9));
+    }
+    Some(threads)
+}
+
+/// CPU seconds the threads alive at `end` used since `start` (threads that ended in between,
+/// such as a previous row's pool, are left out; threads started in between count in full).
+fn cpu_secs_between(start: &[(u64, f64)], end: &[(u64, f64)]) -> f64 {
+    end.iter()
+        .map(|(tid, secs)| {
+            let before = start.iter().find(|(t, _)| t == tid).map_or(0.0, |s| s.1);
+            secs - before
+        })
+        .sum()
 }
 
 fn measure_sim(
@@ -157,6 +246,7 @@ fn measure_sim(
     lidar: LidarSpec,
     threads: usize,
     sim_secs: f64,
+    min_wall_secs: f64,
 ) -> Result<SimMeasurement> {
     let loaded = tiled_office(robots, lidar)?;
     let pool = rayon::ThreadPoolBuilder::new()
@@ -187,13 +277,21 @@ fn measure_sim(
         for _ in 0..10 {
             run.sim.step();
         }
-        let ticks = (sim_secs / dt).ceil() as u64;
+        let batch = (sim_secs / dt).ceil() as u64;
         let start_tick = run.sim.clock().tick;
+        let cpu_started = thread_cpu_secs();
         let started = Instant::now();
-        for _ in 0..ticks {
-            run.sim.step();
+        let mut ticks = 0;
+        while ticks == 0 || started.elapsed().as_secs_f64() < min_wall_secs {
+            for _ in 0..batch {
+                run.sim.step();
+            }
+            ticks += batch;
         }
         let wall = started.elapsed().as_secs_f64();
+        let cpu_percent = cpu_started
+            .zip(thread_cpu_secs())
+            .map(|(a, b)| cpu_secs_between(&a, &b) / wall * 100.0);
         let firing_ticks = (start_tick..start_tick + ticks)
             .filter(|t| t % period == 0)
             .count() as f64;
@@ -202,6 +300,7 @@ fn measure_sim(
             rays_per_sec: rays / wall,
             robot_ticks_per_sec: (ticks as f64 * robots as f64) / wall,
             real_time_factor: ticks as f64 * dt / wall,
+            cpu_percent,
         })
     })
 }
@@ -287,11 +386,10 @@ fn bench_raycast() -> Result<()> {
     Ok(())
 }
 
-fn bench_sim(max_robots: usize, sim_secs: f64) -> Result<()> {
+fn bench_sim(rows: &SimRows) -> Result<()> {
     if cfg!(debug_assertions) {
         println!("warning: this is a debug build; build with --release for meaningful numbers");
     }
-    bench_raycast()?;
     let full = LidarSpec::default();
     let stage = LidarSpec {
         angle_min_deg: -90.0,
@@ -303,30 +401,33 @@ fn bench_sim(max_robots: usize, sim_secs: f64) -> Result<()> {
     };
     println!();
     println!(
-        "full simulation (LiDAR + motion + collisions + odometry), robots wandering, {sim_secs} s simulated per row:"
+        "full simulation (LiDAR + motion + collisions + odometry), robots wandering, at least {} s simulated and {} s wall time per row:",
+        rows.sim_secs, rows.min_wall_secs
     );
     println!(
-        "{:<34} {:>7} {:>8} {:>14} {:>18} {:>14}",
-        "lidar", "robots", "threads", "M rays/s", "robot-ticks/s", "x real time"
+        "{:<34} {:>7} {:>8} {:>14} {:>18} {:>14} {:>6}",
+        "lidar", "robots", "threads", "M rays/s", "robot-ticks/s", "x real time", "cpu %"
     );
-    for (label, lidar) in [
-        ("full 1081 beams 30 m 40 Hz", full),
-        ("Stage 180 beams 8 m 10 Hz", stage),
-    ] {
-        for robots in [1usize, 16, 256, 1024]
-            .into_iter()
-            .filter(|n| *n <= max_robots)
-        {
-            for threads in [1usize, 2] {
-                let m = measure_sim(robots, lidar, threads, sim_secs)?;
+    let lidars = [
+        ("full 1081 beams 30 m 40 Hz", full, rows.full),
+        ("Stage 180 beams 8 m 10 Hz", stage, rows.stage),
+    ];
+    for (label, lidar, _) in lidars.into_iter().filter(|l| l.2) {
+        for &robots in &rows.robots {
+            for &threads in &rows.threads {
+                let m = measure_sim(robots, lidar, threads, rows.sim_secs, rows.min_wall_secs)?;
+                let cpu = m
+                    .cpu_percent
+                    .map_or_else(|| "-".to_string(), |p| format!("{p:.0}"));
                 println!(
-                    "{:<34} {:>7} {:>8} {:>14.1} {:>18.0} {:>14.1}",
+                    "{:<34} {:>7} {:>8} {:>14.1} {:>18.0} {:>14.1} {:>6}",
                     label,
                     robots,
                     threads,
                     m.rays_per_sec / 1e6,
                     m.robot_ticks_per_sec,
-                    m.real_time_factor
+                    m.real_time_factor,
+                    cpu
                 );
             }
         }
