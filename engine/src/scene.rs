@@ -84,6 +84,15 @@ pub struct Scene {
     /// Ends the run once this fraction (0..1) of the reachable free area is mapped. Default none.
     #[serde(default)]
     pub stop_at_coverage: Option<f64>,
+    /// Named doors: walls that events open and close. Default none.
+    #[serde(default)]
+    pub doors: Vec<DoorSpec>,
+    /// Named movable obstacles. Default none.
+    #[serde(default)]
+    pub obstacles: Vec<ObstacleSpec>,
+    /// The timeline: events that fire on a time or a condition and act on the run. Default none.
+    #[serde(default)]
+    pub events: Vec<EventSpec>,
 }
 
 fn default_seed() -> u64 {
@@ -154,6 +163,169 @@ pub enum WallSpec {
     },
     /// A closed polygon.
     Polygon(Vec<(Real, Real)>),
+}
+
+/// A door: walls that are solid while the door is closed and absent while it is open.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename = "Door", deny_unknown_fields)]
+pub struct DoorSpec {
+    /// Unique name among doors and obstacles (events refer to it).
+    pub name: String,
+    /// The door leaf (usually one `Segment` across the doorway), metres.
+    pub walls: Vec<WallSpec>,
+    /// Whether the door starts open. Default false (closed).
+    #[serde(default)]
+    pub open: bool,
+}
+
+/// A movable obstacle: a shape in its own frame placed at a pose.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename = "Obstacle", deny_unknown_fields)]
+pub struct ObstacleSpec {
+    /// Unique name among doors and obstacles (events refer to it).
+    pub name: String,
+    /// The shape around the obstacle's origin.
+    pub shape: ShapeSpec,
+    /// Where the obstacle starts.
+    pub pose: PoseSpec,
+}
+
+/// The outline of an obstacle in its own frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum ShapeSpec {
+    /// A rectangle centred on the origin, full width (along x) and height, metres.
+    Box((Real, Real)),
+    /// A closed polygon, metres in the obstacle's frame.
+    Polygon(Vec<(Real, Real)>),
+}
+
+impl ShapeSpec {
+    /// The outline's segments with the obstacle at `pose`.
+    pub fn segments_at(&self, pose: &Pose2) -> Vec<Segment> {
+        match self {
+            ShapeSpec::Box(size) => {
+                rectangle_segments(pose, Vec2::new(size.0 * 0.5, size.1 * 0.5)).to_vec()
+            }
+            ShapeSpec::Polygon(points) => {
+                let n = points.len();
+                let p = |i: usize| pose.transform_point(v(points[i % n]));
+                (0..n).map(|i| Segment::new(p(i), p(i + 1))).collect()
+            }
+        }
+    }
+}
+
+/// One event of the timeline: when its trigger holds it runs its actions, once (or, with
+/// `repeat`, again every time the trigger turns from false to true).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename = "Event", deny_unknown_fields)]
+pub struct EventSpec {
+    /// A name for messages and the recording. Default: `event<index>`.
+    #[serde(default)]
+    pub name: String,
+    /// When the event fires.
+    pub when: TriggerSpec,
+    /// What it does, in order.
+    #[serde(default)]
+    pub then: Vec<ActionSpec>,
+    /// Fire again each time the trigger becomes true after being false. Default false (once).
+    #[serde(default)]
+    pub repeat: bool,
+}
+
+/// When an event fires. Conditions are evaluated at the start of every tick (the `Script`
+/// phase), on the state the previous tick left.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum TriggerSpec {
+    /// Once simulated time reaches this many seconds.
+    At(f64),
+    /// Once the tick counter reaches this tick.
+    Tick(u64),
+    /// Every `secs` seconds of simulated time (at `secs`, `2 secs`, ...); always repeats.
+    Every(f64),
+    /// Once the union coverage of the robots' maps reaches this fraction (0..1].
+    Coverage(f64),
+    /// Once a robot's true position is within `tolerance_m` of `(x, y)`.
+    Reached {
+        /// The robot's name.
+        robot: String,
+        /// x, metres.
+        x: Real,
+        /// y, metres.
+        y: Real,
+        /// Distance that counts as reached, metres. Default 0.5.
+        #[serde(default = "default_tolerance")]
+        tolerance_m: Real,
+    },
+    /// Once a robot has been blocked (stopped by contact) for `for_secs` seconds in a row.
+    Blocked {
+        /// The robot's name.
+        robot: String,
+        /// How long it must have been blocked, seconds. Default 0 (any blocked tick).
+        #[serde(default)]
+        for_secs: f64,
+    },
+    /// A rhai expression or script returning a bool (see `scenes/README.md`).
+    Script(String),
+    /// A rhai script file (relative to the scene) returning a bool.
+    ScriptFile(PathBuf),
+}
+
+fn default_tolerance() -> Real {
+    0.5
+}
+
+/// What an event does.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum ActionSpec {
+    /// Adds a robot (waits while its start overlaps a robot).
+    Spawn(RobotSpec),
+    /// Removes a robot.
+    Remove(String),
+    /// Drives a robot to a point (straight, like waypoints), then it resumes its behaviour.
+    Goal {
+        /// The robot's name.
+        robot: String,
+        /// x, metres.
+        x: Real,
+        /// y, metres.
+        y: Real,
+    },
+    /// Drives a robot along points in order, then it resumes its behaviour.
+    Waypoints {
+        /// The robot's name.
+        robot: String,
+        /// The points, metres.
+        points: Vec<(Real, Real)>,
+    },
+    /// Opens a door.
+    OpenDoor(String),
+    /// Closes a door (waits while the door leaf would overlap a robot).
+    CloseDoor(String),
+    /// Moves an obstacle (waits while it would overlap a robot at its new pose).
+    MoveObstacle {
+        /// The obstacle's name.
+        name: String,
+        /// Its new pose.
+        to: PoseSpec,
+    },
+    /// Sets a robot's top forward speed, m/s.
+    SetMaxSpeed {
+        /// The robot's name.
+        robot: String,
+        /// The new top speed, m/s (positive).
+        mps: Real,
+    },
+    /// Sets the exploration clearance (path inflation and goal distance field), metres.
+    SetInflation(Real),
+    /// Sets (or, with `None`, clears) the coverage fraction that ends the run.
+    SetStopAtCoverage(Option<f64>),
+    /// Ends the run with this outcome (shown in `metrics.json` and the summary).
+    End(String),
+    /// A rhai script that calls action functions (see `scenes/README.md`).
+    Script(String),
+    /// A rhai script file (relative to the scene) that calls action functions.
+    ScriptFile(PathBuf),
 }
 
 /// A start pose in a scene: metres and degrees.
@@ -326,6 +498,12 @@ pub fn line_of(text: &str, needle: &str) -> Option<usize> {
         .map(|at| text[..at].lines().count().max(1) + usize::from(text[..at].ends_with('\n')))
 }
 
+/// The 1-based line of the `n`-th (0-based) occurrence of `needle` in `text`.
+pub fn line_of_nth(text: &str, needle: &str, n: usize) -> Option<usize> {
+    let (at, _) = text.match_indices(needle).nth(n)?;
+    Some(text[..at].matches('\n').count() + 1)
+}
+
 impl LoadedScene {
     /// Reads and parses a scene file, then validates its numbers.
     pub fn from_file(path: &Path) -> Result<Self, SceneError> {
@@ -409,6 +587,19 @@ impl LoadedScene {
                     format!("{who}: the name is used twice; give each robot its own name"),
                 ));
             }
+            self.validate_robot(r, &who)?;
+        }
+        self.validate_timeline()
+    }
+
+    /// Checks one robot's name and numbers; `who` names it in messages.
+    #[expect(
+        clippy::neg_cmp_op_on_partial_ord,
+        reason = "`!(x > 0.0)` also rejects NaN, which `x <= 0.0` would let through"
+    )]
+    fn validate_robot(&self, r: &RobotSpec, who: &str) -> Result<(), SceneError> {
+        let at = format!("\"{}\"", r.name);
+        let here = Some(at.as_str());
             if r.name.is_empty()
                 || !r
                     .name
@@ -475,8 +666,193 @@ impl LoadedScene {
                     format!("{who}: odometry noise terms must be non-negative"),
                 ));
             }
+        Ok(())
+    }
+
+    /// The line of event `index` (its `Event(`), for messages.
+    pub fn event_line(&self, index: usize) -> Option<usize> {
+        line_of_nth(&self.text, "Event(", index)
+    }
+
+    fn invalid_event(&self, index: usize, message: String) -> SceneError {
+        let name = &self.scene.events[index].name;
+        let who = if name.is_empty() {
+            format!("event {index}")
+        } else {
+            format!("event {index} \"{name}\"")
+        };
+        SceneError::Invalid {
+            path: self.path.clone(),
+            line: self.event_line(index),
+            message: format!("{who}: {message}"),
+        }
+    }
+
+    /// Checks doors, obstacles and events: unique names, known references, sensible numbers.
+    #[expect(
+        clippy::neg_cmp_op_on_partial_ord,
+        reason = "`!(x > 0.0)` also rejects NaN, which `x <= 0.0` would let through"
+    )]
+    fn validate_timeline(&self) -> Result<(), SceneError> {
+        let s = &self.scene;
+        let mut items: Vec<&str> = Vec::new();
+        for name in s
+            .doors
+            .iter()
+            .map(|d| &d.name)
+            .chain(s.obstacles.iter().map(|o| &o.name))
+        {
+            let at = format!("\"{name}\"");
+            if name.is_empty() || items.contains(&name.as_str()) {
+                return Err(self.invalid(
+                    Some(&at),
+                    format!("door or obstacle \"{name}\": give each door and obstacle its own non-empty name"),
+                ));
+            }
+            items.push(name);
+        }
+        for d in &s.doors {
+            if d.walls.iter().flat_map(wall_segments).next().is_none() {
+                return Err(self.invalid(
+                    Some(&format!("\"{}\"", d.name)),
+                    format!("door \"{}\" has no walls; give it a Segment across the doorway", d.name),
+                ));
+            }
+        }
+        for o in &s.obstacles {
+            let ok = match &o.shape {
+                ShapeSpec::Box((w, h)) => *w > 0.0 && *h > 0.0,
+                ShapeSpec::Polygon(points) => points.len() >= 3,
+            };
+            if !ok {
+                return Err(self.invalid(
+                    Some(&format!("\"{}\"", o.name)),
+                    format!("obstacle \"{}\": a Box needs a positive size, a Polygon at least 3 points", o.name),
+                ));
+            }
+        }
+        // Every robot an event may name: the scene's and the spawned ones.
+        let mut robots: Vec<&str> = s.robots.iter().map(|r| r.name.as_str()).collect();
+        for (i, e) in s.events.iter().enumerate() {
+            for a in &e.then {
+                if let ActionSpec::Spawn(spec) = a {
+                    if robots.contains(&spec.name.as_str()) {
+                        return Err(self.invalid_event(i, format!(
+                            "spawns robot \"{}\", a name already in use; give the new robot its own name",
+                            spec.name
+                        )));
+                    }
+                    if e.repeat || matches!(e.when, TriggerSpec::Every(_)) {
+                        return Err(self.invalid_event(i, "a repeating event cannot spawn (robot names must stay unique); use one event per robot".into()));
+                    }
+                    robots.push(&spec.name);
+                }
+            }
+        }
+        let known_robot = |i: usize, name: &str| -> Result<(), SceneError> {
+            if robots.contains(&name) {
+                Ok(())
+            } else {
+                Err(self.invalid_event(i, format!(
+                    "no robot named \"{name}\" (robots: {}); fix the name",
+                    robots.join(", ")
+                )))
+            }
+        };
+        for (i, e) in s.events.iter().enumerate() {
+            match &e.when {
+                TriggerSpec::At(t) if !(*t >= 0.0 && t.is_finite()) => {
+                    return Err(self.invalid_event(i, format!("At needs a time >= 0 seconds, found {t}")));
+                }
+                TriggerSpec::Every(t) if !(*t > 0.0 && t.is_finite()) => {
+                    return Err(self.invalid_event(i, format!("Every needs a period > 0 seconds, found {t}")));
+                }
+                TriggerSpec::Coverage(c) if !(*c > 0.0 && *c <= 1.0) => {
+                    return Err(self.invalid_event(i, format!("Coverage is a fraction in (0, 1], found {c}")));
+                }
+                TriggerSpec::Reached { robot, tolerance_m, .. } => {
+                    known_robot(i, robot)?;
+                    if !(*tolerance_m > 0.0) {
+                        return Err(self.invalid_event(i, format!("Reached needs tolerance_m > 0, found {tolerance_m}")));
+                    }
+                }
+                TriggerSpec::Blocked { robot, for_secs } => {
+                    known_robot(i, robot)?;
+                    if !(*for_secs >= 0.0 && for_secs.is_finite()) {
+                        return Err(self.invalid_event(i, format!("Blocked needs for_secs >= 0, found {for_secs}")));
+                    }
+                }
+                _ => {}
+            }
+            for a in &e.then {
+                let door = |name: &String| {
+                    if s.doors.iter().any(|d| &d.name == name) {
+                        Ok(())
+                    } else {
+                        Err(self.invalid_event(i, format!(
+                            "no door named \"{name}\" (doors: {}); declare it in `doors: [...]` or fix the name",
+                            s.doors.iter().map(|d| d.name.as_str()).collect::<Vec<_>>().join(", ")
+                        )))
+                    }
+                };
+                match a {
+                    ActionSpec::Spawn(spec) => self.validate_robot(spec, &format!("spawned robot \"{}\"", spec.name))?,
+                    ActionSpec::Remove(robot) => known_robot(i, robot)?,
+                    ActionSpec::Goal { robot, x, y } => {
+                        known_robot(i, robot)?;
+                        if !(x.is_finite() && y.is_finite()) {
+                            return Err(self.invalid_event(i, "Goal needs finite coordinates".into()));
+                        }
+                    }
+                    ActionSpec::Waypoints { robot, points } => {
+                        known_robot(i, robot)?;
+                        if points.is_empty() {
+                            return Err(self.invalid_event(i, "Waypoints needs at least one point".into()));
+                        }
+                    }
+                    ActionSpec::OpenDoor(name) | ActionSpec::CloseDoor(name) => door(name)?,
+                    ActionSpec::MoveObstacle { name, .. } => {
+                        if !s.obstacles.iter().any(|o| &o.name == name) {
+                            return Err(self.invalid_event(i, format!(
+                                "no obstacle named \"{name}\"; declare it in `obstacles: [...]` or fix the name"
+                            )));
+                        }
+                    }
+                    ActionSpec::SetMaxSpeed { robot, mps } => {
+                        known_robot(i, robot)?;
+                        if !(*mps > 0.0) {
+                            return Err(self.invalid_event(i, format!("SetMaxSpeed needs mps > 0, found {mps}")));
+                        }
+                    }
+                    ActionSpec::SetInflation(m) if !(*m >= 0.0 && m.is_finite()) => {
+                        return Err(self.invalid_event(i, format!("SetInflation needs metres >= 0, found {m}")));
+                    }
+                    ActionSpec::SetStopAtCoverage(Some(c)) if !(*c > 0.0 && *c <= 1.0) => {
+                        return Err(self.invalid_event(i, format!("SetStopAtCoverage is a fraction in (0, 1], found {c}")));
+                    }
+                    ActionSpec::End(outcome) if outcome.trim().is_empty() => {
+                        return Err(self.invalid_event(i, "End needs an outcome text".into()));
+                    }
+                    _ => {}
+                }
+            }
         }
         Ok(())
+    }
+
+    /// The segments of the dynamic items as the scene starts: closed doors and obstacles.
+    pub fn initial_dynamic_segments(&self) -> Vec<Segment> {
+        let s = &self.scene;
+        s.doors
+            .iter()
+            .filter(|d| !d.open)
+            .flat_map(|d| d.walls.iter().flat_map(wall_segments))
+            .chain(
+                s.obstacles
+                    .iter()
+                    .flat_map(|o| o.shape.segments_at(&o.pose.to_pose())),
+            )
+            .collect()
     }
 
     /// Resolves a path written in the scene against the scene file's folder.
@@ -488,7 +864,8 @@ impl LoadedScene {
         }
     }
 
-    /// Builds the static world; checks that every robot starts clear of walls and of each other.
+    /// Builds the world (walls, closed doors, obstacles at their start poses); checks that every
+    /// robot starts clear of them and of each other.
     pub fn build_world(&self) -> Result<BuiltWorld, SceneError> {
         let (segments, source_grid) = match &self.scene.world {
             WorldSpec::Geometry { walls } => (
@@ -518,6 +895,9 @@ impl LoadedScene {
                 "the world has no walls; add walls or a map".into(),
             ));
         }
+        let static_segments = segments.clone();
+        let mut segments = segments;
+        segments.extend(self.initial_dynamic_segments());
         let world = StaticWorld::new(segments);
         let starts: Vec<Pose2> = self
             .scene
@@ -560,7 +940,11 @@ impl LoadedScene {
                 }
             }
         }
-        Ok(BuiltWorld { world, source_grid })
+        Ok(BuiltWorld {
+            world,
+            source_grid,
+            static_segments,
+        })
     }
 }
 
@@ -575,6 +959,8 @@ pub struct BuiltWorld {
     pub world: StaticWorld,
     /// The source map, for map-based worlds.
     pub source_grid: Option<OccupancyGrid>,
+    /// The walls that never change (`world` also holds the closed doors and the obstacles).
+    pub static_segments: Vec<Segment>,
 }
 
 fn v(p: (Real, Real)) -> Vec2 {

@@ -10,5 +10,6 @@ pub mod metrics;
 pub mod odometry;
 pub mod planning;
 pub mod record;
+pub mod script;
 pub mod setup;
 pub mod slam;

@@ -37,7 +37,8 @@ pub struct RunOptions {
 pub struct SimRun {
     /// The world and schedule.
     pub sim: Simulation,
-    /// The robots, in index order.
+    /// The robots the run starts with, in index order (events may spawn more: see
+    /// [`SimRun::robot_names`]).
     pub robots: Vec<RobotSpec>,
     /// The seed in effect.
     pub seed: u64,
@@ -59,10 +60,89 @@ impl SimRun {
         }
     }
 
-    /// The robots' names in index order.
+    /// The names of every robot the run had (spawned ones included), in index order.
     pub fn robot_names(&self) -> Vec<String> {
-        self.robots.iter().map(|r| r.name.clone()).collect()
+        self.sim.world.resource::<RobotRoster>().names.clone()
     }
+}
+
+/// Every robot a run has had, by index (spawned robots get the next index; removed robots keep
+/// theirs, so indices are never reused and each robot's random streams stay its own).
+#[derive(Resource, Clone, Debug, Default, PartialEq)]
+pub struct RobotRoster {
+    /// Names by robot index.
+    pub names: Vec<String>,
+}
+
+/// What a robot spawned during a run gets besides the core components, as the robots of the
+/// scene got it.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct RobotAttachments {
+    /// Hector SLAM with this configuration (none: dead reckoning).
+    pub slam: Option<crate::slam::HectorConfig>,
+    /// An explorer (with the run's `ExplorationSettings`).
+    pub explore: bool,
+}
+
+/// Spawns a robot with the next free index: its core components, its own random streams
+/// (from the scene seed and that index), its waypoint tour, and whatever [`RobotAttachments`]
+/// the run has (none while the simulation is being built; `build_simulation` attaches SLAM and
+/// exploration to its robots afterwards). Needs the [`RobotRoster`], [`SceneSeed`] and
+/// [`SimClock`] resources.
+pub fn spawn_robot(world: &mut World, spec: &RobotSpec) -> Entity {
+    let seed = world.resource::<SceneSeed>().0;
+    let dt_secs = world.resource::<SimClock>().dt_secs;
+    let mut roster = world.resource_mut::<RobotRoster>();
+    let index = roster.names.len() as u32;
+    roster.names.push(spec.name.clone());
+    let start = spec.start.to_pose();
+    let lidar = Lidar::new(spec.lidar, dt_secs);
+    let mut entity = world.spawn((
+        Robot {
+            index,
+            name: spec.name.clone(),
+        },
+        GroundTruthPose(start),
+        EstimatedPose(start),
+        PreviousPose(start),
+        BodyVelocity::default(),
+        VelocityCommand::default(),
+        Body(spec.model),
+        lidar.clone(),
+        LaserScan::default(),
+        Odometry {
+            pose: start,
+            noise: spec.odometry,
+        },
+        MotionStatus::default(),
+        RobotRngs {
+            lidar: RngStream::for_robot(seed, index, StreamPurpose::Lidar),
+            odometry: RngStream::for_robot(seed, index, StreamPurpose::Odometry),
+            behaviour: RngStream::for_robot(seed, index, StreamPurpose::Behaviour),
+        },
+    ));
+    if !spec.waypoints.is_empty() {
+        entity.insert(WaypointTour::new(
+            spec.waypoints.iter().map(|p| Vec2::new(p.0, p.1)).collect(),
+        ));
+    }
+    let id = entity.id();
+    let Some(attach) = world.get_resource::<RobotAttachments>().cloned() else {
+        return id;
+    };
+    if let Some(config) = &attach.slam {
+        world.entity_mut(id).insert((
+            crate::slam::system::SlamState::new(config.clone(), &lidar),
+            HasPoseEstimator,
+        ));
+    }
+    if attach.explore
+        && let Some(settings) = world.get_resource::<crate::explore::system::ExplorationSettings>()
+    {
+        let explorer = crate::explore::system::Explorer::new(settings, &Body(spec.model));
+        world.entity_mut(id).insert(explorer);
+    }
+    id
 }
 
 /// One recorded trajectory sample.
@@ -300,44 +380,19 @@ pub fn build_simulation(loaded: &LoadedScene, options: &RunOptions) -> Result<Si
         every_ticks: every,
         rows: Vec::new(),
     });
-    for (i, spec) in robots.iter().enumerate() {
-        let index = i as u32;
-        let start = spec.start.to_pose();
-        let mut entity = sim.world.spawn((
-            Robot {
-                index,
-                name: spec.name.clone(),
-            },
-            GroundTruthPose(start),
-            EstimatedPose(start),
-            PreviousPose(start),
-            BodyVelocity::default(),
-            VelocityCommand::default(),
-            Body(spec.model),
-            Lidar::new(spec.lidar, scene.dt_secs),
-            LaserScan::default(),
-            Odometry {
-                pose: start,
-                noise: spec.odometry,
-            },
-            MotionStatus::default(),
-            RobotRngs {
-                lidar: RngStream::for_robot(seed, index, StreamPurpose::Lidar),
-                odometry: RngStream::for_robot(seed, index, StreamPurpose::Odometry),
-                behaviour: RngStream::for_robot(seed, index, StreamPurpose::Behaviour),
-            },
-        ));
-        if !spec.waypoints.is_empty() {
-            entity.insert(WaypointTour::new(
-                spec.waypoints.iter().map(|p| Vec2::new(p.0, p.1)).collect(),
-            ));
-        }
+    sim.world.insert_resource(RobotRoster::default());
+    for spec in &robots {
+        spawn_robot(&mut sim.world, spec);
     }
     add_core_systems(&mut sim.schedule);
+    let mut attachments = RobotAttachments::default();
     if !options.core_only {
-        crate::slam::system::attach_slam(&mut sim.world, &crate::slam::HectorConfig::default());
+        let slam = crate::slam::HectorConfig::default();
+        crate::slam::system::attach_slam(&mut sim.world, &slam);
         crate::slam::system::add_slam_systems(&mut sim.schedule);
+        attachments.slam = Some(slam);
         if scene.behaviour == rove_engine::scene::Behaviour::Explore {
+            attachments.explore = true;
             let settings = crate::explore::system::ExplorationSettings {
                 stop_at_coverage: scene.stop_at_coverage,
                 ..Default::default()
@@ -345,6 +400,11 @@ pub fn build_simulation(loaded: &LoadedScene, options: &RunOptions) -> Result<Si
             crate::explore::system::attach_exploration(&mut sim.world, settings);
             crate::explore::system::add_exploration_systems(&mut sim.schedule);
         }
+    }
+    sim.world.insert_resource(attachments);
+    if !scene.events.is_empty() || !scene.doors.is_empty() || !scene.obstacles.is_empty() {
+        crate::script::system::attach_timeline(&mut sim.world, loaded, built.static_segments)?;
+        crate::script::system::add_timeline_systems(&mut sim.schedule);
     }
     let max_ticks = (duration / scene.dt_secs).ceil() as u64;
     Ok(SimRun {

@@ -145,6 +145,18 @@ impl Explorer {
     }
 }
 
+impl Explorer {
+    /// Drops the current goal and path and asks for a new plan (used when a scripted goal
+    /// overrides exploration, so the robot replans from where it is when it resumes).
+    pub fn interrupt(&mut self) {
+        self.follower.clear();
+        self.path.clear();
+        self.target = None;
+        self.feedback = GoalFeedback::None;
+        self.needs_plan = true;
+    }
+}
+
 /// Coverage over time against the ground truth (scoring only).
 #[derive(Resource)]
 pub struct CoverageState {
@@ -154,6 +166,14 @@ pub struct CoverageState {
     /// The latest measurement.
     pub latest: CoverageSample,
     last_secs: f64,
+}
+
+impl CoverageState {
+    /// Measures against a new ground truth from now on (the geometry changed: a door opened,
+    /// an obstacle moved); the coverage history is kept.
+    pub fn set_ground_truth(&mut self, reachable_free: &OccupancyGrid) {
+        self.ground_truth = GroundTruthCoverage::new(reachable_free);
+    }
 }
 
 /// Merges the robots' maps and refreshes the frontiers when any map changed (the `Map` phase,

@@ -1,0 +1,430 @@
+//! The thin ECS adapter of the timeline: `run_timeline`, the one system of the `Script` phase,
+//! builds a [`WorldView`] from the robots, steps the [`Timeline`] and applies the actions of
+//! the events that fire.
+//!
+//! - Geometry (doors, obstacles): the `WorldGeometry` resource is rebuilt from the static walls
+//!   and the current dynamic segments, so the LiDAR sees the change this very tick and motion
+//!   collides with it; the `GroundTruthMap` (reachable free space from the robots' current
+//!   positions, same grid as at the start) and the coverage's ground truth are recomputed with
+//!   it, so opening a door adds the room behind it to the area to map, and closing one removes
+//!   what is no longer reachable.
+//! - A door never closes on a robot and an obstacle never moves onto one, and a robot is never
+//!   spawned onto another or onto a closed door or an obstacle: such an action waits, retried
+//!   at the start of every tick, until the way is clear (a spawn into a static wall is an error).
+//! - A runtime error (a script's endless loop, a removed robot named by an action) ends the run
+//!   with the outcome `script error: ...` and is kept in [`ScriptState::error`].
+
+use super::geometry::{DynamicGeometry, outline_blocks_robot};
+use super::host::{RobotView, ScriptError, WorldView};
+use super::timeline::{Timeline, all_robot_specs};
+use crate::control::WaypointTour;
+use crate::explore::cost::DistanceField;
+use crate::explore::system::{CoverageState, ExplorationSettings, Explorer, SharedMap};
+use crate::setup::spawn_robot;
+use bevy_ecs::prelude::*;
+use rove_engine::components::{
+    Body, GroundTruthMap, GroundTruthPose, MotionStatus, Robot, RunOutcome, SimClock,
+    WorldGeometry,
+};
+use rove_engine::grid::GridGeometry;
+use rove_engine::math::Vec2;
+use rove_engine::scene::{ActionSpec, LoadedScene, RobotSpec, SceneError, wall_segments};
+use rove_engine::sim::SimSystems;
+use rove_engine::world::{Segment, rectangles_overlap};
+use std::path::PathBuf;
+
+/// An action waiting for the way to clear.
+#[derive(Clone, Debug)]
+struct Pending {
+    event: String,
+    line: usize,
+    action: ActionSpec,
+}
+
+/// The timeline of a run and the state of its dynamic geometry.
+#[derive(Resource, Debug)]
+pub struct ScriptState {
+    timeline: Timeline,
+    /// Doors and obstacles as they are now.
+    pub geometry: DynamicGeometry,
+    truth_geometry: GridGeometry,
+    pending: Vec<Pending>,
+    templates: Vec<RobotSpec>,
+    scene_path: PathBuf,
+    /// The first runtime error; the run ended with it.
+    pub error: Option<ScriptError>,
+    /// The events that fired: (simulated seconds, event name), in order.
+    pub fired: Vec<(f64, String)>,
+    /// Actions that had to wait for the way to clear, counted once each.
+    pub delayed_actions: u32,
+}
+
+enum Applied {
+    Done { geometry: bool, truth: bool },
+    Wait,
+}
+
+/// Inserts the [`ScriptState`] of a scene: compiles its scripts (errors name the file and
+/// line) over its static walls. Needs `GroundTruthMap` (its grid is the one coverage uses).
+pub fn attach_timeline(
+    world: &mut World,
+    loaded: &LoadedScene,
+    static_segments: Vec<Segment>,
+) -> Result<(), SceneError> {
+    let timeline = Timeline::from_scene(loaded)?;
+    let geometry = DynamicGeometry::new(loaded, static_segments);
+    // A spawned robot must not start inside a static wall.
+    let walls = rove_engine::world::StaticWorld::new(
+        match &loaded.scene.world {
+            rove_engine::scene::WorldSpec::Geometry { walls } => {
+                walls.iter().flat_map(wall_segments).collect()
+            }
+            _ => world.resource::<WorldGeometry>().0.segments().to_vec(),
+        },
+    );
+    for spec in all_robot_specs(loaded).iter().skip(loaded.scene.robots.len()) {
+        if walls.collides_rectangle(&spec.start.to_pose(), spec.model.half_extents_m()) {
+            return Err(SceneError::Invalid {
+                path: loaded.path.clone(),
+                line: rove_engine::scene::line_of(&loaded.text, &format!("\"{}\"", spec.name)),
+                message: format!(
+                    "spawned robot \"{}\" starts inside or touching a wall at ({}, {}); move its start pose into free space",
+                    spec.name, spec.start.x, spec.start.y
+                ),
+            });
+        }
+    }
+    let truth_geometry = world.resource::<GroundTruthMap>().grid.geometry;
+    world.insert_resource(ScriptState {
+        timeline,
+        geometry,
+        truth_geometry,
+        pending: Vec::new(),
+        templates: all_robot_specs(loaded),
+        scene_path: loaded.path.clone(),
+        error: None,
+        fired: Vec::new(),
+        delayed_actions: 0,
+    });
+    Ok(())
+}
+
+/// Adds `run_timeline` to the `Script` phase.
+pub fn add_timeline_systems(schedule: &mut Schedule) {
+    schedule.add_systems(run_timeline.in_set(SimSystems::Script));
+}
+
+/// Steps the timeline and applies what fires (the `Script` phase; exclusive: it spawns and
+/// removes robots and replaces the world geometry).
+pub fn run_timeline(world: &mut World) {
+    world.resource_scope(|world, mut state: Mut<ScriptState>| {
+        if state.error.is_some() {
+            return;
+        }
+        if let Err(err) = state.step(world) {
+            let mut outcome = world.resource_mut::<RunOutcome>();
+            outcome.0 = Some(format!("script error: {err}"));
+            state.error = Some(err);
+        }
+    });
+}
+
+fn view_of(world: &mut World, geometry: &DynamicGeometry) -> WorldView {
+    let clock = *world.resource::<SimClock>();
+    let coverage = world
+        .get_resource::<CoverageState>()
+        .map(|c| c.tracker.latest())
+        .unwrap_or(0.0);
+    let mut q = world.query::<(&Robot, &GroundTruthPose, &MotionStatus)>();
+    let mut rows: Vec<_> = q.iter(world).collect();
+    rows.sort_by_key(|r| r.0.index);
+    WorldView {
+        time_secs: clock.time_secs(),
+        tick: clock.tick,
+        coverage,
+        robots: rows
+            .into_iter()
+            .map(|(robot, truth, status)| RobotView {
+                name: robot.name.clone(),
+                pose: truth.0,
+                blocked: status.blocked,
+                blocked_secs: status.blocked_ticks as f64 * clock.dt_secs,
+            })
+            .collect(),
+        doors: geometry
+            .doors
+            .iter()
+            .map(|d| (d.name.clone(), d.open))
+            .collect(),
+        obstacles: geometry
+            .obstacles
+            .iter()
+            .map(|o| (o.name.clone(), o.pose))
+            .collect(),
+    }
+}
+
+fn find_robot(world: &mut World, name: &str) -> Option<Entity> {
+    let mut q = world.query::<(Entity, &Robot)>();
+    q.iter(world).find(|(_, r)| r.name == name).map(|(e, _)| e)
+}
+
+/// True when an item of `segments` would touch any robot (enclosing too, when `closed`).
+fn blocks_any_robot(world: &mut World, segments: &[Segment], closed: bool) -> bool {
+    let mut q = world.query::<(&GroundTruthPose, &Body)>();
+    q.iter(world).any(|(pose, body)| {
+        let half = body.0.half_extents_m();
+        if closed {
+            outline_blocks_robot(segments, &pose.0, half)
+        } else {
+            rove_engine::world::StaticWorld::new(segments.to_vec()).collides_rectangle(
+                &pose.0,
+                half + Vec2::splat(super::geometry::CLEARANCE_M),
+            )
+        }
+    })
+}
+
+impl ScriptState {
+    fn error_at(&self, line: usize, event: &str, message: String) -> ScriptError {
+        ScriptError {
+            file: self.scene_path.clone(),
+            line,
+            message: format!("event \"{event}\": {message}"),
+        }
+    }
+
+    fn step(&mut self, world: &mut World) -> Result<(), ScriptError> {
+        let mut geometry_changed = false;
+        let mut truth_changed = false;
+        let mut still_pending = Vec::new();
+        for p in std::mem::take(&mut self.pending) {
+            match self.apply(world, &p.event, p.line, &p.action)? {
+                Applied::Done { geometry, truth } => {
+                    geometry_changed |= geometry;
+                    truth_changed |= truth;
+                }
+                Applied::Wait => still_pending.push(p),
+            }
+        }
+        self.pending = still_pending;
+        if !self.timeline.is_empty() {
+            let view = view_of(world, &self.geometry);
+            let names = view.robots.iter().map(|r| r.name.clone()).collect();
+            self.timeline.host.set_robots(names, self.templates.clone());
+            let fired = self.timeline.step(&view)?;
+            for event in fired {
+                self.fired.push((view.time_secs, event.name.clone()));
+                for action in event.actions {
+                    match self.apply(world, &event.name, event.line, &action)? {
+                        Applied::Done { geometry, truth } => {
+                            geometry_changed |= geometry;
+                            truth_changed |= truth;
+                        }
+                        Applied::Wait => {
+                            self.delayed_actions += 1;
+                            self.pending.push(Pending {
+                                event: event.name.clone(),
+                                line: event.line,
+                                action,
+                            });
+                        }
+                    }
+                }
+            }
+        }
+        if geometry_changed {
+            world.resource_mut::<WorldGeometry>().0 = self.geometry.build_world();
+        }
+        if geometry_changed || truth_changed {
+            self.refresh_ground_truth(world);
+        }
+        Ok(())
+    }
+
+    fn refresh_ground_truth(&self, world: &mut World) {
+        let mut q = world.query::<&GroundTruthPose>();
+        let mut seeds: Vec<Vec2> = q.iter(world).map(|p| p.0.translation()).collect();
+        seeds.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+        let (grid, free_cells) = self.geometry.ground_truth(
+            &world.resource::<WorldGeometry>().0,
+            self.truth_geometry,
+            &seeds,
+        );
+        if let Some(mut coverage) = world.get_resource_mut::<CoverageState>() {
+            coverage.set_ground_truth(&grid);
+        }
+        world.insert_resource(GroundTruthMap { grid, free_cells });
+    }
+
+    fn apply(
+        &mut self,
+        world: &mut World,
+        event: &str,
+        line: usize,
+        action: &ActionSpec,
+    ) -> Result<Applied, ScriptError> {
+        let done = Applied::Done {
+            geometry: false,
+            truth: false,
+        };
+        let robot = |world: &mut World, name: &str| {
+            find_robot(world, name).ok_or_else(|| {
+                self.error_at(line, event, format!("no robot named \"{name}\" now"))
+            })
+        };
+        Ok(match action {
+            ActionSpec::OpenDoor(name) | ActionSpec::CloseDoor(name) => {
+                let open = matches!(action, ActionSpec::OpenDoor(_));
+                let Some(door) = self.geometry.door_mut(name) else {
+                    return Err(self.error_at(line, event, format!("no door named \"{name}\"")));
+                };
+                if door.open == open {
+                    return Ok(done);
+                }
+                let leaf = door.segments.clone();
+                if !open && blocks_any_robot(world, &leaf, false) {
+                    return Ok(Applied::Wait);
+                }
+                if let Some(door) = self.geometry.door_mut(name) {
+                    door.open = open;
+                }
+                Applied::Done {
+                    geometry: true,
+                    truth: false,
+                }
+            }
+            ActionSpec::MoveObstacle { name, to } => {
+                let Some(obstacle) = self.geometry.obstacle_mut(name) else {
+                    return Err(self.error_at(line, event, format!("no obstacle named \"{name}\"")));
+                };
+                let pose = to.to_pose();
+                let outline = obstacle.shape.segments_at(&pose);
+                if blocks_any_robot(world, &outline, true) {
+                    return Ok(Applied::Wait);
+                }
+                if let Some(obstacle) = self.geometry.obstacle_mut(name) {
+                    obstacle.pose = pose;
+                }
+                Applied::Done {
+                    geometry: true,
+                    truth: false,
+                }
+            }
+            ActionSpec::Spawn(spec) => {
+                if find_robot(world, &spec.name).is_some()
+                    || world
+                        .resource::<crate::setup::RobotRoster>()
+                        .names
+                        .contains(&spec.name)
+                {
+                    return Err(self.error_at(
+                        line,
+                        event,
+                        format!("robot \"{}\" exists already", spec.name),
+                    ));
+                }
+                let pose = spec.start.to_pose();
+                let half = spec.model.half_extents_m();
+                let margin = Vec2::splat(super::geometry::CLEARANCE_M);
+                if world
+                    .resource::<WorldGeometry>()
+                    .0
+                    .collides_rectangle(&pose, half + margin)
+                {
+                    return Ok(Applied::Wait);
+                }
+                let mut q = world.query::<(&GroundTruthPose, &Body)>();
+                if q.iter(world).any(|(p, b)| {
+                    rectangles_overlap(&pose, half + margin, &p.0, b.0.half_extents_m())
+                }) {
+                    return Ok(Applied::Wait);
+                }
+                spawn_robot(world, spec);
+                if !self.templates.iter().any(|t| t.name == spec.name) {
+                    self.templates.push(spec.clone());
+                }
+                Applied::Done {
+                    geometry: false,
+                    truth: true,
+                }
+            }
+            ActionSpec::Remove(name) => {
+                let entity = robot(world, name)?;
+                world.despawn(entity);
+                done
+            }
+            ActionSpec::Goal { robot: name, x, y } => {
+                let entity = robot(world, name)?;
+                drive(world, entity, vec![Vec2::new(*x, *y)]);
+                done
+            }
+            ActionSpec::Waypoints {
+                robot: name,
+                points,
+            } => {
+                let entity = robot(world, name)?;
+                drive(
+                    world,
+                    entity,
+                    points.iter().map(|p| Vec2::new(p.0, p.1)).collect(),
+                );
+                done
+            }
+            ActionSpec::SetMaxSpeed { robot: name, mps } => {
+                let entity = robot(world, name)?;
+                let mut e = world.entity_mut(entity);
+                if let Some(mut body) = e.get_mut::<Body>() {
+                    body.0.max_speed_mps = *mps;
+                }
+                if let Some(mut explorer) = e.get_mut::<Explorer>() {
+                    explorer.follower.model.max_speed_mps = *mps;
+                }
+                done
+            }
+            ActionSpec::SetInflation(m) => {
+                let Some(mut settings) = world.get_resource_mut::<ExplorationSettings>() else {
+                    return Ok(done);
+                };
+                settings.cost.inflation.inscribed_radius_m = *m;
+                settings.field.inflation_m = *m;
+                let field = settings.field;
+                let mut q = world.query::<&mut Explorer>();
+                for mut explorer in q.iter_mut(world) {
+                    explorer.field = DistanceField::new(field);
+                    explorer.interrupt();
+                }
+                if let Some(mut shared) = world.get_resource_mut::<SharedMap>() {
+                    // A new version makes the planner rebuild its inflated cost map.
+                    shared.version += 1;
+                }
+                done
+            }
+            ActionSpec::SetStopAtCoverage(c) => {
+                if let Some(mut settings) = world.get_resource_mut::<ExplorationSettings>() {
+                    settings.stop_at_coverage = *c;
+                }
+                done
+            }
+            ActionSpec::End(outcome) => {
+                let mut run = world.resource_mut::<RunOutcome>();
+                if run.0.is_none() {
+                    run.0 = Some(outcome.clone());
+                }
+                done
+            }
+            ActionSpec::Script(_) | ActionSpec::ScriptFile(_) => {
+                unreachable!("the timeline runs scripts and returns their actions")
+            }
+        })
+    }
+}
+
+/// Gives a robot a tour that overrides its behaviour until done.
+fn drive(world: &mut World, entity: Entity, points: Vec<Vec2>) {
+    let mut e = world.entity_mut(entity);
+    e.insert(WaypointTour::new(points));
+    if let Some(mut explorer) = e.get_mut::<Explorer>() {
+        explorer.interrupt();
+    }
+}
