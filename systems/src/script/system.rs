@@ -428,3 +428,218 @@ fn drive(world: &mut World, entity: Entity, points: Vec<Vec2>) {
         explorer.interrupt();
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::setup::{RobotRoster, RunOptions, SimRun, TrajectoryLog, build_simulation};
+    use bevy_ecs::schedule::{LogLevel, ScheduleBuildSettings};
+    use rove_engine::scan::LaserScan;
+    use std::path::Path;
+
+    /// A 10 x 6 m room split at x = 1 by a wall with a 1.2 m doorway closed by door "d".
+    fn room(robots: &str, events: &str, door_open: bool) -> LoadedScene {
+        let text = format!(
+            r#"Scene(
+    name: "door_room",
+    duration_secs: 30.0,
+    behaviour: Idle,
+    world: Geometry(walls: [
+        Polyline(points: [(-5, -3), (5, -3), (5, 3), (-5, 3)], closed: true),
+        Segment((1, -3), (1, -0.6)),
+        Segment((1, 0.6), (1, 3)),
+    ]),
+    doors: [Door(name: "d", walls: [Segment((1, -0.6), (1, 0.6))], open: {door_open})],
+    robots: [{robots}],
+    events: [{events}],
+)"#
+        );
+        match LoadedScene::from_text(Path::new("door_room.ron"), text) {
+            Ok(l) => l,
+            Err(e) => panic!("test scene: {e}"),
+        }
+    }
+
+    fn build(loaded: &LoadedScene, core_only: bool) -> SimRun {
+        match build_simulation(
+            loaded,
+            &RunOptions {
+                core_only,
+                ..Default::default()
+            },
+        ) {
+            Ok(run) => run,
+            Err(e) => panic!("builds: {e}"),
+        }
+    }
+
+    fn pose_of(run: &mut SimRun, name: &str) -> rove_engine::math::Pose2 {
+        let mut q = run.sim.world.query::<(&Robot, &GroundTruthPose)>();
+        q.iter(&run.sim.world)
+            .find(|(r, _)| r.name == name)
+            .map(|(_, p)| p.0)
+            .unwrap_or_else(|| panic!("robot {name} exists"))
+    }
+
+    fn step_to(run: &mut SimRun, secs: f64) {
+        while run.sim.clock().time_secs() < secs - 1e-9 {
+            run.sim.step();
+        }
+    }
+
+    #[test]
+    fn a_timeline_scene_has_no_ambiguous_systems() {
+        let loaded = room(
+            r#"Robot(name: "a", start: (x: -2, y: 0))"#,
+            r#"Event(when: At(1), then: [OpenDoor("d")])"#,
+            false,
+        );
+        let mut run = build(&loaded, false);
+        run.sim.schedule.set_build_settings(ScheduleBuildSettings {
+            ambiguity_detection: LogLevel::Error,
+            ..Default::default()
+        });
+        if let Err(err) = run.sim.schedule.initialize(&mut run.sim.world) {
+            panic!("ambiguous system pairs: {err}");
+        }
+    }
+
+    #[test]
+    fn a_closed_door_stops_the_lidar_and_the_robot_until_it_opens() {
+        let loaded = room(
+            r#"Robot(name: "a", start: (x: -2, y: 0), lidar: (beams: 3, angle_min_deg: -10, angle_max_deg: 10, noise_std_m: 0), waypoints: [(3, 0)])"#,
+            r#"Event(name: "open", when: At(8.0), then: [OpenDoor("d")])"#,
+            false,
+        );
+        let mut run = build(&loaded, true);
+        run.sim.step();
+        let ahead = |run: &mut SimRun| {
+            let mut q = run.sim.world.query::<&LaserScan>();
+            q.single(&run.sim.world).expect("one robot").ranges_m[1]
+        };
+        let closed = ahead(&mut run);
+        assert!((closed - 3.0).abs() < 0.05, "the closed door is 3 m ahead: {closed}");
+        step_to(&mut run, 7.9);
+        let stopped = pose_of(&mut run, "a");
+        assert!(
+            stopped.x < 1.0 - 0.45,
+            "the robot cannot pass the closed door: at x = {}",
+            stopped.x
+        );
+        let blocked = {
+            let mut q = run.sim.world.query::<&MotionStatus>();
+            q.single(&run.sim.world).expect("one robot").blocked
+        };
+        assert!(blocked, "it is blocked at the door");
+        let free_before = run.sim.world.resource::<GroundTruthMap>().free_cells;
+        step_to(&mut run, 8.0);
+        run.sim.step();
+        let open = ahead(&mut run);
+        assert!(open > closed + 1.0, "through the open doorway: {open} m");
+        let free_after = run.sim.world.resource::<GroundTruthMap>().free_cells;
+        assert!(
+            free_after > free_before + 1000,
+            "the room behind joins the ground truth: {free_before} -> {free_after} cells"
+        );
+        step_to(&mut run, 20.0);
+        let through = pose_of(&mut run, "a");
+        assert!(through.x > 2.0, "through the doorway once open: x = {}", through.x);
+        let state = run.sim.world.resource::<ScriptState>();
+        assert_eq!(state.fired, vec![(8.0, "open".to_string())]);
+    }
+
+    #[test]
+    fn a_door_does_not_close_on_a_robot() {
+        let loaded = room(
+            r#"Robot(name: "a", start: (x: 1, y: 0), waypoints: [(-1, 0), (-3, 0)])"#,
+            r#"Event(name: "close", when: At(0.1), then: [CloseDoor("d")])"#,
+            true,
+        );
+        let mut run = build(&loaded, true);
+        step_to(&mut run, 0.5);
+        let state = run.sim.world.resource::<ScriptState>();
+        assert!(state.geometry.doors[0].open, "the robot is in the doorway");
+        assert_eq!(state.delayed_actions, 1);
+        step_to(&mut run, 8.0);
+        let state = run.sim.world.resource::<ScriptState>();
+        assert!(!state.geometry.doors[0].open, "closed once the robot left");
+        assert!(pose_of(&mut run, "a").x < 0.0);
+    }
+
+    #[test]
+    fn a_spawned_robot_gets_slam_an_explorer_and_trajectory_rows() {
+        let loaded = room(
+            r#"Robot(name: "a", start: (x: -2, y: 0), lidar: (beams: 181))"#,
+            r#"Event(name: "join", when: At(0.5), then: [Spawn(Robot(name: "b", start: (x: -2, y: 1.5), lidar: (beams: 181)))]),
+               Event(name: "leave", when: At(1.5), then: [Remove("a")])"#,
+            true,
+        );
+        let mut run = build(&loaded, false);
+        // An Idle scene has no explorer; this test wants one: rebuild as an exploring scene.
+        let mut explore = loaded.clone();
+        explore.scene.behaviour = rove_engine::scene::Behaviour::Explore;
+        let mut run_explore = build(&explore, false);
+        for run in [&mut run, &mut run_explore] {
+            step_to(run, 1.0);
+            let mut q = run.sim.world.query::<&Robot>();
+            assert_eq!(q.iter(&run.sim.world).count(), 2, "b joined");
+            let rows = &run.sim.world.resource::<TrajectoryLog>().rows;
+            assert!(rows.iter().any(|r| r.robot == 1), "b has trajectory rows");
+            assert_eq!(
+                run.sim.world.resource::<RobotRoster>().names,
+                ["a", "b"]
+            );
+            step_to(run, 2.0);
+            let mut q = run.sim.world.query::<&Robot>();
+            let names: Vec<String> = q.iter(&run.sim.world).map(|r| r.name.clone()).collect();
+            assert_eq!(names, ["b"], "a left");
+        }
+        let mut q = run_explore.sim.world.query::<(
+            &Robot,
+            &crate::slam::system::SlamState,
+            &Explorer,
+        )>();
+        let (robot, slam, _) = q.single(&run_explore.sim.world).expect("b explores");
+        assert_eq!(robot.index, 1);
+        assert!(slam.grid.is_some(), "b maps with its own SLAM");
+    }
+
+    #[test]
+    fn a_script_error_ends_the_run_naming_the_line() {
+        let loaded = room(
+            r#"Robot(name: "a", start: (x: -2, y: 0))"#,
+            r#"Event(name: "spin", when: At(0.2), then: [Script("while true { }")])"#,
+            true,
+        );
+        let line = loaded
+            .text
+            .lines()
+            .position(|l| l.contains("while true"))
+            .expect("there")
+            + 1;
+        let mut run = build(&loaded, true);
+        run.run_to_end(|_| {});
+        let outcome = run.sim.outcome().expect("ended");
+        assert!(
+            outcome.starts_with(&format!("script error: door_room.ron:{line}: ")),
+            "{outcome}"
+        );
+        assert!(outcome.contains("Too many operations"), "{outcome}");
+        assert!(run.sim.clock().time_secs() < 1.0);
+    }
+
+    #[test]
+    fn end_goal_and_max_speed_actions_act() {
+        let loaded = room(
+            r#"Robot(name: "a", start: (x: -2, y: 0))"#,
+            r#"Event(when: At(0.0), then: [SetMaxSpeed(robot: "a", mps: 0.3), Goal(robot: "a", x: -4, y: 0)]),
+               Event(when: Reached(robot: "a", x: -4, y: 0, tolerance_m: 0.4), then: [End("arrived")])"#,
+            true,
+        );
+        let mut run = build(&loaded, true);
+        run.run_to_end(|_| {});
+        assert_eq!(run.sim.outcome().as_deref(), Some("arrived"));
+        let secs = run.sim.clock().time_secs();
+        assert!(secs > 1.6 / 0.3, "at most 0.3 m/s: arrived after {secs} s");
+    }
+}
