@@ -600,72 +600,69 @@ impl LoadedScene {
     fn validate_robot(&self, r: &RobotSpec, who: &str) -> Result<(), SceneError> {
         let at = format!("\"{}\"", r.name);
         let here = Some(at.as_str());
-            if r.name.is_empty()
-                || !r
-                    .name
-                    .chars()
-                    .all(|c| c.is_ascii_alphanumeric() || c == '_')
-            {
-                return Err(self.invalid(
-                    here,
-                    format!(
-                        "{who}: names use letters, digits and _ only (they become topic names)"
-                    ),
-                ));
-            }
-            let l = &r.lidar;
-            if l.beams == 0 {
-                return Err(self.invalid(
-                    here,
-                    format!("{who}: lidar.beams is 0; a LiDAR needs at least one beam"),
-                ));
-            }
-            if !(l.range_min_m >= 0.0) || !(l.range_max_m > l.range_min_m) {
-                return Err(self.invalid(here, format!(
+        if r.name.is_empty()
+            || !r
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_')
+        {
+            return Err(self.invalid(
+                here,
+                format!("{who}: names use letters, digits and _ only (they become topic names)"),
+            ));
+        }
+        let l = &r.lidar;
+        if l.beams == 0 {
+            return Err(self.invalid(
+                here,
+                format!("{who}: lidar.beams is 0; a LiDAR needs at least one beam"),
+            ));
+        }
+        if !(l.range_min_m >= 0.0) || !(l.range_max_m > l.range_min_m) {
+            return Err(self.invalid(here, format!(
                     "{who}: lidar ranges must satisfy 0 <= range_min_m < range_max_m, found {} and {}",
                     l.range_min_m, l.range_max_m
                 )));
-            }
-            if !(l.angle_max_deg >= l.angle_min_deg) || l.angle_max_deg - l.angle_min_deg > 360.0 {
-                return Err(self.invalid(here, format!(
+        }
+        if !(l.angle_max_deg >= l.angle_min_deg) || l.angle_max_deg - l.angle_min_deg > 360.0 {
+            return Err(self.invalid(here, format!(
                     "{who}: lidar angles must satisfy angle_min_deg <= angle_max_deg within 360 degrees, found {} and {}",
                     l.angle_min_deg, l.angle_max_deg
                 )));
-            }
-            if !(l.rate_hz > 0.0) || !(l.noise_std_m >= 0.0) {
-                return Err(self.invalid(
-                    here,
-                    format!("{who}: lidar.rate_hz must be positive and noise_std_m non-negative"),
-                ));
-            }
-            let m = &r.model;
-            if !(m.length_m > 0.0
-                && m.width_m > 0.0
-                && m.max_speed_mps > 0.0
-                && m.max_turn_rate_rps > 0.0)
-            {
-                return Err(self.invalid(
-                    here,
-                    format!("{who}: model sizes, speed and turn rate must be positive"),
-                ));
-            }
-            if !(m.max_accel_mps2 > 0.0 && m.max_turn_accel_rps2 > 0.0 && m.max_reverse_mps >= 0.0)
-            {
-                return Err(self.invalid(
-                    here,
-                    format!("{who}: model acceleration limits must be positive"),
-                ));
-            }
-            let o = &r.odometry;
-            if [o.trans_per_m, o.trans_per_rad, o.rot_per_rad, o.rot_per_m]
-                .iter()
-                .any(|v| !(*v >= 0.0))
-            {
-                return Err(self.invalid(
-                    here,
-                    format!("{who}: odometry noise terms must be non-negative"),
-                ));
-            }
+        }
+        if !(l.rate_hz > 0.0) || !(l.noise_std_m >= 0.0) {
+            return Err(self.invalid(
+                here,
+                format!("{who}: lidar.rate_hz must be positive and noise_std_m non-negative"),
+            ));
+        }
+        let m = &r.model;
+        if !(m.length_m > 0.0
+            && m.width_m > 0.0
+            && m.max_speed_mps > 0.0
+            && m.max_turn_rate_rps > 0.0)
+        {
+            return Err(self.invalid(
+                here,
+                format!("{who}: model sizes, speed and turn rate must be positive"),
+            ));
+        }
+        if !(m.max_accel_mps2 > 0.0 && m.max_turn_accel_rps2 > 0.0 && m.max_reverse_mps >= 0.0) {
+            return Err(self.invalid(
+                here,
+                format!("{who}: model acceleration limits must be positive"),
+            ));
+        }
+        let o = &r.odometry;
+        if [o.trans_per_m, o.trans_per_rad, o.rot_per_rad, o.rot_per_m]
+            .iter()
+            .any(|v| !(*v >= 0.0))
+        {
+            return Err(self.invalid(
+                here,
+                format!("{who}: odometry noise terms must be non-negative"),
+            ));
+        }
         Ok(())
     }
 
@@ -715,7 +712,10 @@ impl LoadedScene {
             if d.walls.iter().flat_map(wall_segments).next().is_none() {
                 return Err(self.invalid(
                     Some(&format!("\"{}\"", d.name)),
-                    format!("door \"{}\" has no walls; give it a Segment across the doorway", d.name),
+                    format!(
+                        "door \"{}\" has no walls; give it a Segment across the doorway",
+                        d.name
+                    ),
                 ));
             }
         }
@@ -727,7 +727,10 @@ impl LoadedScene {
             if !ok {
                 return Err(self.invalid(
                     Some(&format!("\"{}\"", o.name)),
-                    format!("obstacle \"{}\": a Box needs a positive size, a Polygon at least 3 points", o.name),
+                    format!(
+                        "obstacle \"{}\": a Box needs a positive size, a Polygon at least 3 points",
+                        o.name
+                    ),
                 ));
             }
         }
@@ -753,33 +756,48 @@ impl LoadedScene {
             if robots.contains(&name) {
                 Ok(())
             } else {
-                Err(self.invalid_event(i, format!(
-                    "no robot named \"{name}\" (robots: {}); fix the name",
-                    robots.join(", ")
-                )))
+                Err(self.invalid_event(
+                    i,
+                    format!(
+                        "no robot named \"{name}\" (robots: {}); fix the name",
+                        robots.join(", ")
+                    ),
+                ))
             }
         };
         for (i, e) in s.events.iter().enumerate() {
             match &e.when {
                 TriggerSpec::At(t) if !(*t >= 0.0 && t.is_finite()) => {
-                    return Err(self.invalid_event(i, format!("At needs a time >= 0 seconds, found {t}")));
+                    return Err(
+                        self.invalid_event(i, format!("At needs a time >= 0 seconds, found {t}"))
+                    );
                 }
                 TriggerSpec::Every(t) if !(*t > 0.0 && t.is_finite()) => {
-                    return Err(self.invalid_event(i, format!("Every needs a period > 0 seconds, found {t}")));
+                    return Err(self
+                        .invalid_event(i, format!("Every needs a period > 0 seconds, found {t}")));
                 }
                 TriggerSpec::Coverage(c) if !(*c > 0.0 && *c <= 1.0) => {
-                    return Err(self.invalid_event(i, format!("Coverage is a fraction in (0, 1], found {c}")));
+                    return Err(self
+                        .invalid_event(i, format!("Coverage is a fraction in (0, 1], found {c}")));
                 }
-                TriggerSpec::Reached { robot, tolerance_m, .. } => {
+                TriggerSpec::Reached {
+                    robot, tolerance_m, ..
+                } => {
                     known_robot(i, robot)?;
                     if !(*tolerance_m > 0.0) {
-                        return Err(self.invalid_event(i, format!("Reached needs tolerance_m > 0, found {tolerance_m}")));
+                        return Err(self.invalid_event(
+                            i,
+                            format!("Reached needs tolerance_m > 0, found {tolerance_m}"),
+                        ));
                     }
                 }
                 TriggerSpec::Blocked { robot, for_secs } => {
                     known_robot(i, robot)?;
                     if !(*for_secs >= 0.0 && for_secs.is_finite()) {
-                        return Err(self.invalid_event(i, format!("Blocked needs for_secs >= 0, found {for_secs}")));
+                        return Err(self.invalid_event(
+                            i,
+                            format!("Blocked needs for_secs >= 0, found {for_secs}"),
+                        ));
                     }
                 }
                 _ => {}
@@ -796,18 +814,24 @@ impl LoadedScene {
                     }
                 };
                 match a {
-                    ActionSpec::Spawn(spec) => self.validate_robot(spec, &format!("spawned robot \"{}\"", spec.name))?,
+                    ActionSpec::Spawn(spec) => {
+                        self.validate_robot(spec, &format!("spawned robot \"{}\"", spec.name))?
+                    }
                     ActionSpec::Remove(robot) => known_robot(i, robot)?,
                     ActionSpec::Goal { robot, x, y } => {
                         known_robot(i, robot)?;
                         if !(x.is_finite() && y.is_finite()) {
-                            return Err(self.invalid_event(i, "Goal needs finite coordinates".into()));
+                            return Err(
+                                self.invalid_event(i, "Goal needs finite coordinates".into())
+                            );
                         }
                     }
                     ActionSpec::Waypoints { robot, points } => {
                         known_robot(i, robot)?;
                         if points.is_empty() {
-                            return Err(self.invalid_event(i, "Waypoints needs at least one point".into()));
+                            return Err(
+                                self.invalid_event(i, "Waypoints needs at least one point".into())
+                            );
                         }
                     }
                     ActionSpec::OpenDoor(name) | ActionSpec::CloseDoor(name) => door(name)?,
@@ -821,14 +845,23 @@ impl LoadedScene {
                     ActionSpec::SetMaxSpeed { robot, mps } => {
                         known_robot(i, robot)?;
                         if !(*mps > 0.0) {
-                            return Err(self.invalid_event(i, format!("SetMaxSpeed needs mps > 0, found {mps}")));
+                            return Err(self.invalid_event(
+                                i,
+                                format!("SetMaxSpeed needs mps > 0, found {mps}"),
+                            ));
                         }
                     }
                     ActionSpec::SetInflation(m) if !(*m >= 0.0 && m.is_finite()) => {
-                        return Err(self.invalid_event(i, format!("SetInflation needs metres >= 0, found {m}")));
+                        return Err(self.invalid_event(
+                            i,
+                            format!("SetInflation needs metres >= 0, found {m}"),
+                        ));
                     }
                     ActionSpec::SetStopAtCoverage(Some(c)) if !(*c > 0.0 && *c <= 1.0) => {
-                        return Err(self.invalid_event(i, format!("SetStopAtCoverage is a fraction in (0, 1], found {c}")));
+                        return Err(self.invalid_event(
+                            i,
+                            format!("SetStopAtCoverage is a fraction in (0, 1], found {c}"),
+                        ));
                     }
                     ActionSpec::End(outcome) if outcome.trim().is_empty() => {
                         return Err(self.invalid_event(i, "End needs an outcome text".into()));

@@ -168,3 +168,89 @@ fn every_shipped_scene_passes_check() {
         );
     }
 }
+
+/// GOOD with `extra` (doors, events) after the robots, on line 6 onwards.
+fn with_timeline(extra: &str) -> String {
+    GOOD.replace(
+        "robots: [Robot(name: \"a\", start: (x: 0, y: 0))],\n",
+        &format!("robots: [Robot(name: \"a\", start: (x: 0, y: 0))],\n{extra}"),
+    )
+}
+
+#[test]
+fn a_script_syntax_error_names_the_scene_line() {
+    let err = check_fails(&with_timeline(
+        "    events: [\n        Event(when: At(0.5), then: [Script(r#\"\n            let x = 1;\n            open_door(\"d\" +;\n        \"#)]),\n    ],\n",
+    ));
+    assert!(
+        err.contains("bad.ron:9:"),
+        "the script's line 3 is the scene's line 9: {err}"
+    );
+    assert!(err.contains("syntax"), "{err}");
+}
+
+#[test]
+fn a_script_file_syntax_error_names_the_script_file_and_line() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    std::fs::write(dir.path().join("act.rhai"), "let a = 1;\nlet b = ;\n").expect("script");
+    let path = write_scene(
+        dir.path(),
+        "bad.ron",
+        &with_timeline("    events: [Event(when: At(1), then: [ScriptFile(\"act.rhai\")])],\n"),
+    );
+    let out = rove()
+        .args(["scene", "check"])
+        .arg(&path)
+        .output()
+        .expect("rove runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(stderr.contains("act.rhai:2:"), "{stderr}");
+    assert_eq!(stderr.trim().lines().count(), 1, "one line: {stderr}");
+}
+
+#[test]
+fn an_unknown_door_in_an_event_is_an_error_at_its_line() {
+    let err = check_fails(&with_timeline(
+        "    doors: [Door(name: \"d1\", walls: [Segment((1, -3), (1, 3))], open: true)],\n    events: [\n        Event(when: At(1), then: [OpenDoor(\"d2\")]),\n    ],\n",
+    ));
+    assert!(
+        err.contains("bad.ron:8:") && err.contains("no door named \"d2\""),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_bad_trigger_value_is_an_error_at_its_line() {
+    let err = check_fails(&with_timeline(
+        "    events: [\n        Event(when: Coverage(1.5), then: [End(\"done\")]),\n    ],\n",
+    ));
+    assert!(
+        err.contains("bad.ron:7:") && err.contains("Coverage"),
+        "{err}"
+    );
+}
+
+#[test]
+fn an_endless_script_loop_fails_the_run_naming_the_line() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = write_scene(
+        dir.path(),
+        "bad.ron",
+        &with_timeline("    events: [Event(when: At(0.1), then: [Script(\"loop { }\")])],\n"),
+    );
+    let out = rove()
+        .args(["run", "--quiet", "--no-record", "--out"])
+        .arg(dir.path().join("out"))
+        .arg(&path)
+        .output()
+        .expect("rove runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("bad.ron:6:") && stderr.contains("Too many operations"),
+        "{stderr}"
+    );
+    let metrics = std::fs::read_to_string(dir.path().join("out/metrics.json")).expect("metrics");
+    assert!(metrics.contains("script error"), "{metrics}");
+}

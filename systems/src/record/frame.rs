@@ -115,9 +115,9 @@ pub struct RecordFrame {
 impl RecordFrame {
     /// The frame of robot `index`.
     pub fn robot_mut(&mut self, index: u32) -> Option<&mut RobotFrame> {
-        self.robots
-            .get_mut(index as usize)
-            .filter(|r| r.index == index)
+        // Robots are in index order; indices have gaps once a robot was removed.
+        let slot = self.robots.binary_search_by_key(&index, |r| r.index).ok()?;
+        self.robots.get_mut(slot)
     }
 }
 

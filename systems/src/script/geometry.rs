@@ -151,8 +151,17 @@ mod tests {
     fn an_outline_blocks_robots_it_touches_or_encloses() {
         let square = ShapeSpec::Box((2.0, 2.0)).segments_at(&Pose2::new(0.0, 0.0, 0.0));
         let half = Vec2::new(0.3, 0.2);
-        assert!(outline_blocks_robot(&square, &Pose2::new(0.0, 0.0, 0.0), half), "inside");
-        assert!(outline_blocks_robot(&square, &Pose2::new(1.1, 0.0, 0.0), half), "across");
-        assert!(!outline_blocks_robot(&square, &Pose2::new(2.0, 0.0, 0.0), half), "clear");
+        assert!(
+            outline_blocks_robot(&square, &Pose2::new(0.0, 0.0, 0.0), half),
+            "inside"
+        );
+        assert!(
+            outline_blocks_robot(&square, &Pose2::new(1.1, 0.0, 0.0), half),
+            "across"
+        );
+        assert!(
+            !outline_blocks_robot(&square, &Pose2::new(2.0, 0.0, 0.0), half),
+            "clear"
+        );
     }
 }

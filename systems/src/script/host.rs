@@ -7,7 +7,7 @@
 //! [`MAX_OPERATIONS`] operations, [`MAX_CALL_LEVELS`] nested calls, and bounded strings, arrays
 //! and maps, so an endless loop ends with an error naming the script's line.
 
-use rhai::{Dynamic, Engine, EvalAltResult, Map, Position, Scope, AST};
+use rhai::{AST, Dynamic, Engine, EvalAltResult, Map, Position, Scope};
 use rove_engine::math::Real;
 use rove_engine::scene::{ActionSpec, PoseSpec, RobotSpec};
 use std::path::{Path, PathBuf};
@@ -351,27 +351,35 @@ impl ScriptHost {
         }
         {
             let (push, check) = with!(push, check);
-            engine.register_fn("waypoints", move |robot: &str, points: rhai::Array| -> Res {
-                check("robot", robot)?;
-                let mut out = Vec::with_capacity(points.len());
-                for p in &points {
-                    let pair = p.clone().into_array().ok().filter(|a| a.len() == 2).ok_or_else(
-                        || runtime_error("waypoints takes an array of [x, y] pairs".into()),
-                    )?;
-                    out.push((
-                        number(&pair[0], "x")? as Real,
-                        number(&pair[1], "y")? as Real,
-                    ));
-                }
-                if out.is_empty() {
-                    return Err(runtime_error("waypoints needs at least one point".into()));
-                }
-                push(ActionSpec::Waypoints {
-                    robot: robot.into(),
-                    points: out,
-                });
-                Ok(())
-            });
+            engine.register_fn(
+                "waypoints",
+                move |robot: &str, points: rhai::Array| -> Res {
+                    check("robot", robot)?;
+                    let mut out = Vec::with_capacity(points.len());
+                    for p in &points {
+                        let pair = p
+                            .clone()
+                            .into_array()
+                            .ok()
+                            .filter(|a| a.len() == 2)
+                            .ok_or_else(|| {
+                                runtime_error("waypoints takes an array of [x, y] pairs".into())
+                            })?;
+                        out.push((
+                            number(&pair[0], "x")? as Real,
+                            number(&pair[1], "y")? as Real,
+                        ));
+                    }
+                    if out.is_empty() {
+                        return Err(runtime_error("waypoints needs at least one point".into()));
+                    }
+                    push(ActionSpec::Waypoints {
+                        robot: robot.into(),
+                        points: out,
+                    });
+                    Ok(())
+                },
+            );
         }
         {
             let (push, check) = with!(push, check);
@@ -387,7 +395,9 @@ impl ScriptHost {
                 check("robot", robot)?;
                 let mps = number(&mps, "mps")?;
                 if mps <= 0.0 {
-                    return Err(runtime_error(format!("set_max_speed needs mps > 0, found {mps}")));
+                    return Err(runtime_error(format!(
+                        "set_max_speed needs mps > 0, found {mps}"
+                    )));
                 }
                 push(ActionSpec::SetMaxSpeed {
                     robot: robot.into(),
@@ -401,7 +411,9 @@ impl ScriptHost {
             engine.register_fn("set_inflation", move |m: Dynamic| -> Res {
                 let m = number(&m, "metres")?;
                 if m < 0.0 {
-                    return Err(runtime_error(format!("set_inflation needs metres >= 0, found {m}")));
+                    return Err(runtime_error(format!(
+                        "set_inflation needs metres >= 0, found {m}"
+                    )));
                 }
                 push(ActionSpec::SetInflation(m as Real));
                 Ok(())
@@ -412,7 +424,9 @@ impl ScriptHost {
             engine.register_fn("set_stop_at_coverage", move |c: Dynamic| -> Res {
                 let c = number(&c, "fraction")?;
                 if !(c > 0.0 && c <= 1.0) {
-                    return Err(runtime_error(format!("set_stop_at_coverage takes a fraction in (0, 1], found {c}")));
+                    return Err(runtime_error(format!(
+                        "set_stop_at_coverage takes a fraction in (0, 1], found {c}"
+                    )));
                 }
                 push(ActionSpec::SetStopAtCoverage(Some(c)));
                 Ok(())
@@ -433,12 +447,19 @@ impl ScriptHost {
             let known = known.clone();
             engine.register_fn(
                 "spawn",
-                move |template: &str, name: &str, x: Dynamic, y: Dynamic, theta_deg: Dynamic| -> Res {
+                move |template: &str,
+                      name: &str,
+                      x: Dynamic,
+                      y: Dynamic,
+                      theta_deg: Dynamic|
+                      -> Res {
                     let k = known
                         .lock()
                         .expect("the name list is never poisoned: reads cannot panic");
                     let Some(t) = k.templates.iter().find(|t| t.name == template) else {
-                        return Err(runtime_error(format!("spawn: no robot named \"{template}\" to copy")));
+                        return Err(runtime_error(format!(
+                            "spawn: no robot named \"{template}\" to copy"
+                        )));
                     };
                     if k.templates.iter().any(|t| t.name == name)
                         || name.is_empty()
@@ -505,9 +526,7 @@ impl ScriptHost {
         let result = self
             .engine
             .eval_ast_with_scope::<Dynamic>(&mut scope, &script.ast);
-        script.state = scope
-            .get_value::<Map>("state")
-            .unwrap_or_default();
+        script.state = scope.get_value::<Map>("state").unwrap_or_default();
         result.map_err(|e| {
             let (message, pos) = innermost(&e);
             let message = if matches!(*e, EvalAltResult::ErrorTooManyOperations(_))
@@ -546,7 +565,11 @@ impl ScriptHost {
     }
 
     /// Runs an action script; returns the actions it called, in order.
-    pub fn actions(&mut self, id: ScriptId, view: &WorldView) -> Result<Vec<ActionSpec>, ScriptError> {
+    pub fn actions(
+        &mut self,
+        id: ScriptId,
+        view: &WorldView,
+    ) -> Result<Vec<ActionSpec>, ScriptError> {
         let _value = self.run(id, view)?;
         Ok(self.take_actions())
     }

@@ -23,8 +23,7 @@ use crate::explore::system::{CoverageState, ExplorationSettings, Explorer, Share
 use crate::setup::spawn_robot;
 use bevy_ecs::prelude::*;
 use rove_engine::components::{
-    Body, GroundTruthMap, GroundTruthPose, MotionStatus, Robot, RunOutcome, SimClock,
-    WorldGeometry,
+    Body, GroundTruthMap, GroundTruthPose, MotionStatus, Robot, RunOutcome, SimClock, WorldGeometry,
 };
 use rove_engine::grid::GridGeometry;
 use rove_engine::math::Vec2;
@@ -74,15 +73,16 @@ pub fn attach_timeline(
     let timeline = Timeline::from_scene(loaded)?;
     let geometry = DynamicGeometry::new(loaded, static_segments);
     // A spawned robot must not start inside a static wall.
-    let walls = rove_engine::world::StaticWorld::new(
-        match &loaded.scene.world {
-            rove_engine::scene::WorldSpec::Geometry { walls } => {
-                walls.iter().flat_map(wall_segments).collect()
-            }
-            _ => world.resource::<WorldGeometry>().0.segments().to_vec(),
-        },
-    );
-    for spec in all_robot_specs(loaded).iter().skip(loaded.scene.robots.len()) {
+    let walls = rove_engine::world::StaticWorld::new(match &loaded.scene.world {
+        rove_engine::scene::WorldSpec::Geometry { walls } => {
+            walls.iter().flat_map(wall_segments).collect()
+        }
+        _ => world.resource::<WorldGeometry>().0.segments().to_vec(),
+    });
+    for spec in all_robot_specs(loaded)
+        .iter()
+        .skip(loaded.scene.robots.len())
+    {
         if walls.collides_rectangle(&spec.start.to_pose(), spec.model.half_extents_m()) {
             return Err(SceneError::Invalid {
                 path: loaded.path.clone(),
@@ -177,10 +177,8 @@ fn blocks_any_robot(world: &mut World, segments: &[Segment], closed: bool) -> bo
         if closed {
             outline_blocks_robot(segments, &pose.0, half)
         } else {
-            rove_engine::world::StaticWorld::new(segments.to_vec()).collides_rectangle(
-                &pose.0,
-                half + Vec2::splat(super::geometry::CLEARANCE_M),
-            )
+            rove_engine::world::StaticWorld::new(segments.to_vec())
+                .collides_rectangle(&pose.0, half + Vec2::splat(super::geometry::CLEARANCE_M))
         }
     })
 }
@@ -269,9 +267,8 @@ impl ScriptState {
             truth: false,
         };
         let robot = |world: &mut World, name: &str| {
-            find_robot(world, name).ok_or_else(|| {
-                self.error_at(line, event, format!("no robot named \"{name}\" now"))
-            })
+            find_robot(world, name)
+                .ok_or_else(|| self.error_at(line, event, format!("no robot named \"{name}\" now")))
         };
         Ok(match action {
             ActionSpec::OpenDoor(name) | ActionSpec::CloseDoor(name) => {
@@ -296,7 +293,11 @@ impl ScriptState {
             }
             ActionSpec::MoveObstacle { name, to } => {
                 let Some(obstacle) = self.geometry.obstacle_mut(name) else {
-                    return Err(self.error_at(line, event, format!("no obstacle named \"{name}\"")));
+                    return Err(self.error_at(
+                        line,
+                        event,
+                        format!("no obstacle named \"{name}\""),
+                    ));
                 };
                 let pose = to.to_pose();
                 let outline = obstacle.shape.segments_at(&pose);
@@ -518,7 +519,10 @@ mod tests {
             q.single(&run.sim.world).expect("one robot").ranges_m[1]
         };
         let closed = ahead(&mut run);
-        assert!((closed - 3.0).abs() < 0.05, "the closed door is 3 m ahead: {closed}");
+        assert!(
+            (closed - 3.0).abs() < 0.05,
+            "the closed door is 3 m ahead: {closed}"
+        );
         step_to(&mut run, 7.9);
         let stopped = pose_of(&mut run, "a");
         assert!(
@@ -543,7 +547,11 @@ mod tests {
         );
         step_to(&mut run, 20.0);
         let through = pose_of(&mut run, "a");
-        assert!(through.x > 2.0, "through the doorway once open: x = {}", through.x);
+        assert!(
+            through.x > 2.0,
+            "through the doorway once open: x = {}",
+            through.x
+        );
         let state = run.sim.world.resource::<ScriptState>();
         assert_eq!(state.fired, vec![(8.0, "open".to_string())]);
     }
@@ -585,20 +593,16 @@ mod tests {
             assert_eq!(q.iter(&run.sim.world).count(), 2, "b joined");
             let rows = &run.sim.world.resource::<TrajectoryLog>().rows;
             assert!(rows.iter().any(|r| r.robot == 1), "b has trajectory rows");
-            assert_eq!(
-                run.sim.world.resource::<RobotRoster>().names,
-                ["a", "b"]
-            );
+            assert_eq!(run.sim.world.resource::<RobotRoster>().names, ["a", "b"]);
             step_to(run, 2.0);
             let mut q = run.sim.world.query::<&Robot>();
             let names: Vec<String> = q.iter(&run.sim.world).map(|r| r.name.clone()).collect();
             assert_eq!(names, ["b"], "a left");
         }
-        let mut q = run_explore.sim.world.query::<(
-            &Robot,
-            &crate::slam::system::SlamState,
-            &Explorer,
-        )>();
+        let mut q = run_explore
+            .sim
+            .world
+            .query::<(&Robot, &crate::slam::system::SlamState, &Explorer)>();
         let (robot, slam, _) = q.single(&run_explore.sim.world).expect("b explores");
         assert_eq!(robot.index, 1);
         assert!(slam.grid.is_some(), "b maps with its own SLAM");

@@ -445,7 +445,9 @@ mod tests {
 
     #[test]
     fn unknown_names_in_scripts_are_errors_at_their_line() {
-        let mut t = timeline(r#"Event(name: "bad", when: At(0.0), then: [Script("open_door(\"nope\")")]),"#);
+        let mut t = timeline(
+            r#"Event(name: "bad", when: At(0.0), then: [Script("open_door(\"nope\")")]),"#,
+        );
         let err = t.step(&view(0.0, 0)).expect_err("no such door");
         assert!(err.message.contains("no door named \"nope\""), "{err}");
         assert!(err.line > 5, "the scene's line, not the script's: {err}");
@@ -455,7 +457,12 @@ mod tests {
     fn a_syntax_error_is_a_scene_error_at_its_line() {
         let loaded = scene(r#"Event(when: At(1), then: [Script("open_door(\"d1\"")]),"#);
         let err = Timeline::from_scene(&loaded).expect_err("does not compile");
-        let line = loaded.text.lines().position(|l| l.contains("open_door")).expect("there") + 1;
+        let line = loaded
+            .text
+            .lines()
+            .position(|l| l.contains("open_door"))
+            .expect("there")
+            + 1;
         let msg = err.to_string();
         assert!(msg.starts_with(&format!("t.ron:{line}:")), "{msg}");
     }
@@ -463,7 +470,10 @@ mod tests {
     #[test]
     fn scripts_have_no_eval_and_no_clock() {
         for (script, what) in [("eval(\"1\")", "eval"), ("timestamp()", "timestamp")] {
-            let events = format!(r#"Event(when: At(0), then: [Script("{}")]),"#, script.replace('"', "\\\""));
+            let events = format!(
+                r#"Event(when: At(0), then: [Script("{}")]),"#,
+                script.replace('"', "\\\"")
+            );
             let outcome = Timeline::from_scene(&scene(&events))
                 .map_err(|e| e.to_string())
                 .and_then(|mut t| t.step(&view(0.0, 0)).map(|_| ()).map_err(|e| e.to_string()));

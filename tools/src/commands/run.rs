@@ -109,6 +109,17 @@ pub fn run(args: Args) -> Result<()> {
     if !args.quiet {
         println!("{summary}");
     }
+    if let Some(err) = run
+        .sim
+        .world
+        .get_resource::<rove_systems::script::system::ScriptState>()
+        .and_then(|s| s.error.clone())
+    {
+        anyhow::bail!(
+            "{err} (the run stopped there; its files are in {})",
+            out.display()
+        );
+    }
     if args.spawn {
         spawn_viewer(&out.join("run.rrd"), args.no_record)?;
     }
@@ -258,6 +269,22 @@ pub fn finish_run(
     if let Some(map) = metrics.as_object_mut() {
         map.insert("slam_error".into(), slam_error.clone());
     }
+    let events = run
+        .sim
+        .world
+        .get_resource::<rove_systems::script::system::ScriptState>()
+        .map(|s| s.fired.clone());
+    if let (Some(map), Some(events)) = (metrics.as_object_mut(), &events) {
+        map.insert(
+            "events_fired".into(),
+            json!(
+                events
+                    .iter()
+                    .map(|(t, name)| json!({ "time_secs": t, "event": name }))
+                    .collect::<Vec<_>>()
+            ),
+        );
+    }
     let names = run.robot_names();
     let log = run.sim.world.resource::<TrajectoryLog>();
     let traj_path = out.join("traj.csv");
@@ -287,6 +314,16 @@ pub fn finish_run(
     }
     if let Some(e) = &exploration {
         s.push_str(&e.summary);
+    }
+    if let Some(events) = events.filter(|e| !e.is_empty()) {
+        s.push_str(&format!(
+            "  events: {}\n",
+            events
+                .iter()
+                .map(|(t, name)| format!("{name} at {t:.1} s"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
     }
     if let Some(rmse) = slam_error.get("position_rmse_m").and_then(|v| v.as_f64()) {
         s.push_str(&format!(
@@ -341,7 +378,14 @@ fn exploration_metrics(
         .tracker
         .write_png(&png, &CoveragePlotOptions::default())
         .map_err(|e| anyhow::anyhow!("{}: cannot write the coverage plot: {e}", png.display()))?;
-    let names = run.robot_names();
+    // The robots present at the end, in index order (the order of `per_robot`).
+    let mut present = run.sim.world.query::<&rove_engine::components::Robot>();
+    let mut live: Vec<(u32, String)> = present
+        .iter(&run.sim.world)
+        .map(|r| (r.index, r.name.clone()))
+        .collect();
+    live.sort();
+    let names: Vec<String> = live.into_iter().map(|(_, n)| n).collect();
     let mut q = run
         .sim
         .world

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 /// Scene subcommands.
 #[derive(Subcommand)]
 pub enum SceneCommand {
-    /// Parse a scene, build its world and check every robot's start; exit non-zero on the first problem.
+    /// Parse a scene, build its world, check every robot's start and compile its scripts; exit non-zero on the first problem.
     Check {
         /// Scene files.
         #[arg(required = true)]
@@ -32,8 +32,20 @@ pub fn run(cmd: SceneCommand) -> Result<()> {
                     .sim
                     .world
                     .resource::<rove_engine::components::GroundTruthMap>();
+                let s = &loaded.scene;
+                let timeline =
+                    if s.events.is_empty() && s.doors.is_empty() && s.obstacles.is_empty() {
+                        String::new()
+                    } else {
+                        format!(
+                            ", {} doors, {} obstacles, {} events (scripts compiled)",
+                            s.doors.len(),
+                            s.obstacles.len(),
+                            s.events.len()
+                        )
+                    };
                 println!(
-                    "{}: ok: scene \"{}\", {} robots, {} wall segments, {:.1} m^2 reachable free area",
+                    "{}: ok: scene \"{}\", {} robots, {} wall segments, {:.1} m^2 reachable free area{timeline}",
                     file.display(),
                     loaded.scene.name,
                     run.robots.len(),

@@ -342,11 +342,14 @@ impl McapRecorder {
 
     fn record_frame(&mut self, frame: &RecordFrame) -> Result<(), RecordError> {
         let stamp = secs_to_nanos(frame.time_secs);
-        while self.topics.len() < frame.robots.len() {
-            let r = &frame.robots[self.topics.len()];
-            self.topics.push(RobotTopics::new(&r.name));
-            self.last_plan.push(None);
-            self.last_frontiers.push(None);
+        // Topics by robot index: robots spawned during the run get theirs when they first
+        // appear, removed robots keep theirs (indices are never reused).
+        for r in &frame.robots {
+            while self.topics.len() <= r.index as usize {
+                self.topics.push(RobotTopics::new(&r.name));
+                self.last_plan.push(None);
+                self.last_frontiers.push(None);
+            }
         }
         self.writer.publish(
             "/clock",
@@ -360,7 +363,8 @@ impl McapRecorder {
                 .publish("/map", stamp, &Self::map_msg(map, stamp))?;
         }
         let mut tf = TfMessage::default();
-        for (r, t) in frame.robots.iter().zip(&self.topics) {
+        for r in &frame.robots {
+            let t = &self.topics[r.index as usize];
             let map_from_odom = r.estimate.compose(&r.odometry.inverse());
             tf.transforms.push(TransformStamped {
                 header: Header::new(stamp, MAP_FRAME),
@@ -379,7 +383,8 @@ impl McapRecorder {
             });
         }
         self.writer.publish("/tf", stamp, &tf)?;
-        for (i, r) in frame.robots.iter().enumerate() {
+        for r in &frame.robots {
+            let i = r.index as usize;
             let t = &self.topics[i];
             if r.scan_fresh {
                 let s = &r.scan;
