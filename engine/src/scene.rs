@@ -85,13 +85,13 @@ pub struct Scene {
     #[serde(default)]
     pub stop_at_coverage: Option<f64>,
     /// Named doors: walls that events open and close. Default none.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub doors: Vec<DoorSpec>,
     /// Named movable obstacles. Default none.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub obstacles: Vec<ObstacleSpec>,
     /// The timeline: events that fire on a time or a condition and act on the run. Default none.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub events: Vec<EventSpec>,
 }
 

@@ -136,6 +136,9 @@ fn tiled_office(robots: usize, lidar: LidarSpec) -> Result<LoadedScene> {
         robots: specs,
         behaviour: Behaviour::Idle,
         stop_at_coverage: None,
+        doors: Vec::new(),
+        obstacles: Vec::new(),
+        events: Vec::new(),
     };
     let text = ron::ser::to_string(&scene)
         .map_err(|e| anyhow::anyhow!("serialising the tiled scene: {e}"))?;

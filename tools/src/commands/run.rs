@@ -269,18 +269,36 @@ pub fn finish_run(
     if let Some(map) = metrics.as_object_mut() {
         map.insert("slam_error".into(), slam_error.clone());
     }
-    let events = run
+    // Per event, in order of first firing: how often it fired, first and last time.
+    let events: Option<Vec<(String, usize, f64, f64)>> = run
         .sim
         .world
         .get_resource::<rove_systems::script::system::ScriptState>()
-        .map(|s| s.fired.clone());
+        .map(|s| {
+            let mut grouped: Vec<(String, usize, f64, f64)> = Vec::new();
+            for (t, name) in &s.fired {
+                match grouped.iter_mut().find(|g| &g.0 == name) {
+                    Some(g) => {
+                        g.1 += 1;
+                        g.3 = *t;
+                    }
+                    None => grouped.push((name.clone(), 1, *t, *t)),
+                }
+            }
+            grouped
+        });
     if let (Some(map), Some(events)) = (metrics.as_object_mut(), &events) {
         map.insert(
             "events_fired".into(),
             json!(
                 events
                     .iter()
-                    .map(|(t, name)| json!({ "time_secs": t, "event": name }))
+                    .map(|(name, count, first, last)| json!({
+                        "event": name,
+                        "times": count,
+                        "first_secs": first,
+                        "last_secs": last,
+                    }))
                     .collect::<Vec<_>>()
             ),
         );
@@ -320,7 +338,11 @@ pub fn finish_run(
             "  events: {}\n",
             events
                 .iter()
-                .map(|(t, name)| format!("{name} at {t:.1} s"))
+                .map(|(name, count, first, _)| if *count == 1 {
+                    format!("{name} at {first:.1} s")
+                } else {
+                    format!("{name} {count} times from {first:.1} s")
+                })
                 .collect::<Vec<_>>()
                 .join(", ")
         ));
