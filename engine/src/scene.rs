@@ -835,12 +835,12 @@ impl LoadedScene {
                         }
                     }
                     ActionSpec::OpenDoor(name) | ActionSpec::CloseDoor(name) => door(name)?,
-                    ActionSpec::MoveObstacle { name, .. } => {
-                        if !s.obstacles.iter().any(|o| &o.name == name) {
-                            return Err(self.invalid_event(i, format!(
-                                "no obstacle named \"{name}\"; declare it in `obstacles: [...]` or fix the name"
-                            )));
-                        }
+                    ActionSpec::MoveObstacle { name, .. }
+                        if !s.obstacles.iter().any(|o| &o.name == name) =>
+                    {
+                        return Err(self.invalid_event(i, format!(
+                            "no obstacle named \"{name}\"; declare it in `obstacles: [...]` or fix the name"
+                        )));
                     }
                     ActionSpec::SetMaxSpeed { robot, mps } => {
                         known_robot(i, robot)?;
