@@ -79,6 +79,12 @@ pub fn run(args: Args) -> Result<()> {
     if !args.quiet {
         println!("{}", report.summary);
     }
+    if let Some(err) = report.script_error {
+        anyhow::bail!(
+            "{err} (the run stopped there; its files are in {})",
+            out.display()
+        );
+    }
     if args.spawn {
         spawn_viewer(&out.join("run.rrd"), args.no_record)?;
     }
@@ -103,6 +109,9 @@ pub struct RunReport {
     pub wall_secs: f64,
     /// The final merged SLAM map, when the robots explored (the grid `slam_map.pgm` holds).
     pub slam_map: Option<rove_engine::grid::OccupancyGrid>,
+    /// The error that stopped a scene script, if one did (the run's files are written; its
+    /// outcome says so too).
+    pub script_error: Option<String>,
 }
 
 /// Runs one scene to its end and writes its files into `out` (created if missing):
@@ -160,10 +169,16 @@ pub fn execute_run(
         .world
         .get_resource::<rove_systems::explore::system::SharedMap>()
         .and_then(|m| m.grid.clone());
+    let script_error = run
+        .sim
+        .world
+        .get_resource::<rove_systems::script::system::ScriptState>()
+        .and_then(|s| s.error.as_ref().map(ToString::to_string));
     Ok(RunReport {
         summary,
         wall_secs,
         slam_map,
+        script_error,
     })
 }
 
@@ -310,6 +325,40 @@ pub fn finish_run(
     if let Some(map) = metrics.as_object_mut() {
         map.insert("slam_error".into(), slam_error.clone());
     }
+    // Per event, in order of first firing: how often it fired, first and last time.
+    let events: Option<Vec<(String, usize, f64, f64)>> = run
+        .sim
+        .world
+        .get_resource::<rove_systems::script::system::ScriptState>()
+        .map(|s| {
+            let mut grouped: Vec<(String, usize, f64, f64)> = Vec::new();
+            for (t, name) in &s.fired {
+                match grouped.iter_mut().find(|g| &g.0 == name) {
+                    Some(g) => {
+                        g.1 += 1;
+                        g.3 = *t;
+                    }
+                    None => grouped.push((name.clone(), 1, *t, *t)),
+                }
+            }
+            grouped
+        });
+    if let (Some(map), Some(events)) = (metrics.as_object_mut(), &events) {
+        map.insert(
+            "events_fired".into(),
+            json!(
+                events
+                    .iter()
+                    .map(|(name, count, first, last)| json!({
+                        "event": name,
+                        "times": count,
+                        "first_secs": first,
+                        "last_secs": last,
+                    }))
+                    .collect::<Vec<_>>()
+            ),
+        );
+    }
     let names = run.robot_names();
     let log = run.sim.world.resource::<TrajectoryLog>();
     let traj_path = out.join("traj.csv");
@@ -339,6 +388,20 @@ pub fn finish_run(
     }
     if let Some(e) = &exploration {
         s.push_str(&e.summary);
+    }
+    if let Some(events) = events.filter(|e| !e.is_empty()) {
+        s.push_str(&format!(
+            "  events: {}\n",
+            events
+                .iter()
+                .map(|(name, count, first, _)| if *count == 1 {
+                    format!("{name} at {first:.1} s")
+                } else {
+                    format!("{name} {count} times from {first:.1} s")
+                })
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
     }
     if let Some(rmse) = slam_error.get("position_rmse_m").and_then(|v| v.as_f64()) {
         s.push_str(&format!(
@@ -393,7 +456,14 @@ fn exploration_metrics(
         .tracker
         .write_png(&png, &CoveragePlotOptions::default())
         .map_err(|e| anyhow::anyhow!("{}: cannot write the coverage plot: {e}", png.display()))?;
-    let names = run.robot_names();
+    // The robots present at the end, in index order (the order of `per_robot`).
+    let mut present = run.sim.world.query::<&rove_engine::components::Robot>();
+    let mut live: Vec<(u32, String)> = present
+        .iter(&run.sim.world)
+        .map(|r| (r.index, r.name.clone()))
+        .collect();
+    live.sort();
+    let names: Vec<String> = live.into_iter().map(|(_, n)| n).collect();
     let mut q = run
         .sim
         .world
