@@ -123,6 +123,9 @@ pub struct Explorer {
     pub goals_chosen: u32,
     /// Plans that failed (no path).
     pub plan_failures: u32,
+    /// A goal given from outside (a scene event): driven to along an A* path on the shared
+    /// map instead of a frontier, then exploration resumes.
+    pub commanded_goal: Option<Vec2>,
 }
 
 impl Explorer {
@@ -141,6 +144,7 @@ impl Explorer {
             exhausted_since: None,
             goals_chosen: 0,
             plan_failures: 0,
+            commanded_goal: None,
         }
     }
 }
@@ -149,6 +153,7 @@ impl Explorer {
     /// Drops the current goal and path and asks for a new plan (used when a scripted goal
     /// overrides exploration, so the robot replans from where it is when it resumes).
     pub fn interrupt(&mut self) {
+        self.commanded_goal = None;
         self.follower.clear();
         self.path.clear();
         self.target = None;
@@ -319,6 +324,27 @@ pub fn assign_goals(
         shared.cost_version = shared.version;
     }
     let Some(cost) = &shared.cost else { return };
+    // Commanded goals first: planned on the shared map, outside the frontier assignment.
+    for (_, estimate, _, explorer) in rows.iter_mut() {
+        let explorer = &mut **explorer;
+        if let Some(goal) = explorer.commanded_goal {
+            explorer.exhausted = false;
+            let needs_plan = std::mem::replace(&mut explorer.needs_plan, false);
+            explorer.feedback = GoalFeedback::None;
+            if needs_plan || explorer.path.is_empty() {
+                plan_to(explorer, cost, estimate.0.translation(), goal, now);
+                if explorer.path.is_empty() {
+                    // No path to it on the map: give it up and explore again.
+                    explorer.commanded_goal = None;
+                    explorer.needs_plan = true;
+                }
+            }
+        }
+    }
+    rows.retain(|r| r.3.commanded_goal.is_none());
+    if rows.is_empty() {
+        return;
+    }
     if rows.len() == 1 {
         let (_, estimate, _, explorer) = &mut rows[0];
         let explorer = &mut **explorer;
@@ -490,6 +516,12 @@ pub fn follow_paths(
             .step(now, &estimate.0, *velocity, Some(scan));
         *command = out.command;
         match out.status {
+            FollowStatus::Reached if explorer.commanded_goal.is_some() => {
+                // The commanded goal is reached: explore again.
+                explorer.commanded_goal = None;
+                explorer.needs_plan = true;
+                explorer.follower.clear();
+            }
             FollowStatus::Reached => {
                 explorer.feedback = GoalFeedback::Reached;
                 explorer.needs_plan = true;

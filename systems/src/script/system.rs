@@ -357,7 +357,16 @@ impl ScriptState {
             }
             ActionSpec::Goal { robot: name, x, y } => {
                 let entity = robot(world, name)?;
-                drive(world, entity, vec![Vec2::new(*x, *y)]);
+                let goal = Vec2::new(*x, *y);
+                let mut e = world.entity_mut(entity);
+                if let Some(mut explorer) = e.get_mut::<Explorer>() {
+                    // An exploring robot plans its way there with A* on the shared map.
+                    explorer.interrupt();
+                    explorer.commanded_goal = Some(goal);
+                    e.remove::<WaypointTour>();
+                } else {
+                    drive(world, entity, vec![goal]);
+                }
                 done
             }
             ActionSpec::Waypoints {
@@ -630,6 +639,31 @@ mod tests {
         );
         assert!(outcome.contains("Too many operations"), "{outcome}");
         assert!(run.sim.clock().time_secs() < 1.0);
+    }
+
+    #[test]
+    fn an_exploring_robot_plans_its_way_to_a_commanded_goal_through_the_door() {
+        // The straight line from the start to the goal crosses the wall above the doorway.
+        let base = room(
+            r#"Robot(name: "a", start: (x: -2, y: 1.5))"#,
+            r#"Event(when: At(1.0), then: [Goal(robot: "a", x: 3, y: 1.5)]),
+               Event(when: Reached(robot: "a", x: 3, y: 1.5, tolerance_m: 0.5), then: [End("arrived")])"#,
+            true,
+        );
+        let text = base.text.replace("behaviour: Idle", "behaviour: Explore");
+        let loaded = match LoadedScene::from_text(Path::new("door_room.ron"), text) {
+            Ok(l) => l,
+            Err(e) => panic!("test scene: {e}"),
+        };
+        let mut run = build(&loaded, false);
+        run.run_to_end(|_| {});
+        assert_eq!(
+            run.sim.outcome().as_deref(),
+            Some("arrived"),
+            "at {:?} after {} s",
+            pose_of(&mut run, "a"),
+            run.sim.clock().time_secs()
+        );
     }
 
     #[test]
