@@ -2,6 +2,7 @@
 //! scripted waypoint tour that drives it.
 
 use bevy_ecs::prelude::*;
+use rayon::prelude::*;
 use rove_engine::components::{Body, EstimatedPose, VelocityCommand};
 use rove_engine::math::{Pose2, Real, Vec2, wrap_angle};
 use rove_engine::scene::RobotModel;
@@ -169,29 +170,34 @@ pub fn wander(
         &mut VelocityCommand,
     )>,
 ) {
-    for (body, scan, status, mut rngs, mut state, mut command) in &mut robots {
-        let front_clear = scan.ranges_m[scan.beams_within_rad(0.5)]
-            .iter()
-            .all(|r| !(r.is_finite() && *r < 0.6 + body.0.length_m * 0.5));
-        if state.turn_ticks == 0 && (!front_clear || status.blocked) {
-            state.turn_ticks = 10 + (rngs.behaviour.uniform() * 40.0) as u32;
-            state.turn_sign = if rngs.behaviour.uniform() < 0.5 {
-                -1.0
+    // Each robot reads and writes only its own components and random stream: the same result
+    // on any number of threads.
+    let mut rows: Vec<_> = robots.iter_mut().collect();
+    rows.par_iter_mut()
+        .with_min_len(64)
+        .for_each(|(body, scan, status, rngs, state, command)| {
+            let front_clear = scan.ranges_m[scan.beams_within_rad(0.5)]
+                .iter()
+                .all(|r| !(r.is_finite() && *r < 0.6 + body.0.length_m * 0.5));
+            if state.turn_ticks == 0 && (!front_clear || status.blocked) {
+                state.turn_ticks = 10 + (rngs.behaviour.uniform() * 40.0) as u32;
+                state.turn_sign = if rngs.behaviour.uniform() < 0.5 {
+                    -1.0
+                } else {
+                    1.0
+                };
+            }
+            **command = if state.turn_ticks > 0 {
+                state.turn_ticks -= 1;
+                VelocityCommand {
+                    v_mps: if status.blocked { -0.2 } else { 0.0 },
+                    omega_rps: state.turn_sign * body.0.max_turn_rate_rps,
+                }
             } else {
-                1.0
+                VelocityCommand {
+                    v_mps: body.0.max_speed_mps,
+                    omega_rps: 0.0,
+                }
             };
-        }
-        *command = if state.turn_ticks > 0 {
-            state.turn_ticks -= 1;
-            VelocityCommand {
-                v_mps: if status.blocked { -0.2 } else { 0.0 },
-                omega_rps: state.turn_sign * body.0.max_turn_rate_rps,
-            }
-        } else {
-            VelocityCommand {
-                v_mps: body.0.max_speed_mps,
-                omega_rps: 0.0,
-            }
-        };
-    }
+        });
 }

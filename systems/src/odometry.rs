@@ -2,6 +2,7 @@
 //! and rotation, integrated into a pose distinct from ground truth.
 
 use bevy_ecs::prelude::*;
+use rayon::prelude::*;
 use rove_engine::components::{GroundTruthPose, Odometry, RobotRngs};
 use rove_engine::math::{Pose2, Real};
 use rove_engine::rng::RngStream;
@@ -46,13 +47,18 @@ pub fn update_odometry(
         &mut RobotRngs,
     )>,
 ) {
-    for (truth, mut previous, mut odom, mut rngs) in &mut robots {
-        let true_delta = previous.0.between(&truth.0);
-        let noise = odom.noise;
-        let delta = noisy_delta(&true_delta, &noise, &mut rngs.odometry);
-        odom.pose = odom.pose.compose(&delta);
-        previous.0 = truth.0;
-    }
+    // Each robot reads and writes only its own components and random stream: the same result
+    // on any number of threads.
+    let mut rows: Vec<_> = robots.iter_mut().collect();
+    rows.par_iter_mut()
+        .with_min_len(64)
+        .for_each(|(truth, previous, odom, rngs)| {
+            let true_delta = previous.0.between(&truth.0);
+            let noise = odom.noise;
+            let delta = noisy_delta(&true_delta, &noise, &mut rngs.odometry);
+            odom.pose = odom.pose.compose(&delta);
+            previous.0 = truth.0;
+        });
 }
 
 #[cfg(test)]
