@@ -392,7 +392,8 @@ impl RerunRecorder {
         self.rec.log(entity, &grid).map_err(|e| self.error(e))?;
         // A map is a large row: the batcher would cut it into chunks wherever its byte budget
         // ran out, which depends on timing. Flushing here makes the cut points part of the data.
-        self.rec.flush_blocking().map_err(|e| self.error(e))
+        // The flush command travels in order with the rows, so it need not wait for the file.
+        self.rec.flush_async().map_err(|e| self.error(e))
     }
 
     /// Logs the coverage fraction when it changed.
