@@ -90,18 +90,16 @@ impl PointGrid {
         if self.items.is_empty() {
             return;
         }
-        let lo = (center - Vec2::splat(radius_m) - self.origin_m) / self.cell_m;
-        let hi = (center + Vec2::splat(radius_m) - self.origin_m) / self.cell_m;
-        if !(lo.is_finite() && hi.is_finite()) || hi.x < 0.0 || hi.y < 0.0 {
+        let Some((x0, y0, x1, y1)) = cell_rect_around(
+            center,
+            radius_m,
+            self.origin_m,
+            self.cell_m,
+            self.width,
+            self.height,
+        ) else {
             return;
-        }
-        let x0 = lo.x.max(0.0) as usize;
-        let y0 = lo.y.max(0.0) as usize;
-        let x1 = (hi.x as usize).min(self.width - 1);
-        let y1 = (hi.y as usize).min(self.height - 1);
-        if x0 > x1 || y0 > y1 {
-            return;
-        }
+        };
         for y in y0..=y1 {
             let row = y * self.width;
             let start = self.cell_start[row + x0] as usize;
@@ -109,6 +107,31 @@ impl PointGrid {
             self.items[start..end].iter().for_each(|&i| visit(i));
         }
     }
+}
+
+/// The cells of a `width` x `height` grid of square `cell_m` cells with its lower-left corner
+/// at `origin_m` that overlap the square of half side `radius_m` around `center`, as inclusive
+/// column and row ranges `(x0, y0, x1, y1)`; `None` when the square misses the grid or is not
+/// finite.
+pub fn cell_rect_around(
+    center: Vec2,
+    radius_m: Real,
+    origin_m: Vec2,
+    cell_m: Real,
+    width: usize,
+    height: usize,
+) -> Option<(usize, usize, usize, usize)> {
+    let lo = ((center - Vec2::splat(radius_m) - origin_m) / cell_m).floor();
+    let hi = ((center + Vec2::splat(radius_m) - origin_m) / cell_m).floor();
+    if !(lo.is_finite() && hi.is_finite()) || hi.x < 0.0 || hi.y < 0.0 || width == 0 || height == 0
+    {
+        return None;
+    }
+    let x0 = lo.x.max(0.0) as usize;
+    let y0 = lo.y.max(0.0) as usize;
+    let x1 = (hi.x as usize).min(width - 1);
+    let y1 = (hi.y as usize).min(height - 1);
+    (x0 <= x1 && y0 <= y1).then_some((x0, y0, x1, y1))
 }
 
 #[cfg(test)]

@@ -245,6 +245,18 @@ impl StaticWorld {
         }
     }
 
+    /// The bins overlapping the square of half side `radius_m` around `center`.
+    fn bins_around(&self, center: Vec2, radius_m: Real) -> Option<(usize, usize, usize, usize)> {
+        crate::spatial::cell_rect_around(
+            center,
+            radius_m,
+            self.bins_origin,
+            BIN_M,
+            self.bins_w,
+            self.bins_h,
+        )
+    }
+
     /// The wall segments.
     pub fn segments(&self) -> &[Segment] {
         &self.segments
@@ -254,18 +266,9 @@ impl StaticWorld {
     /// `center`, sorted and without duplicates, appended to `out` (which is cleared first).
     pub fn segments_near(&self, center: Vec2, radius_m: Real, out: &mut Vec<u32>) {
         out.clear();
-        let lo = ((center - Vec2::splat(radius_m) - self.bins_origin) / BIN_M).floor();
-        let hi = ((center + Vec2::splat(radius_m) - self.bins_origin) / BIN_M).floor();
-        let x0 = lo.x.max(0.0) as usize;
-        let y0 = lo.y.max(0.0) as usize;
-        if hi.x < 0.0 || hi.y < 0.0 {
+        let Some((x0, y0, x1, y1)) = self.bins_around(center, radius_m) else {
             return;
-        }
-        let x1 = (hi.x as usize).min(self.bins_w - 1);
-        let y1 = (hi.y as usize).min(self.bins_h - 1);
-        if x0 > x1 || y0 > y1 {
-            return;
-        }
+        };
         if (x1 - x0 + 1) * (y1 - y0 + 1) >= self.bins_w * self.bins_h {
             out.extend(0..self.segments.len() as u32);
             return;
@@ -292,18 +295,9 @@ impl StaticWorld {
         if self.segments.is_empty() {
             return;
         }
-        let lo = ((center - Vec2::splat(radius_m) - self.bins_origin) / BIN_M).floor();
-        let hi = ((center + Vec2::splat(radius_m) - self.bins_origin) / BIN_M).floor();
-        if hi.x < 0.0 || hi.y < 0.0 || !(lo.is_finite() && hi.is_finite()) {
+        let Some((x0, y0, x1, y1)) = self.bins_around(center, radius_m) else {
             return;
-        }
-        let x0 = lo.x.max(0.0) as usize;
-        let y0 = lo.y.max(0.0) as usize;
-        let x1 = (hi.x as usize).min(self.bins_w - 1);
-        let y1 = (hi.y as usize).min(self.bins_h - 1);
-        if x0 > x1 || y0 > y1 {
-            return;
-        }
+        };
         if (x1 - x0 + 1) * (y1 - y0 + 1) >= self.bins_w * self.bins_h {
             self.segments.iter().for_each(visit);
             return;
