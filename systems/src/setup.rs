@@ -420,10 +420,23 @@ pub fn build_simulation(loaded: &LoadedScene, options: &RunOptions) -> Result<Si
     })
 }
 
+/// Fails the test when the run's tick schedule has an unordered pair of systems touching the
+/// same data (bevy's ambiguity detection as an error).
+#[cfg(test)]
+pub(crate) fn assert_no_ambiguous_systems(run: &mut SimRun) {
+    use bevy_ecs::schedule::{LogLevel, ScheduleBuildSettings};
+    run.sim.schedule.set_build_settings(ScheduleBuildSettings {
+        ambiguity_detection: LogLevel::Error,
+        ..Default::default()
+    });
+    if let Err(err) = run.sim.schedule.initialize(&mut run.sim.world) {
+        panic!("ambiguous system pairs: {err}");
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use bevy_ecs::schedule::{LogLevel, ScheduleBuildSettings};
     use std::path::Path;
 
     pub(crate) const ROOM: &str = r#"Scene(
@@ -439,13 +452,7 @@ mod tests {
         let loaded =
             LoadedScene::from_text(Path::new("room.ron"), ROOM.into()).expect("scene parses");
         let mut run = build_simulation(&loaded, &RunOptions::default()).expect("builds");
-        run.sim.schedule.set_build_settings(ScheduleBuildSettings {
-            ambiguity_detection: LogLevel::Error,
-            ..Default::default()
-        });
-        if let Err(err) = run.sim.schedule.initialize(&mut run.sim.world) {
-            panic!("ambiguous system pairs: {err}");
-        }
+        assert_no_ambiguous_systems(&mut run);
     }
 
     #[test]

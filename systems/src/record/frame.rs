@@ -397,12 +397,6 @@ mod tests {
             LoadedScene::from_text(Path::new("room.ron"), ROOM.into()).expect("scene parses");
         let mut run = build_simulation(&loaded, &RunOptions::default()).expect("builds");
         add_recording(&mut run.sim.schedule, &mut run.sim.world, Vec::new(), true);
-        run.sim.schedule.set_build_settings(ScheduleBuildSettings {
-            ambiguity_detection: LogLevel::Error,
-            ..Default::default()
-        });
-        if let Err(err) = run.sim.schedule.initialize(&mut run.sim.world) {
-            panic!("ambiguous system pairs: {err}");
-        }
+        crate::setup::assert_no_ambiguous_systems(&mut run);
     }
 }

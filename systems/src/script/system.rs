@@ -443,7 +443,6 @@ fn drive(world: &mut World, entity: Entity, points: Vec<Vec2>) {
 mod tests {
     use super::*;
     use crate::setup::{RobotRoster, RunOptions, SimRun, TrajectoryLog, build_simulation};
-    use bevy_ecs::schedule::{LogLevel, ScheduleBuildSettings};
     use rove_engine::scan::LaserScan;
     use std::path::Path;
 
@@ -505,13 +504,7 @@ mod tests {
             false,
         );
         let mut run = build(&loaded, false);
-        run.sim.schedule.set_build_settings(ScheduleBuildSettings {
-            ambiguity_detection: LogLevel::Error,
-            ..Default::default()
-        });
-        if let Err(err) = run.sim.schedule.initialize(&mut run.sim.world) {
-            panic!("ambiguous system pairs: {err}");
-        }
+        crate::setup::assert_no_ambiguous_systems(&mut run);
     }
 
     #[test]
