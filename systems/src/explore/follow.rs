@@ -584,35 +584,34 @@ impl PathFollower {
             self.turn_the_long_way = None;
         }
         let max_w = self.model.max_turn_rate_rps;
-        let mut command =
-            if let Some(direction) = self.turn_the_long_way.filter(|_| self.turning_in_place) {
-                VelocityCommand {
-                    v_mps: 0.0,
-                    omega_rps: direction * max_w,
-                }
-            } else if self.turning_in_place {
-                VelocityCommand {
-                    v_mps: 0.0,
-                    omega_rps: (cfg.heading_gain * alpha).clamp(-max_w, max_w),
-                }
-            } else {
-                let curvature = 2.0 * alpha.sin() / distance;
-                let mut v = self.model.max_speed_mps;
-                if curvature.abs() > 1e-6 {
-                    v = v
-                        .min(max_w / curvature.abs())
-                        .min((cfg.max_lateral_accel_mps2 / curvature.abs()).sqrt());
-                }
-                let to_go = remaining.max(to_end_m);
-                v = v.min(self.model.max_speed_mps * (to_go / cfg.slowdown_m).min(1.0));
-                v = v.min((2.0 * 0.8 * self.model.max_accel_mps2 * to_go).sqrt());
-                v *= alpha.cos().max(0.3);
-                v = v.max(cfg.min_speed_mps).min(self.model.max_speed_mps);
-                VelocityCommand {
-                    v_mps: v,
-                    omega_rps: (v * curvature).clamp(-max_w, max_w),
-                }
-            };
+        let mut command = if let Some(direction) = self.turn_the_long_way {
+            VelocityCommand {
+                v_mps: 0.0,
+                omega_rps: direction * max_w,
+            }
+        } else if self.turning_in_place {
+            VelocityCommand {
+                v_mps: 0.0,
+                omega_rps: (cfg.heading_gain * alpha).clamp(-max_w, max_w),
+            }
+        } else {
+            let curvature = 2.0 * alpha.sin() / distance;
+            let mut v = self.model.max_speed_mps;
+            if curvature.abs() > 1e-6 {
+                v = v
+                    .min(max_w / curvature.abs())
+                    .min((cfg.max_lateral_accel_mps2 / curvature.abs()).sqrt());
+            }
+            let to_go = remaining.max(to_end_m);
+            v = v.min(self.model.max_speed_mps * (to_go / cfg.slowdown_m).min(1.0));
+            v = v.min((2.0 * 0.8 * self.model.max_accel_mps2 * to_go).sqrt());
+            v *= alpha.cos().max(0.3);
+            v = v.max(cfg.min_speed_mps).min(self.model.max_speed_mps);
+            VelocityCommand {
+                v_mps: v,
+                omega_rps: (v * curvature).clamp(-max_w, max_w),
+            }
+        };
 
         // Safety: stop or slow for something close ahead.
         let mut status = FollowStatus::Following;

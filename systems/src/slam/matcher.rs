@@ -48,6 +48,7 @@ pub struct HectorMatcher {
 }
 
 /// The sums of one Gauss-Newton iteration.
+#[derive(Clone, Copy)]
 struct Normal {
     h: [[f64; 3]; 3],
     g: [f64; 3],
@@ -182,12 +183,7 @@ impl HectorMatcher {
                     let n = last.count as f64;
                     let wt = n * self.prior_translation_weight * cell_sq;
                     let wr = n * self.prior_rotation_weight;
-                    let mut with_prior = Normal {
-                        h: last.h,
-                        g: last.g,
-                        residual_sum: last.residual_sum,
-                        count: last.count,
-                    };
+                    let mut with_prior = last;
                     with_prior.h[0][0] += wt;
                     with_prior.h[1][1] += wt;
                     with_prior.h[2][2] += wr;

@@ -162,16 +162,18 @@ pub fn match_scans(
     rows.par_iter_mut()
         .for_each(|(robot, scan, odom, _, state, estimate)| {
             if scan.stamp_secs == now && !scan.ranges_m.is_empty() {
-                let teammates: Vec<(Pose2, Vec2)> = team
-                    .iter()
-                    .filter(|t| t.0 != robot.index)
-                    .map(|t| (t.1, t.2))
-                    .collect();
                 let state = &mut **state;
-                let mut masked = std::mem::take(&mut state.masked_scan);
-                mask_teammates(scan, &estimate.0, &teammates, &mut masked);
-                let update = state.slam.match_scan(&masked, Some(odom.pose));
-                state.masked_scan = masked;
+                // A robot alone matches its scan as it is (no copy on the hot path).
+                let masked = team.len() > 1 && {
+                    let teammates: Vec<(Pose2, Vec2)> = team
+                        .iter()
+                        .filter(|t| t.0 != robot.index)
+                        .map(|t| (t.1, t.2))
+                        .collect();
+                    mask_teammates(scan, &estimate.0, &teammates, &mut state.masked_scan)
+                };
+                let to_match: &LaserScan = if masked { &state.masked_scan } else { scan };
+                let update = state.slam.match_scan(to_match, Some(odom.pose));
                 if matches!(
                     update.status,
                     MatchStatus::Degenerate | MatchStatus::Rejected
