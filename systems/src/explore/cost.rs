@@ -11,6 +11,18 @@
 use rove_engine::grid::{GridGeometry, Occupancy, OccupancyGrid};
 use rove_engine::math::{Real, Vec2};
 
+/// The 8 neighbours of a cell: the 4 sides first, then the diagonals.
+const NEIGHBOUR_OFFSETS: [(i64, i64); 8] = [
+    (-1, 0),
+    (1, 0),
+    (0, -1),
+    (0, 1),
+    (-1, -1),
+    (1, -1),
+    (-1, 1),
+    (1, 1),
+];
+
 /// Path costs from a start to many goals on a map.
 pub trait PathCost {
     /// The path cost in metres from `start_m` to each of `goals_m` (world points) on `grid`, in
@@ -360,16 +372,7 @@ impl DistanceField {
             path.push(g.cell_center(x, y));
             let d = self.distance[i];
             let mut next: Option<(usize, u32)> = None;
-            for (dx, dy) in [
-                (-1, 0),
-                (1, 0),
-                (0, -1),
-                (0, 1),
-                (-1, -1),
-                (1, -1),
-                (-1, 1),
-                (1, 1),
-            ] {
+            for (dx, dy) in NEIGHBOUR_OFFSETS {
                 let (nx, ny) = (x as i64 + dx, y as i64 + dy);
                 if !g.contains(nx, ny) {
                     continue;
@@ -531,16 +534,7 @@ mod tests {
                 }
                 let (x, y) = g.coords(i);
                 let (x, y) = (x as i64, y as i64);
-                for (dx, dy) in [
-                    (-1, 0),
-                    (1, 0),
-                    (0, -1),
-                    (0, 1),
-                    (-1, -1),
-                    (1, -1),
-                    (-1, 1),
-                    (1, 1),
-                ] {
+                for (dx, dy) in super::NEIGHBOUR_OFFSETS {
                     let diagonal = dx != 0 && dy != 0;
                     if !free(x + dx, y + dy) || (diagonal && (!free(x + dx, y) || !free(x, y + dy)))
                     {
