@@ -107,6 +107,49 @@ impl PointGrid {
             self.items[start..end].iter().for_each(|&i| visit(i));
         }
     }
+    /// Calls `visit(cell, centre)` for every occupied cell overlapping the square of half side
+    /// `radius_m` around `center`.
+    pub fn for_each_cell_near(
+        &self,
+        center: Vec2,
+        radius_m: Real,
+        mut visit: impl FnMut(u32, Vec2),
+    ) {
+        if self.items.is_empty() {
+            return;
+        }
+        let Some((x0, y0, x1, y1)) = cell_rect_around(
+            center,
+            radius_m,
+            self.origin_m,
+            self.cell_m,
+            self.width,
+            self.height,
+        ) else {
+            return;
+        };
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let c = y * self.width + x;
+                if self.cell_start[c] < self.cell_start[c + 1] {
+                    let center = self.origin_m
+                        + (Vec2::new(x as Real, y as Real) + Vec2::splat(0.5)) * self.cell_m;
+                    visit(c as u32, center);
+                }
+            }
+        }
+    }
+
+    /// The points of cell `cell`, in increasing order.
+    pub fn cell_items(&self, cell: u32) -> &[u32] {
+        let c = cell as usize;
+        &self.items[self.cell_start[c] as usize..self.cell_start[c + 1] as usize]
+    }
+
+    /// Side of the cells, metres (possibly wider than asked, see [`PointGrid::new`]).
+    pub fn cell_m(&self) -> Real {
+        self.cell_m
+    }
 }
 
 /// The cells of a `width` x `height` grid of square `cell_m` cells with its lower-left corner

@@ -130,6 +130,9 @@ pub fn grid_boundary_segments(grid: &OccupancyGrid) -> Vec<Segment> {
 /// Side of the square bins of the segment index, metres.
 const BIN_M: Real = 2.0;
 
+/// Bins per side of a block, the coarse level of the index that the ray casting culls first.
+const BLOCK_BINS: usize = 4;
+
 /// The static world: wall segments with a uniform-bin index for culling, a parry2d polyline for
 /// collision, and the axis-aligned bounds.
 pub struct StaticWorld {
@@ -142,6 +145,10 @@ pub struct StaticWorld {
     bin_items: Vec<u32>,
     /// The lowest bin (x, y) of each segment's bounding box, to report a segment once only.
     segment_bin_lo: Vec<(u32, u32)>,
+    /// Blocks of `BLOCK_BINS` x `BLOCK_BINS` bins, row-major: true when one holds a wall.
+    block_occupied: Vec<bool>,
+    blocks_w: usize,
+    blocks_h: usize,
     /// Lower-left corner of the bounds of all walls, metres.
     pub min_m: Vec2,
     /// Upper-right corner of the bounds of all walls, metres.
@@ -231,6 +238,16 @@ impl StaticWorld {
                 }
             }
         }
+        let (blocks_w, blocks_h) = (bins_w.div_ceil(BLOCK_BINS), bins_h.div_ceil(BLOCK_BINS));
+        let mut block_occupied = vec![false; blocks_w * blocks_h];
+        for by in 0..bins_h {
+            for bx in 0..bins_w {
+                let b = by * bins_w + bx;
+                if bin_start[b] < bin_start[b + 1] {
+                    block_occupied[by / BLOCK_BINS * blocks_w + bx / BLOCK_BINS] = true;
+                }
+            }
+        }
         Self {
             segments,
             polyline,
@@ -240,6 +257,9 @@ impl StaticWorld {
             bin_start,
             bin_items,
             segment_bin_lo,
+            block_occupied,
+            blocks_w,
+            blocks_h,
             min_m,
             max_m,
         }
@@ -315,6 +335,103 @@ impl StaticWorld {
                 }
             }
         }
+    }
+
+    /// True when the square of half side `radius_m` around `center` covers every bin.
+    fn covers_all_bins(&self, center: Vec2, radius_m: Real) -> bool {
+        self.bins_around(center, radius_m)
+            .is_some_and(|(x0, y0, x1, y1)| {
+                (x1 - x0 + 1) * (y1 - y0 + 1) >= self.bins_w * self.bins_h
+            })
+    }
+
+    /// Calls `visit(block, block centre, distance)` for each block of bins holding walls whose
+    /// square comes within `radius_m` of `center`, with the distance from `center` to the
+    /// square (0 inside).
+    fn for_each_block_near(
+        &self,
+        center: Vec2,
+        radius_m: Real,
+        mut visit: impl FnMut(u32, Vec2, Real),
+    ) {
+        let Some((x0, y0, x1, y1)) = crate::spatial::cell_rect_around(
+            center,
+            radius_m,
+            self.bins_origin,
+            BIN_M * BLOCK_BINS as Real,
+            self.blocks_w,
+            self.blocks_h,
+        ) else {
+            return;
+        };
+        let radius2 = radius_m * radius_m;
+        let half = Vec2::splat(0.5 * BIN_M * BLOCK_BINS as Real);
+        for by in y0..=y1 {
+            for bx in x0..=x1 {
+                let b = (by * self.blocks_w + bx) as u32;
+                if !self.block_occupied[b as usize] {
+                    continue;
+                }
+                let block_center = self.bins_origin
+                    + (Vec2::new(bx as Real, by as Real) + Vec2::splat(0.5))
+                        * (BIN_M * BLOCK_BINS as Real);
+                let off = (block_center - center).abs() - half;
+                let dist2 = off.max(Vec2::ZERO).length_squared();
+                if dist2 <= radius2 {
+                    visit(b, block_center, dist2.sqrt());
+                }
+            }
+        }
+    }
+
+    /// Calls `visit(bin, bin centre, distance)` for each bin of `block` holding walls whose
+    /// square comes within `radius_m` of `center`, with the distance from `center` to the
+    /// square.
+    fn for_each_bin_in_block(
+        &self,
+        block: u32,
+        center: Vec2,
+        radius_m: Real,
+        mut visit: impl FnMut(u32, Vec2, Real),
+    ) {
+        let (bx, by) = (
+            block as usize % self.blocks_w * BLOCK_BINS,
+            block as usize / self.blocks_w * BLOCK_BINS,
+        );
+        let radius2 = radius_m * radius_m;
+        let half = Vec2::splat(0.5 * BIN_M);
+        for y in by..(by + BLOCK_BINS).min(self.bins_h) {
+            for x in bx..(bx + BLOCK_BINS).min(self.bins_w) {
+                let b = y * self.bins_w + x;
+                if self.bin_start[b] == self.bin_start[b + 1] {
+                    continue;
+                }
+                let bin_center =
+                    self.bins_origin + (Vec2::new(x as Real, y as Real) + Vec2::splat(0.5)) * BIN_M;
+                let off = (bin_center - center).abs() - half;
+                let dist2 = off.max(Vec2::ZERO).length_squared();
+                if dist2 <= radius2 {
+                    visit(b as u32, bin_center, dist2.sqrt());
+                }
+            }
+        }
+    }
+
+    /// Half the diagonal of a block, metres.
+    fn block_half_diagonal_m(&self) -> Real {
+        BIN_M * BLOCK_BINS as Real * core::f32::consts::FRAC_1_SQRT_2
+    }
+
+    /// The segments listed in bin `b` (those whose bounding box overlaps it).
+    #[inline]
+    fn bin_segments(&self, b: u32) -> &[u32] {
+        let b = b as usize;
+        &self.bin_items[self.bin_start[b] as usize..self.bin_start[b + 1] as usize]
+    }
+
+    /// Half the diagonal of a bin, metres.
+    fn bin_half_diagonal_m(&self) -> Real {
+        BIN_M * core::f32::consts::FRAC_1_SQRT_2
     }
 
     /// True when a rectangle of half extents `half_extents_m` at `pose` touches a wall.
@@ -507,17 +624,153 @@ const END_MARGIN_RAD: Real = 1e-4;
 /// the depth buffer is closer than its nearest point by more than float rounding could blur.
 const CULL_SLACK: Real = 1e-5;
 
+/// Absolute padding of the discs that bound bins and boxes, metres: far more than the
+/// rounding of their corners or the 1e-6 end slack of the ray-segment test on long walls.
+const DISC_PAD_M: Real = 1e-3;
+
 /// Distance buckets of the nearest-first order (a counting sort, not a full sort).
 const DIST_BUCKETS: usize = 32;
+
+/// The kind of an [`Item`], in the top two bits of its id: a bin of walls (0), a block of
+/// bins, a box, or a cell of boxes.
+const BLOCK_KIND: u32 = 1 << 30;
+const BOX_KIND: u32 = 2 << 30;
+const CELL_KIND: u32 = 3 << 30;
+const KIND_BITS: u32 = 3 << 30;
+
+/// Ranges up to this take the walls near the sensor one by one instead of culling bins of
+/// them, metres.
+const DIRECT_RANGE_M: Real = 10.0;
+
+/// Side of the cells that bin a [`BoxSet`], metres.
+const BOX_CELL_M: Real = 8.0;
+
+/// An oriented rectangle that blocks beams, such as another robot's footprint.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BoxObstacle {
+    /// Centre and heading of the rectangle.
+    pub pose: Pose2,
+    /// Half length and half width, metres.
+    pub half_extents_m: Vec2,
+}
+
+/// Boxes binned for the ray casting, which culls whole cells of them.
+#[derive(Clone, Debug)]
+pub struct BoxSet {
+    boxes: Vec<BoxObstacle>,
+    grid: crate::spatial::PointGrid,
+    /// The largest half diagonal of any box, metres.
+    max_reach_m: Real,
+}
+
+impl Default for BoxSet {
+    fn default() -> Self {
+        Self::new(Vec::new())
+    }
+}
+
+impl BoxSet {
+    /// Bins `boxes` by their centres.
+    pub fn new(boxes: Vec<BoxObstacle>) -> Self {
+        let grid =
+            crate::spatial::PointGrid::new(boxes.iter().map(|b| b.pose.translation()), BOX_CELL_M);
+        let max_reach_m = boxes
+            .iter()
+            .map(|b| b.half_extents_m.length())
+            .fold(0.0, Real::max);
+        Self {
+            boxes,
+            grid,
+            max_reach_m,
+        }
+    }
+
+    /// The boxes, in the order given.
+    pub fn boxes(&self) -> &[BoxObstacle] {
+        &self.boxes
+    }
+
+    /// Indices of the boxes that may lie within `range_m` of `center`, except `skip`.
+    pub fn near(&self, center: Vec2, range_m: Real, skip: Option<usize>, out: &mut Vec<usize>) {
+        out.clear();
+        self.grid
+            .for_each_near_unsorted(center, range_m + self.max_reach_m, |j| {
+                let b = &self.boxes[j as usize];
+                if Some(j as usize) != skip
+                    && (b.pose.translation() - center).length()
+                        <= range_m + b.half_extents_m.length()
+                {
+                    out.push(j as usize);
+                }
+            });
+    }
+}
+
+/// What a scan can hit: the static walls and a set of boxes (other robots), less the box of
+/// the sensor's own robot.
+#[derive(Clone, Copy, Debug)]
+pub struct Occluders<'a> {
+    /// The walls.
+    pub walls: &'a StaticWorld,
+    /// The boxes.
+    pub boxes: &'a BoxSet,
+    /// The index of a box to leave out (the sensor's own robot).
+    pub skip_box: Option<usize>,
+}
+
+impl<'a> Occluders<'a> {
+    /// The walls alone.
+    pub fn walls(walls: &'a StaticWorld) -> Self {
+        static NO_BOXES: std::sync::LazyLock<BoxSet> = std::sync::LazyLock::new(BoxSet::default);
+        Self {
+            walls,
+            boxes: &NO_BOXES,
+            skip_box: None,
+        }
+    }
+}
 
 /// Reusable buffers for [`cast_scan`], one per worker thread.
 #[derive(Default, Debug)]
 pub struct ScanScratch {
-    candidates: Vec<Candidate>,
-    by_distance: Vec<Candidate>,
-    bucket_start: Vec<u32>,
+    /// Items waiting for their distance bucket.
+    items: Vec<Vec<Item>>,
+    /// Candidate segments waiting for their distance bucket.
+    pending: Vec<Vec<Candidate>>,
+    /// `seen[i] == generation` when wall segment `i` was already taken this scan.
+    seen: Vec<u32>,
+    generation: u32,
     block_max_m: Vec<Real>,
     block_dirty: Vec<bool>,
+    /// What the scans cast with this scratch did, summed.
+    pub stats: ScanStats,
+}
+
+/// Counts of the work of [`cast_scan`], summed over the scans of one [`ScanScratch`]: where a
+/// scan's time goes, and how much the culling saves.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ScanStats {
+    /// Scans cast.
+    pub scans: u64,
+    /// Blocks of bins, bins, cells of boxes and boxes within range.
+    pub items: u64,
+    /// Of those, the ones not culled whole.
+    pub items_visible: u64,
+    /// Segments in range, in the field of view and not seen edge-on.
+    pub segments: u64,
+    /// Of those, the ones intersected with their beams (not culled).
+    pub segments_swept: u64,
+}
+
+/// Something to visit in distance order: a bin of the wall index, or a box.
+#[derive(Clone, Copy, Debug, Default)]
+struct Item {
+    /// A lower bound of the distance from the sensor to anything the item holds, metres.
+    dist_m: Real,
+    /// The index of the bin, block, box or cell, with its kind in the top two bits.
+    id: u32,
+    /// The centre of the bin, block, box or cell, world frame.
+    center: Vec2,
 }
 
 /// A segment in range of the sensor, in the sensor frame.
@@ -574,60 +827,59 @@ fn ceil_i32(x: Real) -> i32 {
     if (i as Real) < x { i + 1 } else { i }
 }
 
-/// Casts every beam of `pattern` from `world_from_sensor` against the static walls plus
-/// `extra` segments (other robots), writing the range to the first hit into `ranges_m`
-/// (`INFINITY` when nothing lies within `range_max_m`). Exact, by an angular sweep: each
-/// segment in range is projected onto the beam angles it subtends and intersected with just
-/// those beams (a 1D depth buffer). Segments are taken nearest first, and one whose beams are
-/// all already closer than the segment's nearest point (by a per-block bound on the depth
-/// buffer) is skipped: the culling never changes a range.
-pub fn cast_scan(
-    world: &StaticWorld,
-    extra: &[Segment],
-    world_from_sensor: &Pose2,
-    pattern: &BeamPattern,
-    range_max_m: Real,
-    scratch: &mut ScanScratch,
-    ranges_m: &mut Vec<Real>,
-) {
-    use core::f32::consts::{PI, TAU};
-    let n = pattern.len();
-    // Start just beyond the range so that a hit at exactly `range_max_m` still counts.
-    let far_m = range_max_m.next_up();
-    ranges_m.clear();
-    ranges_m.resize(n, far_m);
-    if n == 0 {
-        return;
+/// The sensor pose and range, and the segment-level culling that needs no depth buffer.
+struct SensorFrame {
+    origin: Vec2,
+    sin: Real,
+    cos: Real,
+    range2: Real,
+    /// For a pattern of at most half a turn, the direction behind the sensor: segments wholly
+    /// behind the line through the sensor across the middle beam are seen by no beam.
+    behind: Option<Vec2>,
+}
+
+impl SensorFrame {
+    fn new(world_from_sensor: &Pose2, pattern: &BeamPattern, range_max_m: Real) -> Self {
+        let (sin, cos) = world_from_sensor.theta.sin_cos();
+        let pattern_span_rad =
+            pattern.angle_increment_rad * pattern.len().saturating_sub(1) as Real;
+        let behind = (pattern.angle_increment_rad >= 0.0
+            && pattern_span_rad <= core::f32::consts::PI)
+            .then(|| {
+                let middle_rad = pattern.angle_min_rad + 0.5 * pattern_span_rad;
+                -Vec2::new(middle_rad.cos(), middle_rad.sin())
+            });
+        Self {
+            origin: world_from_sensor.translation(),
+            sin,
+            cos,
+            range2: range_max_m * range_max_m,
+            behind,
+        }
     }
-    let origin = world_from_sensor.translation();
-    let (sin, cos) = world_from_sensor.theta.sin_cos();
-    let to_sensor = |p: Vec2| {
-        let d = p - origin;
-        Vec2::new(cos * d.x + sin * d.y, cos * d.y - sin * d.x)
-    };
-    // The first beam's angle, wrapped into [-PI, PI] so that two corrections wrap any
-    // endpoint angle (in [-PI, PI]) into [0, TAU).
-    let base_rad = (pattern.angle_min_rad + PI).rem_euclid(TAU) - PI;
-    let range2 = range_max_m * range_max_m;
-    // A pattern of at most half a turn sees nothing strictly behind the line through the
-    // sensor across its middle beam: segments wholly behind it are dropped at once.
-    let pattern_span_rad = pattern.angle_increment_rad * n.saturating_sub(1) as Real;
-    let behind = (pattern.angle_increment_rad >= 0.0 && pattern_span_rad <= PI).then(|| {
-        let middle_rad = pattern.angle_min_rad + 0.5 * pattern_span_rad;
-        -Vec2::new(middle_rad.cos(), middle_rad.sin())
-    });
-    let candidates = &mut scratch.candidates;
-    candidates.clear();
-    let mut consider = |s: &Segment| {
-        let ra = to_sensor(s.a);
-        let rb = to_sensor(s.b);
+
+    #[inline]
+    fn to_sensor(&self, p: Vec2) -> Vec2 {
+        let d = p - self.origin;
+        Vec2::new(
+            self.cos * d.x + self.sin * d.y,
+            self.cos * d.y - self.sin * d.x,
+        )
+    }
+
+    /// The segment in the sensor frame, unless it is behind the sensor, out of range or seen
+    /// edge-on.
+    #[inline]
+    fn candidate(&self, s: &Segment) -> Option<Candidate> {
+        let ra = self.to_sensor(s.a);
+        let rb = self.to_sensor(s.b);
         // (With 1e-4 rad of margin for the rounding of the beam directions.)
         let is_behind = |p: Vec2, back: Vec2| p.dot(back) > 1e-4 * (p.x.abs() + p.y.abs());
-        if let Some(back) = behind
+        if let Some(back) = self.behind
             && is_behind(ra, back)
             && is_behind(rb, back)
         {
-            return;
+            return None;
         }
         let e = rb - ra;
         let len2 = e.length_squared();
@@ -637,175 +889,456 @@ pub fn cast_scan(
             0.0
         };
         let dist2 = (ra + e * t).length_squared();
-        if dist2 > range2 {
-            return; // Range culling: the whole segment is out of range.
+        if dist2 > self.range2 {
+            return None; // Range culling: the whole segment is out of range.
         }
         let cross_ab = ra.perp_dot(rb);
         if cross_ab.abs() < 1e-12 {
-            return; // The segment points at the sensor: it is seen edge-on.
+            return None; // The segment points at the sensor: it is seen edge-on.
         }
-        candidates.push(Candidate {
+        Some(Candidate {
             dist_m: dist2.sqrt(),
             ra,
             rb,
             cross_ab,
-        });
-    };
-    world.for_each_segment_near(origin, range_max_m, |s| consider(s));
-    extra.iter().for_each(consider);
-    // Nearest first (by buckets of distance), so that near walls hide far ones before those
-    // are visited. The order never changes a range, only how much is culled.
-    let bucket_m = range_max_m.max(1e-6) / DIST_BUCKETS as Real;
-    let per_bucket = 1.0 / bucket_m;
-    let bucket_of = |c: &Candidate| ((c.dist_m * per_bucket) as usize).min(DIST_BUCKETS - 1);
-    let starts = &mut scratch.bucket_start;
-    starts.clear();
-    starts.resize(DIST_BUCKETS + 1, 0);
-    for c in candidates.iter() {
-        starts[bucket_of(c) + 1] += 1;
+        })
     }
-    for k in 1..starts.len() {
-        starts[k] += starts[k - 1];
-    }
-    let sorted = &mut scratch.by_distance;
-    sorted.clear();
-    sorted.resize(candidates.len(), Candidate::default());
-    let mut fill: [u32; DIST_BUCKETS] = core::array::from_fn(|k| starts[k]);
-    for c in candidates.iter() {
-        let k = bucket_of(c);
-        sorted[fill[k] as usize] = *c;
-        fill[k] += 1;
-    }
-    let dirs = &pattern.dirs_in_sensor[..];
-    let depth = &mut ranges_m[..];
-    let inc = pattern.angle_increment_rad;
-    let sweepable = inc > 0.0 && n > 1;
-    if !sweepable {
-        // All beams share one direction: test every beam of every candidate exactly.
-        for c in sorted.iter() {
-            for i in 0..n {
-                exact_hit(c.ra, c.rb - c.ra, dirs[i], &mut depth[i]);
-            }
+}
+
+/// The edges of a box that face `origin` (seen from outside a rectangle, its far edges are
+/// always hidden by its near ones).
+fn facing_edges(b: &BoxObstacle, origin: Vec2) -> impl Iterator<Item = Segment> {
+    // The rectangle's edges run counter-clockwise: an edge faces the sensor when the sensor
+    // lies on its right (outer) side.
+    rectangle_segments(&b.pose, b.half_extents_m)
+        .into_iter()
+        .filter(move |s| (s.a - origin).perp_dot(s.b - origin) < 0.0)
+}
+
+/// Up to three runs of beams (a span may cross the seam of a full-circle pattern), each as
+/// (exact from, fast from, fast to, exact to).
+type Runs = ([(usize, usize, usize, usize); 3], usize);
+
+/// The depth buffer of one scan with its per-block bounds, and the beam geometry.
+struct DepthBuffer<'a> {
+    dirs: &'a [Vec2],
+    depth: &'a mut [Real],
+    block_max: &'a mut [Real],
+    block_dirty: &'a mut [bool],
+    /// The first beam's angle, wrapped into [-PI, PI].
+    base_rad: Real,
+    inv_inc: Real,
+    last: i32,
+    last_beam_rad: Real,
+}
+
+impl DepthBuffer<'_> {
+    /// The largest depth of block `b` of beams, recomputed if the block changed since.
+    #[inline]
+    fn block_bound(&mut self, b: usize) -> Real {
+        if self.block_dirty[b] {
+            let beams = &self.depth[b * BLOCK_BEAMS..((b + 1) * BLOCK_BEAMS).min(self.depth.len())];
+            // (A compare-and-select fold, which vectorises; depths are never NaN.)
+            self.block_max[b] = beams
+                .iter()
+                .fold(0.0, |m: Real, &d| if d > m { d } else { m });
+            self.block_dirty[b] = false;
         }
-    } else {
-        let blocks = n.div_ceil(BLOCK_BEAMS);
-        let block_max = &mut scratch.block_max_m;
-        let block_dirty = &mut scratch.block_dirty;
-        block_max.clear();
-        block_max.resize(blocks, far_m);
-        block_dirty.clear();
-        block_dirty.resize(blocks, false);
-        let inv_inc = 1.0 / inc;
-        let last = n as i32 - 1;
-        let last_beam_rad = last as Real * inc;
-        for k in 0..DIST_BUCKETS {
-            let bucket = &sorted[starts[k] as usize..starts[k + 1] as usize];
-            if bucket.is_empty() {
+        self.block_max[b]
+    }
+
+    /// True when some beam is deeper than `dist_m`. A block's bound only falls as the scan
+    /// goes on, so a stale one that is not deeper needs no update; the search stops at the
+    /// first block that is.
+    fn any_beam_deeper(&mut self, dist_m: Real) -> bool {
+        (0..self.block_max.len())
+            .any(|b| self.block_max[b] > dist_m && self.block_bound(b) > dist_m)
+    }
+
+    /// The beams within the angles `from_rad ..= from_rad + span_rad` (sensor frame; `from_rad`
+    /// in `[-2 TAU, 2 TAU)`, `span_rad` in `[0, PI)`), widened by [`END_MARGIN_RAD`].
+    #[inline(always)]
+    fn runs(&self, from_rad: Real, span_rad: Real) -> Runs {
+        use core::f32::consts::TAU;
+        let mut start_rad = from_rad - self.base_rad;
+        if start_rad < 0.0 {
+            start_rad += TAU;
+        }
+        if start_rad < 0.0 {
+            start_rad += TAU;
+        }
+        if start_rad >= TAU {
+            start_rad -= TAU;
+        }
+        let mut runs = [(0usize, 0usize, 0usize, 0usize); 3];
+        let mut run_count = 0;
+        for shift in [-TAU, 0.0, TAU] {
+            // Cheap rejection of the copies a turn away, which only matter for spans across
+            // the seam of a (nearly) full-circle pattern.
+            if (shift < 0.0 && start_rad + span_rad + END_MARGIN_RAD < TAU)
+                || (shift > 0.0 && start_rad + TAU - END_MARGIN_RAD > self.last_beam_rad)
+            {
                 continue;
             }
-            // Early stop: every beam is already closer than anything left.
-            let deepest = (0..blocks)
-                .map(|b| block_bound(block_max, block_dirty, depth, b))
-                .fold(0.0, Real::max);
-            if deepest <= k as Real * bucket_m * (1.0 - CULL_SLACK) {
-                break;
+            let lo = start_rad + shift;
+            let hi = lo + span_rad;
+            // Beams more than the margin outside the span cannot meet it.
+            let i0 = ceil_i32((lo - END_MARGIN_RAD) * self.inv_inc).max(0);
+            let i1 = floor_i32((hi + END_MARGIN_RAD) * self.inv_inc).min(self.last);
+            if i0 > i1 {
+                continue;
             }
-            for c in bucket {
-                let (mut ang_a, mut ang_b) =
-                    (fast_atan2(c.ra.y, c.ra.x), fast_atan2(c.rb.y, c.rb.x));
-                if c.cross_ab < 0.0 {
-                    core::mem::swap(&mut ang_a, &mut ang_b);
-                }
-                // Now the segment spans counter-clockwise from ang_a to ang_b (less than half
-                // a turn).
-                let mut start_rad = ang_a - base_rad;
-                if start_rad < 0.0 {
-                    start_rad += TAU;
-                }
-                if start_rad < 0.0 {
-                    start_rad += TAU;
-                }
-                if start_rad >= TAU {
-                    start_rad -= TAU;
-                }
-                let mut span_rad = ang_b - ang_a;
-                if span_rad < 0.0 {
-                    span_rad += TAU;
-                }
-                // The beams of the span, in up to three copies of it a turn apart (a span
-                // across the seam of a full circle). Each as (exact from, fast from, fast to,
-                // exact to).
-                let mut runs = [(0usize, 0usize, 0usize, 0usize); 3];
-                let mut run_count = 0;
-                for shift in [-TAU, 0.0, TAU] {
-                    // Cheap rejection of the copies a turn away, which only matter for spans
-                    // across the seam of a (nearly) full-circle pattern.
-                    if (shift < 0.0 && start_rad + span_rad + END_MARGIN_RAD < TAU)
-                        || (shift > 0.0 && start_rad + TAU - END_MARGIN_RAD > last_beam_rad)
-                    {
-                        continue;
-                    }
-                    let lo = start_rad + shift;
-                    let hi = lo + span_rad;
-                    // Beams more than the margin outside the span cannot meet the segment.
-                    let i0 = ceil_i32((lo - END_MARGIN_RAD) * inv_inc).max(0);
-                    let i1 = floor_i32((hi + END_MARGIN_RAD) * inv_inc).min(last);
-                    if i0 > i1 {
-                        continue;
-                    }
-                    let j0 = ceil_i32((lo + END_MARGIN_RAD) * inv_inc).max(i0);
-                    let j1 = floor_i32((hi - END_MARGIN_RAD) * inv_inc).min(i1);
-                    let (j0, j1) = if j0 <= j1 {
-                        (j0, j1 + 1)
-                    } else {
-                        (i1 + 1, i1 + 1)
-                    };
-                    runs[run_count] = (i0 as usize, j0 as usize, j1 as usize, i1 as usize + 1);
-                    run_count += 1;
-                }
-                let runs = &runs[..run_count];
-                // Occlusion culling: skip when every beam of the span is already closer.
-                let cull_below_m = c.dist_m * (1.0 - CULL_SLACK);
-                let visible = runs.iter().any(|&(i0, _, _, i1)| {
-                    (i0 / BLOCK_BEAMS..=(i1 - 1) / BLOCK_BEAMS)
-                        .any(|b| block_bound(block_max, block_dirty, depth, b) > cull_below_m)
-                });
-                if !visible {
-                    continue;
-                }
-                let e = c.rb - c.ra;
-                let num = c.ra.perp_dot(e);
-                for &(i0, j0, j1, i1) in runs {
-                    for i in (i0..j0).chain(j1..i1) {
-                        exact_hit(c.ra, e, dirs[i], &mut depth[i]);
-                    }
-                    // Strictly inside the span: every beam meets the segment, only the range
-                    // decides (a loop the compiler vectorises).
-                    for (d, r) in dirs[j0..j1].iter().zip(&mut depth[j0..j1]) {
-                        let t = num / d.perp_dot(e);
-                        *r = if t > 0.0 && t < *r { t } else { *r };
-                    }
-                    block_dirty[i0 / BLOCK_BEAMS..=(i1 - 1) / BLOCK_BEAMS].fill(true);
+            let j0 = ceil_i32((lo + END_MARGIN_RAD) * self.inv_inc).max(i0);
+            let j1 = floor_i32((hi - END_MARGIN_RAD) * self.inv_inc).min(i1);
+            let (j0, j1) = if j0 <= j1 {
+                (j0, j1 + 1)
+            } else {
+                (i1 + 1, i1 + 1)
+            };
+            runs[run_count] = (i0 as usize, j0 as usize, j1 as usize, i1 as usize + 1);
+            run_count += 1;
+        }
+        (runs, run_count)
+    }
+
+    /// True when some beam of `runs` is deeper than `dist_m` (less the culling slack).
+    #[inline(always)]
+    fn any_deeper(&mut self, runs: &Runs, dist_m: Real) -> bool {
+        let cull_below_m = dist_m * (1.0 - CULL_SLACK);
+        for &(i0, _, _, i1) in &runs.0[..runs.1] {
+            for b in i0 / BLOCK_BEAMS..(i1 - 1) / BLOCK_BEAMS + 1 {
+                if self.block_bound(b) > cull_below_m {
+                    return true;
                 }
             }
         }
+        false
     }
-    for r in depth.iter_mut() {
+
+    /// True when a beam could still reach something in the disc of radius `radius_m` around
+    /// `center` (sensor frame) at `dist_m` or beyond: false only when every beam through the
+    /// disc is already closer.
+    #[inline(always)]
+    fn disc_visible(&mut self, center: Vec2, radius_m: Real, dist_m: Real) -> bool {
+        let d2 = center.length_squared();
+        let r2 = radius_m * radius_m;
+        if d2 <= r2 * 1.001 {
+            return true; // The sensor is (nearly) inside.
+        }
+        // The disc subtends +-asin(r / d) <= +-tan(asin(r / d)).
+        let half_rad = radius_m / (d2 - r2).sqrt();
+        if half_rad.is_nan() || half_rad >= 1.5 {
+            return true;
+        }
+        let runs = self.runs(fast_atan2(center.y, center.x) - half_rad, 2.0 * half_rad);
+        self.any_deeper(&runs, dist_m)
+    }
+
+    /// Lowers the depth of every beam that meets the candidate segment closer; false when the
+    /// segment was culled.
+    #[inline]
+    fn sweep(&mut self, c: &Candidate) -> bool {
+        let (mut ang_a, mut ang_b) = (fast_atan2(c.ra.y, c.ra.x), fast_atan2(c.rb.y, c.rb.x));
+        if c.cross_ab < 0.0 {
+            core::mem::swap(&mut ang_a, &mut ang_b);
+        }
+        // Now the segment spans counter-clockwise from ang_a to ang_b (less than half a turn).
+        let mut span_rad = ang_b - ang_a;
+        if span_rad < 0.0 {
+            span_rad += core::f32::consts::TAU;
+        }
+        let runs = self.runs(ang_a, span_rad);
+        // Occlusion culling: skip when every beam of the span is already closer.
+        if !self.any_deeper(&runs, c.dist_m) {
+            return false;
+        }
+        let e = c.rb - c.ra;
+        let num = c.ra.perp_dot(e);
+        for &(i0, j0, j1, i1) in &runs.0[..runs.1] {
+            for i in (i0..j0).chain(j1..i1) {
+                exact_hit(c.ra, e, self.dirs[i], &mut self.depth[i]);
+            }
+            // Strictly inside the span: every beam meets the segment, only the range decides
+            // (a loop the compiler vectorises).
+            for (d, r) in self.dirs[j0..j1].iter().zip(&mut self.depth[j0..j1]) {
+                let t = num / d.perp_dot(e);
+                *r = if t > 0.0 && t < *r { t } else { *r };
+            }
+            self.block_dirty[i0 / BLOCK_BEAMS..=(i1 - 1) / BLOCK_BEAMS].fill(true);
+        }
+        true
+    }
+}
+
+/// Casts every beam of `pattern` from `world_from_sensor` against the static walls plus
+/// `boxes` (other robots), writing the range to the first hit into `ranges_m` (`INFINITY`
+/// when nothing lies within `range_max_m`). Exact, by an angular sweep: each segment in range
+/// is projected onto the beam angles it subtends and intersected with just those beams (a 1D
+/// depth buffer). Bins of the wall index and boxes are visited nearest first; a bin or box
+/// whose beams are all already closer than its nearest point (by a per-block bound on the
+/// depth buffer) is skipped whole, and so is each such segment: the culling never changes a
+/// range.
+pub fn cast_scan(
+    occluders: Occluders<'_>,
+    world_from_sensor: &Pose2,
+    pattern: &BeamPattern,
+    range_max_m: Real,
+    scratch: &mut ScanScratch,
+    ranges_m: &mut Vec<Real>,
+) {
+    let n = pattern.len();
+    // Start just beyond the range so that a hit at exactly `range_max_m` still counts.
+    let far_m = range_max_m.next_up();
+    ranges_m.clear();
+    ranges_m.resize(n, far_m);
+    if n == 0 {
+        return;
+    }
+    let frame = SensorFrame::new(world_from_sensor, pattern, range_max_m);
+    let origin = frame.origin;
+    let inc = pattern.angle_increment_rad;
+    if !(inc > 0.0 && n > 1) {
+        // All beams share one direction: test every beam of everything in range exactly.
+        let mut visit = |s: &Segment| {
+            if let Some(c) = frame.candidate(s) {
+                for (d, r) in pattern.dirs_in_sensor.iter().zip(ranges_m.iter_mut()) {
+                    exact_hit(c.ra, c.rb - c.ra, *d, r);
+                }
+            }
+        };
+        occluders
+            .walls
+            .for_each_segment_near(origin, range_max_m, &mut visit);
+        let mut near = Vec::new();
+        let boxes = occluders.boxes;
+        boxes.near(origin, range_max_m, occluders.skip_box, &mut near);
+        near.iter()
+            .flat_map(|&j| facing_edges(&boxes.boxes[j], origin))
+            .for_each(|s| visit(&s));
+    } else {
+        sweep_scan(occluders, &frame, pattern, range_max_m, scratch, ranges_m);
+    }
+    for r in ranges_m.iter_mut() {
         if *r > range_max_m {
             *r = Real::INFINITY;
         }
     }
 }
 
-/// The largest depth of block `b` of beams, recomputed if the block changed since last asked.
-#[inline]
-fn block_bound(block_max: &mut [Real], block_dirty: &mut [bool], depth: &[Real], b: usize) -> Real {
-    if block_dirty[b] {
-        let beams = &depth[b * BLOCK_BEAMS..((b + 1) * BLOCK_BEAMS).min(depth.len())];
-        block_max[b] = beams.iter().copied().fold(0.0, Real::max);
-        block_dirty[b] = false;
+/// The angular sweep of [`cast_scan`] for patterns of distinct beam directions.
+fn sweep_scan(
+    occluders: Occluders<'_>,
+    frame: &SensorFrame,
+    pattern: &BeamPattern,
+    range_max_m: Real,
+    scratch: &mut ScanScratch,
+    ranges_m: &mut [Real],
+) {
+    let Occluders {
+        walls: world,
+        boxes,
+        skip_box,
+    } = occluders;
+    let n = pattern.len();
+    let origin = frame.origin;
+    let bucket_m = range_max_m.max(1e-6) / DIST_BUCKETS as Real;
+    let per_bucket = 1.0 / bucket_m;
+    let bucket_of = |dist_m: Real| ((dist_m * per_bucket) as usize).min(DIST_BUCKETS - 1);
+    // The work, nearest first by buckets of distance: items (blocks of bins, bins, boxes) by
+    // a lower bound of their distance, and candidate segments by theirs. Work found while
+    // bucket k is processed goes into bucket k at the earliest. The order never changes a
+    // range, only how much is culled.
+    let items = &mut scratch.items;
+    items.resize_with(DIST_BUCKETS, Vec::new);
+    items.iter_mut().for_each(Vec::clear);
+    let pending = &mut scratch.pending;
+    pending.resize_with(DIST_BUCKETS, Vec::new);
+    pending.iter_mut().for_each(Vec::clear);
+    let stats = &mut scratch.stats;
+    stats.scans += 1;
+    // Within a short range, or where the range covers the whole index, the walls are few
+    // enough to take one by one: culling bins would cost more than it saves.
+    let direct = range_max_m <= DIRECT_RANGE_M || world.covers_all_bins(origin, range_max_m);
+    if direct {
+        world.for_each_segment_near(origin, range_max_m, |s| {
+            if let Some(c) = frame.candidate(s) {
+                stats.segments += 1;
+                pending[bucket_of(c.dist_m)].push(c);
+            }
+        });
+    } else {
+        world.for_each_block_near(origin, range_max_m, |id, center, dist_m| {
+            let dist_m = (dist_m - DISC_PAD_M).max(0.0);
+            items[bucket_of(dist_m)].push(Item {
+                dist_m,
+                id: id | BLOCK_KIND,
+                center,
+            });
+        });
     }
-    block_max[b]
+    let range_reach = range_max_m + DISC_PAD_M;
+    let box_reach_m = boxes.max_reach_m + DISC_PAD_M;
+    let cell_half = Vec2::splat(0.5 * boxes.grid.cell_m());
+    if direct {
+        // Likewise the few boxes in a short range.
+        let reach_m = range_max_m + boxes.max_reach_m;
+        boxes.grid.for_each_near_unsorted(origin, reach_m, |j| {
+            let b = &boxes.boxes[j as usize];
+            let dist_m = (b.pose.translation() - origin).length() - b.half_extents_m.length();
+            if Some(j as usize) == skip_box || dist_m > range_max_m {
+                return;
+            }
+            for s in facing_edges(b, origin) {
+                if let Some(c) = frame.candidate(&s) {
+                    stats.segments += 1;
+                    pending[bucket_of(c.dist_m)].push(c);
+                }
+            }
+        });
+    } else {
+        boxes
+            .grid
+            .for_each_cell_near(origin, range_max_m + box_reach_m, |cell, center| {
+                let off = ((center - origin).abs() - cell_half).max(Vec2::ZERO);
+                let dist_m = off.length() - box_reach_m;
+                if dist_m <= range_reach {
+                    let dist_m = dist_m.max(0.0);
+                    items[bucket_of(dist_m)].push(Item {
+                        dist_m,
+                        id: cell | CELL_KIND,
+                        center,
+                    });
+                }
+            });
+    }
+    // A wall listed in several bins is taken once: the first time one of them is visible.
+    let segment_count = if direct { 0 } else { world.segments().len() };
+    if scratch.seen.len() < segment_count {
+        scratch.seen.clear();
+        scratch.seen.resize(segment_count, 0);
+        scratch.generation = 0;
+    }
+    scratch.generation = scratch.generation.wrapping_add(1);
+    if scratch.generation == 0 {
+        scratch.seen.fill(0);
+        scratch.generation = 1;
+    }
+    let generation = scratch.generation;
+    let seen = &mut scratch.seen;
+    let blocks = n.div_ceil(BLOCK_BEAMS);
+    scratch.block_max_m.clear();
+    scratch.block_max_m.resize(blocks, range_max_m.next_up());
+    scratch.block_dirty.clear();
+    scratch.block_dirty.resize(blocks, false);
+    let inc = pattern.angle_increment_rad;
+    let last = n as i32 - 1;
+    let mut buffer = DepthBuffer {
+        dirs: &pattern.dirs_in_sensor,
+        depth: ranges_m,
+        block_max: &mut scratch.block_max_m,
+        block_dirty: &mut scratch.block_dirty,
+        base_rad: (pattern.angle_min_rad + core::f32::consts::PI)
+            .rem_euclid(core::f32::consts::TAU)
+            - core::f32::consts::PI,
+        inv_inc: 1.0 / inc,
+        last,
+        last_beam_rad: last as Real * inc,
+    };
+    let bin_radius_m = world.bin_half_diagonal_m() + DISC_PAD_M;
+    let block_radius_m = world.block_half_diagonal_m() + DISC_PAD_M;
+    let cell_radius_m = boxes.grid.cell_m() * core::f32::consts::FRAC_1_SQRT_2 + box_reach_m;
+    for k in 0..DIST_BUCKETS {
+        if items[k].is_empty() && pending[k].is_empty() {
+            continue;
+        }
+        // Early stop: every beam is already closer than anything left (every item and
+        // candidate from here on is at least this far).
+        if !buffer.any_beam_deeper(k as Real * bucket_m * (1.0 - CULL_SLACK)) {
+            break;
+        }
+        loop {
+            // Sweep the candidates first, so that the items are tested against them.
+            if let Some(c) = pending[k].pop() {
+                stats.segments_swept += buffer.sweep(&c) as u64;
+                continue;
+            }
+            let Some(it) = items[k].pop() else {
+                break;
+            };
+            stats.items += 1;
+            let id = it.id & !KIND_BITS;
+            let kind = it.id & KIND_BITS;
+            if kind == CELL_KIND {
+                // A cell of one box is not worth testing whole.
+                let cell_boxes = boxes.grid.cell_items(id);
+                if cell_boxes.len() <= 1
+                    || buffer.disc_visible(frame.to_sensor(it.center), cell_radius_m, it.dist_m)
+                {
+                    stats.items_visible += 1;
+                    for &j in cell_boxes {
+                        let b = &boxes.boxes[j as usize];
+                        let dist_m =
+                            (b.pose.translation() - origin).length() - b.half_extents_m.length();
+                        if Some(j as usize) != skip_box && dist_m <= range_reach {
+                            let dist_m = (dist_m - DISC_PAD_M).max(0.0);
+                            items[bucket_of(dist_m).max(k)].push(Item {
+                                dist_m,
+                                id: j | BOX_KIND,
+                                center: b.pose.translation(),
+                            });
+                        }
+                    }
+                }
+            } else if kind == BOX_KIND {
+                let b = &boxes.boxes[id as usize];
+                let center = frame.to_sensor(it.center);
+                let radius_m = b.half_extents_m.length() + DISC_PAD_M;
+                if buffer.disc_visible(center, radius_m, it.dist_m) {
+                    stats.items_visible += 1;
+                    for s in facing_edges(b, origin) {
+                        if let Some(c) = frame.candidate(&s) {
+                            stats.segments += 1;
+                            pending[bucket_of(c.dist_m).max(k)].push(c);
+                        }
+                    }
+                }
+            } else if kind == BLOCK_KIND {
+                let center = frame.to_sensor(it.center);
+                if buffer.disc_visible(center, block_radius_m, it.dist_m) {
+                    stats.items_visible += 1;
+                    world.for_each_bin_in_block(id, origin, range_max_m, |bin, center, dist_m| {
+                        let dist_m = (dist_m - DISC_PAD_M).max(0.0);
+                        items[bucket_of(dist_m).max(k)].push(Item {
+                            dist_m,
+                            id: bin,
+                            center,
+                        });
+                    });
+                }
+            } else {
+                // A bin of one or two walls, or one next to the sensor, is not worth testing
+                // whole: its walls' own tests cost no more.
+                let walls = world.bin_segments(id);
+                if walls.len() <= 2
+                    || it.dist_m < BIN_M
+                    || buffer.disc_visible(frame.to_sensor(it.center), bin_radius_m, it.dist_m)
+                {
+                    stats.items_visible += 1;
+                    for &s in walls {
+                        let taken = &mut seen[s as usize];
+                        if *taken == generation {
+                            continue;
+                        }
+                        *taken = generation;
+                        if let Some(c) = frame.candidate(&world.segments[s as usize]) {
+                            stats.segments += 1;
+                            pending[bucket_of(c.dist_m).max(k)].push(c);
+                        }
+                    }
+                }
+            }
+        }
+    }
 }
 
 /// The exact ray-segment test of one beam: lowers `depth_m` to the hit distance when the beam
@@ -860,7 +1393,14 @@ mod tests {
         .iter()
         .enumerate()
         {
-            cast_scan(&world, &[], pose, &pattern, 30.0, &mut scratch, &mut ranges);
+            cast_scan(
+                Occluders::walls(&world),
+                pose,
+                &pattern,
+                30.0,
+                &mut scratch,
+                &mut ranges,
+            );
             for (i, r) in ranges.iter().enumerate() {
                 let dir = pose.rotate_vector(pattern.dirs_in_sensor[i]);
                 let reference = world
@@ -924,27 +1464,17 @@ mod tests {
             .collect()
     }
 
-    #[test]
-    fn sweep_equals_brute_force_bit_for_bit() {
-        // Random clutter (many hidden segments, so the culling is exercised), full circles
-        // (the seam) and narrow patterns.
-        let mut rng = crate::rng::RngStream::from_seed(11);
-        let mut u = |lo: f64, hi: f64| rng.uniform_range(lo, hi) as Real;
-        let mut segs = square_room(12.0).segments().to_vec();
-        for _ in 0..300 {
-            let a = Vec2::new(u(-12.0, 12.0), u(-12.0, 12.0));
-            let b = a + Vec2::new(u(-2.0, 2.0), u(-2.0, 2.0));
-            segs.push(Segment::new(a, b));
-        }
-        let extra: Vec<Segment> = (0..20)
-            .flat_map(|_| {
-                let pose = Pose2::new(u(-10.0, 10.0), u(-10.0, 10.0), u(-3.2, 3.2));
-                rectangle_segments(&pose, Vec2::new(0.5, 0.3))
-            })
-            .collect();
-        let world = StaticWorld::new(segs.clone());
-        let mut all = world.segments().to_vec();
-        all.extend(&extra);
+    /// Compares `cast_scan` bit for bit with the brute-force scan (walls plus the boxes'
+    /// facing edges) from `poses` random poses in the square of half side `half_m`, for
+    /// full circles (the seam), 270 degrees, half turns and narrow patterns.
+    fn assert_sweep_is_exact(
+        segs: Vec<Segment>,
+        boxes: &[BoxObstacle],
+        half_m: f64,
+        seed: u64,
+    ) -> ScanStats {
+        let world = StaticWorld::new(segs);
+        let box_set = BoxSet::new(boxes.to_vec());
         let patterns = [
             BeamPattern::new(-135f32.to_radians(), 135f32.to_radians(), 1081),
             BeamPattern::new(-PI, PI, 720),
@@ -953,20 +1483,42 @@ mod tests {
             BeamPattern::new(-90f32.to_radians(), 90f32.to_radians(), 180),
             BeamPattern::new(0.3, 0.3, 1),
         ];
+        let mut rng = crate::rng::RngStream::from_seed(seed);
         let mut scratch = ScanScratch::default();
         let mut ranges = Vec::new();
         for k in 0..120 {
-            let pose = Pose2::new(u(-11.0, 11.0), u(-11.0, 11.0), u(-7.0, 7.0));
+            let pose = Pose2::new(
+                rng.uniform_range(-half_m, half_m) as Real,
+                rng.uniform_range(-half_m, half_m) as Real,
+                rng.uniform_range(-7.0, 7.0) as Real,
+            );
             let pattern = &patterns[k % patterns.len()];
             let range = [30.0, 8.0, 3.5][k % 3];
-            cast_scan(
-                &world,
-                &extra,
-                &pose,
-                pattern,
-                range,
-                &mut scratch,
-                &mut ranges,
+            // Every third scan is cast from inside the first box, skipping it.
+            let (pose, skip) = if k % 3 == 1 && !boxes.is_empty() {
+                (
+                    Pose2 {
+                        theta: pose.theta,
+                        ..boxes[0].pose
+                    },
+                    Some(0),
+                )
+            } else {
+                (pose, None)
+            };
+            let occluders = Occluders {
+                walls: &world,
+                boxes: &box_set,
+                skip_box: skip,
+            };
+            cast_scan(occluders, &pose, pattern, range, &mut scratch, &mut ranges);
+            let mut all = world.segments().to_vec();
+            all.extend(
+                boxes
+                    .iter()
+                    .enumerate()
+                    .filter(|(j, _)| Some(*j) != skip)
+                    .flat_map(|(_, b)| facing_edges(b, pose.translation())),
             );
             let reference = brute_force_scan(&all, &pose, pattern, range);
             for (i, (r, b)) in ranges.iter().zip(&reference).enumerate() {
@@ -977,17 +1529,94 @@ mod tests {
                 );
             }
         }
+        scratch.stats
+    }
+
+    /// `count` robot-sized boxes at random poses in the square of half side `half_m`.
+    fn random_boxes(count: usize, half_m: f64, seed: u64) -> Vec<BoxObstacle> {
+        let mut rng = crate::rng::RngStream::from_seed(seed);
+        (0..count)
+            .map(|_| BoxObstacle {
+                pose: Pose2::new(
+                    rng.uniform_range(-half_m, half_m) as Real,
+                    rng.uniform_range(-half_m, half_m) as Real,
+                    rng.uniform_range(-3.2, 3.2) as Real,
+                ),
+                half_extents_m: Vec2::new(0.5, 0.3),
+            })
+            .collect()
     }
 
     #[test]
-    fn out_of_range_is_infinite_and_extra_segments_occlude() {
+    fn sweep_equals_brute_force_bit_for_bit() {
+        // Random clutter in one room (many hidden segments, so the culling is exercised).
+        let mut rng = crate::rng::RngStream::from_seed(11);
+        let mut u = |lo: f64, hi: f64| rng.uniform_range(lo, hi) as Real;
+        let mut segs = square_room(12.0).segments().to_vec();
+        for _ in 0..300 {
+            let a = Vec2::new(u(-12.0, 12.0), u(-12.0, 12.0));
+            let b = a + Vec2::new(u(-2.0, 2.0), u(-2.0, 2.0));
+            segs.push(Segment::new(a, b));
+        }
+        assert_sweep_is_exact(segs, &random_boxes(20, 10.0, 12), 11.0, 13);
+    }
+
+    #[test]
+    fn sweep_culls_exactly_across_a_large_floor() {
+        // A 120 m floor of 6 m rooms with door gaps, long corridors and clutter, larger than
+        // the LiDAR's range, and a crowd of boxes: bins and boxes are culled whole here.
+        let mut rng = crate::rng::RngStream::from_seed(21);
+        let mut segs = square_room(60.0).segments().to_vec();
+        for i in -9..=9 {
+            let c = i as Real * 6.0;
+            for j in -10..10 {
+                let (lo, hi) = (j as Real * 6.0, (j + 1) as Real * 6.0);
+                // A wall along x = c and one along y = c, each with a door gap most of the
+                // time; every third line is a corridor edge with long open stretches.
+                let door = rng.uniform_range(1.0, 4.0) as Real;
+                if rng.uniform() < 0.8 {
+                    segs.push(Segment::new(Vec2::new(c, lo), Vec2::new(c, lo + door)));
+                    segs.push(Segment::new(
+                        Vec2::new(c, lo + door + 1.0),
+                        Vec2::new(c, hi),
+                    ));
+                }
+                if i % 3 != 0 || rng.uniform() < 0.5 {
+                    segs.push(Segment::new(Vec2::new(lo, c), Vec2::new(lo + door, c)));
+                    segs.push(Segment::new(
+                        Vec2::new(lo + door + 1.0, c),
+                        Vec2::new(hi, c),
+                    ));
+                }
+            }
+        }
+        for _ in 0..400 {
+            let a = Vec2::new(
+                rng.uniform_range(-60.0, 60.0) as Real,
+                rng.uniform_range(-60.0, 60.0) as Real,
+            );
+            let d = Vec2::new(
+                rng.uniform_range(-1.0, 1.0) as Real,
+                rng.uniform_range(-1.0, 1.0) as Real,
+            );
+            segs.push(Segment::new(a, a + d));
+        }
+        let stats = assert_sweep_is_exact(segs, &random_boxes(600, 58.0, 22), 58.0, 23);
+        // And the culling works: a good share of the blocks, bins, cells and boxes in range
+        // is skipped whole (a third here, through the many doors), and most walls taken are
+        // hidden.
+        assert!(stats.items_visible * 4 < stats.items * 3, "{stats:?}");
+        assert!(stats.segments_swept * 3 < stats.segments * 2, "{stats:?}");
+    }
+
+    #[test]
+    fn out_of_range_is_infinite_and_boxes_occlude() {
         let world = square_room(5.0);
         let pattern = BeamPattern::new(-0.1, 0.1, 3);
         let mut scratch = ScanScratch::default();
         let mut ranges = Vec::new();
         cast_scan(
-            &world,
-            &[],
+            Occluders::walls(&world),
             &Pose2::IDENTITY,
             &pattern,
             3.0,
@@ -995,10 +1624,16 @@ mod tests {
             &mut ranges,
         );
         assert!(ranges.iter().all(|r| r.is_infinite()), "{ranges:?}");
-        let blocker = [Segment::new(Vec2::new(1.0, -1.0), Vec2::new(1.0, 1.0))];
+        let blocker = BoxSet::new(vec![BoxObstacle {
+            pose: Pose2::new(1.5, 0.0, 0.0),
+            half_extents_m: Vec2::new(0.5, 1.0),
+        }]);
         cast_scan(
-            &world,
-            &blocker,
+            Occluders {
+                walls: &world,
+                boxes: &blocker,
+                skip_box: None,
+            },
             &Pose2::IDENTITY,
             &pattern,
             3.0,
@@ -1070,8 +1705,7 @@ mod tests {
         let pattern = BeamPattern::new(0.0, 0.0, 1);
         let mut ranges = Vec::new();
         cast_scan(
-            &world,
-            &[],
+            Occluders::walls(&world),
             &Pose2::new(1.5, 1.5, 0.0),
             &pattern,
             10.0,

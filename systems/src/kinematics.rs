@@ -133,14 +133,39 @@ pub fn move_robots(world: &StaticWorld, movers: &[MoverState]) -> Vec<MoveResult
         .iter()
         .map(|m| m.half_extents_m.length())
         .fold(0.0, Real::max);
-    let mut results: Vec<MoveResult> = Vec::with_capacity(movers.len());
+    let reach_of = |m: &MoverState| m.half_extents_m.length() + max_reach + 0.5;
+    // A robot with no other robot near its target needs nothing from the others: its result
+    // is the same whatever order the others move in, so those are settled in parallel. The
+    // rest move one by one in index order, each seeing the robots before it where they
+    // ended up.
+    let alone: Vec<bool> = movers
+        .par_iter()
+        .zip(&wall_limited)
+        .enumerate()
+        .map(|(i, (m, (_, target)))| {
+            let mut alone = true;
+            grid.for_each_near_unsorted(target.translation(), reach_of(m), |j| {
+                alone &= j as usize == i;
+            });
+            alone
+        })
+        .collect();
+    let mut results: Vec<MoveResult> = wall_limited
+        .iter()
+        .map(|&(frac, pose)| MoveResult {
+            pose,
+            completed: frac >= 1.0,
+        })
+        .collect();
     let mut neighbours = Vec::new();
     let mut others: Vec<(Pose2, Vec2)> = Vec::new();
     for (i, m) in movers.iter().enumerate() {
+        if alone[i] {
+            continue;
+        }
         let (frac, target) = wall_limited[i];
         neighbours.clear();
-        let reach = m.half_extents_m.length() + max_reach + 0.5;
-        grid.for_each_near_unsorted(target.translation(), reach, |j| {
+        grid.for_each_near_unsorted(target.translation(), reach_of(m), |j| {
             if j as usize != i {
                 neighbours.push(j);
             }
@@ -173,10 +198,10 @@ pub fn move_robots(world: &StaticWorld, movers: &[MoverState]) -> Vec<MoveResult
                 clear(p) && !world.collides_rectangle(p, m.half_extents_m)
             })
         };
-        results.push(MoveResult {
+        results[i] = MoveResult {
             pose,
             completed: frac >= 1.0 && frac2 >= 1.0,
-        });
+        };
     }
     results
 }
@@ -313,5 +338,98 @@ mod tests {
             "{r:?}"
         );
         assert!(r[1].pose.y > -1.5, "b moved part of the way: {r:?}");
+    }
+
+    /// The robot-robot pass without the parallel shortcut for lone robots: every robot in
+    /// index order against every other (brute force).
+    fn move_robots_one_by_one(world: &StaticWorld, movers: &[MoverState]) -> Vec<MoveResult> {
+        let mut results: Vec<MoveResult> = Vec::new();
+        for (i, m) in movers.iter().enumerate() {
+            let free = |p: &Pose2| !world.collides_rectangle(p, m.half_extents_m);
+            let (mut frac, mut target) = if m.candidate == m.pose {
+                (1.0, m.pose)
+            } else {
+                free_fraction(&m.pose, &m.candidate, free)
+            };
+            if frac == 0.0 && m.candidate != m.pose {
+                let turn_only = Pose2::new(m.pose.x, m.pose.y, m.candidate.theta);
+                let drive_only = Pose2::new(m.candidate.x, m.candidate.y, m.pose.theta);
+                if free(&turn_only) {
+                    (frac, target) = (0.0, turn_only);
+                } else if free(&drive_only) {
+                    (frac, target) = (0.0, drive_only);
+                }
+            }
+            let others: Vec<(Pose2, Vec2)> = (0..movers.len())
+                .filter(|&j| j != i)
+                .map(|j| {
+                    let pose = if j < i {
+                        results[j].pose
+                    } else {
+                        movers[j].pose
+                    };
+                    (pose, movers[j].half_extents_m)
+                })
+                .collect();
+            let clear = |p: &Pose2| {
+                others
+                    .iter()
+                    .all(|(q, h)| !rectangles_overlap(p, m.half_extents_m, q, *h))
+            };
+            let (frac2, pose) = if target == m.pose || clear(&target) {
+                (1.0, target)
+            } else {
+                free_fraction(&m.pose, &target, |p| clear(p) && free(p))
+            };
+            results.push(MoveResult {
+                pose,
+                completed: frac >= 1.0 && frac2 >= 1.0,
+            });
+        }
+        results
+    }
+
+    #[test]
+    fn lone_robots_settled_in_parallel_move_as_one_by_one() {
+        // A crowd in a walled room: some robots pushing into each other, most alone.
+        let c = [(-12.0, -12.0), (12.0, -12.0), (12.0, 12.0), (-12.0, 12.0)];
+        let world = StaticWorld::new(
+            (0..4)
+                .map(|i| {
+                    let (a, b) = (c[i], c[(i + 1) % 4]);
+                    Segment::new(Vec2::new(a.0, a.1), Vec2::new(b.0, b.1))
+                })
+                .collect(),
+        );
+        let half = RobotModel::default().half_extents_m();
+        let mut rng = rove_engine::rng::RngStream::from_seed(5);
+        let mut movers: Vec<MoverState> = Vec::new();
+        while movers.len() < 150 {
+            let pose = Pose2::new(
+                rng.uniform_range(-11.0, 11.0) as Real,
+                rng.uniform_range(-11.0, 11.0) as Real,
+                rng.uniform_range(-3.1, 3.1) as Real,
+            );
+            let overlaps = movers
+                .iter()
+                .any(|m| rectangles_overlap(&m.pose, half, &pose, half));
+            if overlaps || world.collides_rectangle(&pose, half) {
+                continue;
+            }
+            // Long steps, so that neighbours run into each other.
+            let step = rng.uniform_range(0.0, 0.25) as Real;
+            let candidate = integrate_pose(&pose, step, rng.uniform_range(-1.0, 1.0) as Real, 1.0);
+            movers.push(MoverState {
+                pose,
+                half_extents_m: half,
+                velocity: BodyVelocity::default(),
+                candidate,
+            });
+        }
+        let fast = move_robots(&world, &movers);
+        let reference = move_robots_one_by_one(&world, &movers);
+        assert_eq!(fast, reference);
+        let stopped = fast.iter().filter(|r| !r.completed).count();
+        assert!(stopped > 0 && stopped < 40, "{stopped} robots stopped");
     }
 }

@@ -6,66 +6,14 @@ use rayon::prelude::*;
 use rove_engine::components::{
     Body, GroundTruthPose, Lidar, Robot, RobotRngs, SimClock, WorldGeometry,
 };
-use rove_engine::math::{Pose2, Real, Vec2};
+use rove_engine::math::{Pose2, Real};
 use rove_engine::scan::LaserScan;
-use rove_engine::spatial::PointGrid;
-use rove_engine::world::{ScanScratch, Segment, StaticWorld, cast_scan, rectangle_segments};
-
-/// Side of the bins used to find robots near a sensor, metres.
-const BIN_M: Real = 4.0;
-
-/// Every robot's footprint this tick, binned for range queries.
-pub struct RobotObstacles {
-    footprints: Vec<(Pose2, Vec2)>,
-    grid: PointGrid,
-    /// The largest half diagonal of any footprint, metres.
-    max_reach_m: Real,
-}
-
-impl RobotObstacles {
-    /// Bins the footprints (pose, half extents), indexed by robot order.
-    pub fn new(footprints: Vec<(Pose2, Vec2)>) -> Self {
-        let grid = PointGrid::new(footprints.iter().map(|(p, _)| p.translation()), BIN_M);
-        let max_reach_m = footprints
-            .iter()
-            .map(|(_, h)| h.length())
-            .fold(0.0, Real::max);
-        Self {
-            footprints,
-            grid,
-            max_reach_m,
-        }
-    }
-
-    /// The edges of every footprint except `skip` that may lie within `range_m` of `center`
-    /// and face it (seen from outside a rectangle, its far edges are always hidden by its near
-    /// ones, so they are left out).
-    pub fn segments_near(&self, center: Vec2, range_m: Real, skip: usize, out: &mut Vec<Segment>) {
-        out.clear();
-        self.grid
-            .for_each_near_unsorted(center, range_m + self.max_reach_m, |j| {
-                let (pose, half) = self.footprints[j as usize];
-                if j as usize == skip
-                    || (pose.translation() - center).length() > range_m + half.length()
-                {
-                    return;
-                }
-                // The rectangle's edges run counter-clockwise: an edge faces the sensor when
-                // the sensor lies on its right (outer) side.
-                out.extend(
-                    rectangle_segments(&pose, half)
-                        .into_iter()
-                        .filter(|s| (s.a - center).perp_dot(s.b - center) < 0.0),
-                );
-            });
-    }
-}
+use rove_engine::world::{BoxObstacle, BoxSet, Occluders, ScanScratch, cast_scan};
 
 /// Simulates one scan: exact ranges from the geometry, then noise from the robot's own stream.
 /// Ranges below `range_min_m` or beyond `range_max_m` become no-return (`INFINITY`).
 pub fn simulate_scan(
-    world: &StaticWorld,
-    others: &[Segment],
+    occluders: Occluders<'_>,
     pose: &Pose2,
     lidar: &Lidar,
     rng: &mut rove_engine::rng::RngStream,
@@ -73,8 +21,7 @@ pub fn simulate_scan(
     scan: &mut LaserScan,
 ) {
     cast_scan(
-        world,
-        others,
+        occluders,
         pose,
         &lidar.pattern,
         lidar.spec.range_max_m,
@@ -117,38 +64,46 @@ pub fn cast_lidar_rays(
     }
     let mut rows: Vec<_> = robots.iter_mut().collect();
     rows.sort_by_key(|r| r.0.index);
-    let obstacles = RobotObstacles::new(
+    let footprints = BoxSet::new(
         rows.iter()
-            .map(|r| (r.1.0, r.2.0.half_extents_m()))
+            .map(|r| BoxObstacle {
+                pose: r.1.0,
+                half_extents_m: r.2.0.half_extents_m(),
+            })
             .collect(),
     );
     let stamp = clock.time_secs();
-    rows.par_iter_mut().enumerate().for_each_init(
-        || (ScanScratch::default(), Vec::new()),
-        |(scratch, others), (i, (_, pose, _, lidar, scan, rngs))| {
+    rows.par_iter_mut()
+        .enumerate()
+        .for_each(|(i, (_, pose, _, lidar, scan, rngs))| {
             if !fires(lidar) {
                 return;
             }
-            obstacles.segments_near(pose.0.translation(), lidar.spec.range_max_m, i, others);
-            simulate_scan(
-                &world.0,
-                others,
-                &pose.0,
-                lidar,
-                &mut rngs.lidar,
-                scratch,
-                scan,
-            );
+            SCRATCH.with_borrow_mut(|scratch| {
+                let occluders = Occluders {
+                    walls: &world.0,
+                    boxes: &footprints,
+                    skip_box: Some(i),
+                };
+                simulate_scan(occluders, &pose.0, lidar, &mut rngs.lidar, scratch, scan)
+            });
             scan.stamp_secs = stamp;
-        },
-    );
+        });
+}
+
+thread_local! {
+    /// Each worker thread's ray casting buffers, kept from scan to scan (rayon's
+    /// `for_each_init` would make new ones for every split of the work).
+    static SCRATCH: std::cell::RefCell<ScanScratch> = std::cell::RefCell::default();
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rove_engine::math::Vec2;
     use rove_engine::rng::RngStream;
     use rove_engine::scene::LidarSpec;
+    use rove_engine::world::{Segment, StaticWorld};
 
     #[test]
     fn other_robots_are_seen_and_noise_is_bounded() {
@@ -163,23 +118,26 @@ mod tests {
             ..LidarSpec::default()
         };
         let lidar = Lidar::new(spec, 0.025);
-        let half = Vec2::new(0.5, 0.3);
-        let obstacles = RobotObstacles::new(vec![
-            (Pose2::IDENTITY, half),
-            (Pose2::new(2.0, 0.0, 0.0), half),
+        let half_extents_m = Vec2::new(0.5, 0.3);
+        let robots = BoxSet::new(vec![
+            BoxObstacle {
+                pose: Pose2::IDENTITY,
+                half_extents_m,
+            },
+            BoxObstacle {
+                pose: Pose2::new(2.0, 0.0, 0.0),
+                half_extents_m,
+            },
         ]);
-        let mut others = Vec::new();
-        obstacles.segments_near(Vec2::ZERO, 30.0, 0, &mut others);
-        assert_eq!(
-            others.len(),
-            1,
-            "one other robot, the one edge that faces the sensor"
-        );
         let mut scan = LaserScan::default();
         let mut rng = RngStream::from_seed(3);
+        let occluders = Occluders {
+            walls: &world,
+            boxes: &robots,
+            skip_box: Some(0),
+        };
         simulate_scan(
-            &world,
-            &others,
+            occluders,
             &Pose2::IDENTITY,
             &lidar,
             &mut rng,

@@ -9,7 +9,7 @@ use crate::scene_arg::EMBEDDED_OFFICE;
 use anyhow::Result;
 use bevy_ecs::prelude::*;
 use clap::Subcommand;
-use rove_engine::components::{GroundTruthMap, WorldGeometry};
+use rove_engine::components::{Body, GroundTruthMap, GroundTruthPose, Lidar, Robot, WorldGeometry};
 use rove_engine::grid::Occupancy;
 use rove_engine::math::{Pose2, Real};
 use rove_engine::rng::RngStream;
@@ -17,7 +17,9 @@ use rove_engine::scene::{
     Behaviour, LidarSpec, LoadedScene, PoseSpec, RobotSpec, Scene, WallSpec, WorldSpec,
 };
 use rove_engine::sim::SimSystems;
-use rove_engine::world::{BeamPattern, ScanScratch, cast_scan};
+use rove_engine::world::{
+    BeamPattern, BoxObstacle, BoxSet, Occluders, ScanScratch, ScanStats, cast_scan,
+};
 use rove_systems::control::{Wander, follow_waypoints, wander};
 use rove_systems::setup::{RunOptions, build_simulation};
 use std::path::Path;
@@ -214,6 +216,10 @@ struct SimMeasurement {
     /// Linux's per-thread schedstat is not available). On a shared machine it shows how much
     /// of the cores the row actually got.
     cpu_percent: Option<f64>,
+    /// The culling counts of scans from every robot's pose at the end of the row.
+    scan_stats: ScanStats,
+    /// The time of one of those scans alone (no noise, one thread), seconds.
+    cast_secs: f64,
 }
 
 /// CPU time used so far by each live thread of this process (thread id, seconds), from
@@ -266,7 +272,7 @@ fn measure_sim(
         let entities: Vec<Entity> = run
             .sim
             .world
-            .query_filtered::<Entity, With<rove_engine::components::Robot>>()
+            .query_filtered::<Entity, With<Robot>>()
             .iter(&run.sim.world)
             .collect();
         for e in entities {
@@ -276,7 +282,7 @@ fn measure_sim(
             .schedule
             .add_systems(wander.in_set(SimSystems::Act).after(follow_waypoints));
         let dt = loaded.scene.dt_secs;
-        let period = rove_engine::components::Lidar::new(lidar, dt).period_ticks as u64;
+        let period = Lidar::new(lidar, dt).period_ticks as u64;
         for _ in 0..10 {
             run.sim.step();
         }
@@ -292,6 +298,7 @@ fn measure_sim(
             ticks += batch;
         }
         let wall = started.elapsed().as_secs_f64();
+        let (scan_stats, cast_secs) = scan_stats(&mut run.sim.world);
         let cpu_percent = cpu_started
             .zip(thread_cpu_secs())
             .map(|(a, b)| cpu_secs_between(&a, &b) / wall * 100.0);
@@ -304,8 +311,50 @@ fn measure_sim(
             robot_ticks_per_sec: (ticks as f64 * robots as f64) / wall,
             real_time_factor: ticks as f64 * dt / wall,
             cpu_percent,
+            scan_stats,
+            cast_secs,
         })
     })
+}
+
+/// Casts scans from every robot's pose as the LiDAR system does (without noise, on one
+/// thread), and returns the culling counts and the time of one scan, seconds.
+fn scan_stats(world: &mut World) -> (ScanStats, f64) {
+    let mut query = world.query::<(&Robot, &GroundTruthPose, &Body, &Lidar)>();
+    let mut rows: Vec<_> = query.iter(world).collect();
+    rows.sort_by_key(|r| r.0.index);
+    let footprints = BoxSet::new(
+        rows.iter()
+            .map(|r| BoxObstacle {
+                pose: r.1.0,
+                half_extents_m: r.2.0.half_extents_m(),
+            })
+            .collect(),
+    );
+    let geometry = &world.resource::<WorldGeometry>().0;
+    let (mut scratch, mut ranges) = (ScanScratch::default(), Vec::new());
+    let reps = (16384 / rows.len().max(1)).max(4);
+    let started = Instant::now();
+    for _ in 0..reps {
+        for (i, (_, pose, _, lidar)) in rows.iter().enumerate() {
+            let range_m = lidar.spec.range_max_m;
+            let occluders = Occluders {
+                walls: geometry,
+                boxes: &footprints,
+                skip_box: Some(i),
+            };
+            cast_scan(
+                occluders,
+                &pose.0,
+                &lidar.pattern,
+                range_m,
+                &mut scratch,
+                &mut ranges,
+            );
+        }
+    }
+    let cast_secs = started.elapsed().as_secs_f64() / scratch.stats.scans.max(1) as f64;
+    (scratch.stats, cast_secs)
 }
 
 fn bench_raycast() -> Result<()> {
@@ -335,12 +384,13 @@ fn bench_raycast() -> Result<()> {
     let pattern = BeamPattern::new(-135f32.to_radians(), 135f32.to_radians(), 1081);
     let mut scratch = ScanScratch::default();
     let mut ranges = Vec::new();
+    let walls = Occluders::walls(world);
     let started = Instant::now();
     let reps = 5;
     let mut checksum = 0.0f64;
     for _ in 0..reps {
         for p in &poses {
-            cast_scan(world, &[], p, &pattern, 30.0, &mut scratch, &mut ranges);
+            cast_scan(walls, p, &pattern, 30.0, &mut scratch, &mut ranges);
             checksum += ranges[540] as f64;
         }
     }
@@ -349,7 +399,7 @@ fn bench_raycast() -> Result<()> {
     let mut parry_checksum = 0.0f64;
     let mut max_diff = 0.0f32;
     for p in &poses {
-        cast_scan(world, &[], p, &pattern, 30.0, &mut scratch, &mut ranges);
+        cast_scan(walls, p, &pattern, 30.0, &mut scratch, &mut ranges);
         for (i, d) in pattern.dirs_in_sensor.iter().enumerate() {
             let r = world
                 .cast_ray_parry(p.translation(), p.rotate_vector(*d), 30.0)
@@ -408,8 +458,20 @@ fn bench_sim(rows: &SimRows) -> Result<()> {
         rows.sim_secs, rows.min_wall_secs
     );
     println!(
-        "{:<34} {:>7} {:>8} {:>14} {:>18} {:>14} {:>6}",
-        "lidar", "robots", "threads", "M rays/s", "robot-ticks/s", "x real time", "cpu %"
+        "(per scan from every robot's final pose: items are blocks and bins of walls, cells of robots and robots in range, and how many were not culled whole; segments are those in range and view, and how many were intersected with their beams; scan us is the time of one such scan alone, without noise, on one thread)"
+    );
+    println!(
+        "{:<34} {:>7} {:>8} {:>10} {:>14} {:>12} {:>6} {:>15} {:>15} {:>9}",
+        "lidar",
+        "robots",
+        "threads",
+        "M rays/s",
+        "robot-ticks/s",
+        "x real time",
+        "cpu %",
+        "items/visible",
+        "segments/swept",
+        "scan us"
     );
     let lidars = [
         ("full 1081 beams 30 m 40 Hz", full, rows.full),
@@ -422,15 +484,28 @@ fn bench_sim(rows: &SimRows) -> Result<()> {
                 let cpu = m
                     .cpu_percent
                     .map_or_else(|| "-".to_string(), |p| format!("{p:.0}"));
+                let st = m.scan_stats;
+                let per_scan = |x: u64| x as f64 / st.scans.max(1) as f64;
                 println!(
-                    "{:<34} {:>7} {:>8} {:>14.1} {:>18.0} {:>14.1} {:>6}",
+                    "{:<34} {:>7} {:>8} {:>10.1} {:>14.0} {:>12.1} {:>6} {:>15} {:>15} {:>9.2}",
                     label,
                     robots,
                     threads,
                     m.rays_per_sec / 1e6,
                     m.robot_ticks_per_sec,
                     m.real_time_factor,
-                    cpu
+                    cpu,
+                    format!(
+                        "{:.0}/{:.0}",
+                        per_scan(st.items),
+                        per_scan(st.items_visible)
+                    ),
+                    format!(
+                        "{:.0}/{:.0}",
+                        per_scan(st.segments),
+                        per_scan(st.segments_swept)
+                    ),
+                    m.cast_secs * 1e6,
                 );
             }
         }
