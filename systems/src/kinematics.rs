@@ -99,60 +99,60 @@ pub struct MoveResult {
 /// Side of the bins of the robot index, metres.
 const ROBOT_BIN_M: Real = 2.0;
 
+/// How far a robot gets towards its candidate pose with only the walls in the way: the
+/// fraction of the step and the pose. A wedged robot keeps what turning alone (or driving
+/// alone) allows, so it can turn away from a wall it touches instead of freezing.
+fn wall_limited_move(world: &StaticWorld, m: &MoverState) -> (Real, Pose2) {
+    if m.candidate == m.pose {
+        return (1.0, m.pose);
+    }
+    let free = |p: &Pose2| !world.collides_rectangle(p, m.half_extents_m);
+    let (frac, pose) = free_fraction(&m.pose, &m.candidate, free);
+    if frac == 0.0 {
+        let turn_only = Pose2::new(m.pose.x, m.pose.y, m.candidate.theta);
+        let drive_only = Pose2::new(m.candidate.x, m.candidate.y, m.pose.theta);
+        if free(&turn_only) {
+            return (0.0, turn_only);
+        }
+        if free(&drive_only) {
+            return (0.0, drive_only);
+        }
+    }
+    (frac, pose)
+}
+
 /// Moves every robot from `pose` towards `candidate`, stopping each short of walls and other
 /// robots, so that no two footprints and no footprint and wall ever overlap. Walls are checked
 /// in parallel; robot-robot contacts are resolved in index order (each robot against the final
 /// poses of lower indices and the start poses of higher ones), so the result does not depend
 /// on the thread count.
 pub fn move_robots(world: &StaticWorld, movers: &[MoverState]) -> Vec<MoveResult> {
-    let wall_limited: Vec<(Real, Pose2)> = movers
-        .par_iter()
-        .map(|m| {
-            if m.candidate == m.pose {
-                return (1.0, m.pose);
-            }
-            let free = |p: &Pose2| !world.collides_rectangle(p, m.half_extents_m);
-            let (frac, pose) = free_fraction(&m.pose, &m.candidate, free);
-            // Wedged: keep what turning alone (or driving alone) allows, so a robot can turn
-            // away from a wall it touches instead of freezing.
-            if frac == 0.0 {
-                let turn_only = Pose2::new(m.pose.x, m.pose.y, m.candidate.theta);
-                let drive_only = Pose2::new(m.candidate.x, m.candidate.y, m.pose.theta);
-                if free(&turn_only) {
-                    return (0.0, turn_only);
-                }
-                if free(&drive_only) {
-                    return (0.0, drive_only);
-                }
-            }
-            (frac, pose)
-        })
-        .collect();
     let grid = PointGrid::new(movers.iter().map(|m| m.pose.translation()), ROBOT_BIN_M);
     let max_reach = movers
         .iter()
         .map(|m| m.half_extents_m.length())
         .fold(0.0, Real::max);
     let reach_of = |m: &MoverState| m.half_extents_m.length() + max_reach + 0.5;
-    // A robot with no other robot near its target needs nothing from the others: its result
-    // is the same whatever order the others move in, so those are settled in parallel. The
-    // rest move one by one in index order, each seeing the robots before it where they
-    // ended up.
-    let alone: Vec<bool> = movers
+    // First each robot against the walls alone. A robot with no other robot near its target
+    // then needs nothing from the others: its result is the same whatever order the others
+    // move in, so it is settled here, in parallel. The rest move one by one below, in index
+    // order, each seeing the robots before it where they ended up.
+    let wall_limited: Vec<(Real, Pose2, bool)> = movers
         .par_iter()
-        .zip(&wall_limited)
+        .with_min_len(32)
         .enumerate()
-        .map(|(i, (m, (_, target)))| {
+        .map(|(i, m)| {
+            let (frac, target) = wall_limited_move(world, m);
             let mut alone = true;
             grid.for_each_near_unsorted(target.translation(), reach_of(m), |j| {
                 alone &= j as usize == i;
             });
-            alone
+            (frac, target, alone)
         })
         .collect();
     let mut results: Vec<MoveResult> = wall_limited
         .iter()
-        .map(|&(frac, pose)| MoveResult {
+        .map(|&(frac, pose, _)| MoveResult {
             pose,
             completed: frac >= 1.0,
         })
@@ -160,10 +160,10 @@ pub fn move_robots(world: &StaticWorld, movers: &[MoverState]) -> Vec<MoveResult
     let mut neighbours = Vec::new();
     let mut others: Vec<(Pose2, Vec2)> = Vec::new();
     for (i, m) in movers.iter().enumerate() {
-        if alone[i] {
+        let (frac, target, alone) = wall_limited[i];
+        if alone {
             continue;
         }
-        let (frac, target) = wall_limited[i];
         neighbours.clear();
         grid.for_each_near_unsorted(target.translation(), reach_of(m), |j| {
             if j as usize != i {
@@ -341,25 +341,12 @@ mod tests {
     }
 
     /// The robot-robot pass without the parallel shortcut for lone robots: every robot in
-    /// index order against every other (brute force).
+    /// index order against every other (brute force), after the same wall pass.
     fn move_robots_one_by_one(world: &StaticWorld, movers: &[MoverState]) -> Vec<MoveResult> {
         let mut results: Vec<MoveResult> = Vec::new();
         for (i, m) in movers.iter().enumerate() {
             let free = |p: &Pose2| !world.collides_rectangle(p, m.half_extents_m);
-            let (mut frac, mut target) = if m.candidate == m.pose {
-                (1.0, m.pose)
-            } else {
-                free_fraction(&m.pose, &m.candidate, free)
-            };
-            if frac == 0.0 && m.candidate != m.pose {
-                let turn_only = Pose2::new(m.pose.x, m.pose.y, m.candidate.theta);
-                let drive_only = Pose2::new(m.candidate.x, m.candidate.y, m.pose.theta);
-                if free(&turn_only) {
-                    (frac, target) = (0.0, turn_only);
-                } else if free(&drive_only) {
-                    (frac, target) = (0.0, drive_only);
-                }
-            }
+            let (frac, target) = wall_limited_move(world, m);
             let others: Vec<(Pose2, Vec2)> = (0..movers.len())
                 .filter(|&j| j != i)
                 .map(|j| {
