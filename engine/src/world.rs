@@ -1,6 +1,8 @@
 //! Static world geometry, built once from the scene: wall segments for ray casting (an exact
-//! per-scan angular sweep into a 1D depth buffer) and a parry2d polyline with its BVH for
-//! collision queries, plus the ground-truth occupancy grid rasterised from the same segments.
+//! per-scan angular sweep into a 1D depth buffer, which culls hidden blocks and bins of the
+//! wall index and hidden cells of robots whole, nearest first) and a parry2d polyline with its
+//! BVH for collision queries, plus the ground-truth occupancy grid rasterised from the same
+//! segments.
 
 use crate::grid::{GridGeometry, Occupancy, OccupancyGrid};
 use crate::math::{Pose2, Real, Vec2};
