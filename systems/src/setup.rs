@@ -301,6 +301,11 @@ pub fn extra_start_poses(
     out
 }
 
+/// The number of ticks of `dt_secs` a duration limit allows.
+pub fn max_ticks(duration_secs: f64, dt_secs: f64) -> u64 {
+    (duration_secs / dt_secs).ceil() as u64
+}
+
 /// Builds the simulation of a scene with the core systems. Further plugins (SLAM,
 /// exploration, recording) add their systems to `run.sim.schedule` afterwards.
 pub fn build_simulation(loaded: &LoadedScene, options: &RunOptions) -> Result<SimRun, SceneError> {
@@ -411,7 +416,7 @@ pub fn build_simulation(loaded: &LoadedScene, options: &RunOptions) -> Result<Si
         crate::script::system::attach_timeline(&mut sim.world, loaded, built.static_segments)?;
         crate::script::system::add_timeline_systems(&mut sim.schedule);
     }
-    let max_ticks = (duration / scene.dt_secs).ceil() as u64;
+    let max_ticks = max_ticks(duration, scene.dt_secs);
     Ok(SimRun {
         sim,
         robots,

@@ -138,6 +138,36 @@ fn tiny_sweep_writes_every_run_then_skips_them_and_jobs_do_not_matter() {
     let after: Vec<_> = FOLDERS.iter().map(|f| mtime(f)).collect();
     assert_eq!(before, after, "complete runs are not redone");
 
+    // A sweep with another duration limit does not take these runs for its own.
+    let output = Command::new(env!("CARGO_BIN_EXE_rove"))
+        .args([
+            "sweep",
+            "--seeds",
+            "1..2",
+            "--robots",
+            "1,2",
+            "--duration",
+            "6",
+        ])
+        .arg("--out")
+        .arg(&two)
+        .output()
+        .expect("rove runs");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        !output.status.success(),
+        "another duration must not be skipped"
+    );
+    assert!(
+        stderr.contains("r1-s1") && stderr.contains("5 s limit, not 6 s"),
+        "{stderr}"
+    );
+    assert_eq!(
+        before,
+        FOLDERS.iter().map(|f| mtime(f)).collect::<Vec<_>>(),
+        "and leaves them alone"
+    );
+
     // A run without metrics.json (killed) is redone; the others are still skipped.
     std::fs::remove_file(two.join("r2-s1/metrics.json")).expect("remove");
     let printed = sweep(&two, &["--jobs", "2"]);

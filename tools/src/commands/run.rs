@@ -305,6 +305,7 @@ pub fn finish_run(
         "seed": run.seed,
         "robots": robots.len(),
         "ticks": ticks,
+        "max_ticks": run.max_ticks,
         "sim_secs": sim_secs,
         "wall_secs": wall_secs,
         "real_time_factor": sim_secs / wall_secs.max(1e-9),

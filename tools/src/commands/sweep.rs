@@ -6,8 +6,9 @@
 //! Each run is simulated on a rayon pool of its own with one thread, so a run's results do not
 //! depend on `--jobs` (and runs are deterministic whatever the thread count anyway). A run is
 //! complete when its `metrics.json` exists and parses; `rove run` writes that file last and
-//! atomically, so a killed run is redone by the next sweep and a complete one is skipped.
-//! `--shard i/n` (0-based: `0/n` .. `{n-1}/n`) runs only the runs whose index in the sweep's
+//! atomically, so a killed run is redone by the next sweep and a complete one is skipped. A
+//! complete folder of another scene, seed, robot count or duration limit is an error, not a
+//! skip. `--shard i/n` (0-based: `0/n` .. `{n-1}/n`) runs only the runs whose index in the sweep's
 //! order (robots, then seed) is `i` modulo `n`.
 
 use crate::commands::run::{RunConfig, execute_run};
@@ -198,7 +199,7 @@ pub fn run(args: Args) -> Result<()> {
         let dir = args.out.join(key.folder());
         match completed_metrics(&dir) {
             Some(m) => {
-                check_same_run(&dir, &m, &loaded.scene.name, key)?;
+                check_same_run(&dir, &m, &loaded, key, args.duration)?;
                 skipped += 1;
             }
             None => pending.push(*key),
@@ -262,13 +263,29 @@ pub fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
-/// A complete folder must hold the run its name says, of this scene (not an older sweep's).
+/// A complete folder must hold the run its name says, of this scene and duration limit (not
+/// an older sweep's).
 fn check_same_run(
     dir: &Path,
     metrics: &serde_json::Value,
-    scene: &str,
+    loaded: &LoadedScene,
     key: &RunKey,
+    duration_secs: Option<f64>,
 ) -> Result<()> {
+    let scene = loaded.scene.name.as_str();
+    let dt_secs = loaded.scene.dt_secs;
+    let duration_secs = duration_secs.unwrap_or(loaded.scene.duration_secs);
+    let expected_ticks = rove_systems::setup::max_ticks(duration_secs, dt_secs);
+    // (Folders from before `max_ticks` was recorded are taken as they are.)
+    if let Some(found_ticks) = metrics.get("max_ticks").and_then(|v| v.as_u64())
+        && found_ticks != expected_ticks
+    {
+        anyhow::bail!(
+            "{}: holds a run with a {} s limit, not {duration_secs} s; sweep into another --out, or delete the folder to redo it",
+            dir.display(),
+            found_ticks as f64 * dt_secs
+        );
+    }
     let found_scene = metrics.get("scene").and_then(|v| v.as_str()).unwrap_or("");
     let found_seed = metrics.get("seed").and_then(|v| v.as_u64());
     let found_robots = metrics.get("robots").and_then(|v| v.as_u64());
