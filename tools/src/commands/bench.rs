@@ -92,7 +92,12 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
                 other => anyhow::bail!("--lidar {other}: expected full, stage or all"),
             };
             if !no_raycast {
-                bench_raycast()?;
+                let office = LoadedScene::from_text(
+                    Path::new("<embedded>/office.ron"),
+                    EMBEDDED_OFFICE.to_string(),
+                )?;
+                bench_raycast(&office)?;
+                bench_raycast(&tiled_office(1024, LidarSpec::default())?)?;
             }
             bench_sim(&SimRows {
                 robots,
@@ -357,12 +362,16 @@ fn scan_stats(world: &mut World) -> (ScanStats, f64) {
     (scratch.stats, cast_secs)
 }
 
-fn bench_raycast() -> Result<()> {
-    let loaded = LoadedScene::from_text(
-        Path::new("<embedded>/office.ron"),
-        EMBEDDED_OFFICE.to_string(),
+/// The angular sweep against parry2d's ray cast on the walls of `loaded` (no robots), from
+/// 400 random free poses.
+fn bench_raycast(loaded: &LoadedScene) -> Result<()> {
+    let run = build_simulation(
+        loaded,
+        &RunOptions {
+            core_only: true,
+            ..Default::default()
+        },
     )?;
-    let run = build_simulation(&loaded, &RunOptions::default())?;
     let world = &run.sim.world.resource::<WorldGeometry>().0;
     let truth = run.sim.world.resource::<GroundTruthMap>();
     let free: Vec<usize> = (0..truth.grid.cells.len())
@@ -415,7 +424,8 @@ fn bench_raycast() -> Result<()> {
     let parry_secs = started.elapsed().as_secs_f64();
     let parry_rps = (poses.len() * pattern.len()) as f64 / parry_secs;
     println!(
-        "ray casting, office ({} wall segments), 1081 beams over 270 deg, 30 m, 1 thread, {} poses:",
+        "ray casting, {} ({} wall segments), 1081 beams over 270 deg, 30 m, 1 thread, {} poses:",
+        loaded.scene.name,
         world.segments().len(),
         poses.len()
     );
@@ -430,7 +440,7 @@ fn bench_raycast() -> Result<()> {
         parry_rps / 1e6
     );
     println!(
-        "  ratio sweep / parry2d: {:.1}x; largest range difference {:.2e} m (checksums {:.1} {:.1})",
+        "  ratio sweep / parry2d: {:.1}x; largest range difference {:.2e} m, parry2d's (the sweep equals an exact test of every wall; checksums {:.1} {:.1})",
         sweep_rps / parry_rps,
         max_diff,
         checksum / reps as f64,
