@@ -122,7 +122,7 @@ impl RecordFrame {
 }
 
 /// Why a recorder failed.
-#[derive(Debug, thiserror::Error)]
+#[derive(Clone, Debug, thiserror::Error)]
 #[error("{path}: {message}")]
 pub struct RecordError {
     /// The file being written.
@@ -132,7 +132,8 @@ pub struct RecordError {
 }
 
 /// Something that consumes record frames (an MCAP writer, a Rerun stream). The runner gets
-/// its concrete type back with `(sink.as_mut() as &mut dyn Any).downcast_mut::<T>()`.
+/// its concrete type back with `(sink.as_mut() as &mut dyn Any).downcast_mut::<T>()`; wrapped
+/// in a [`ThreadedSink`](super::ThreadedSink) it runs on a thread of its own.
 pub trait FrameSink: std::any::Any + Send + Sync {
     /// Records one tick.
     fn record(&mut self, frame: &RecordFrame) -> Result<(), RecordError>;

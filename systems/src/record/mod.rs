@@ -1,6 +1,7 @@
 //! Recording a run: every tick the world is read into one [`RecordFrame`], which the recorders
 //! (MCAP with ROS 2 messages, Rerun) consume. This module holds the format-free parts: the frame,
-//! the CDR codec, the ROS 2 messages and the ECS systems; the file writers live in `rove_tools`
+//! the CDR codec, the ROS 2 messages, the ECS systems and [`ThreadedSink`] (a sink on a thread of
+//! its own, so that writing overlaps the next ticks); the file writers live in `rove_tools`
 //! (`rove_tools::record`), which owns the `mcap` and `rerun` dependencies, so the algorithm
 //! crate stays light for everyone who builds and tests it.
 //!
@@ -29,5 +30,7 @@
 pub mod cdr;
 pub mod frame;
 pub mod ros2;
+pub mod threaded;
 
 pub use frame::*;
+pub use threaded::ThreadedSink;

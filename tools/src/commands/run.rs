@@ -10,7 +10,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rove_engine::formats::nav2::write_atomically;
 use rove_engine::scene::LoadedScene;
 use rove_systems::metrics::robot_metrics;
-use rove_systems::record::{Recorders, add_recording};
+use rove_systems::record::{FrameSink, Recorders, ThreadedSink, add_recording};
 use rove_systems::setup::{RunOptions, SimRun, TrajectoryLog, build_simulation};
 use serde_json::json;
 use std::any::Any;
@@ -187,7 +187,12 @@ pub fn recording_id(scene_name: &str, seed: u64) -> String {
     format!("rove-{scene_name}-seed{seed}")
 }
 
-/// Adds the MCAP and Rerun recorders (`run.mcap`, `run.rrd` in `out`) to a run.
+/// Frames that may wait for each recorder's thread: enough to smooth out a tick that writes a
+/// chunk or a map, few enough that memory stays bounded and a slow disk slows the run down.
+pub const RECORD_QUEUE_FRAMES: usize = 4;
+
+/// Adds the MCAP and Rerun recorders (`run.mcap`, `run.rrd` in `out`) to a run, each on a thread
+/// of its own (a [`ThreadedSink`]), so that writing overlaps the simulation.
 pub fn start_recording(run: &mut SimRun, scene_name: &str, out: &Path) -> Result<()> {
     let id = recording_id(scene_name, run.seed);
     let mut metadata = BTreeMap::from([
@@ -207,14 +212,18 @@ pub fn start_recording(run: &mut SimRun, scene_name: &str, out: &Path) -> Result
         .sim
         .world
         .contains_resource::<rove_systems::explore::system::SharedMap>();
-    let mcap = McapRecorder::create(&out.join("run.mcap"), McapConfig::default(), metadata)?;
-    let rerun = RerunRecorder::create(&out.join("run.rrd"), &id, RerunConfig::default())?;
-    add_recording(
-        &mut run.sim.schedule,
-        &mut run.sim.world,
-        vec![Box::new(mcap), Box::new(rerun)],
-        !explores,
-    );
+    let (mcap_path, rrd_path) = (out.join("run.mcap"), out.join("run.rrd"));
+    let mcap = McapRecorder::create(&mcap_path, McapConfig::default(), metadata)?;
+    let rerun = RerunRecorder::create(&rrd_path, &id, RerunConfig::default())?;
+    let threaded = |path: &Path, sink: Box<dyn FrameSink>| {
+        ThreadedSink::spawn(path.display().to_string(), RECORD_QUEUE_FRAMES, sink)
+            .map(|s| Box::new(s) as Box<dyn FrameSink>)
+    };
+    let sinks = vec![
+        threaded(&mcap_path, Box::new(mcap))?,
+        threaded(&rrd_path, Box::new(rerun))?,
+    ];
+    add_recording(&mut run.sim.schedule, &mut run.sim.world, sinks, !explores);
     if explores {
         use bevy_ecs::schedule::IntoScheduleConfigs;
         run.sim.schedule.add_systems(
@@ -226,17 +235,29 @@ pub fn start_recording(run: &mut SimRun, scene_name: &str, out: &Path) -> Result
     Ok(())
 }
 
-/// Finishes both files, writes `record_stats.json`; returns the summary line.
+/// Waits for the recorders' threads, finishes both files, writes `record_stats.json`; returns
+/// the summary line.
 pub fn finish_recording(run: &mut SimRun, out: &Path) -> Result<String> {
     let mut recorders = run.sim.world.resource_mut::<Recorders>();
-    let error = recorders.error.take();
-    let mut sinks = recorders.take_sinks();
+    let mut error = recorders.error.take();
+    let sinks = recorders.take_sinks();
     let mut stats = None;
-    for sink in &mut sinks {
-        let any = sink.as_mut() as &mut dyn Any;
-        if let Some(m) = any.downcast_mut::<McapRecorder>() {
+    for sink in sinks {
+        // An error the thread reported after the last tick counts as a recording error: the
+        // other file is still finished, then the run fails.
+        let mut sink: Box<dyn Any> = match (sink as Box<dyn Any>).downcast::<ThreadedSink>() {
+            Ok(threaded) => match threaded.into_inner() {
+                Ok(inner) => inner,
+                Err(err) => {
+                    error.get_or_insert(err);
+                    continue;
+                }
+            },
+            Err(unthreaded) => unthreaded,
+        };
+        if let Some(m) = sink.downcast_mut::<McapRecorder>() {
             stats = Some(m.finish()?);
-        } else if let Some(r) = any.downcast_mut::<RerunRecorder>() {
+        } else if let Some(r) = sink.downcast_mut::<RerunRecorder>() {
             r.finish()?;
         }
     }

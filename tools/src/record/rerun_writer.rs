@@ -13,7 +13,9 @@
 //!
 //! Everything is 3D at z = 0 (`Points3D`, `LineStrips3D`) because `GridMap` is placed in 3D
 //! space; the default blueprint shows a 3D view of `world` beside the time series of `metrics`.
-//! Rerun keeps the current time per thread: all logging happens on the thread of `record_tick`.
+//! Rerun keeps the current time per thread. The recorder logs on the thread that calls it (in
+//! `rove run`, the worker of a `ThreadedSink`), and `finish`, which may run on another thread,
+//! first sets the time of the last frame again.
 
 use rerun::RecordingStream;
 use rove_engine::math::{Pose2, Vec2};
@@ -100,6 +102,8 @@ pub struct RerunRecorder {
     by_name: HashMap<String, usize>,
     last_coverage: Option<f64>,
     hits: Vec<[f32; 3]>,
+    /// The tick and time of the last `set_time`, for `finish` to log at.
+    time: Option<(u64, f64)>,
 }
 
 /// The default blueprint: the world in a 3D view, the metrics as time series beside it.
@@ -148,6 +152,7 @@ impl RerunRecorder {
             by_name: HashMap::new(),
             last_coverage: None,
             hits: Vec::new(),
+            time: None,
         })
     }
 
@@ -158,8 +163,9 @@ impl RerunRecorder {
         }
     }
 
-    /// Sets the time of everything logged next (on this thread).
-    pub fn set_time(&self, tick: u64, time_secs: f64) {
+    /// Sets the time of everything logged next (on this thread, and by `finish`).
+    pub fn set_time(&mut self, tick: u64, time_secs: f64) {
+        self.time = Some((tick, time_secs));
         self.rec.set_time_sequence("tick", tick as i64);
         self.rec.set_duration_secs("sim_time", time_secs);
     }
@@ -407,8 +413,11 @@ impl RerunRecorder {
             .map_err(|e| self.error(e))
     }
 
-    /// Logs the last trajectory points and flushes the file.
+    /// Logs the last trajectory points (at the time last set) and flushes the file.
     pub fn finish(&mut self) -> Result<(), RecordError> {
+        if let Some((tick, time_secs)) = self.time {
+            self.set_time(tick, time_secs);
+        }
         let result = (|| {
             for r in &mut self.robots {
                 let now = r.last_pose_secs.unwrap_or(0.0);
