@@ -264,23 +264,17 @@ pub fn gather_ground_truth_map(
     }
 }
 
-/// Hands the frame to every sink (the `Record` phase, last). A sink that fails is dropped and
-/// its error kept for the runner to report once.
+/// Hands the frame to every sink (the `Record` phase, last). A sink that fails is dropped (the
+/// others still get the frame) and the first error kept for the runner to report once.
 pub fn record_tick(frame: Res<RecordFrame>, mut recorders: ResMut<Recorders>) {
-    let recorders = &mut *recorders;
-    let mut failed = None;
-    for (i, sink) in recorders.sinks.iter_mut().enumerate() {
-        if let Err(err) = sink.record(&frame) {
-            failed = Some((i, err));
-            break;
+    let Recorders { sinks, error, .. } = &mut *recorders;
+    sinks.retain_mut(|sink| match sink.record(&frame) {
+        Ok(()) => true,
+        Err(err) => {
+            error.get_or_insert(err);
+            false
         }
-    }
-    if let Some((i, err)) = failed {
-        recorders.sinks.remove(i);
-        if recorders.error.is_none() {
-            recorders.error = Some(err);
-        }
-    }
+    });
 }
 
 /// Adds recording to a simulation: the frame, the config, the sinks and the systems. Without
@@ -389,6 +383,52 @@ mod tests {
         assert_eq!(
             last.robots[0].ground_truth, truth,
             "the frame holds the world's pose"
+        );
+    }
+
+    /// Fails from tick `fail_from` on.
+    struct FailsFrom(u64);
+    impl FrameSink for FailsFrom {
+        fn record(&mut self, frame: &RecordFrame) -> Result<(), RecordError> {
+            if frame.tick >= self.0 {
+                return Err(RecordError {
+                    path: "broken.bin".into(),
+                    message: format!("fails at tick {}", frame.tick),
+                });
+            }
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_failing_sink_is_dropped_and_the_sinks_after_it_miss_no_frame() {
+        let frames = Arc::new(Mutex::new(Vec::new()));
+        let mut world = World::new();
+        world.insert_resource(RecordFrame::default());
+        world.insert_resource(Recorders::new(vec![
+            Box::new(FailsFrom(2)),
+            Box::new(FailsFrom(4)),
+            Box::new(Capture(frames.clone())),
+        ]));
+        let mut schedule = Schedule::default();
+        schedule.add_systems(record_tick);
+        for tick in 0..6 {
+            world.resource_mut::<RecordFrame>().tick = tick;
+            schedule.run(&mut world);
+        }
+        let ticks: Vec<u64> = frames
+            .lock()
+            .expect("test mutex")
+            .iter()
+            .map(|f| f.tick)
+            .collect();
+        assert_eq!(ticks, [0, 1, 2, 3, 4, 5], "the healthy sink got every tick");
+        let recorders = world.resource::<Recorders>();
+        assert_eq!(recorders.sinks.len(), 1, "both failing sinks were dropped");
+        assert_eq!(
+            recorders.error.as_ref().map(ToString::to_string).as_deref(),
+            Some("broken.bin: fails at tick 2"),
+            "the first error is kept"
         );
     }
 
