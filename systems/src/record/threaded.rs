@@ -37,16 +37,21 @@ pub struct ThreadedSink {
 
 impl ThreadedSink {
     /// Starts a thread running `sink`, fed through a channel of `depth` frames (at least 1).
-    /// `label` (the file the sink writes) names the thread and the errors of this wrapper.
+    /// `label` (the file the sink writes) names the errors of this wrapper, and its file name
+    /// the thread (`rec run.mcap`: Linux shows 15 bytes of a thread's name).
     pub fn spawn(
         label: impl Into<String>,
         depth: usize,
         mut sink: Box<dyn FrameSink>,
     ) -> Result<Self, RecordError> {
         let label = label.into();
+        let file_name = std::path::Path::new(&label)
+            .file_name()
+            .map_or(label.as_str(), |n| n.to_str().unwrap_or("sink"));
+        let thread_name = format!("rec {file_name}");
         let (frames, inbox) = mpsc::sync_channel::<RecordFrame>(depth.max(1));
         let worker = std::thread::Builder::new()
-            .name(format!("record {label}"))
+            .name(thread_name)
             .spawn(move || {
                 for frame in inbox {
                     sink.record(&frame)?;
@@ -148,12 +153,14 @@ mod tests {
     use std::sync::{Arc, Mutex};
     use std::time::Duration;
 
-    /// Keeps the ticks it saw; fails or panics at a given tick.
+    /// Keeps the ticks it saw; fails or panics at a given tick; waits for `gate` (while the
+    /// test holds it) and `delay` before each frame.
     struct Ticks {
         seen: Arc<Mutex<Vec<u64>>>,
         fail_at: Option<u64>,
         panic_at: Option<u64>,
         delay: Duration,
+        gate: Arc<Mutex<()>>,
     }
 
     impl Ticks {
@@ -163,12 +170,14 @@ mod tests {
                 fail_at: None,
                 panic_at: None,
                 delay: Duration::ZERO,
+                gate: Arc::new(Mutex::new(())),
             }
         }
     }
 
     impl FrameSink for Ticks {
         fn record(&mut self, frame: &RecordFrame) -> Result<(), RecordError> {
+            drop(self.gate.lock().expect("test gate"));
             std::thread::sleep(self.delay);
             if self.panic_at == Some(frame.tick) {
                 panic!("sink panics at tick {}", frame.tick);
@@ -207,7 +216,9 @@ mod tests {
         }
         let inner = sink.into_inner().expect("no error");
         assert!(
-            (inner as Box<dyn std::any::Any>).downcast::<Ticks>().is_ok(),
+            (inner as Box<dyn std::any::Any>)
+                .downcast::<Ticks>()
+                .is_ok(),
             "into_inner hands back the inner sink"
         );
         assert_eq!(
@@ -224,7 +235,10 @@ mod tests {
         inner.fail_at = Some(5);
         let mut sink = ThreadedSink::spawn("ticks.bin", 2, Box::new(inner)).expect("spawns");
         let (tick, err) = record_until_error(&mut sink, 10_000).expect("the error is reported");
-        assert!(tick > 5, "the error shows after the failing frame (at {tick})");
+        assert!(
+            tick > 5,
+            "the error shows after the failing frame (at {tick})"
+        );
         assert_eq!(err.to_string(), "ticks.bin: disk full at tick 5");
         let again = sink.record(&frame(tick + 1)).expect_err("still failed");
         assert_eq!(again.to_string(), err.to_string(), "the first error again");
@@ -242,12 +256,14 @@ mod tests {
         let seen = Arc::new(Mutex::new(Vec::new()));
         let mut inner = Ticks::new(&seen);
         inner.fail_at = Some(2);
-        inner.delay = Duration::from_millis(20);
+        let gate = inner.gate.clone();
+        let closed = gate.lock().expect("test gate");
         let mut sink = ThreadedSink::spawn("ticks.bin", 4, Box::new(inner)).expect("spawns");
         for t in 0..3 {
             sink.record(&frame(t))
-                .expect("queued before the worker got there");
+                .expect("queued while the worker waits");
         }
+        drop(closed);
         let err = sink.into_inner().err().expect("into_inner reports it");
         assert_eq!(err.to_string(), "ticks.bin: disk full at tick 2");
     }
@@ -270,20 +286,30 @@ mod tests {
         inner.panic_at = Some(0);
         let mut sink = ThreadedSink::spawn("ticks.bin", 1, Box::new(inner)).expect("spawns");
         let _ = sink.record(&frame(0));
-        let err = sink.into_inner().err().expect("into_inner reports the panic");
+        let err = sink
+            .into_inner()
+            .err()
+            .expect("into_inner reports the panic");
         assert!(err.to_string().contains("panicked"), "{err}");
     }
 
     #[test]
     fn dropping_the_wrapper_lets_the_worker_finish() {
         let seen = Arc::new(Mutex::new(Vec::new()));
-        let mut inner = Ticks::new(&seen);
-        inner.delay = Duration::from_millis(2);
-        let mut sink = ThreadedSink::spawn("ticks.bin", 3, Box::new(inner)).expect("spawns");
-        for t in 0..10 {
-            sink.record(&frame(t)).expect("records");
+        let inner = Ticks::new(&seen);
+        let gate = inner.gate.clone();
+        let closed = gate.lock().expect("test gate");
+        let mut sink = ThreadedSink::spawn("ticks.bin", 4, Box::new(inner)).expect("spawns");
+        for t in 0..5 {
+            sink.record(&frame(t))
+                .expect("queued while the worker waits");
         }
+        drop(closed);
         drop(sink);
-        assert_eq!(seen.lock().expect("test mutex").len(), 10, "all recorded");
+        assert_eq!(
+            *seen.lock().expect("test mutex"),
+            (0..5).collect::<Vec<_>>(),
+            "the frames queued when the wrapper was dropped are recorded"
+        );
     }
 }
