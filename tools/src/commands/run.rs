@@ -3,14 +3,14 @@
 //! run folder, and records the run into `run.mcap` (ROS 2 messages) and `run.rrd` (Rerun)
 //! unless `--no-record`.
 
-use crate::record::{McapConfig, McapRecorder, RerunConfig, RerunRecorder};
+use crate::record::{McapConfig, McapRecorder, McapStats, RerunConfig, RerunRecorder};
 use crate::scene_arg::load_scene;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use rove_engine::formats::nav2::write_atomically;
 use rove_engine::scene::LoadedScene;
 use rove_systems::metrics::robot_metrics;
-use rove_systems::record::{FrameSink, Recorders, ThreadedSink, add_recording};
+use rove_systems::record::{FrameSink, RecordError, Recorders, ThreadedSink, add_recording};
 use rove_systems::setup::{RunOptions, SimRun, TrajectoryLog, build_simulation};
 use serde_json::json;
 use std::any::Any;
@@ -236,29 +236,20 @@ pub fn start_recording(run: &mut SimRun, scene_name: &str, out: &Path) -> Result
 }
 
 /// Waits for the recorders' threads, finishes both files, writes `record_stats.json`; returns
-/// the summary line.
+/// the summary line. The first error of the run or of finishing fails it (the other file is
+/// still finished).
 pub fn finish_recording(run: &mut SimRun, out: &Path) -> Result<String> {
     let mut recorders = run.sim.world.resource_mut::<Recorders>();
     let mut error = recorders.error.take();
     let sinks = recorders.take_sinks();
     let mut stats = None;
     for sink in sinks {
-        // An error the thread reported after the last tick counts as a recording error: the
-        // other file is still finished, then the run fails.
-        let mut sink: Box<dyn Any> = match (sink as Box<dyn Any>).downcast::<ThreadedSink>() {
-            Ok(threaded) => match threaded.into_inner() {
-                Ok(inner) => inner,
-                Err(err) => {
-                    error.get_or_insert(err);
-                    continue;
-                }
-            },
-            Err(unthreaded) => unthreaded,
-        };
-        if let Some(m) = sink.downcast_mut::<McapRecorder>() {
-            stats = Some(m.finish()?);
-        } else if let Some(r) = sink.downcast_mut::<RerunRecorder>() {
-            r.finish()?;
+        match finish_sink(sink) {
+            Ok(Some(mcap_stats)) => stats = Some(mcap_stats),
+            Ok(None) => {}
+            Err(err) => {
+                error.get_or_insert(err);
+            }
         }
     }
     if let Some(err) = error {
@@ -283,6 +274,22 @@ pub fn finish_recording(run: &mut SimRun, out: &Path) -> Result<String> {
         rrd_bytes as f64 / 1e6,
         stats_path.display()
     ))
+}
+
+/// Waits for a recorder's thread (when it has one) and finishes its file; returns the MCAP
+/// recorder's statistics.
+fn finish_sink(sink: Box<dyn FrameSink>) -> Result<Option<McapStats>, RecordError> {
+    let mut sink: Box<dyn Any> = match (sink as Box<dyn Any>).downcast::<ThreadedSink>() {
+        Ok(threaded) => threaded.into_inner()?,
+        Err(unthreaded) => unthreaded,
+    };
+    if let Some(m) = sink.downcast_mut::<McapRecorder>() {
+        return m.finish().map(Some);
+    }
+    if let Some(r) = sink.downcast_mut::<RerunRecorder>() {
+        r.finish()?;
+    }
+    Ok(None)
 }
 
 /// Opens `rrd` in the Rerun viewer if one is on PATH; otherwise says how to get one.
