@@ -187,9 +187,12 @@ pub fn recording_id(scene_name: &str, seed: u64) -> String {
     format!("rove-{scene_name}-seed{seed}")
 }
 
-/// Frames that may wait for each recorder's thread: enough to smooth out a tick that writes a
-/// chunk or a map, few enough that memory stays bounded and a slow disk slows the run down.
-pub const RECORD_QUEUE_FRAMES: usize = 4;
+/// Frames that may wait for each recorder's thread (1.6 s of simulated time at 40 Hz). A tick
+/// with maps or a full MCAP chunk takes a recorder several ticks to write, and the writer threads
+/// share the cores with Rerun's own; with 4 frames the simulation waited for them about 1 s in
+/// 10 (office, 1 robot), with 64 hardly at all. Memory stays bounded: a frame is about 5 KB per
+/// robot, and its maps (1 Hz) are shared by both queues, not copied.
+pub const RECORD_QUEUE_FRAMES: usize = 64;
 
 /// Adds the MCAP and Rerun recorders (`run.mcap`, `run.rrd` in `out`) to a run, each on a thread
 /// of its own (a [`ThreadedSink`]), so that writing overlaps the simulation.
