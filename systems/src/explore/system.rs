@@ -17,6 +17,7 @@ use super::goals::{
 use super::merge::merge_trinary;
 use crate::control::{WaypointTour, follow_waypoints};
 use crate::planning::{CostConfig, CostGrid, CostPlanner};
+use crate::record::MapSnapshot;
 use crate::slam::system::{SlamState, update_maps};
 use bevy_ecs::prelude::*;
 use rayon::prelude::*;
@@ -27,6 +28,7 @@ use rove_engine::grid::OccupancyGrid;
 use rove_engine::math::{Real, Vec2};
 use rove_engine::scan::LaserScan;
 use rove_engine::sim::SimSystems;
+use std::sync::Arc;
 
 /// Settings of exploration, one resource for the run.
 #[derive(Resource, Clone, Debug)]
@@ -644,11 +646,11 @@ pub fn gather_exploration_streams(
             r.frontiers = frontier_points.clone();
         }
         if maps_due && let Some(grid) = &slam.grid {
-            r.map = Some(crate::record::MapSnapshot::from_grid(grid));
+            r.map = Some(Arc::new(MapSnapshot::from_grid(grid)));
         }
     }
     if maps_due && let Some(grid) = shared.as_ref().and_then(|s| s.grid.as_ref()) {
-        frame.merged_map = Some(crate::record::MapSnapshot::from_grid(grid));
+        frame.merged_map = Some(Arc::new(MapSnapshot::from_grid(grid)));
     }
     if let Some(coverage) = coverage
         && !coverage.tracker.samples().is_empty()

@@ -10,6 +10,7 @@ use rove_engine::grid::{GridGeometry, Occupancy, OccupancyGrid};
 use rove_engine::math::{Pose2, Vec2};
 use rove_engine::scan::LaserScan;
 use rove_engine::sim::SimSystems;
+use std::sync::Arc;
 
 /// A map as the recorders store it: ROS `nav_msgs/OccupancyGrid` cell values (`-1` unknown,
 /// `0..=100` occupancy in percent), row-major, row 0 at the bottom (`geometry.origin_m` is the
@@ -85,8 +86,9 @@ pub struct RobotFrame {
     pub ground_truth: Pose2,
     /// The current planned path in the map frame, when the planner has one (set every tick).
     pub plan: Option<Vec<Vec2>>,
-    /// The robot's map, when it changed and maps are due this tick.
-    pub map: Option<MapSnapshot>,
+    /// The robot's map, when it changed and maps are due this tick (shared: every sink's copy
+    /// of the frame points to the same cells).
+    pub map: Option<Arc<MapSnapshot>>,
     /// The robot's current frontier targets in the map frame (set every tick it has any).
     pub frontiers: Option<Vec<Vec2>>,
 }
@@ -104,8 +106,8 @@ pub struct RecordFrame {
     /// The robots in index order.
     pub robots: Vec<RobotFrame>,
     /// The merged map (or, until SLAM provides one, the ground-truth map), when it changed and
-    /// maps are due this tick.
-    pub merged_map: Option<MapSnapshot>,
+    /// maps are due this tick (shared, as `RobotFrame::map`).
+    pub merged_map: Option<Arc<MapSnapshot>>,
     /// Fraction of the reachable free area mapped (0..1), when something measures it.
     pub coverage_fraction: Option<f64>,
     /// True when map producers should put their maps into the frame this tick (rate limit).
@@ -259,7 +261,7 @@ pub fn gather_ground_truth_map(
     mut sent: Local<bool>,
 ) {
     if frame.maps_due && (!*sent || truth.is_changed()) {
-        frame.merged_map = Some(MapSnapshot::from_grid(&truth.grid));
+        frame.merged_map = Some(Arc::new(MapSnapshot::from_grid(&truth.grid)));
         *sent = true;
     }
 }
@@ -311,7 +313,7 @@ mod tests {
     use bevy_ecs::schedule::{LogLevel, ScheduleBuildSettings};
     use rove_engine::scene::LoadedScene;
     use std::path::Path;
-    use std::sync::{Arc, Mutex};
+    use std::sync::Mutex;
 
     struct Capture(Arc<Mutex<Vec<RecordFrame>>>);
     impl FrameSink for Capture {

@@ -17,7 +17,7 @@
 //!     if !frame.maps_due { return; }               // maps are rate limited (1 Hz by default)
 //!     for (robot, map) in &robots {
 //!         if let Some(r) = frame.robot_mut(robot.index) {
-//!             r.map = Some(MapSnapshot::from_log_odds(map.geometry(), map.log_odds()));
+//!             r.map = Some(Arc::new(MapSnapshot::from_log_odds(map.geometry(), map.log_odds())));
 //!         }
 //!     }
 //! }
