@@ -3,14 +3,14 @@
 //! run folder, and records the run into `run.mcap` (ROS 2 messages) and `run.rrd` (Rerun)
 //! unless `--no-record`.
 
-use crate::record::{McapConfig, McapRecorder, RerunConfig, RerunRecorder};
+use crate::record::{McapConfig, McapRecorder, McapStats, RerunConfig, RerunRecorder};
 use crate::scene_arg::load_scene;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use rove_engine::formats::nav2::write_atomically;
 use rove_engine::scene::LoadedScene;
 use rove_systems::metrics::robot_metrics;
-use rove_systems::record::{Recorders, add_recording};
+use rove_systems::record::{FrameSink, RecordError, Recorders, ThreadedSink, add_recording};
 use rove_systems::setup::{RunOptions, SimRun, TrajectoryLog, build_simulation};
 use serde_json::json;
 use std::any::Any;
@@ -187,7 +187,15 @@ pub fn recording_id(scene_name: &str, seed: u64) -> String {
     format!("rove-{scene_name}-seed{seed}")
 }
 
-/// Adds the MCAP and Rerun recorders (`run.mcap`, `run.rrd` in `out`) to a run.
+/// Frames that may wait for each recorder's thread (1.6 s of simulated time at 40 Hz). A tick
+/// with maps or a full MCAP chunk takes a recorder several ticks to write, and the writer threads
+/// share the cores with Rerun's own; with 4 frames the simulation waited for them about 1 s in
+/// 10 (office, 1 robot), with 64 hardly at all. Memory stays bounded: a frame is about 5 KB per
+/// robot, and its maps (1 Hz) are shared by both queues, not copied.
+pub const RECORD_QUEUE_FRAMES: usize = 64;
+
+/// Adds the MCAP and Rerun recorders (`run.mcap`, `run.rrd` in `out`) to a run, each on a thread
+/// of its own (a [`ThreadedSink`]), so that writing overlaps the simulation.
 pub fn start_recording(run: &mut SimRun, scene_name: &str, out: &Path) -> Result<()> {
     let id = recording_id(scene_name, run.seed);
     let mut metadata = BTreeMap::from([
@@ -207,14 +215,18 @@ pub fn start_recording(run: &mut SimRun, scene_name: &str, out: &Path) -> Result
         .sim
         .world
         .contains_resource::<rove_systems::explore::system::SharedMap>();
-    let mcap = McapRecorder::create(&out.join("run.mcap"), McapConfig::default(), metadata)?;
-    let rerun = RerunRecorder::create(&out.join("run.rrd"), &id, RerunConfig::default())?;
-    add_recording(
-        &mut run.sim.schedule,
-        &mut run.sim.world,
-        vec![Box::new(mcap), Box::new(rerun)],
-        !explores,
-    );
+    let (mcap_path, rrd_path) = (out.join("run.mcap"), out.join("run.rrd"));
+    let mcap = McapRecorder::create(&mcap_path, McapConfig::default(), metadata)?;
+    let rerun = RerunRecorder::create(&rrd_path, &id, RerunConfig::default())?;
+    let threaded = |path: &Path, sink: Box<dyn FrameSink>| {
+        ThreadedSink::spawn(path.display().to_string(), RECORD_QUEUE_FRAMES, sink)
+            .map(|s| Box::new(s) as Box<dyn FrameSink>)
+    };
+    let sinks = vec![
+        threaded(&mcap_path, Box::new(mcap))?,
+        threaded(&rrd_path, Box::new(rerun))?,
+    ];
+    add_recording(&mut run.sim.schedule, &mut run.sim.world, sinks, !explores);
     if explores {
         use bevy_ecs::schedule::IntoScheduleConfigs;
         run.sim.schedule.add_systems(
@@ -226,18 +238,21 @@ pub fn start_recording(run: &mut SimRun, scene_name: &str, out: &Path) -> Result
     Ok(())
 }
 
-/// Finishes both files, writes `record_stats.json`; returns the summary line.
+/// Waits for the recorders' threads, finishes both files, writes `record_stats.json`; returns
+/// the summary line. The first error of the run or of finishing fails it (the other file is
+/// still finished).
 pub fn finish_recording(run: &mut SimRun, out: &Path) -> Result<String> {
     let mut recorders = run.sim.world.resource_mut::<Recorders>();
-    let error = recorders.error.take();
-    let mut sinks = recorders.take_sinks();
+    let mut error = recorders.error.take();
+    let sinks = recorders.take_sinks();
     let mut stats = None;
-    for sink in &mut sinks {
-        let any = sink.as_mut() as &mut dyn Any;
-        if let Some(m) = any.downcast_mut::<McapRecorder>() {
-            stats = Some(m.finish()?);
-        } else if let Some(r) = any.downcast_mut::<RerunRecorder>() {
-            r.finish()?;
+    for sink in sinks {
+        match finish_sink(sink) {
+            Ok(Some(mcap_stats)) => stats = Some(mcap_stats),
+            Ok(None) => {}
+            Err(err) => {
+                error.get_or_insert(err);
+            }
         }
     }
     if let Some(err) = error {
@@ -262,6 +277,22 @@ pub fn finish_recording(run: &mut SimRun, out: &Path) -> Result<String> {
         rrd_bytes as f64 / 1e6,
         stats_path.display()
     ))
+}
+
+/// Waits for a recorder's thread (when it has one) and finishes its file; returns the MCAP
+/// recorder's statistics.
+fn finish_sink(sink: Box<dyn FrameSink>) -> Result<Option<McapStats>, RecordError> {
+    let mut sink: Box<dyn Any> = match (sink as Box<dyn Any>).downcast::<ThreadedSink>() {
+        Ok(threaded) => threaded.into_inner()?,
+        Err(unthreaded) => unthreaded,
+    };
+    if let Some(m) = sink.downcast_mut::<McapRecorder>() {
+        return m.finish().map(Some);
+    }
+    if let Some(r) = sink.downcast_mut::<RerunRecorder>() {
+        r.finish()?;
+    }
+    Ok(None)
 }
 
 /// Opens `rrd` in the Rerun viewer if one is on PATH; otherwise says how to get one.
