@@ -83,6 +83,18 @@ impl PointGrid {
         self.items.is_empty()
     }
 
+    /// The cells overlapping the square of half side `radius_m` around `center`.
+    fn cells_around(&self, center: Vec2, radius_m: Real) -> Option<(usize, usize, usize, usize)> {
+        cell_rect_around(
+            center,
+            radius_m,
+            self.origin_m,
+            self.cell_m,
+            self.width,
+            self.height,
+        )
+    }
+
     /// Calls `visit` with the index of every point in the cells overlapping the square of half
     /// side `radius_m` around `center` (a superset of the points within `radius_m`), cell by
     /// cell, row by row: not sorted by index.
@@ -90,14 +102,7 @@ impl PointGrid {
         if self.items.is_empty() {
             return;
         }
-        let Some((x0, y0, x1, y1)) = cell_rect_around(
-            center,
-            radius_m,
-            self.origin_m,
-            self.cell_m,
-            self.width,
-            self.height,
-        ) else {
+        let Some((x0, y0, x1, y1)) = self.cells_around(center, radius_m) else {
             return;
         };
         for y in y0..=y1 {
@@ -118,14 +123,7 @@ impl PointGrid {
         if self.items.is_empty() {
             return;
         }
-        let Some((x0, y0, x1, y1)) = cell_rect_around(
-            center,
-            radius_m,
-            self.origin_m,
-            self.cell_m,
-            self.width,
-            self.height,
-        ) else {
+        let Some((x0, y0, x1, y1)) = self.cells_around(center, radius_m) else {
             return;
         };
         for y in y0..=y1 {

@@ -367,7 +367,6 @@ impl StaticWorld {
             return;
         };
         let radius2 = radius_m * radius_m;
-        let half = Vec2::splat(0.5 * BIN_M * BLOCK_BINS as Real);
         for by in y0..=y1 {
             for bx in x0..=x1 {
                 let b = (by * self.blocks_w + bx) as u32;
@@ -377,8 +376,8 @@ impl StaticWorld {
                 let block_center = self.bins_origin
                     + (Vec2::new(bx as Real, by as Real) + Vec2::splat(0.5))
                         * (BIN_M * BLOCK_BINS as Real);
-                let off = (block_center - center).abs() - half;
-                let dist2 = off.max(Vec2::ZERO).length_squared();
+                let dist2 =
+                    square_distance2(block_center, 0.5 * BIN_M * BLOCK_BINS as Real, center);
                 if dist2 <= radius2 {
                     visit(b, block_center, dist2.sqrt());
                 }
@@ -401,7 +400,6 @@ impl StaticWorld {
             block as usize / self.blocks_w * BLOCK_BINS,
         );
         let radius2 = radius_m * radius_m;
-        let half = Vec2::splat(0.5 * BIN_M);
         for y in by..(by + BLOCK_BINS).min(self.bins_h) {
             for x in bx..(bx + BLOCK_BINS).min(self.bins_w) {
                 let b = y * self.bins_w + x;
@@ -410,8 +408,7 @@ impl StaticWorld {
                 }
                 let bin_center =
                     self.bins_origin + (Vec2::new(x as Real, y as Real) + Vec2::splat(0.5)) * BIN_M;
-                let off = (bin_center - center).abs() - half;
-                let dist2 = off.max(Vec2::ZERO).length_squared();
+                let dist2 = square_distance2(bin_center, 0.5 * BIN_M, center);
                 if dist2 <= radius2 {
                     visit(b as u32, bin_center, dist2.sqrt());
                 }
@@ -692,9 +689,15 @@ impl BoxSet {
         &self.boxes
     }
 
-    /// Indices of the boxes that may lie within `range_m` of `center`, except `skip`.
-    pub fn near(&self, center: Vec2, range_m: Real, skip: Option<usize>, out: &mut Vec<usize>) {
-        out.clear();
+    /// Calls `visit` for each box that may lie within `range_m` of `center` (by its centre and
+    /// half diagonal), except box `skip`.
+    pub fn for_each_near(
+        &self,
+        center: Vec2,
+        range_m: Real,
+        skip: Option<usize>,
+        mut visit: impl FnMut(&BoxObstacle),
+    ) {
         self.grid
             .for_each_near_unsorted(center, range_m + self.max_reach_m, |j| {
                 let b = &self.boxes[j as usize];
@@ -702,7 +705,7 @@ impl BoxSet {
                     && (b.pose.translation() - center).length()
                         <= range_m + b.half_extents_m.length()
                 {
-                    out.push(j as usize);
+                    visit(b);
                 }
             });
     }
@@ -905,6 +908,15 @@ impl SensorFrame {
             cross_ab,
         })
     }
+}
+
+/// The squared distance from `point` to the axis-aligned square of half side `half_m` around
+/// `center` (0 inside).
+#[inline]
+fn square_distance2(center: Vec2, half_m: Real, point: Vec2) -> Real {
+    ((center - point).abs() - Vec2::splat(half_m))
+        .max(Vec2::ZERO)
+        .length_squared()
 }
 
 /// The edges of a box that face `origin` (seen from outside a rectangle, its far edges are
@@ -1111,12 +1123,11 @@ pub fn cast_scan(
         occluders
             .walls
             .for_each_segment_near(origin, range_max_m, &mut visit);
-        let mut near = Vec::new();
-        let boxes = occluders.boxes;
-        boxes.near(origin, range_max_m, occluders.skip_box, &mut near);
-        near.iter()
-            .flat_map(|&j| facing_edges(&boxes.boxes[j], origin))
-            .for_each(|s| visit(&s));
+        occluders
+            .boxes
+            .for_each_near(origin, range_max_m, occluders.skip_box, |b| {
+                facing_edges(b, origin).for_each(|s| visit(&s));
+            });
     } else {
         sweep_scan(occluders, &frame, pattern, range_max_m, scratch, ranges_m);
     }
@@ -1180,16 +1191,10 @@ fn sweep_scan(
     }
     let range_reach = range_max_m + DISC_PAD_M;
     let box_reach_m = boxes.max_reach_m + DISC_PAD_M;
-    let cell_half = Vec2::splat(0.5 * boxes.grid.cell_m());
+    let cell_half_m = 0.5 * boxes.grid.cell_m();
     if direct {
         // Likewise the few boxes in a short range.
-        let reach_m = range_max_m + boxes.max_reach_m;
-        boxes.grid.for_each_near_unsorted(origin, reach_m, |j| {
-            let b = &boxes.boxes[j as usize];
-            let dist_m = (b.pose.translation() - origin).length() - b.half_extents_m.length();
-            if Some(j as usize) == skip_box || dist_m > range_max_m {
-                return;
-            }
+        boxes.for_each_near(origin, range_max_m, skip_box, |b| {
             for s in facing_edges(b, origin) {
                 if let Some(c) = frame.candidate(&s) {
                     stats.segments += 1;
@@ -1201,8 +1206,7 @@ fn sweep_scan(
         boxes
             .grid
             .for_each_cell_near(origin, range_max_m + box_reach_m, |cell, center| {
-                let off = ((center - origin).abs() - cell_half).max(Vec2::ZERO);
-                let dist_m = off.length() - box_reach_m;
+                let dist_m = square_distance2(center, cell_half_m, origin).sqrt() - box_reach_m;
                 if dist_m <= range_reach {
                     let dist_m = dist_m.max(0.0);
                     items[bucket_of(dist_m)].push(Item {
