@@ -44,6 +44,20 @@ pub fn simulate_scan(
     scan.range_max_m = lidar.spec.range_max_m;
 }
 
+/// The robots' footprints at their true poses, in the order given, for the ray casting.
+pub fn robot_footprints<'a>(
+    robots: impl Iterator<Item = (&'a GroundTruthPose, &'a Body)>,
+) -> BoxSet {
+    BoxSet::new(
+        robots
+            .map(|(pose, body)| BoxObstacle {
+                pose: pose.0,
+                half_extents_m: body.0.half_extents_m(),
+            })
+            .collect(),
+    )
+}
+
 /// Casts the scans of every robot whose LiDAR fires this tick (the `Sense` phase).
 pub fn cast_lidar_rays(
     clock: Res<SimClock>,
@@ -64,14 +78,7 @@ pub fn cast_lidar_rays(
     }
     let mut rows: Vec<_> = robots.iter_mut().collect();
     rows.sort_by_key(|r| r.0.index);
-    let footprints = BoxSet::new(
-        rows.iter()
-            .map(|r| BoxObstacle {
-                pose: r.1.0,
-                half_extents_m: r.2.0.half_extents_m(),
-            })
-            .collect(),
-    );
+    let footprints = robot_footprints(rows.iter().map(|r| (r.1, r.2)));
     let stamp = clock.time_secs();
     rows.par_iter_mut()
         .enumerate()

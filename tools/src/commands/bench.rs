@@ -17,10 +17,9 @@ use rove_engine::scene::{
     Behaviour, LidarSpec, LoadedScene, PoseSpec, RobotSpec, Scene, WallSpec, WorldSpec,
 };
 use rove_engine::sim::SimSystems;
-use rove_engine::world::{
-    BeamPattern, BoxObstacle, BoxSet, Occluders, ScanScratch, ScanStats, cast_scan,
-};
+use rove_engine::world::{BeamPattern, Occluders, ScanScratch, ScanStats, cast_scan};
 use rove_systems::control::{Wander, follow_waypoints, wander};
+use rove_systems::lidar::robot_footprints;
 use rove_systems::setup::{RunOptions, build_simulation};
 use std::path::Path;
 use std::time::Instant;
@@ -328,14 +327,7 @@ fn scan_stats(world: &mut World) -> (ScanStats, f64) {
     let mut query = world.query::<(&Robot, &GroundTruthPose, &Body, &Lidar)>();
     let mut rows: Vec<_> = query.iter(world).collect();
     rows.sort_by_key(|r| r.0.index);
-    let footprints = BoxSet::new(
-        rows.iter()
-            .map(|r| BoxObstacle {
-                pose: r.1.0,
-                half_extents_m: r.2.0.half_extents_m(),
-            })
-            .collect(),
-    );
+    let footprints = robot_footprints(rows.iter().map(|r| (r.1, r.2)));
     let geometry = &world.resource::<WorldGeometry>().0;
     let (mut scratch, mut ranges) = (ScanScratch::default(), Vec::new());
     let reps = (16384 / rows.len().max(1)).max(4);
