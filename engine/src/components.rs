@@ -5,7 +5,7 @@ use crate::grid::OccupancyGrid;
 use crate::math::{Pose2, Real};
 use crate::rng::RngStream;
 use crate::scene::{LidarSpec, OdometryNoise, RobotModel};
-use crate::world::{BeamPattern, StaticWorld};
+use crate::world::{BeamPattern, ScanHint, StaticWorld};
 use bevy_ecs::prelude::*;
 
 /// Identity of a robot: its index in the scene (the order of every per-robot loop) and name.
@@ -97,6 +97,11 @@ pub struct MotionStatus {
     /// Ground-truth distance travelled, metres.
     pub distance_m: f64,
 }
+
+/// What the robot's previous scan swept, swept first by its next one: it makes scans faster and
+/// never changes a range (see [`ScanHint`]).
+#[derive(Component, Clone, Debug, Default)]
+pub struct LidarHint(pub ScanHint);
 
 /// The robot's independent random streams.
 #[derive(Component, Clone, Debug)]

@@ -97,11 +97,55 @@ impl RngStream {
         self.normal_from(&ZIGGURAT)
     }
 
-    /// An endless iterator of standard normal samples, the same sequence as calling
-    /// [`RngStream::normal`] repeatedly (it looks the tables up once, for hot loops).
-    pub fn normals(&mut self) -> impl Iterator<Item = f64> + '_ {
+    /// Fills `out` with standard normal samples in `f32`, two from each 64-bit draw: the same
+    /// 256-layer ziggurat on 32 bits each (8 for the layer, 24 for the position in it), so
+    /// about 99% of the samples cost half a draw, a table look-up and a compare. The rare
+    /// wedge and tail samples take the exact `f64` path; the distribution is exact up to `f32`
+    /// rounding. For hot loops such as a scan's range noise.
+    pub fn fill_normals_f32(&mut self, out: &mut [f32]) {
         let zig: &Ziggurat = &ZIGGURAT;
-        core::iter::repeat_with(move || self.normal_from(zig))
+        let mut pairs = out.chunks_exact_mut(2);
+        for pair in &mut pairs {
+            let bits = self.next_u64();
+            pair[0] = self.normal_f32_from(bits as u32, zig);
+            pair[1] = self.normal_f32_from((bits >> 32) as u32, zig);
+        }
+        if let [last] = pairs.into_remainder() {
+            let bits = self.next_u64();
+            *last = self.normal_f32_from(bits as u32, zig);
+        }
+    }
+
+    /// One ziggurat trial from 32 bits; the rectangle test in `f32`, the rest in
+    /// [`RngStream::normal_f32_slow`].
+    #[inline(always)]
+    fn normal_f32_from(&mut self, bits: u32, zig: &Ziggurat) -> f32 {
+        let layer = (bits & 0xff) as usize;
+        // The other 24 bits as a uniform in [-1, 1), exactly representable in f32.
+        let u = (bits >> 8) as f32 * (2.0 / (1u32 << 24) as f32) - 1.0;
+        let x = u * zig.x32[layer];
+        if x.abs() < zig.x32[layer + 1] {
+            return x; // Inside the layer's rectangle that lies wholly under the curve.
+        }
+        self.normal_f32_slow(layer, u, zig)
+    }
+
+    /// The rest of a trial outside the rectangles: the tail for the base layer, else the
+    /// wedge test; a rejected trial starts over (with the `f64` sampler: any exact one will do,
+    /// since a rejection sampler's accepted samples do not depend on earlier trials).
+    #[cold]
+    #[inline(never)]
+    fn normal_f32_slow(&mut self, layer: usize, u: f32, zig: &Ziggurat) -> f32 {
+        if layer == 0 {
+            return self.normal_tail(u < 0.0) as f32;
+        }
+        let x = f64::from(u) * zig.x[layer];
+        let y = zig.f[layer + 1] + (zig.f[layer] - zig.f[layer + 1]) * self.uniform();
+        if y < (-0.5 * x * x).exp() {
+            x as f32
+        } else {
+            self.normal_from(zig) as f32
+        }
     }
 
     #[inline]
@@ -155,6 +199,8 @@ const ZIGGURAT_V: f64 = 0.004_928_673_233_99;
 struct Ziggurat {
     x: [f64; 257],
     f: [f64; 257],
+    /// `x` rounded to `f32`, for [`RngStream::fill_normals_f32`].
+    x32: [f32; 257],
 }
 
 /// The tables, built once from the layer recurrence (the same on every thread).
@@ -168,7 +214,8 @@ static ZIGGURAT: LazyLock<Ziggurat> = LazyLock::new(|| {
     }
     x[256] = 0.0;
     let f = x.map(pdf);
-    Ziggurat { x, f }
+    let x32 = x.map(|x| x as f32);
+    Ziggurat { x, f, x32 }
 });
 
 #[cfg(test)]
@@ -190,13 +237,11 @@ mod tests {
         assert_ne!(xa, xd, "purposes get distinct streams");
     }
 
-    #[test]
-    fn normal_has_unit_variance() {
-        let mut r = RngStream::from_seed(1);
-        let n = 200_000;
-        let samples: Vec<f64> = (0..n).map(|_| r.normal()).collect();
-        let mean = samples.iter().sum::<f64>() / n as f64;
-        let var = samples.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64;
+    /// Checks the mean, variance, the CDF at a few points and the tail beyond the base layer.
+    fn assert_standard_normal(samples: &[f64]) {
+        let n = samples.len() as f64;
+        let mean = samples.iter().sum::<f64>() / n;
+        let var = samples.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
         assert!(mean.abs() < 0.01, "mean {mean}");
         assert!((var - 1.0).abs() < 0.02, "variance {var}");
         // The shape, not just two moments: the fraction below a few points of the CDF, and the
@@ -208,24 +253,52 @@ mod tests {
             (0.0, 0.5),
             (1.0, 0.841_34),
             (2.0, 0.977_25),
+            (2.8, 0.997_44),
         ] {
-            let below = samples.iter().filter(|x| **x < z).count() as f64 / n as f64;
+            let below = samples.iter().filter(|x| **x < z).count() as f64 / n;
             assert!(
-                (below - cdf).abs() < 4.0 * (cdf * (1.0 - cdf) / n as f64).sqrt() + 1e-4,
+                (below - cdf).abs() < 4.0 * (cdf * (1.0 - cdf) / n).sqrt() + 1e-4,
                 "P(x < {z}) = {below}, expected {cdf}"
             );
         }
-        let tail = samples.iter().filter(|x| x.abs() > ZIGGURAT_R).count() as f64 / n as f64;
+        let tail = samples.iter().filter(|x| x.abs() > ZIGGURAT_R).count() as f64 / n;
         assert!((tail - 2.58e-4).abs() < 1.5e-4, "tail beyond R: {tail}");
     }
 
     #[test]
-    fn the_iterator_is_the_same_sequence() {
+    fn normal_has_unit_variance() {
+        let mut r = RngStream::from_seed(1);
+        let samples: Vec<f64> = (0..200_000).map(|_| r.normal()).collect();
+        assert_standard_normal(&samples);
+    }
+
+    #[test]
+    fn f32_normals_are_standard_normal() {
+        let mut r = RngStream::from_seed(2);
+        // An odd length, so that the last sample comes from a draw of its own.
+        let mut out = vec![0.0f32; 200_001];
+        r.fill_normals_f32(&mut out);
+        let samples: Vec<f64> = out.iter().map(|&x| f64::from(x)).collect();
+        assert_standard_normal(&samples);
+        // Consecutive samples, the two halves of one draw among them, are uncorrelated.
+        let lag1 = samples.windows(2).map(|w| w[0] * w[1]).sum::<f64>() / samples.len() as f64;
+        assert!(lag1.abs() < 0.01, "lag-1 correlation {lag1}");
+    }
+
+    #[test]
+    fn f32_normals_are_reproducible_in_any_batching() {
         let mut a = RngStream::from_seed(9);
         let mut b = a.clone();
-        let batch: Vec<f64> = a.normals().take(1000).collect();
-        let single: Vec<f64> = (0..1000).map(|_| b.normal()).collect();
-        assert_eq!(batch, single);
+        let mut whole = vec![0.0f32; 1000];
+        a.fill_normals_f32(&mut whole);
+        let mut parts = vec![0.0f32; 1000];
+        let (first, second) = parts.split_at_mut(400);
+        b.fill_normals_f32(first);
+        b.fill_normals_f32(second);
+        assert_eq!(
+            whole, parts,
+            "pairs come from one draw, so even batches agree"
+        );
         assert_eq!(a, b, "both streams advanced alike");
     }
 

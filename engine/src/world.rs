@@ -305,14 +305,15 @@ impl StaticWorld {
         out.dedup();
     }
 
-    /// Calls `visit` once for each segment whose bins overlap the square of half side
-    /// `radius_m` around `center`, in bin order (not sorted). A segment listed in several bins
-    /// of the square is reported only from the lowest of them, so nothing is deduplicated.
+    /// Calls `visit` with the index and the segment once for each segment whose bins overlap
+    /// the square of half side `radius_m` around `center`, in bin order (not sorted). A segment
+    /// listed in several bins of the square is reported only from the lowest of them, so
+    /// nothing is deduplicated.
     pub fn for_each_segment_near(
         &self,
         center: Vec2,
         radius_m: Real,
-        mut visit: impl FnMut(&Segment),
+        mut visit: impl FnMut(u32, &Segment),
     ) {
         if self.segments.is_empty() {
             return;
@@ -321,7 +322,9 @@ impl StaticWorld {
             return;
         };
         if (x1 - x0 + 1) * (y1 - y0 + 1) >= self.bins_w * self.bins_h {
-            self.segments.iter().for_each(visit);
+            for (i, s) in self.segments.iter().enumerate() {
+                visit(i as u32, s);
+            }
             return;
         }
         for by in y0..=y1 {
@@ -332,7 +335,7 @@ impl StaticWorld {
                 for &i in items {
                     let (sx, sy) = self.segment_bin_lo[i as usize];
                     if (sx as usize).max(x0) == bx && (sy as usize).max(y0) == by {
-                        visit(&self.segments[i as usize]);
+                        visit(i, &self.segments[i as usize]);
                     }
                 }
             }
@@ -445,7 +448,7 @@ impl StaticWorld {
         let clear_m = half_extents_m.length() + 1e-3;
         let mut near_wall = false;
         if center.is_finite() {
-            self.for_each_segment_near(center, clear_m, |s| {
+            self.for_each_segment_near(center, clear_m, |_, s| {
                 near_wall |= s.distance_to(center) <= clear_m;
             });
             if !near_wall {
@@ -657,6 +660,8 @@ pub struct BoxObstacle {
 #[derive(Clone, Debug)]
 pub struct BoxSet {
     boxes: Vec<BoxObstacle>,
+    /// Each box's edges, counter-clockwise (computed once, not for every scan that meets it).
+    edges: Vec<[Segment; 4]>,
     grid: crate::spatial::PointGrid,
     /// The largest half diagonal of any box, metres.
     max_reach_m: Real,
@@ -677,8 +682,13 @@ impl BoxSet {
             .iter()
             .map(|b| b.half_extents_m.length())
             .fold(0.0, Real::max);
+        let edges = boxes
+            .iter()
+            .map(|b| rectangle_segments(&b.pose, b.half_extents_m))
+            .collect();
         Self {
             boxes,
+            edges,
             grid,
             max_reach_m,
         }
@@ -689,14 +699,14 @@ impl BoxSet {
         &self.boxes
     }
 
-    /// Calls `visit` for each box that may lie within `range_m` of `center` (by its centre and
-    /// half diagonal), except box `skip`.
+    /// Calls `visit` with the index and the box for each box that may lie within `range_m` of
+    /// `center` (by its centre and half diagonal), except box `skip`.
     pub fn for_each_near(
         &self,
         center: Vec2,
         range_m: Real,
         skip: Option<usize>,
-        mut visit: impl FnMut(&BoxObstacle),
+        mut visit: impl FnMut(u32, &BoxObstacle),
     ) {
         self.grid
             .for_each_near_unsorted(center, range_m + self.max_reach_m, |j| {
@@ -705,7 +715,7 @@ impl BoxSet {
                     && (b.pose.translation() - center).length()
                         <= range_m + b.half_extents_m.length()
                 {
-                    visit(b);
+                    visit(j, b);
                 }
             });
     }
@@ -744,11 +754,38 @@ pub struct ScanScratch {
     pending: Vec<Vec<Candidate>>,
     /// `seen[i] == generation` when wall segment `i` was already taken this scan.
     seen: Vec<u32>,
+    /// `box_seen[j] == generation` when box `j` was already taken this scan.
+    box_seen: Vec<u32>,
     generation: u32,
+    /// The occluders swept this scan, the next [`ScanHint`].
+    swept: Vec<u32>,
     block_max_m: Vec<Real>,
     block_dirty: Vec<bool>,
     /// What the scans cast with this scratch did, summed.
     pub stats: ScanStats,
+}
+
+/// What a scan swept (its wall segments and boxes that were not culled, nearest first), for
+/// the next scan from the same sensor: [`cast_scan_hinted`] sweeps those first, which fills the
+/// depth buffer at once with what is most likely still in view, so that the rest is culled
+/// sooner. It changes how fast a scan is, never a range: a hint from anywhere, even a stale
+/// or foreign one, gives the same ranges.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct ScanHint {
+    /// Wall segment indices, and box indices tagged with `BOX_KIND`.
+    ids: Vec<u32>,
+}
+
+impl ScanHint {
+    /// Number of occluders hinted.
+    pub fn len(&self) -> usize {
+        self.ids.len()
+    }
+
+    /// True for no hint (a first scan).
+    pub fn is_empty(&self) -> bool {
+        self.ids.is_empty()
+    }
 }
 
 /// Counts of the work of [`cast_scan`], summed over the scans of one [`ScanScratch`]: where a
@@ -789,6 +826,8 @@ struct Candidate {
     rb: Vec2,
     /// `ra x rb`: its sign tells which way the segment turns around the sensor.
     cross_ab: Real,
+    /// The wall segment's index, or the box's tagged with `BOX_KIND`.
+    id: u32,
 }
 
 /// `atan2(y, x)` by a degree-11 odd polynomial on the first octant, error below 1e-5 rad
@@ -798,24 +837,29 @@ struct Candidate {
 pub fn fast_atan2(y: Real, x: Real) -> Real {
     use core::f32::consts::{FRAC_PI_2, PI};
     let (ax, ay) = (x.abs(), y.abs());
-    let (num, den) = if ay > ax { (ax, ay) } else { (ay, ax) };
+    // Branch-free: the octant, the half-plane and the sign are selected with masks, because
+    // the sweep calls this for segments all around the sensor, whose signs no predictor guesses.
+    let (num, den) = (ax.min(ay), ax.max(ay));
     if den == 0.0 {
         return 0.0;
     }
     let z = num / den;
     let z2 = z * z;
-    let mut r = z
+    let r = z
         * (0.999_977_26
             + z2 * (-0.332_623_47
                 + z2 * (0.193_543_46
                     + z2 * (-0.116_432_87 + z2 * (0.052_653_32 + z2 * -0.011_721_2)))));
-    if ay > ax {
-        r = FRAC_PI_2 - r;
-    }
-    if x < 0.0 {
-        r = PI - r;
-    }
-    if y < 0.0 { -r } else { r }
+    let r = select(ay > ax, FRAC_PI_2 - r, r);
+    let r = select(x < 0.0, PI - r, r);
+    Real::from_bits(r.to_bits() ^ (((y < 0.0) as u32) << 31))
+}
+
+/// `if cond { a } else { b }` by a bit mask, without a branch.
+#[inline(always)]
+fn select(cond: bool, a: Real, b: Real) -> Real {
+    let mask = (cond as u32).wrapping_neg();
+    Real::from_bits((a.to_bits() & mask) | (b.to_bits() & !mask))
 }
 
 /// `floor` for values well inside the `i32` range (no libm call on baseline x86-64).
@@ -875,7 +919,7 @@ impl SensorFrame {
     /// The segment in the sensor frame, unless it is behind the sensor, out of range or seen
     /// edge-on.
     #[inline]
-    fn candidate(&self, s: &Segment) -> Option<Candidate> {
+    fn candidate(&self, s: &Segment, id: u32) -> Option<Candidate> {
         let ra = self.to_sensor(s.a);
         let rb = self.to_sensor(s.b);
         // (With 1e-4 rad of margin for the rounding of the beam directions.)
@@ -906,6 +950,7 @@ impl SensorFrame {
             ra,
             rb,
             cross_ab,
+            id,
         })
     }
 }
@@ -921,17 +966,36 @@ fn square_distance2(center: Vec2, half_m: Real, point: Vec2) -> Real {
 
 /// The edges of a box that face `origin` (seen from outside a rectangle, its far edges are
 /// always hidden by its near ones).
-fn facing_edges(b: &BoxObstacle, origin: Vec2) -> impl Iterator<Item = Segment> {
+fn facing_edges(edges: &[Segment; 4], origin: Vec2) -> impl Iterator<Item = &Segment> {
     // The rectangle's edges run counter-clockwise: an edge faces the sensor when the sensor
     // lies on its right (outer) side.
-    rectangle_segments(&b.pose, b.half_extents_m)
-        .into_iter()
+    edges
+        .iter()
         .filter(move |s| (s.a - origin).perp_dot(s.b - origin) < 0.0)
 }
 
 /// Up to three runs of beams (a span may cross the seam of a full-circle pattern), each as
 /// (exact from, fast from, fast to, exact to).
 type Runs = ([(usize, usize, usize, usize); 3], usize);
+
+/// The largest of `depths` (0 when empty), in two four-lane vectors: a single running maximum
+/// is a chain of dependent steps, and the compiler does not vectorise it by itself. Depths are
+/// never NaN, so the order of the comparisons does not change the result.
+#[inline]
+fn max_depth(depths: &[Real]) -> Real {
+    use glam::Vec4;
+    let (mut lo, mut hi) = (Vec4::ZERO, Vec4::ZERO);
+    let mut chunks = depths.chunks_exact(8);
+    for chunk in &mut chunks {
+        lo = lo.max(Vec4::from_slice(&chunk[..4]));
+        hi = hi.max(Vec4::from_slice(&chunk[4..]));
+    }
+    let m = lo.max(hi).max_element();
+    chunks
+        .remainder()
+        .iter()
+        .fold(m, |m, &d| if d > m { d } else { m })
+}
 
 /// The depth buffer of one scan with its per-block bounds, and the beam geometry.
 struct DepthBuffer<'a> {
@@ -952,10 +1016,7 @@ impl DepthBuffer<'_> {
     fn block_bound(&mut self, b: usize) -> Real {
         if self.block_dirty[b] {
             let beams = &self.depth[b * BLOCK_BEAMS..((b + 1) * BLOCK_BEAMS).min(self.depth.len())];
-            // (A compare-and-select fold, which vectorises; depths are never NaN.)
-            self.block_max[b] = beams
-                .iter()
-                .fold(0.0, |m: Real, &d| if d > m { d } else { m });
+            self.block_max[b] = max_depth(beams);
             self.block_dirty[b] = false;
         }
         self.block_max[b]
@@ -1050,7 +1111,7 @@ impl DepthBuffer<'_> {
 
     /// Lowers the depth of every beam that meets the candidate segment closer; false when the
     /// segment was culled.
-    #[inline]
+    #[inline(always)]
     fn sweep(&mut self, c: &Candidate) -> bool {
         let (mut ang_a, mut ang_b) = (fast_atan2(c.ra.y, c.ra.x), fast_atan2(c.rb.y, c.rb.x));
         if c.cross_ab < 0.0 {
@@ -1100,6 +1161,49 @@ pub fn cast_scan(
     scratch: &mut ScanScratch,
     ranges_m: &mut Vec<Real>,
 ) {
+    cast(
+        occluders,
+        world_from_sensor,
+        pattern,
+        range_max_m,
+        scratch,
+        None,
+        ranges_m,
+    );
+}
+
+/// [`cast_scan`] for a sensor that scans again and again: it sweeps what `hint` holds (from
+/// this sensor's previous scan) first, and leaves in it what this scan swept. The ranges are
+/// the same as [`cast_scan`]'s, bit for bit; a scan from near the previous pose is faster.
+pub fn cast_scan_hinted(
+    occluders: Occluders<'_>,
+    world_from_sensor: &Pose2,
+    pattern: &BeamPattern,
+    range_max_m: Real,
+    scratch: &mut ScanScratch,
+    hint: &mut ScanHint,
+    ranges_m: &mut Vec<Real>,
+) {
+    cast(
+        occluders,
+        world_from_sensor,
+        pattern,
+        range_max_m,
+        scratch,
+        Some(hint),
+        ranges_m,
+    );
+}
+
+fn cast(
+    occluders: Occluders<'_>,
+    world_from_sensor: &Pose2,
+    pattern: &BeamPattern,
+    range_max_m: Real,
+    scratch: &mut ScanScratch,
+    hint: Option<&mut ScanHint>,
+    ranges_m: &mut Vec<Real>,
+) {
     let n = pattern.len();
     // Start just beyond the range so that a hit at exactly `range_max_m` still counts.
     let far_m = range_max_m.next_up();
@@ -1114,7 +1218,7 @@ pub fn cast_scan(
     if !(inc > 0.0 && n > 1) {
         // All beams share one direction: test every beam of everything in range exactly.
         let mut visit = |s: &Segment| {
-            if let Some(c) = frame.candidate(s) {
+            if let Some(c) = frame.candidate(s, 0) {
                 for (d, r) in pattern.dirs_in_sensor.iter().zip(ranges_m.iter_mut()) {
                     exact_hit(c.ra, c.rb - c.ra, *d, r);
                 }
@@ -1122,19 +1226,26 @@ pub fn cast_scan(
         };
         occluders
             .walls
-            .for_each_segment_near(origin, range_max_m, &mut visit);
+            .for_each_segment_near(origin, range_max_m, |_, s| visit(s));
         occluders
             .boxes
-            .for_each_near(origin, range_max_m, occluders.skip_box, |b| {
-                facing_edges(b, origin).for_each(|s| visit(&s));
+            .for_each_near(origin, range_max_m, occluders.skip_box, |j, _| {
+                facing_edges(&occluders.boxes.edges[j as usize], origin).for_each(&mut visit);
             });
     } else {
-        sweep_scan(occluders, &frame, pattern, range_max_m, scratch, ranges_m);
+        sweep_scan(
+            occluders,
+            &frame,
+            pattern,
+            range_max_m,
+            scratch,
+            hint,
+            ranges_m,
+        );
     }
+    // (A select rather than a conditional store, so that it vectorises.)
     for r in ranges_m.iter_mut() {
-        if *r > range_max_m {
-            *r = Real::INFINITY;
-        }
+        *r = if *r > range_max_m { Real::INFINITY } else { *r };
     }
 }
 
@@ -1145,6 +1256,7 @@ fn sweep_scan(
     pattern: &BeamPattern,
     range_max_m: Real,
     scratch: &mut ScanScratch,
+    hint: Option<&mut ScanHint>,
     ranges_m: &mut [Real],
 ) {
     let Occluders {
@@ -1167,14 +1279,83 @@ fn sweep_scan(
     let pending = &mut scratch.pending;
     pending.resize_with(DIST_BUCKETS, Vec::new);
     pending.iter_mut().for_each(Vec::clear);
+    // A wall listed in several bins, or swept from the hint, is taken once; so is a box.
+    let (segment_count, box_count) = (world.segments().len(), boxes.boxes.len());
+    if scratch.seen.len() < segment_count || scratch.box_seen.len() < box_count {
+        scratch.seen.clear();
+        scratch.seen.resize(segment_count, 0);
+        scratch.box_seen.clear();
+        scratch.box_seen.resize(box_count, 0);
+        scratch.generation = 0;
+    }
+    scratch.generation = scratch.generation.wrapping_add(1);
+    if scratch.generation == 0 {
+        scratch.seen.fill(0);
+        scratch.box_seen.fill(0);
+        scratch.generation = 1;
+    }
+    let generation = scratch.generation;
+    let seen = &mut scratch.seen;
+    let box_seen = &mut scratch.box_seen;
+    let swept = &mut scratch.swept;
+    swept.clear();
     let stats = &mut scratch.stats;
     stats.scans += 1;
+    let blocks = n.div_ceil(BLOCK_BEAMS);
+    scratch.block_max_m.clear();
+    scratch.block_max_m.resize(blocks, range_max_m.next_up());
+    scratch.block_dirty.clear();
+    scratch.block_dirty.resize(blocks, false);
+    let inc = pattern.angle_increment_rad;
+    let last = n as i32 - 1;
+    let mut buffer = DepthBuffer {
+        dirs: &pattern.dirs_in_sensor,
+        depth: ranges_m,
+        block_max: &mut scratch.block_max_m,
+        block_dirty: &mut scratch.block_dirty,
+        base_rad: (pattern.angle_min_rad + core::f32::consts::PI)
+            .rem_euclid(core::f32::consts::TAU)
+            - core::f32::consts::PI,
+        inv_inc: 1.0 / inc,
+        last,
+        last_beam_rad: last as Real * inc,
+    };
+    // The hint first: what the previous scan swept is most likely still in view, and with it
+    // in the depth buffer the rest is culled sooner. Each is taken (once), so that the index
+    // does not offer it again.
+    if let Some(hint) = hint.as_deref() {
+        for &id in &hint.ids {
+            let (kind, index) = (id & KIND_BITS, (id & !KIND_BITS) as usize);
+            let mut take = |c: Option<Candidate>| {
+                if let Some(c) = c {
+                    stats.segments += 1;
+                    if buffer.sweep(&c) {
+                        stats.segments_swept += 1;
+                        swept.push(c.id);
+                    }
+                }
+            };
+            if kind == BOX_KIND && index < box_count && box_seen[index] != generation {
+                box_seen[index] = generation;
+                if Some(index) != skip_box {
+                    for s in facing_edges(&boxes.edges[index], origin) {
+                        take(frame.candidate(s, id));
+                    }
+                }
+            } else if kind == 0 && index < segment_count && seen[index] != generation {
+                seen[index] = generation;
+                take(frame.candidate(&world.segments[index], id));
+            }
+        }
+    }
     // Within a short range, or where the range covers the whole index, the walls are few
     // enough to take one by one: culling bins would cost more than it saves.
     let direct = range_max_m <= DIRECT_RANGE_M || world.covers_all_bins(origin, range_max_m);
     if direct {
-        world.for_each_segment_near(origin, range_max_m, |s| {
-            if let Some(c) = frame.candidate(s) {
+        world.for_each_segment_near(origin, range_max_m, |i, s| {
+            if seen[i as usize] != generation
+                && let Some(c) = frame.candidate(s, i)
+            {
                 stats.segments += 1;
                 pending[bucket_of(c.dist_m)].push(c);
             }
@@ -1194,9 +1375,12 @@ fn sweep_scan(
     let cell_half_m = 0.5 * boxes.grid.cell_m();
     if direct {
         // Likewise the few boxes in a short range.
-        boxes.for_each_near(origin, range_max_m, skip_box, |b| {
-            for s in facing_edges(b, origin) {
-                if let Some(c) = frame.candidate(&s) {
+        boxes.for_each_near(origin, range_max_m, skip_box, |j, _| {
+            if box_seen[j as usize] == generation {
+                return;
+            }
+            for s in facing_edges(&boxes.edges[j as usize], origin) {
+                if let Some(c) = frame.candidate(s, j | BOX_KIND) {
                     stats.segments += 1;
                     pending[bucket_of(c.dist_m)].push(c);
                 }
@@ -1217,39 +1401,6 @@ fn sweep_scan(
                 }
             });
     }
-    // A wall listed in several bins is taken once: the first time one of them is visible.
-    let segment_count = if direct { 0 } else { world.segments().len() };
-    if scratch.seen.len() < segment_count {
-        scratch.seen.clear();
-        scratch.seen.resize(segment_count, 0);
-        scratch.generation = 0;
-    }
-    scratch.generation = scratch.generation.wrapping_add(1);
-    if scratch.generation == 0 {
-        scratch.seen.fill(0);
-        scratch.generation = 1;
-    }
-    let generation = scratch.generation;
-    let seen = &mut scratch.seen;
-    let blocks = n.div_ceil(BLOCK_BEAMS);
-    scratch.block_max_m.clear();
-    scratch.block_max_m.resize(blocks, range_max_m.next_up());
-    scratch.block_dirty.clear();
-    scratch.block_dirty.resize(blocks, false);
-    let inc = pattern.angle_increment_rad;
-    let last = n as i32 - 1;
-    let mut buffer = DepthBuffer {
-        dirs: &pattern.dirs_in_sensor,
-        depth: ranges_m,
-        block_max: &mut scratch.block_max_m,
-        block_dirty: &mut scratch.block_dirty,
-        base_rad: (pattern.angle_min_rad + core::f32::consts::PI)
-            .rem_euclid(core::f32::consts::TAU)
-            - core::f32::consts::PI,
-        inv_inc: 1.0 / inc,
-        last,
-        last_beam_rad: last as Real * inc,
-    };
     let bin_radius_m = world.bin_half_diagonal_m() + DISC_PAD_M;
     let block_radius_m = world.block_half_diagonal_m() + DISC_PAD_M;
     let cell_radius_m = boxes.grid.cell_m() * core::f32::consts::FRAC_1_SQRT_2 + box_reach_m;
@@ -1265,7 +1416,10 @@ fn sweep_scan(
         loop {
             // Sweep the candidates first, so that the items are tested against them.
             if let Some(c) = pending[k].pop() {
-                stats.segments_swept += buffer.sweep(&c) as u64;
+                if buffer.sweep(&c) {
+                    stats.segments_swept += 1;
+                    swept.push(c.id);
+                }
                 continue;
             }
             let Some(it) = items[k].pop() else {
@@ -1285,7 +1439,10 @@ fn sweep_scan(
                         let b = &boxes.boxes[j as usize];
                         let dist_m =
                             (b.pose.translation() - origin).length() - b.half_extents_m.length();
-                        if Some(j as usize) != skip_box && dist_m <= range_reach {
+                        if Some(j as usize) != skip_box
+                            && box_seen[j as usize] != generation
+                            && dist_m <= range_reach
+                        {
                             let dist_m = (dist_m - DISC_PAD_M).max(0.0);
                             items[bucket_of(dist_m).max(k)].push(Item {
                                 dist_m,
@@ -1301,8 +1458,8 @@ fn sweep_scan(
                 let radius_m = b.half_extents_m.length() + DISC_PAD_M;
                 if buffer.disc_visible(center, radius_m, it.dist_m) {
                     stats.items_visible += 1;
-                    for s in facing_edges(b, origin) {
-                        if let Some(c) = frame.candidate(&s) {
+                    for s in facing_edges(&boxes.edges[id as usize], origin) {
+                        if let Some(c) = frame.candidate(s, id | BOX_KIND) {
                             stats.segments += 1;
                             pending[bucket_of(c.dist_m).max(k)].push(c);
                         }
@@ -1336,7 +1493,7 @@ fn sweep_scan(
                             continue;
                         }
                         *taken = generation;
-                        if let Some(c) = frame.candidate(&world.segments[s as usize]) {
+                        if let Some(c) = frame.candidate(&world.segments[s as usize], s) {
                             stats.segments += 1;
                             pending[bucket_of(c.dist_m).max(k)].push(c);
                         }
@@ -1344,6 +1501,10 @@ fn sweep_scan(
                 }
             }
         }
+    }
+    // What this scan swept is the next one's hint (and the old hint's buffer is reused).
+    if let Some(hint) = hint {
+        core::mem::swap(&mut hint.ids, swept);
     }
 }
 
@@ -1439,6 +1600,61 @@ mod tests {
         assert_eq!(fast_atan2(0.0, 0.0), 0.0);
     }
 
+    #[test]
+    fn branch_free_atan2_equals_the_branching_one_bit_for_bit() {
+        // The earlier form of `fast_atan2`, with branches: the masks must not change a bit.
+        fn branching(y: Real, x: Real) -> Real {
+            use core::f32::consts::{FRAC_PI_2, PI};
+            let (ax, ay) = (x.abs(), y.abs());
+            let (num, den) = if ay > ax { (ax, ay) } else { (ay, ax) };
+            if den == 0.0 {
+                return 0.0;
+            }
+            let z = num / den;
+            let z2 = z * z;
+            let mut r = z
+                * (0.999_977_26
+                    + z2 * (-0.332_623_47
+                        + z2 * (0.193_543_46
+                            + z2 * (-0.116_432_87 + z2 * (0.052_653_32 + z2 * -0.011_721_2)))));
+            if ay > ax {
+                r = FRAC_PI_2 - r;
+            }
+            if x < 0.0 {
+                r = PI - r;
+            }
+            if y < 0.0 { -r } else { r }
+        }
+        let mut rng = crate::rng::RngStream::from_seed(11);
+        let mut values: Vec<Real> = vec![0.0, -0.0, 1.0, -1.0, 1e-30, -1e-30, 30.0, -30.0];
+        values.extend((0..400).map(|_| rng.uniform_range(-40.0, 40.0) as Real));
+        for &y in &values {
+            for &x in &values {
+                assert_eq!(
+                    fast_atan2(y, x).to_bits(),
+                    branching(y, x).to_bits(),
+                    "atan2({y}, {x})"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn lane_maximum_equals_a_running_maximum() {
+        let mut rng = crate::rng::RngStream::from_seed(5);
+        for len in 0..70 {
+            let depths: Vec<Real> = (0..len)
+                .map(|_| rng.uniform_range(0.0, 30.0) as Real)
+                .collect();
+            let running = depths.iter().fold(0.0, |m: Real, &d| m.max(d));
+            assert_eq!(
+                max_depth(&depths).to_bits(),
+                running.to_bits(),
+                "{len} depths"
+            );
+        }
+    }
+
     /// The range of every beam by testing every segment exactly (no culling, no fast path),
     /// in the same sensor frame as `cast_scan`.
     fn brute_force_scan(
@@ -1478,7 +1694,7 @@ mod tests {
         boxes: &[BoxObstacle],
         half_m: f64,
         seed: u64,
-    ) -> ScanStats {
+    ) -> (ScanStats, ScanStats) {
         let world = StaticWorld::new(segs);
         let box_set = BoxSet::new(boxes.to_vec());
         let patterns = [
@@ -1491,7 +1707,15 @@ mod tests {
         ];
         let mut rng = crate::rng::RngStream::from_seed(seed);
         let mut scratch = ScanScratch::default();
+        let mut hinted_scratch: [ScanScratch; 3] = Default::default();
         let mut ranges = Vec::new();
+        let mut hinted = Vec::new();
+        let mut other_ranges = Vec::new();
+        // The hint a scan 30 cm and 0.1 rad away left (what a moving robot's next scan gets),
+        // one left by the previous case (from anywhere), and one of random indices, some out
+        // of range or the skipped box.
+        let mut near_hint = ScanHint::default();
+        let mut foreign_hint = ScanHint::default();
         for k in 0..120 {
             let pose = Pose2::new(
                 rng.uniform_range(-half_m, half_m) as Real,
@@ -1518,13 +1742,55 @@ mod tests {
                 skip_box: skip,
             };
             cast_scan(occluders, &pose, pattern, range, &mut scratch, &mut ranges);
+            let before = Pose2::new(pose.x - 0.3, pose.y + 0.1, pose.theta - 0.1);
+            let mut other = ScanScratch::default();
+            cast_scan_hinted(
+                occluders,
+                &before,
+                pattern,
+                range,
+                &mut other,
+                &mut near_hint,
+                &mut other_ranges,
+            );
+            let mut random_hint = ScanHint {
+                ids: (0..40)
+                    .map(|_| {
+                        let box_id = (rng.uniform() * (boxes.len() + 2) as f64) as u32;
+                        let wall_id = (rng.uniform() * (world.segments().len() + 5) as f64) as u32;
+                        if rng.uniform() < 0.3 {
+                            box_id | BOX_KIND
+                        } else {
+                            wall_id
+                        }
+                    })
+                    .collect(),
+            };
+            let mut hinted_cases = [
+                ("near", &mut near_hint),
+                ("foreign", &mut foreign_hint),
+                ("random", &mut random_hint),
+            ];
+            for ((what, hint), scratch) in hinted_cases.iter_mut().zip(&mut hinted_scratch) {
+                cast_scan_hinted(occluders, &pose, pattern, range, scratch, hint, &mut hinted);
+                assert_eq!(
+                    ranges.iter().map(|r| r.to_bits()).collect::<Vec<_>>(),
+                    hinted.iter().map(|r| r.to_bits()).collect::<Vec<_>>(),
+                    "case {k}: the {what} hint changed a range"
+                );
+            }
             let mut all = world.segments().to_vec();
             all.extend(
                 boxes
                     .iter()
                     .enumerate()
                     .filter(|(j, _)| Some(*j) != skip)
-                    .flat_map(|(_, b)| facing_edges(b, pose.translation())),
+                    .flat_map(|(_, b)| {
+                        let edges = rectangle_segments(&b.pose, b.half_extents_m);
+                        facing_edges(&edges, pose.translation())
+                            .copied()
+                            .collect::<Vec<_>>()
+                    }),
             );
             let reference = brute_force_scan(&all, &pose, pattern, range);
             for (i, (r, b)) in ranges.iter().zip(&reference).enumerate() {
@@ -1535,7 +1801,7 @@ mod tests {
                 );
             }
         }
-        scratch.stats
+        (scratch.stats, hinted_scratch[0].stats)
     }
 
     /// `count` robot-sized boxes at random poses in the square of half side `half_m`.
@@ -1565,6 +1831,41 @@ mod tests {
             segs.push(Segment::new(a, b));
         }
         assert_sweep_is_exact(segs, &random_boxes(20, 10.0, 12), 11.0, 13);
+    }
+
+    #[test]
+    fn a_hint_is_what_the_scan_swept() {
+        let world = square_room(5.0);
+        let pattern = BeamPattern::new(-PI, PI * 0.999, 360);
+        let (mut scratch, mut ranges, mut hint) =
+            (ScanScratch::default(), Vec::new(), ScanHint::default());
+        let occluders = Occluders::walls(&world);
+        cast_scan_hinted(
+            occluders,
+            &Pose2::IDENTITY,
+            &pattern,
+            30.0,
+            &mut scratch,
+            &mut hint,
+            &mut ranges,
+        );
+        // From the middle of a square room every wall is in view, and nothing else is there.
+        let mut ids = hint.ids.clone();
+        ids.sort_unstable();
+        assert_eq!(ids, [0, 1, 2, 3]);
+        assert_eq!(scratch.stats.segments_swept, 4);
+        // Swept first from the hint, each wall is taken once, not again from the index.
+        cast_scan_hinted(
+            occluders,
+            &Pose2::IDENTITY,
+            &pattern,
+            30.0,
+            &mut scratch,
+            &mut hint,
+            &mut ranges,
+        );
+        assert_eq!(scratch.stats.segments, 8);
+        assert_eq!(hint.len(), 4);
     }
 
     #[test]
@@ -1607,12 +1908,18 @@ mod tests {
             );
             segs.push(Segment::new(a, a + d));
         }
-        let stats = assert_sweep_is_exact(segs, &random_boxes(600, 58.0, 22), 58.0, 23);
+        let (stats, hinted) = assert_sweep_is_exact(segs, &random_boxes(600, 58.0, 22), 58.0, 23);
         // And the culling works: a good share of the blocks, bins, cells and boxes in range
         // is skipped whole (a third here, through the many doors), and most walls taken are
         // hidden.
         assert!(stats.items_visible * 4 < stats.items * 3, "{stats:?}");
         assert!(stats.segments_swept * 3 < stats.segments * 2, "{stats:?}");
+        // A hint from a nearby pose culls more: fewer blocks, bins and boxes are opened (at
+        // the price of sweeping the hinted walls that are no longer in view).
+        assert!(
+            hinted.items_visible < stats.items_visible,
+            "{hinted:?} vs {stats:?}"
+        );
     }
 
     #[test]

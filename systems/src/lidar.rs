@@ -4,38 +4,58 @@
 use bevy_ecs::prelude::*;
 use rayon::prelude::*;
 use rove_engine::components::{
-    Body, GroundTruthPose, Lidar, Robot, RobotRngs, SimClock, WorldGeometry,
+    Body, GroundTruthPose, Lidar, LidarHint, Robot, RobotRngs, SimClock, WorldGeometry,
 };
 use rove_engine::math::{Pose2, Real};
 use rove_engine::scan::LaserScan;
-use rove_engine::world::{BoxObstacle, BoxSet, Occluders, ScanScratch, cast_scan};
+use rove_engine::world::{BoxObstacle, BoxSet, Occluders, ScanHint, ScanScratch, cast_scan_hinted};
 
-/// Simulates one scan: exact ranges from the geometry, then noise from the robot's own stream.
-/// Ranges below `range_min_m` or beyond `range_max_m` become no-return (`INFINITY`).
+/// Reusable buffers of [`simulate_scan`], one per worker thread.
+#[derive(Default, Debug)]
+pub struct LidarScratch {
+    /// The ray casting's buffers.
+    pub cast: ScanScratch,
+    /// One standard normal sample per beam.
+    noise: Vec<Real>,
+}
+
+/// Simulates one scan: exact ranges from the geometry, then noise from the robot's own stream
+/// (one sample per beam, returns or not, so that the noise of a beam does not depend on which
+/// others returned). Ranges below `range_min_m` or beyond `range_max_m` become no-return
+/// (`INFINITY`). `hint` is what this LiDAR's previous scan swept (see [`ScanHint`]).
 pub fn simulate_scan(
     occluders: Occluders<'_>,
     pose: &Pose2,
     lidar: &Lidar,
     rng: &mut rove_engine::rng::RngStream,
-    scratch: &mut ScanScratch,
+    scratch: &mut LidarScratch,
+    hint: &mut ScanHint,
     scan: &mut LaserScan,
 ) {
-    cast_scan(
+    cast_scan_hinted(
         occluders,
         pose,
         &lidar.pattern,
         lidar.spec.range_max_m,
-        scratch,
+        &mut scratch.cast,
+        hint,
         &mut scan.ranges_m,
     );
-    let noise = lidar.spec.noise_std_m as f64;
-    let returns = scan.ranges_m.iter_mut().filter(|r| r.is_finite());
-    for (r, z) in returns.zip(rng.normals()) {
-        let noisy = *r + (z * noise) as Real;
-        *r = if noisy < lidar.spec.range_min_m || noisy >= lidar.spec.range_max_m {
-            Real::INFINITY
-        } else {
+    let noise = &mut scratch.noise;
+    noise.resize(scan.ranges_m.len(), 0.0);
+    rng.fill_normals_f32(noise);
+    let (std_m, min_m, max_m) = (
+        lidar.spec.noise_std_m,
+        lidar.spec.range_min_m,
+        lidar.spec.range_max_m,
+    );
+    // Branch-free, so that it vectorises: a no-return stays infinite (and fails `< max_m`).
+    for (r, z) in scan.ranges_m.iter_mut().zip(noise.iter()) {
+        let noisy = *r + z * std_m;
+        *r = if noisy >= min_m && noisy < max_m {
             noisy
+        } else {
+            Real::INFINITY
         };
     }
     scan.angle_min_rad = lidar.pattern.angle_min_rad;
@@ -68,6 +88,7 @@ pub fn cast_lidar_rays(
         &Body,
         &Lidar,
         &mut LaserScan,
+        &mut LidarHint,
         &mut RobotRngs,
     )>,
 ) {
@@ -82,7 +103,7 @@ pub fn cast_lidar_rays(
     let stamp = clock.time_secs();
     rows.par_iter_mut()
         .enumerate()
-        .for_each(|(i, (_, pose, _, lidar, scan, rngs))| {
+        .for_each(|(i, (_, pose, _, lidar, scan, hint, rngs))| {
             if !fires(lidar) {
                 return;
             }
@@ -92,7 +113,15 @@ pub fn cast_lidar_rays(
                     boxes: &footprints,
                     skip_box: Some(i),
                 };
-                simulate_scan(occluders, &pose.0, lidar, &mut rngs.lidar, scratch, scan)
+                simulate_scan(
+                    occluders,
+                    &pose.0,
+                    lidar,
+                    &mut rngs.lidar,
+                    scratch,
+                    &mut hint.0,
+                    scan,
+                )
             });
             scan.stamp_secs = stamp;
         });
@@ -101,7 +130,7 @@ pub fn cast_lidar_rays(
 thread_local! {
     /// Each worker thread's ray casting buffers, kept from scan to scan (rayon's
     /// `for_each_init` would make new ones for every split of the work).
-    static SCRATCH: std::cell::RefCell<ScanScratch> = std::cell::RefCell::default();
+    static SCRATCH: std::cell::RefCell<LidarScratch> = std::cell::RefCell::default();
 }
 
 #[cfg(test)]
@@ -148,7 +177,8 @@ mod tests {
             &Pose2::IDENTITY,
             &lidar,
             &mut rng,
-            &mut ScanScratch::default(),
+            &mut LidarScratch::default(),
+            &mut ScanHint::default(),
             &mut scan,
         );
         assert!(

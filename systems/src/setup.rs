@@ -113,6 +113,7 @@ pub fn spawn_robot(world: &mut World, spec: &RobotSpec) -> Entity {
         Body(spec.model),
         lidar.clone(),
         LaserScan::default(),
+        LidarHint::default(),
         Odometry {
             pose: start,
             noise: spec.odometry,

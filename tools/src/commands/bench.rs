@@ -9,7 +9,9 @@ use crate::scene_arg::EMBEDDED_OFFICE;
 use anyhow::Result;
 use bevy_ecs::prelude::*;
 use clap::Subcommand;
-use rove_engine::components::{Body, GroundTruthMap, GroundTruthPose, Lidar, Robot, WorldGeometry};
+use rove_engine::components::{
+    Body, GroundTruthMap, GroundTruthPose, Lidar, LidarHint, Robot, WorldGeometry,
+};
 use rove_engine::grid::Occupancy;
 use rove_engine::math::{Pose2, Real};
 use rove_engine::rng::RngStream;
@@ -17,7 +19,9 @@ use rove_engine::scene::{
     Behaviour, LidarSpec, LoadedScene, PoseSpec, RobotSpec, Scene, WallSpec, WorldSpec,
 };
 use rove_engine::sim::SimSystems;
-use rove_engine::world::{BeamPattern, Occluders, ScanScratch, ScanStats, cast_scan};
+use rove_engine::world::{
+    BeamPattern, Occluders, ScanHint, ScanScratch, ScanStats, cast_scan, cast_scan_hinted,
+};
 use rove_systems::control::{Wander, follow_waypoints, wander};
 use rove_systems::lidar::robot_footprints;
 use rove_systems::setup::{RunOptions, build_simulation};
@@ -302,10 +306,10 @@ fn measure_sim(
             ticks += batch;
         }
         let wall = started.elapsed().as_secs_f64();
-        let (scan_stats, cast_secs) = scan_stats(&mut run.sim.world);
         let cpu_percent = cpu_started
             .zip(thread_cpu_secs())
             .map(|(a, b)| cpu_secs_between(&a, &b) / wall * 100.0);
+        let (scan_stats, cast_secs) = scan_stats(&mut run.sim.world);
         let firing_ticks = (start_tick..start_tick + ticks)
             .filter(|t| t % period == 0)
             .count() as f64;
@@ -321,37 +325,53 @@ fn measure_sim(
     })
 }
 
+/// Passes of [`scan_stats`]; it keeps the fastest.
+const PASSES: usize = 5;
+
 /// Casts scans from every robot's pose as the LiDAR system does (without noise, on one
-/// thread), and returns the culling counts and the time of one scan, seconds.
+/// thread, each with the hint its robot's last scan left), and returns the culling counts of
+/// one pass and the time of one scan in the best of [`PASSES`] passes, seconds.
 fn scan_stats(world: &mut World) -> (ScanStats, f64) {
-    let mut query = world.query::<(&Robot, &GroundTruthPose, &Body, &Lidar)>();
+    let mut query = world.query::<(&Robot, &GroundTruthPose, &Body, &Lidar, &LidarHint)>();
     let mut rows: Vec<_> = query.iter(world).collect();
     rows.sort_by_key(|r| r.0.index);
     let footprints = robot_footprints(rows.iter().map(|r| (r.1, r.2)));
     let geometry = &world.resource::<WorldGeometry>().0;
     let (mut scratch, mut ranges) = (ScanScratch::default(), Vec::new());
+    let mut hint = ScanHint::default();
     let reps = (16384 / rows.len().max(1)).max(4);
-    let started = Instant::now();
-    for _ in 0..reps {
-        for (i, (_, pose, _, lidar)) in rows.iter().enumerate() {
-            let range_m = lidar.spec.range_max_m;
-            let occluders = Occluders {
-                walls: geometry,
-                boxes: &footprints,
-                skip_box: Some(i),
-            };
-            cast_scan(
-                occluders,
-                &pose.0,
-                &lidar.pattern,
-                range_m,
-                &mut scratch,
-                &mut ranges,
-            );
+    // The best of several passes: on a shared machine a single pass is easily stretched.
+    let mut best_secs = f64::INFINITY;
+    let mut stats = ScanStats::default();
+    for _ in 0..PASSES {
+        scratch.stats = ScanStats::default();
+        let started = Instant::now();
+        for _ in 0..reps {
+            for (i, (_, pose, _, lidar, last)) in rows.iter().enumerate() {
+                let range_m = lidar.spec.range_max_m;
+                let occluders = Occluders {
+                    walls: geometry,
+                    boxes: &footprints,
+                    skip_box: Some(i),
+                };
+                // (The robot's own hint, not the one this scan leaves: a copy of 20 to 30
+                // indices, which reuses the copy's buffer.)
+                hint.clone_from(&last.0);
+                cast_scan_hinted(
+                    occluders,
+                    &pose.0,
+                    &lidar.pattern,
+                    range_m,
+                    &mut scratch,
+                    &mut hint,
+                    &mut ranges,
+                );
+            }
         }
+        best_secs = best_secs.min(started.elapsed().as_secs_f64());
+        stats = scratch.stats;
     }
-    let cast_secs = started.elapsed().as_secs_f64() / scratch.stats.scans.max(1) as f64;
-    (scratch.stats, cast_secs)
+    (stats, best_secs / stats.scans.max(1) as f64)
 }
 
 /// The angular sweep against parry2d's ray cast on the walls of `loaded` (no robots), from
