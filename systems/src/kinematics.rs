@@ -9,7 +9,7 @@ use rove_engine::components::{
 use rove_engine::math::{Pose2, Real, Vec2};
 use rove_engine::scene::RobotModel;
 use rove_engine::spatial::PointGrid;
-use rove_engine::world::{StaticWorld, rectangles_overlap};
+use rove_engine::world::{Segment, StaticWorld, rectangles_overlap};
 
 /// Clamps a command to the model's speed limits and moves the current velocity towards it
 /// within the acceleration limits over `dt_secs`.
@@ -150,6 +150,35 @@ pub fn move_robots(world: &StaticWorld, movers: &[MoverState]) -> Vec<MoveResult
             (frac, target, alone)
         })
         .collect();
+    // Then a robot whose target stays clear of each neighbour wherever on its path (from its
+    // start to its own wall-limited target) that neighbour ends up is settled as well, in
+    // parallel: by the circumscribed circles, with a millimetre to spare for rounding, the
+    // one-by-one pass below would find its target clear whatever the others did.
+    let settled: Vec<bool> = wall_limited
+        .par_iter()
+        .with_min_len(32)
+        .enumerate()
+        .map(|(i, &(_, target, alone))| {
+            if alone {
+                return true;
+            }
+            let m = &movers[i];
+            let reach_m = m.half_extents_m.length();
+            let mut clear = true;
+            grid.for_each_near_unsorted(target.translation(), reach_of(m), |j| {
+                let j = j as usize;
+                if j != i && clear {
+                    let path = Segment::new(
+                        movers[j].pose.translation(),
+                        wall_limited[j].1.translation(),
+                    );
+                    let apart_m = reach_m + movers[j].half_extents_m.length() + 2e-3;
+                    clear = path.distance_to(target.translation()) > apart_m;
+                }
+            });
+            clear
+        })
+        .collect();
     let mut results: Vec<MoveResult> = wall_limited
         .iter()
         .map(|&(frac, pose, _)| MoveResult {
@@ -160,10 +189,10 @@ pub fn move_robots(world: &StaticWorld, movers: &[MoverState]) -> Vec<MoveResult
     let mut neighbours = Vec::new();
     let mut others: Vec<(Pose2, Vec2)> = Vec::new();
     for (i, m) in movers.iter().enumerate() {
-        let (frac, target, alone) = wall_limited[i];
-        if alone {
+        if settled[i] {
             continue;
         }
+        let (frac, target, _) = wall_limited[i];
         neighbours.clear();
         grid.for_each_near_unsorted(target.translation(), reach_of(m), |j| {
             if j as usize != i {
@@ -223,7 +252,7 @@ pub fn integrate_motion(
     let mut rows: Vec<_> = robots.iter_mut().collect();
     rows.sort_by_key(|r| r.0.index);
     let movers: Vec<MoverState> = rows
-        .iter()
+        .par_iter()
         .map(|(_, body, cmd, vel, pose, _)| {
             let velocity = limit_velocity(&body.0, **vel, **cmd, dt);
             MoverState {
@@ -235,26 +264,26 @@ pub fn integrate_motion(
         })
         .collect();
     let results = move_robots(&world.0, &movers);
-    for ((_, _, cmd, vel, pose, status), (mover, result)) in
-        rows.iter_mut().zip(movers.iter().zip(&results))
-    {
-        let moved = (result.pose.translation() - pose.0.translation()).length();
-        status.distance_m += moved as f64;
-        let wants_to_move = cmd.v_mps.abs() > 1e-6 || cmd.omega_rps.abs() > 1e-6;
-        if result.completed {
-            status.blocked = false;
-            status.blocked_ticks = 0;
-            **vel = mover.velocity;
-        } else {
-            if !status.blocked {
-                status.contacts += 1;
+    rows.par_iter_mut()
+        .zip(movers.par_iter().zip(&results))
+        .for_each(|((_, _, cmd, vel, pose, status), (mover, result))| {
+            let moved = (result.pose.translation() - pose.0.translation()).length();
+            status.distance_m += moved as f64;
+            let wants_to_move = cmd.v_mps.abs() > 1e-6 || cmd.omega_rps.abs() > 1e-6;
+            if result.completed {
+                status.blocked = false;
+                status.blocked_ticks = 0;
+                **vel = mover.velocity;
+            } else {
+                if !status.blocked {
+                    status.contacts += 1;
+                }
+                status.blocked = wants_to_move;
+                status.blocked_ticks += 1;
+                **vel = BodyVelocity::default();
             }
-            status.blocked = wants_to_move;
-            status.blocked_ticks += 1;
-            **vel = BodyVelocity::default();
-        }
-        pose.0 = result.pose;
-    }
+            pose.0 = result.pose;
+        });
 }
 
 #[cfg(test)]
@@ -340,7 +369,7 @@ mod tests {
         assert!(r[1].pose.y > -1.5, "b moved part of the way: {r:?}");
     }
 
-    /// The robot-robot pass without the parallel shortcut for lone robots: every robot in
+    /// The robot-robot pass without the parallel shortcuts (lone and clear robots): every robot in
     /// index order against every other (brute force), after the same wall pass.
     fn move_robots_one_by_one(world: &StaticWorld, movers: &[MoverState]) -> Vec<MoveResult> {
         let mut results: Vec<MoveResult> = Vec::new();
@@ -377,7 +406,7 @@ mod tests {
     }
 
     #[test]
-    fn lone_robots_settled_in_parallel_move_as_one_by_one() {
+    fn robots_settled_in_parallel_move_as_one_by_one() {
         // A crowd in a walled room: some robots pushing into each other, most alone.
         let c = [(-12.0, -12.0), (12.0, -12.0), (12.0, 12.0), (-12.0, 12.0)];
         let world = StaticWorld::new(
