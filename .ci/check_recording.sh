@@ -15,9 +15,10 @@ PY="$VENV/bin/python"
 RERUN="$VENV/bin/rerun"
 "$RERUN" analytics disable >/dev/null 2>&1 || true
 if [ -z "${ROVE:-}" ]; then
-    # The dev profile (deps at opt-level 2) is what `cargo test` already built: no second
-    # build of rerun in release mode inside CI's time budget.
-    cargo build -p rove_tools --bin rove
+    # The binary `cargo test --workspace` already built (dev profile, deps at opt-level 2):
+    # `cargo build -p rove_tools` would resolve the dependencies' features apart from the
+    # tests' and build rerun a second time inside CI's time budget.
+    cargo test --workspace --no-run --quiet
     ROVE="$CARGO_TARGET_DIR/debug/rove"
 fi
 WORK="$(mktemp -d)"

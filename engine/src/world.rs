@@ -1840,30 +1840,26 @@ mod tests {
         let (mut scratch, mut ranges, mut hint) =
             (ScanScratch::default(), Vec::new(), ScanHint::default());
         let occluders = Occluders::walls(&world);
-        cast_scan_hinted(
-            occluders,
-            &Pose2::IDENTITY,
-            &pattern,
-            30.0,
-            &mut scratch,
-            &mut hint,
-            &mut ranges,
-        );
+        let mut cast = |scratch: &mut ScanScratch, hint: &mut ScanHint| {
+            let origin = Pose2::IDENTITY;
+            cast_scan_hinted(
+                occluders,
+                &origin,
+                &pattern,
+                30.0,
+                scratch,
+                hint,
+                &mut ranges,
+            );
+        };
+        cast(&mut scratch, &mut hint);
         // From the middle of a square room every wall is in view, and nothing else is there.
         let mut ids = hint.ids.clone();
         ids.sort_unstable();
         assert_eq!(ids, [0, 1, 2, 3]);
         assert_eq!(scratch.stats.segments_swept, 4);
         // Swept first from the hint, each wall is taken once, not again from the index.
-        cast_scan_hinted(
-            occluders,
-            &Pose2::IDENTITY,
-            &pattern,
-            30.0,
-            &mut scratch,
-            &mut hint,
-            &mut ranges,
-        );
+        cast(&mut scratch, &mut hint);
         assert_eq!(scratch.stats.segments, 8);
         assert_eq!(hint.len(), 4);
     }
