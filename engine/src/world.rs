@@ -1161,7 +1161,7 @@ pub fn cast_scan(
     scratch: &mut ScanScratch,
     ranges_m: &mut Vec<Real>,
 ) {
-    cast(
+    cast_scan_hinted(
         occluders,
         world_from_sensor,
         pattern,
@@ -1174,28 +1174,9 @@ pub fn cast_scan(
 
 /// [`cast_scan`] for a sensor that scans again and again: it sweeps what `hint` holds (from
 /// this sensor's previous scan) first, and leaves in it what this scan swept. The ranges are
-/// the same as [`cast_scan`]'s, bit for bit; a scan from near the previous pose is faster.
+/// the same as [`cast_scan`]'s (and without a hint it is [`cast_scan`]), bit for bit; a scan
+/// from near the previous pose is faster.
 pub fn cast_scan_hinted(
-    occluders: Occluders<'_>,
-    world_from_sensor: &Pose2,
-    pattern: &BeamPattern,
-    range_max_m: Real,
-    scratch: &mut ScanScratch,
-    hint: &mut ScanHint,
-    ranges_m: &mut Vec<Real>,
-) {
-    cast(
-        occluders,
-        world_from_sensor,
-        pattern,
-        range_max_m,
-        scratch,
-        Some(hint),
-        ranges_m,
-    );
-}
-
-fn cast(
     occluders: Occluders<'_>,
     world_from_sensor: &Pose2,
     pattern: &BeamPattern,
@@ -1750,7 +1731,7 @@ mod tests {
                 pattern,
                 range,
                 &mut other,
-                &mut near_hint,
+                Some(&mut near_hint),
                 &mut other_ranges,
             );
             let mut random_hint = ScanHint {
@@ -1772,7 +1753,15 @@ mod tests {
                 ("random", &mut random_hint),
             ];
             for ((what, hint), scratch) in hinted_cases.iter_mut().zip(&mut hinted_scratch) {
-                cast_scan_hinted(occluders, &pose, pattern, range, scratch, hint, &mut hinted);
+                cast_scan_hinted(
+                    occluders,
+                    &pose,
+                    pattern,
+                    range,
+                    scratch,
+                    Some(hint),
+                    &mut hinted,
+                );
                 assert_eq!(
                     ranges.iter().map(|r| r.to_bits()).collect::<Vec<_>>(),
                     hinted.iter().map(|r| r.to_bits()).collect::<Vec<_>>(),
@@ -1848,7 +1837,7 @@ mod tests {
                 &pattern,
                 30.0,
                 scratch,
-                hint,
+                Some(hint),
                 &mut ranges,
             );
         };

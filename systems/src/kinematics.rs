@@ -133,35 +133,23 @@ pub fn move_robots(world: &StaticWorld, movers: &[MoverState]) -> Vec<MoveResult
         .map(|m| m.half_extents_m.length())
         .fold(0.0, Real::max);
     let reach_of = |m: &MoverState| m.half_extents_m.length() + max_reach + 0.5;
-    // First each robot against the walls alone. A robot with no other robot near its target
-    // then needs nothing from the others: its result is the same whatever order the others
-    // move in, so it is settled here, in parallel. The rest move one by one below, in index
-    // order, each seeing the robots before it where they ended up.
-    let wall_limited: Vec<(Real, Pose2, bool)> = movers
+    // First each robot against the walls alone, in parallel.
+    let wall_limited: Vec<(Real, Pose2)> = movers
         .par_iter()
         .with_min_len(32)
-        .enumerate()
-        .map(|(i, m)| {
-            let (frac, target) = wall_limited_move(world, m);
-            let mut alone = true;
-            grid.for_each_near_unsorted(target.translation(), reach_of(m), |j| {
-                alone &= j as usize == i;
-            });
-            (frac, target, alone)
-        })
+        .map(|m| wall_limited_move(world, m))
         .collect();
-    // Then a robot whose target stays clear of each neighbour wherever on its path (from its
-    // start to its own wall-limited target) that neighbour ends up is settled as well, in
-    // parallel: by the circumscribed circles, with a millimetre to spare for rounding, the
-    // one-by-one pass below would find its target clear whatever the others did.
+    // A robot whose target stays clear of each neighbour wherever on its path (from its start
+    // to its own wall-limited target) that neighbour ends up needs nothing from the others:
+    // its result is the same whatever order they move in, so it is settled here, in parallel
+    // (by the circumscribed circles, with a millimetre to spare for rounding; a robot with no
+    // neighbour at all is settled too). The rest move one by one below, in index order, each
+    // seeing the robots before it where they ended up.
     let settled: Vec<bool> = wall_limited
         .par_iter()
         .with_min_len(32)
         .enumerate()
-        .map(|(i, &(_, target, alone))| {
-            if alone {
-                return true;
-            }
+        .map(|(i, &(_, target))| {
             let m = &movers[i];
             let reach_m = m.half_extents_m.length();
             let mut clear = true;
@@ -181,7 +169,7 @@ pub fn move_robots(world: &StaticWorld, movers: &[MoverState]) -> Vec<MoveResult
         .collect();
     let mut results: Vec<MoveResult> = wall_limited
         .iter()
-        .map(|&(frac, pose, _)| MoveResult {
+        .map(|&(frac, pose)| MoveResult {
             pose,
             completed: frac >= 1.0,
         })
@@ -192,7 +180,7 @@ pub fn move_robots(world: &StaticWorld, movers: &[MoverState]) -> Vec<MoveResult
         if settled[i] {
             continue;
         }
-        let (frac, target, _) = wall_limited[i];
+        let (frac, target) = wall_limited[i];
         neighbours.clear();
         grid.for_each_near_unsorted(target.translation(), reach_of(m), |j| {
             if j as usize != i {

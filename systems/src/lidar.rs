@@ -38,7 +38,7 @@ pub fn simulate_scan(
         &lidar.pattern,
         lidar.spec.range_max_m,
         &mut scratch.cast,
-        hint,
+        Some(hint),
         &mut scan.ranges_m,
     );
     let noise = &mut scratch.noise;

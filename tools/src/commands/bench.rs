@@ -363,7 +363,7 @@ fn scan_stats(world: &mut World) -> (ScanStats, f64) {
                     &lidar.pattern,
                     range_m,
                     &mut scratch,
-                    &mut hint,
+                    Some(&mut hint),
                     &mut ranges,
                 );
             }
