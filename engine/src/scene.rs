@@ -510,6 +510,19 @@ pub struct LoadedScene {
     pub text: String,
 }
 
+/// The name `--robots N` gives the extra robot at `index` (the scene's robots come first;
+/// a name a scene robot already has gets a `_` appended).
+pub fn extra_robot_name(index: usize) -> String {
+    format!("robot{index}")
+}
+
+/// The index of the extra robot `--robots N` would name `name`, for a scene of `scene_robots`
+/// robots (`None` for any other name).
+fn extra_robot_index(name: &str, scene_robots: usize) -> Option<usize> {
+    let k: usize = name.strip_prefix("robot")?.parse().ok()?;
+    (k >= scene_robots && extra_robot_name(k) == name).then_some(k)
+}
+
 /// The 1-based line of the first occurrence of `needle` in `text`.
 pub fn line_of(text: &str, needle: &str) -> Option<usize> {
     text.find(needle)
@@ -778,15 +791,18 @@ impl LoadedScene {
                 }
             }
         }
+        // (A robot `--robots N` adds, such as "robot5", is checked when the run is built: see
+        // `check_event_robots`.)
         let known_robot = |i: usize, name: &str| -> Result<(), SceneError> {
-            if robots.contains(&name) {
+            if robots.contains(&name) || extra_robot_index(name, s.robots.len()).is_some() {
                 Ok(())
             } else {
                 Err(self.invalid_event(
                     i,
                     format!(
-                        "no robot named \"{name}\" (robots: {}); fix the name",
-                        robots.join(", ")
+                        "no robot named \"{name}\" (robots: {}, or robot{} and on with --robots); fix the name",
+                        robots.join(", "),
+                        s.robots.len()
                     ),
                 ))
             }
@@ -895,6 +911,67 @@ impl LoadedScene {
                     _ => {}
                 }
             }
+        }
+        Ok(())
+    }
+
+    /// The robots the events name, as (event index, robot name), in event order.
+    fn event_robot_references(&self) -> Vec<(usize, &str)> {
+        let mut out = Vec::new();
+        for (i, e) in self.scene.events.iter().enumerate() {
+            if let TriggerSpec::Reached { robot, .. } | TriggerSpec::Blocked { robot, .. } = &e.when
+            {
+                out.push((i, robot.as_str()));
+            }
+            for a in &e.then {
+                match a {
+                    ActionSpec::Remove(robot)
+                    | ActionSpec::Goal { robot, .. }
+                    | ActionSpec::Waypoints { robot, .. }
+                    | ActionSpec::SetMaxSpeed { robot, .. } => out.push((i, robot.as_str())),
+                    _ => {}
+                }
+            }
+        }
+        out
+    }
+
+    /// The fewest robots a run needs for every robot the events name: the scene's, or more
+    /// when an event names one that only `--robots N` adds (robot5 needs 6).
+    pub fn robots_events_need(&self) -> usize {
+        let scene_robots = self.scene.robots.len();
+        self.event_robot_references()
+            .into_iter()
+            .filter_map(|(_, name)| extra_robot_index(name, scene_robots))
+            .map(|k| k + 1)
+            .fold(scene_robots, usize::max)
+    }
+
+    /// Checks that every robot the events name is in a run with the robots `run_robots` (the
+    /// scene's, less those `--robots N` left out, plus those it added) or spawned by an event:
+    /// a scene may name a robot that only `--robots N` adds, such as "robot5", and a run with
+    /// too few robots for it is refused before it starts, naming the event and the fix.
+    pub fn check_event_robots(&self, run_robots: &[&str]) -> Result<(), SceneError> {
+        let spawned = self.scene.events.iter().flat_map(|e| &e.then).filter_map(|a| match a {
+            ActionSpec::Spawn(spec) => Some(spec.name.as_str()),
+            _ => None,
+        });
+        let known: Vec<&str> = run_robots.iter().copied().chain(spawned).collect();
+        for (i, name) in self.event_robot_references() {
+            if known.contains(&name) {
+                continue;
+            }
+            let needs = match extra_robot_index(name, self.scene.robots.len()) {
+                Some(k) => format!("run it with --robots {} or more", k + 1),
+                None => "run it with more robots (--robots) or fix the name".into(),
+            };
+            return Err(self.invalid_event(
+                i,
+                format!(
+                    "names robot \"{name}\", which this run of {} robots does not have; {needs}",
+                    run_robots.len()
+                ),
+            ));
         }
         Ok(())
     }

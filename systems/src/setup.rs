@@ -360,7 +360,7 @@ pub fn build_simulation(loaded: &LoadedScene, options: &RunOptions) -> Result<Si
         let first_new = robots.len();
         for (k, pose) in poses.into_iter().enumerate() {
             let mut spec = template.clone();
-            spec.name = format!("robot{}", first_new + k);
+            spec.name = rove_engine::scene::extra_robot_name(first_new + k);
             while robots.iter().any(|r| r.name == spec.name) {
                 spec.name.push('_');
             }
@@ -375,6 +375,8 @@ pub fn build_simulation(loaded: &LoadedScene, options: &RunOptions) -> Result<Si
     } else if let Some(n) = options.robots {
         robots.truncate(n.max(1));
     }
+    let names: Vec<&str> = robots.iter().map(|r| r.name.as_str()).collect();
+    loaded.check_event_robots(&names)?;
     let mut sim = Simulation::new(scene.dt_secs);
     sim.world.insert_resource(WorldGeometry(built.world));
     sim.world.insert_resource(GroundTruthMap {

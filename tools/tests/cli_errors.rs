@@ -254,3 +254,48 @@ fn an_endless_script_loop_fails_the_run_naming_the_line() {
     let metrics = std::fs::read_to_string(dir.path().join("out/metrics.json")).expect("metrics");
     assert!(metrics.contains("script error"), "{metrics}");
 }
+
+#[test]
+fn an_event_may_name_a_robot_that_only_robots_n_adds() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let text = with_timeline(
+        "    events: [\n        Event(when: At(0.1), then: [Goal(robot: \"robot2\", x: 1, y: 1)]),\n    ],\n",
+    );
+    let path = write_scene(dir.path(), "team.ron", &text);
+    let check = rove()
+        .args(["scene", "check"])
+        .arg(&path)
+        .output()
+        .expect("rove runs");
+    assert!(
+        check.status.success(),
+        "robot2 exists with --robots 3: {}",
+        String::from_utf8_lossy(&check.stderr)
+    );
+    let run = |robots: &str| {
+        rove()
+            .args(["run", "--quiet", "--no-record", "--duration", "0.2", "--robots", robots])
+            .arg("--out")
+            .arg(dir.path().join(format!("out{robots}")))
+            .arg(&path)
+            .output()
+            .expect("rove runs")
+    };
+    let ok = run("3");
+    assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+    let short = run("2");
+    let stderr = String::from_utf8_lossy(&short.stderr);
+    assert!(!short.status.success(), "two robots have no robot2: {stderr}");
+    assert_eq!(stderr.trim().lines().count(), 1, "one line: {stderr}");
+    assert!(
+        stderr.contains("team.ron:7:") && stderr.contains("--robots 3 or more"),
+        "names the event's line and the fix: {stderr}"
+    );
+    assert!(
+        !dir.path().join("out2/metrics.json").exists(),
+        "a refused run writes nothing"
+    );
+    // Any other unknown name is still refused by the check.
+    let err = check_fails(&text.replace("robot2", "robo2"));
+    assert!(err.contains("no robot named \"robo2\""), "{err}");
+}

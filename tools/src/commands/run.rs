@@ -182,9 +182,11 @@ pub fn execute_run(
     })
 }
 
-/// The recording id of a run: the same scene and seed give the same id (and recording).
-pub fn recording_id(scene_name: &str, seed: u64) -> String {
-    format!("rove-{scene_name}-seed{seed}")
+/// The recording id of a run: the same scene, robot count and seed give the same id (and
+/// recording); runs of one scene and seed with different robot counts (as a sweep makes) get
+/// different ids, so that a viewer holding both keeps them apart.
+pub fn recording_id(scene_name: &str, robots: usize, seed: u64) -> String {
+    format!("rove-{scene_name}-{robots}robots-seed{seed}")
 }
 
 /// Frames that may wait for each recorder's thread (1.6 s of simulated time at 40 Hz). A tick
@@ -197,7 +199,7 @@ pub const RECORD_QUEUE_FRAMES: usize = 64;
 /// Adds the MCAP and Rerun recorders (`run.mcap`, `run.rrd` in `out`) to a run, each on a thread
 /// of its own (a [`ThreadedSink`]), so that writing overlaps the simulation.
 pub fn start_recording(run: &mut SimRun, scene_name: &str, out: &Path) -> Result<()> {
-    let id = recording_id(scene_name, run.seed);
+    let id = recording_id(scene_name, run.robots.len(), run.seed);
     let mut metadata = BTreeMap::from([
         ("scene".to_string(), scene_name.to_string()),
         ("seed".to_string(), run.seed.to_string()),
@@ -561,4 +563,25 @@ fn slam_error_metrics(run: &SimRun) -> serde_json::Value {
         "heading_rmse_deg": head.sqrt().to_degrees(),
         "odometry_position_rmse_m": odom.sqrt(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn recording_ids_tell_robot_counts_and_seeds_apart() {
+        let ids = [
+            recording_id("office", 1, 1),
+            recording_id("office", 4, 1),
+            recording_id("office", 1, 2),
+            recording_id("office_team", 1, 1),
+        ];
+        for (i, a) in ids.iter().enumerate() {
+            for b in &ids[i + 1..] {
+                assert_ne!(a, b);
+            }
+        }
+        assert_eq!(recording_id("office", 4, 1), recording_id("office", 4, 1));
+    }
 }

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 /// Scene subcommands.
 #[derive(Subcommand)]
 pub enum SceneCommand {
-    /// Parse a scene, build its world, check every robot's start and compile its scripts; exit non-zero on the first problem.
+    /// Parse a scene, build its world, check every robot's start (with as many robots as its events name) and compile its scripts; exit non-zero on the first problem.
     Check {
         /// Scene files.
         #[arg(required = true)]
@@ -23,7 +23,14 @@ pub fn run(cmd: SceneCommand) -> Result<()> {
         SceneCommand::Check { files } => {
             for file in files {
                 let loaded = load_scene(Some(&file))?;
-                let run = build_simulation(&loaded, &RunOptions::default())?;
+                // With as many robots as the events name (a scene may name one that only
+                // `--robots N` adds), so that their start poses are checked too.
+                let needed = loaded.robots_events_need();
+                let options = RunOptions {
+                    robots: (needed > loaded.scene.robots.len()).then_some(needed),
+                    ..Default::default()
+                };
+                let run = build_simulation(&loaded, &options)?;
                 let world = run
                     .sim
                     .world
