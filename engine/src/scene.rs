@@ -952,10 +952,15 @@ impl LoadedScene {
     /// a scene may name a robot that only `--robots N` adds, such as "robot5", and a run with
     /// too few robots for it is refused before it starts, naming the event and the fix.
     pub fn check_event_robots(&self, run_robots: &[&str]) -> Result<(), SceneError> {
-        let spawned = self.scene.events.iter().flat_map(|e| &e.then).filter_map(|a| match a {
-            ActionSpec::Spawn(spec) => Some(spec.name.as_str()),
-            _ => None,
-        });
+        let spawned = self
+            .scene
+            .events
+            .iter()
+            .flat_map(|e| &e.then)
+            .filter_map(|a| match a {
+                ActionSpec::Spawn(spec) => Some(spec.name.as_str()),
+                _ => None,
+            });
         let known: Vec<&str> = run_robots.iter().copied().chain(spawned).collect();
         for (i, name) in self.event_robot_references() {
             if known.contains(&name) {

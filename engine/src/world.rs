@@ -342,6 +342,28 @@ impl StaticWorld {
         }
     }
 
+    /// Calls `visit(bin)` for each bin holding walls whose square comes within `radius_m` of
+    /// `center`.
+    fn for_each_bin_near(&self, center: Vec2, radius_m: Real, mut visit: impl FnMut(u32)) {
+        let Some((x0, y0, x1, y1)) = self.bins_around(center, radius_m) else {
+            return;
+        };
+        let radius2 = radius_m * radius_m;
+        for by in y0..=y1 {
+            for bx in x0..=x1 {
+                let b = by * self.bins_w + bx;
+                if self.bin_start[b] == self.bin_start[b + 1] {
+                    continue;
+                }
+                let bin_center = self.bins_origin
+                    + (Vec2::new(bx as Real, by as Real) + Vec2::splat(0.5)) * BIN_M;
+                if square_distance2(bin_center, 0.5 * BIN_M, center) <= radius2 {
+                    visit(b as u32);
+                }
+            }
+        }
+    }
+
     /// True when the square of half side `radius_m` around `center` covers every bin.
     fn covers_all_bins(&self, center: Vec2, radius_m: Real) -> bool {
         self.bins_around(center, radius_m)
@@ -578,7 +600,10 @@ pub struct BeamPattern {
     /// Angle between beams, radians.
     pub angle_increment_rad: Real,
     /// Unit direction of each beam in the sensor frame.
-    pub dirs_in_sensor: Vec<Vec2>,
+    dirs_in_sensor: Vec<Vec2>,
+    /// The same directions' x and y components apart, for the sweep's vectorised beam loop.
+    dir_x: Vec<Real>,
+    dir_y: Vec<Real>,
 }
 
 impl BeamPattern {
@@ -589,7 +614,7 @@ impl BeamPattern {
         } else {
             0.0
         };
-        let dirs = (0..beams)
+        let dirs: Vec<Vec2> = (0..beams)
             .map(|i| {
                 let a = angle_min_rad as f64 + inc as f64 * i as f64;
                 Vec2::new(a.cos() as Real, a.sin() as Real)
@@ -598,8 +623,15 @@ impl BeamPattern {
         Self {
             angle_min_rad,
             angle_increment_rad: inc,
+            dir_x: dirs.iter().map(|d| d.x).collect(),
+            dir_y: dirs.iter().map(|d| d.y).collect(),
             dirs_in_sensor: dirs,
         }
+    }
+
+    /// Unit direction of each beam in the sensor frame.
+    pub fn dirs_in_sensor(&self) -> &[Vec2] {
+        &self.dirs_in_sensor
     }
 
     /// Number of beams.
@@ -1000,6 +1032,8 @@ fn max_depth(depths: &[Real]) -> Real {
 /// The depth buffer of one scan with its per-block bounds, and the beam geometry.
 struct DepthBuffer<'a> {
     dirs: &'a [Vec2],
+    dir_x: &'a [Real],
+    dir_y: &'a [Real],
     depth: &'a mut [Real],
     block_max: &'a mut [Real],
     block_dirty: &'a mut [bool],
@@ -1030,10 +1064,9 @@ impl DepthBuffer<'_> {
             .any(|b| self.block_max[b] > dist_m && self.block_bound(b) > dist_m)
     }
 
-    /// The beams within the angles `from_rad ..= from_rad + span_rad` (sensor frame; `from_rad`
-    /// in `[-2 TAU, 2 TAU)`, `span_rad` in `[0, PI)`), widened by [`END_MARGIN_RAD`].
+    /// `from_rad` (in `[-2 TAU, 2 TAU)`) from the first beam, wrapped into `[0, TAU)`.
     #[inline(always)]
-    fn runs(&self, from_rad: Real, span_rad: Real) -> Runs {
+    fn wrap_start(&self, from_rad: Real) -> Real {
         use core::f32::consts::TAU;
         let mut start_rad = from_rad - self.base_rad;
         if start_rad < 0.0 {
@@ -1045,6 +1078,15 @@ impl DepthBuffer<'_> {
         if start_rad >= TAU {
             start_rad -= TAU;
         }
+        start_rad
+    }
+
+    /// The beams within the angles `from_rad ..= from_rad + span_rad` (sensor frame; `from_rad`
+    /// in `[-2 TAU, 2 TAU)`, `span_rad` in `[0, PI)`), widened by [`END_MARGIN_RAD`].
+    #[inline(always)]
+    fn runs(&self, from_rad: Real, span_rad: Real) -> Runs {
+        use core::f32::consts::TAU;
+        let start_rad = self.wrap_start(from_rad);
         let mut runs = [(0usize, 0usize, 0usize, 0usize); 3];
         let mut run_count = 0;
         for shift in [-TAU, 0.0, TAU] {
@@ -1076,15 +1118,35 @@ impl DepthBuffer<'_> {
         (runs, run_count)
     }
 
-    /// True when some beam of `runs` is deeper than `dist_m` (less the culling slack).
+    /// True when a block of the beams within the angles `from_rad ..= from_rad + span_rad`
+    /// (widened by [`END_MARGIN_RAD`], and with the copies of the span a turn away, exactly as
+    /// [`DepthBuffer::runs`] takes them) holds a beam deeper than `dist_m` (less the culling
+    /// slack). The occlusion test, by block indices alone: most of what it is asked about is
+    /// culled, and needs no beam runs.
     #[inline(always)]
-    fn any_deeper(&mut self, runs: &Runs, dist_m: Real) -> bool {
+    fn span_deeper(&mut self, from_rad: Real, span_rad: Real, dist_m: Real) -> bool {
+        use core::f32::consts::TAU;
+        let start_rad = self.wrap_start(from_rad);
         let cull_below_m = dist_m * (1.0 - CULL_SLACK);
-        for &(i0, _, _, i1) in &runs.0[..runs.1] {
-            for b in i0 / BLOCK_BEAMS..(i1 - 1) / BLOCK_BEAMS + 1 {
-                if self.block_bound(b) > cull_below_m {
-                    return true;
-                }
+        self.blocks_deeper(start_rad, span_rad, cull_below_m)
+            || (start_rad + span_rad + END_MARGIN_RAD >= TAU
+                && self.blocks_deeper(start_rad - TAU, span_rad, cull_below_m))
+            || (start_rad + TAU - END_MARGIN_RAD <= self.last_beam_rad
+                && self.blocks_deeper(start_rad + TAU, span_rad, cull_below_m))
+    }
+
+    /// True when a block of the beams within `lo_rad ..= lo_rad + span_rad` from the first
+    /// beam (widened by [`END_MARGIN_RAD`]) holds a beam deeper than `cull_below_m`.
+    #[inline(always)]
+    fn blocks_deeper(&mut self, lo_rad: Real, span_rad: Real, cull_below_m: Real) -> bool {
+        let i0 = ceil_i32((lo_rad - END_MARGIN_RAD) * self.inv_inc).max(0);
+        let i1 = floor_i32((lo_rad + span_rad + END_MARGIN_RAD) * self.inv_inc).min(self.last);
+        if i0 > i1 {
+            return false;
+        }
+        for b in i0 as usize / BLOCK_BEAMS..=i1 as usize / BLOCK_BEAMS {
+            if self.block_bound(b) > cull_below_m {
+                return true;
             }
         }
         false
@@ -1105,8 +1167,11 @@ impl DepthBuffer<'_> {
         if half_rad.is_nan() || half_rad >= 1.5 {
             return true;
         }
-        let runs = self.runs(fast_atan2(center.y, center.x) - half_rad, 2.0 * half_rad);
-        self.any_deeper(&runs, dist_m)
+        self.span_deeper(
+            fast_atan2(center.y, center.x) - half_rad,
+            2.0 * half_rad,
+            dist_m,
+        )
     }
 
     /// Lowers the depth of every beam that meets the candidate segment closer; false when the
@@ -1122,11 +1187,11 @@ impl DepthBuffer<'_> {
         if span_rad < 0.0 {
             span_rad += core::f32::consts::TAU;
         }
-        let runs = self.runs(ang_a, span_rad);
         // Occlusion culling: skip when every beam of the span is already closer.
-        if !self.any_deeper(&runs, c.dist_m) {
+        if !self.span_deeper(ang_a, span_rad, c.dist_m) {
             return false;
         }
+        let runs = self.runs(ang_a, span_rad);
         let e = c.rb - c.ra;
         let num = c.ra.perp_dot(e);
         for &(i0, j0, j1, i1) in &runs.0[..runs.1] {
@@ -1135,8 +1200,14 @@ impl DepthBuffer<'_> {
             }
             // Strictly inside the span: every beam meets the segment, only the range decides
             // (a loop the compiler vectorises).
-            for (d, r) in self.dirs[j0..j1].iter().zip(&mut self.depth[j0..j1]) {
-                let t = num / d.perp_dot(e);
+            // (Directions by component, so that the loop loads whole lanes; the same
+            // arithmetic as `d.perp_dot(e)`.)
+            let beams = self.dir_x[j0..j1]
+                .iter()
+                .zip(&self.dir_y[j0..j1])
+                .zip(&mut self.depth[j0..j1]);
+            for ((dx, dy), r) in beams {
+                let t = num / (dx * e.y - dy * e.x);
                 *r = if t > 0.0 && t < *r { t } else { *r };
             }
             self.block_dirty[i0 / BLOCK_BEAMS..=(i1 - 1) / BLOCK_BEAMS].fill(true);
@@ -1291,6 +1362,8 @@ fn sweep_scan(
     let last = n as i32 - 1;
     let mut buffer = DepthBuffer {
         dirs: &pattern.dirs_in_sensor,
+        dir_x: &pattern.dir_x,
+        dir_y: &pattern.dir_y,
         depth: ranges_m,
         block_max: &mut scratch.block_max_m,
         block_dirty: &mut scratch.block_dirty,
@@ -1331,14 +1404,31 @@ fn sweep_scan(
     }
     // Within a short range, or where the range covers the whole index, the walls are few
     // enough to take one by one: culling bins would cost more than it saves.
-    let direct = range_max_m <= DIRECT_RANGE_M || world.covers_all_bins(origin, range_max_m);
-    if direct {
-        world.for_each_segment_near(origin, range_max_m, |i, s| {
-            if seen[i as usize] != generation
-                && let Some(c) = frame.candidate(s, i)
+    let covers_all = world.covers_all_bins(origin, range_max_m);
+    let direct = range_max_m <= DIRECT_RANGE_M || covers_all;
+    if covers_all {
+        for (i, s) in world.segments.iter().enumerate() {
+            if seen[i] != generation
+                && let Some(c) = frame.candidate(s, i as u32)
             {
                 stats.segments += 1;
                 pending[bucket_of(c.dist_m)].push(c);
+            }
+        }
+    } else if direct {
+        // The walls of the bins within range (each once, by `seen`; those the hint took are
+        // seen already).
+        world.for_each_bin_near(origin, range_max_m, |bin| {
+            for &i in world.bin_segments(bin) {
+                let taken = &mut seen[i as usize];
+                if *taken == generation {
+                    continue;
+                }
+                *taken = generation;
+                if let Some(c) = frame.candidate(&world.segments[i as usize], i) {
+                    stats.segments += 1;
+                    pending[bucket_of(c.dist_m)].push(c);
+                }
             }
         });
     } else {
@@ -1550,7 +1640,7 @@ mod tests {
                 &mut ranges,
             );
             for (i, r) in ranges.iter().enumerate() {
-                let dir = pose.rotate_vector(pattern.dirs_in_sensor[i]);
+                let dir = pose.rotate_vector(pattern.dirs_in_sensor()[i]);
                 let reference = world
                     .cast_ray_parry(pose.translation(), dir, 30.0)
                     .unwrap_or(Real::INFINITY);

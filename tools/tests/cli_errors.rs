@@ -274,7 +274,15 @@ fn an_event_may_name_a_robot_that_only_robots_n_adds() {
     );
     let run = |robots: &str| {
         rove()
-            .args(["run", "--quiet", "--no-record", "--duration", "0.2", "--robots", robots])
+            .args([
+                "run",
+                "--quiet",
+                "--no-record",
+                "--duration",
+                "0.2",
+                "--robots",
+                robots,
+            ])
             .arg("--out")
             .arg(dir.path().join(format!("out{robots}")))
             .arg(&path)
@@ -282,10 +290,17 @@ fn an_event_may_name_a_robot_that_only_robots_n_adds() {
             .expect("rove runs")
     };
     let ok = run("3");
-    assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
     let short = run("2");
     let stderr = String::from_utf8_lossy(&short.stderr);
-    assert!(!short.status.success(), "two robots have no robot2: {stderr}");
+    assert!(
+        !short.status.success(),
+        "two robots have no robot2: {stderr}"
+    );
     assert_eq!(stderr.trim().lines().count(), 1, "one line: {stderr}");
     assert!(
         stderr.contains("team.ron:7:") && stderr.contains("--robots 3 or more"),

@@ -421,7 +421,7 @@ fn bench_raycast(loaded: &LoadedScene) -> Result<()> {
     let mut max_diff = 0.0f32;
     for p in &poses {
         cast_scan(walls, p, &pattern, 30.0, &mut scratch, &mut ranges);
-        for (i, d) in pattern.dirs_in_sensor.iter().enumerate() {
+        for (i, d) in pattern.dirs_in_sensor().iter().enumerate() {
             let r = world
                 .cast_ray_parry(p.translation(), p.rotate_vector(*d), 30.0)
                 .unwrap_or(Real::INFINITY);
