@@ -694,6 +694,8 @@ pub struct BoxSet {
     boxes: Vec<BoxObstacle>,
     /// Each box's edges, counter-clockwise (computed once, not for every scan that meets it).
     edges: Vec<[Segment; 4]>,
+    /// Each box's half diagonal, metres.
+    reach_m: Vec<Real>,
     grid: crate::spatial::PointGrid,
     /// The largest half diagonal of any box, metres.
     max_reach_m: Real,
@@ -710,10 +712,8 @@ impl BoxSet {
     pub fn new(boxes: Vec<BoxObstacle>) -> Self {
         let grid =
             crate::spatial::PointGrid::new(boxes.iter().map(|b| b.pose.translation()), BOX_CELL_M);
-        let max_reach_m = boxes
-            .iter()
-            .map(|b| b.half_extents_m.length())
-            .fold(0.0, Real::max);
+        let reach_m: Vec<Real> = boxes.iter().map(|b| b.half_extents_m.length()).collect();
+        let max_reach_m = reach_m.iter().copied().fold(0.0, Real::max);
         let edges = boxes
             .iter()
             .map(|b| rectangle_segments(&b.pose, b.half_extents_m))
@@ -721,6 +721,7 @@ impl BoxSet {
         Self {
             boxes,
             edges,
+            reach_m,
             grid,
             max_reach_m,
         }
@@ -743,9 +744,11 @@ impl BoxSet {
         self.grid
             .for_each_near_unsorted(center, range_m + self.max_reach_m, |j| {
                 let b = &self.boxes[j as usize];
+                // (With a millimetre to spare for the rounding of the squares: a box a little
+                // beyond is only tested edge by edge.)
+                let within_m = range_m + self.reach_m[j as usize] + DISC_PAD_M;
                 if Some(j as usize) != skip
-                    && (b.pose.translation() - center).length()
-                        <= range_m + b.half_extents_m.length()
+                    && (b.pose.translation() - center).length_squared() <= within_m * within_m
                 {
                     visit(j, b);
                 }
@@ -1210,7 +1213,10 @@ impl DepthBuffer<'_> {
                 let t = num / (dx * e.y - dy * e.x);
                 *r = if t > 0.0 && t < *r { t } else { *r };
             }
-            self.block_dirty[i0 / BLOCK_BEAMS..=(i1 - 1) / BLOCK_BEAMS].fill(true);
+            // (A loop over the few blocks, not a `fill`, which may call memset.)
+            for b in i0 / BLOCK_BEAMS..=(i1 - 1) / BLOCK_BEAMS {
+                self.block_dirty[b] = true;
+            }
         }
         true
     }
@@ -1320,7 +1326,9 @@ fn sweep_scan(
     let origin = frame.origin;
     let bucket_m = range_max_m.max(1e-6) / DIST_BUCKETS as Real;
     let per_bucket = 1.0 / bucket_m;
-    let bucket_of = |dist_m: Real| ((dist_m * per_bucket) as usize).min(DIST_BUCKETS - 1);
+    // (Distances are never negative; the clamp comes first so that the conversion is short.)
+    let bucket_of =
+        |dist_m: Real| (dist_m * per_bucket).min((DIST_BUCKETS - 1) as Real) as u32 as usize;
     // The work, nearest first by buckets of distance: items (blocks of bins, bins, boxes) by
     // a lower bound of their distance, and candidate segments by theirs. Work found while
     // bucket k is processed goes into bucket k at the earliest. The order never changes a
@@ -1509,7 +1517,7 @@ fn sweep_scan(
                     for &j in cell_boxes {
                         let b = &boxes.boxes[j as usize];
                         let dist_m =
-                            (b.pose.translation() - origin).length() - b.half_extents_m.length();
+                            (b.pose.translation() - origin).length() - boxes.reach_m[j as usize];
                         if Some(j as usize) != skip_box
                             && box_seen[j as usize] != generation
                             && dist_m <= range_reach
@@ -1524,15 +1532,20 @@ fn sweep_scan(
                     }
                 }
             } else if kind == BOX_KIND {
-                let b = &boxes.boxes[id as usize];
                 let center = frame.to_sensor(it.center);
-                let radius_m = b.half_extents_m.length() + DISC_PAD_M;
+                let radius_m = boxes.reach_m[id as usize] + DISC_PAD_M;
                 if buffer.disc_visible(center, radius_m, it.dist_m) {
                     stats.items_visible += 1;
                     for s in facing_edges(&boxes.edges[id as usize], origin) {
                         if let Some(c) = frame.candidate(s, id | BOX_KIND) {
                             stats.segments += 1;
-                            pending[bucket_of(c.dist_m).max(k)].push(c);
+                            let at = bucket_of(c.dist_m);
+                            if at > k {
+                                pending[at].push(c);
+                            } else if buffer.sweep(&c) {
+                                stats.segments_swept += 1;
+                                swept.push(c.id);
+                            }
                         }
                     }
                 }
@@ -1566,7 +1579,14 @@ fn sweep_scan(
                         *taken = generation;
                         if let Some(c) = frame.candidate(&world.segments[s as usize], s) {
                             stats.segments += 1;
-                            pending[bucket_of(c.dist_m).max(k)].push(c);
+                            // One of this bucket is swept at once rather than queued.
+                            let at = bucket_of(c.dist_m);
+                            if at > k {
+                                pending[at].push(c);
+                            } else if buffer.sweep(&c) {
+                                stats.segments_swept += 1;
+                                swept.push(c.id);
+                            }
                         }
                     }
                 }
