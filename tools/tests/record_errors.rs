@@ -29,8 +29,7 @@ fn a_recording_that_cannot_be_written_fails_the_run_naming_the_file() {
     assert!(output.status.success(), "the unlimited run succeeds");
     let size = |name: &str| std::fs::metadata(full.join(name)).expect("written").len();
     let (mcap_bytes, rrd_bytes) = (size("run.mcap"), size("run.rrd"));
-    // A limit between the two sizes fails only the MCAP. (Not the Rerun file: when its file
-    // writer stops at a failed write, Rerun's blocking flush never returns.)
+    // A limit between the two sizes fails only the MCAP.
     if mcap_bytes < rrd_bytes + rrd_bytes / 50 {
         eprintln!(
             "skipped: run.mcap ({mcap_bytes} bytes) is not clearly larger than run.rrd ({rrd_bytes})"
@@ -53,4 +52,28 @@ fn a_recording_that_cannot_be_written_fails_the_run_naming_the_file() {
         !out.join("metrics.json").exists(),
         "a failed run is not marked complete"
     );
+}
+
+#[test]
+fn a_rerun_file_that_cannot_be_written_fails_the_run_instead_of_hanging() {
+    // A limit below both files: Rerun's file writer stops at its failed write, and a flush
+    // that waited for it would never return (rerun 0.36); the run must end, with one line.
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = dir.path().join("run");
+    let started = std::time::Instant::now();
+    let output = run_limited(&out, Some(64));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success(), "the run fails: {stderr}");
+    assert!(!stderr.contains("panicked"), "no panic: {stderr}");
+    assert_eq!(stderr.trim().lines().count(), 1, "one line: {stderr}");
+    assert!(
+        stderr.contains("recording failed") && stderr.contains("/run/run."),
+        "names the file: {stderr}"
+    );
+    assert!(
+        started.elapsed().as_secs() < 120,
+        "it ended in {:?}",
+        started.elapsed()
+    );
+    assert!(!out.join("metrics.json").exists());
 }

@@ -135,10 +135,7 @@ impl McapWriter {
                     None => {
                         let id = writer
                             .add_schema(M::SCHEMA_NAME, "ros2msg", M::definition().as_bytes())
-                            .map_err(|e| RecordError {
-                                path: self.path.display().to_string(),
-                                message: e.to_string(),
-                            })?;
+                            .map_err(|e| mcap_error(&self.path, &e))?;
                         self.schemas.insert(M::SCHEMA_NAME, id);
                         id
                     }
@@ -150,10 +147,7 @@ impl McapWriter {
                 )]);
                 let id = writer
                     .add_channel(schema_id, topic, "cdr", &metadata)
-                    .map_err(|e| RecordError {
-                        path: self.path.display().to_string(),
-                        message: e.to_string(),
-                    })?;
+                    .map_err(|e| mcap_error(&self.path, &e))?;
                 self.channels.insert(topic.to_string(), (id, 0));
                 (id, 0)
             }
@@ -166,10 +160,7 @@ impl McapWriter {
         };
         writer
             .write_to_known_channel(&header, self.cdr.bytes())
-            .map_err(|e| RecordError {
-                path: self.path.display().to_string(),
-                message: e.to_string(),
-            })?;
+            .map_err(|e| mcap_error(&self.path, &e))?;
         *self
             .stats
             .messages_per_topic
@@ -194,10 +185,7 @@ impl McapWriter {
             return Ok(());
         }
         if let Some(w) = self.writer.as_mut() {
-            w.flush().map_err(|e| RecordError {
-                path: self.path.display().to_string(),
-                message: e.to_string(),
-            })?;
+            w.flush().map_err(|e| mcap_error(&self.path, &e))?;
         }
         self.bytes_since_flush = 0;
         self.stats.chunks += 1;
@@ -208,7 +196,7 @@ impl McapWriter {
     pub fn finish(&mut self) -> Result<McapStats, RecordError> {
         self.flush()?;
         if let Some(mut w) = self.writer.take() {
-            w.finish().map_err(|e| self.error(e))?;
+            w.finish().map_err(|e| mcap_error(&self.path, &e))?;
             let mut inner = w.into_inner();
             std::io::Write::flush(&mut inner).map_err(|e| self.error(e))?;
             let file = inner.into_inner().map_err(|e| self.error(e))?;
@@ -271,6 +259,19 @@ pub struct McapRecorder {
     last_frontiers: Vec<Option<Vec<Vec2>>>,
     last_coverage: Option<f64>,
     scan_msg: LaserScanMsg,
+}
+
+/// An error of the MCAP writer on `path`, with the I/O error behind it (such as "No space
+/// left on device"), which the writer's own message leaves out.
+fn mcap_error(path: &Path, e: &mcap::McapError) -> RecordError {
+    let message = match e {
+        mcap::McapError::Io(io) => format!("{e}: {io}"),
+        _ => e.to_string(),
+    };
+    RecordError {
+        path: path.display().to_string(),
+        message,
+    }
 }
 
 impl McapRecorder {

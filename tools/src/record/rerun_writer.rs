@@ -427,9 +427,53 @@ impl RerunRecorder {
             Ok::<(), rerun::RecordingStreamError>(())
         })();
         result.map_err(|e| self.error(e))?;
-        self.rec.flush_blocking().map_err(|e| self.error(e))?;
+        // rerun 0.36's file sink never answers a flush once a write has failed (a full disk,
+        // a file size limit): its writer thread is gone, and the flush would wait for it for
+        // ever. So the flush waits a second at a time, and gives up once the file has not
+        // grown for STALLED_SECS of them.
+        const STALLED_SECS: u32 = 5;
+        let (mut last_len, mut stalled) = (None, 0);
+        loop {
+            match self
+                .rec
+                .flush_with_timeout(std::time::Duration::from_secs(1))
+            {
+                Ok(()) => break,
+                Err(rerun::sink::SinkFlushError::Timeout) => {
+                    let len = std::fs::metadata(&self.path).map(|m| m.len()).ok();
+                    stalled = if len == last_len { stalled + 1 } else { 0 };
+                    last_len = len;
+                    if stalled >= STALLED_SECS {
+                        // Dropping the stream would wait for its stuck thread: leave it.
+                        std::mem::forget(self.rec.clone());
+                        let why = no_space_left(&self.path)
+                            .unwrap_or_else(|| "a write failed (a file size limit?)".into());
+                        return Err(self.error(format!(
+                            "the Rerun file writer stopped: {why}; free some space and run again"
+                        )));
+                    }
+                }
+                Err(e) => return Err(self.error(e)),
+            }
+        }
         self.rec.disconnect();
         Ok(())
+    }
+}
+
+/// Why nothing more can be written next to `path`, if so: the disk is full (a probe file
+/// beside it cannot take a few kilobytes).
+fn no_space_left(path: &Path) -> Option<String> {
+    use std::io::Write;
+    let probe = path.with_extension("space-probe");
+    let result = std::fs::File::create(&probe).and_then(|mut f| {
+        f.write_all(&[0u8; 16 * 1024])?;
+        f.sync_all()
+    });
+    std::fs::remove_file(&probe).ok();
+    match result {
+        Err(e) if e.kind() == std::io::ErrorKind::StorageFull => Some(e.to_string()),
+        _ => None,
     }
 }
 
