@@ -27,6 +27,48 @@ pub struct RngStream {
     state: [u64; 4],
 }
 
+/// One step of xoshiro256++ on `s`: the next 64 random bits.
+#[inline(always)]
+fn xoshiro_next(s: &mut [u64; 4]) -> u64 {
+    let result = s[0].wrapping_add(s[3]).rotate_left(23).wrapping_add(s[0]);
+    let t = s[1] << 17;
+    s[2] ^= s[0];
+    s[3] ^= s[1];
+    s[1] ^= s[2];
+    s[0] ^= s[3];
+    s[2] ^= t;
+    s[3] = s[3].rotate_left(45);
+    result
+}
+
+/// One ziggurat trial from 32 bits for [`RngStream::fill_normals_f32`]: the rectangle test in
+/// `f32`, the rest in [`RngStream::normal_f32_slow`] (on a stream made from `state`, which
+/// gets the stream's state back).
+#[inline(always)]
+fn normal_f32_from(state: &mut [u64; 4], bits: u32, zig: &Ziggurat) -> f32 {
+    let layer = (bits & 0xff) as usize;
+    // The other 24 bits as a uniform u = i / 2^23 in [-1, 1): i is exact in f32, and so is the
+    // layer's x / 2^23, so that i * (x / 2^23) rounds the same product as u * x.
+    let i = ((bits >> 8) as i32 - (1 << 23)) as f32;
+    let x = i * zig.x32_scaled[layer];
+    if x.abs() < zig.x32[layer + 1] {
+        return x; // Inside the layer's rectangle that lies wholly under the curve.
+    }
+    let (x, next) = normal_f32_slow_from(*state, layer, i * (1.0 / (1u32 << 23) as f32), zig);
+    *state = next;
+    x
+}
+
+/// [`RngStream::normal_f32_slow`] on a stream in state `state`: the sample and the new state
+/// (by value, so that the caller's state need not live in memory).
+#[cold]
+#[inline(never)]
+fn normal_f32_slow_from(state: [u64; 4], layer: usize, u: f32, zig: &Ziggurat) -> (f32, [u64; 4]) {
+    let mut rng = RngStream { state };
+    let x = rng.normal_f32_slow(layer, u, zig);
+    (x, rng.state)
+}
+
 fn splitmix64(state: &mut u64) -> u64 {
     *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
     let mut z = *state;
@@ -59,16 +101,7 @@ impl RngStream {
     /// The next 64 random bits.
     #[inline]
     pub fn next_u64(&mut self) -> u64 {
-        let s = &mut self.state;
-        let result = s[0].wrapping_add(s[3]).rotate_left(23).wrapping_add(s[0]);
-        let t = s[1] << 17;
-        s[2] ^= s[0];
-        s[3] ^= s[1];
-        s[1] ^= s[2];
-        s[0] ^= s[3];
-        s[2] ^= t;
-        s[3] = s[3].rotate_left(45);
-        result
+        xoshiro_next(&mut self.state)
     }
 
     /// Uniform in `[0, 1)`.
@@ -104,37 +137,26 @@ impl RngStream {
     /// rounding. For hot loops such as a scan's range noise.
     pub fn fill_normals_f32(&mut self, out: &mut [f32]) {
         let zig: &Ziggurat = &ZIGGURAT;
+        // The state as a local that stays in registers through the loop (the slow path gets
+        // it by value and gives it back), written back at the end.
+        let mut state = self.state;
         let mut pairs = out.chunks_exact_mut(2);
         for pair in &mut pairs {
-            let bits = self.next_u64();
-            pair[0] = self.normal_f32_from(bits as u32, zig);
-            pair[1] = self.normal_f32_from((bits >> 32) as u32, zig);
+            let bits = xoshiro_next(&mut state);
+            pair[0] = normal_f32_from(&mut state, bits as u32, zig);
+            pair[1] = normal_f32_from(&mut state, (bits >> 32) as u32, zig);
         }
         if let [last] = pairs.into_remainder() {
-            let bits = self.next_u64();
-            *last = self.normal_f32_from(bits as u32, zig);
+            let bits = xoshiro_next(&mut state);
+            *last = normal_f32_from(&mut state, bits as u32, zig);
         }
-    }
-
-    /// One ziggurat trial from 32 bits; the rectangle test in `f32`, the rest in
-    /// [`RngStream::normal_f32_slow`].
-    #[inline(always)]
-    fn normal_f32_from(&mut self, bits: u32, zig: &Ziggurat) -> f32 {
-        let layer = (bits & 0xff) as usize;
-        // The other 24 bits as a uniform in [-1, 1), exactly representable in f32.
-        let u = (bits >> 8) as f32 * (2.0 / (1u32 << 24) as f32) - 1.0;
-        let x = u * zig.x32[layer];
-        if x.abs() < zig.x32[layer + 1] {
-            return x; // Inside the layer's rectangle that lies wholly under the curve.
-        }
-        self.normal_f32_slow(layer, u, zig)
+        self.state = state;
     }
 
     /// The rest of a trial outside the rectangles: the tail for the base layer, else the
     /// wedge test; a rejected trial starts over (with the `f64` sampler: any exact one will do,
     /// since a rejection sampler's accepted samples do not depend on earlier trials).
-    #[cold]
-    #[inline(never)]
+    #[inline(always)]
     fn normal_f32_slow(&mut self, layer: usize, u: f32, zig: &Ziggurat) -> f32 {
         if layer == 0 {
             return self.normal_tail(u < 0.0) as f32;
@@ -201,6 +223,8 @@ struct Ziggurat {
     f: [f64; 257],
     /// `x` rounded to `f32`, for [`RngStream::fill_normals_f32`].
     x32: [f32; 257],
+    /// `x32 / 2^23` (exact: a power of two), which takes a 24-bit integer to `u * x32`.
+    x32_scaled: [f32; 257],
 }
 
 /// The tables, built once from the layer recurrence (the same on every thread).
@@ -215,12 +239,42 @@ static ZIGGURAT: LazyLock<Ziggurat> = LazyLock::new(|| {
     x[256] = 0.0;
     let f = x.map(pdf);
     let x32 = x.map(|x| x as f32);
-    Ziggurat { x, f, x32 }
+    let x32_scaled = x32.map(|x| x * (1.0 / (1u32 << 23) as f32));
+    Ziggurat {
+        x,
+        f,
+        x32,
+        x32_scaled,
+    }
 });
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn scaled_layers_give_the_products_of_the_uniform_bit_for_bit() {
+        // The fast path's i * (x / 2^23) against u * x with u = b / 2^23 - 1 as a float, for
+        // every layer: all 2^24 positions in four layers, a spread of positions in the rest.
+        let zig: &Ziggurat = &ZIGGURAT;
+        let check = |layer: usize, b: u32| {
+            let u = b as f32 * (2.0 / (1u32 << 24) as f32) - 1.0;
+            let i = (b as i32 - (1 << 23)) as f32;
+            assert_eq!(
+                (u * zig.x32[layer]).to_bits(),
+                (i * zig.x32_scaled[layer]).to_bits(),
+                "layer {layer}, position {b}"
+            );
+            assert_eq!(u.to_bits(), (i * (1.0 / (1u32 << 23) as f32)).to_bits());
+        };
+        for layer in [0, 1, 128, 255] {
+            (0..1u32 << 24).for_each(|b| check(layer, b));
+        }
+        for layer in 0..256 {
+            (0..1u32 << 24).step_by(4099).for_each(|b| check(layer, b));
+            check(layer, (1 << 24) - 1);
+        }
+    }
 
     #[test]
     fn streams_are_reproducible_and_distinct() {
