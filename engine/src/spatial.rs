@@ -162,8 +162,11 @@ pub fn cell_rect_around(
     width: usize,
     height: usize,
 ) -> Option<(usize, usize, usize, usize)> {
-    let lo = ((center - Vec2::splat(radius_m) - origin_m) / cell_m).floor();
-    let hi = ((center + Vec2::splat(radius_m) - origin_m) / cell_m).floor();
+    // In cell units, not floored: a value below 0 floors below 0, and the conversion of one
+    // at or above 0 truncates, which is its floor (and `floor` is a libm call on baseline
+    // x86-64, in a function every neighbour query calls).
+    let lo = (center - Vec2::splat(radius_m) - origin_m) / cell_m;
+    let hi = (center + Vec2::splat(radius_m) - origin_m) / cell_m;
     if !(lo.is_finite() && hi.is_finite()) || hi.x < 0.0 || hi.y < 0.0 || width == 0 || height == 0
     {
         return None;
@@ -178,6 +181,54 @@ pub fn cell_rect_around(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn cell_rectangles_equal_the_floored_ones() {
+        let floored = |center: Vec2,
+                       radius_m: Real,
+                       origin_m: Vec2,
+                       cell_m: Real,
+                       w: usize,
+                       h: usize| {
+            let lo = ((center - Vec2::splat(radius_m) - origin_m) / cell_m).floor();
+            let hi = ((center + Vec2::splat(radius_m) - origin_m) / cell_m).floor();
+            if !(lo.is_finite() && hi.is_finite()) || hi.x < 0.0 || hi.y < 0.0 || w == 0 || h == 0 {
+                return None;
+            }
+            let (x0, y0) = (lo.x.max(0.0) as usize, lo.y.max(0.0) as usize);
+            let (x1, y1) = ((hi.x as usize).min(w - 1), (hi.y as usize).min(h - 1));
+            (x0 <= x1 && y0 <= y1).then_some((x0, y0, x1, y1))
+        };
+        let mut rng = crate::rng::RngStream::from_seed(8);
+        let origin = Vec2::new(-3.0, 2.0);
+        for _ in 0..20000 {
+            let center = Vec2::new(
+                rng.uniform_range(-40.0, 40.0) as Real,
+                rng.uniform_range(-40.0, 40.0) as Real,
+            );
+            // Radii that put the square's edges on cell boundaries now and then.
+            let radius = if rng.uniform() < 0.3 {
+                (rng.uniform() * 8.0).round() as Real * 0.5
+            } else {
+                rng.uniform_range(0.0, 30.0) as Real
+            };
+            let (w, h) = (
+                1 + (rng.uniform() * 30.0) as usize,
+                (rng.uniform() * 30.0) as usize,
+            );
+            assert_eq!(
+                cell_rect_around(center, radius, origin, 2.0, w, h),
+                floored(center, radius, origin, 2.0, w, h),
+                "{center} {radius} {w}x{h}"
+            );
+        }
+        let nan = Vec2::new(Real::NAN, 0.0);
+        assert_eq!(cell_rect_around(nan, 1.0, origin, 2.0, 4, 4), None);
+        assert_eq!(
+            cell_rect_around(Vec2::ZERO, Real::INFINITY, origin, 2.0, 4, 4),
+            None
+        );
+    }
 
     #[test]
     fn square_queries_find_every_point_in_range() {

@@ -127,6 +127,24 @@ mod tests {
     use crate::kinematics::integrate_pose;
 
     #[test]
+    fn nearest_is_the_smallest_range() {
+        let mut rng = rove_engine::rng::RngStream::from_seed(9);
+        for n in 0..40 {
+            let ranges: Vec<Real> = (0..n)
+                .map(|_| {
+                    if rng.uniform() < 0.2 {
+                        Real::INFINITY
+                    } else {
+                        rng.uniform_range(0.1, 30.0) as Real
+                    }
+                })
+                .collect();
+            let expected = ranges.iter().copied().fold(Real::INFINITY, Real::min);
+            assert_eq!(nearest_m(&ranges), expected, "{ranges:?}");
+        }
+    }
+
+    #[test]
     fn controller_reaches_a_point_behind() {
         let model = RobotModel::default();
         let config = PointControllerConfig::default();
@@ -159,6 +177,23 @@ pub struct Wander {
     pub turn_sign: Real,
 }
 
+/// The smallest of `ranges_m` (infinite when empty), in four lanes: a plain running minimum
+/// is a chain of dependent steps, which the compiler does not vectorise. Ranges are never NaN.
+fn nearest_m(ranges_m: &[Real]) -> Real {
+    let mut lanes = [Real::INFINITY; 4];
+    let mut chunks = ranges_m.chunks_exact(4);
+    for chunk in &mut chunks {
+        for (m, &r) in lanes.iter_mut().zip(chunk) {
+            *m = if r < *m { r } else { *m };
+        }
+    }
+    let m = Vec2::new(lanes[0].min(lanes[1]), lanes[2].min(lanes[3])).min_element();
+    chunks
+        .remainder()
+        .iter()
+        .fold(m, |m, &r| if r < m { r } else { m })
+}
+
 /// Drives the wanderers (the `Act` phase).
 pub fn wander(
     mut robots: Query<(
@@ -176,9 +211,9 @@ pub fn wander(
     rows.par_iter_mut()
         .with_min_len(64)
         .for_each(|(body, scan, status, rngs, state, command)| {
-            let front_clear = scan.ranges_m[scan.beams_within_rad(0.5)]
-                .iter()
-                .all(|r| !(r.is_finite() && *r < 0.6 + body.0.length_m * 0.5));
+            // (No return is infinite, and so never closer than the threshold.)
+            let front_clear = nearest_m(&scan.ranges_m[scan.beams_within_rad(0.5)])
+                >= 0.6 + body.0.length_m * 0.5;
             if state.turn_ticks == 0 && (!front_clear || status.blocked) {
                 state.turn_ticks = 10 + (rngs.behaviour.uniform() * 40.0) as u32;
                 state.turn_sign = if rngs.behaviour.uniform() < 0.5 {
