@@ -1391,10 +1391,7 @@ fn sweep_scan(
             let mut take = |c: Option<Candidate>| {
                 if let Some(c) = c {
                     stats.segments += 1;
-                    if buffer.sweep(&c) {
-                        stats.segments_swept += 1;
-                        swept.push(c.id);
-                    }
+                    sweep_into(&mut buffer, &c, stats, swept);
                 }
             };
             if kind == BOX_KIND && index < box_count && box_seen[index] != generation {
@@ -1495,10 +1492,7 @@ fn sweep_scan(
         loop {
             // Sweep the candidates first, so that the items are tested against them.
             if let Some(c) = pending[k].pop() {
-                if buffer.sweep(&c) {
-                    stats.segments_swept += 1;
-                    swept.push(c.id);
-                }
+                sweep_into(&mut buffer, &c, stats, swept);
                 continue;
             }
             let Some(it) = items[k].pop() else {
@@ -1542,9 +1536,8 @@ fn sweep_scan(
                             let at = bucket_of(c.dist_m);
                             if at > k {
                                 pending[at].push(c);
-                            } else if buffer.sweep(&c) {
-                                stats.segments_swept += 1;
-                                swept.push(c.id);
+                            } else {
+                                sweep_into(&mut buffer, &c, stats, swept);
                             }
                         }
                     }
@@ -1583,9 +1576,8 @@ fn sweep_scan(
                             let at = bucket_of(c.dist_m);
                             if at > k {
                                 pending[at].push(c);
-                            } else if buffer.sweep(&c) {
-                                stats.segments_swept += 1;
-                                swept.push(c.id);
+                            } else {
+                                sweep_into(&mut buffer, &c, stats, swept);
                             }
                         }
                     }
@@ -1596,6 +1588,21 @@ fn sweep_scan(
     // What this scan swept is the next one's hint (and the old hint's buffer is reused).
     if let Some(hint) = hint {
         core::mem::swap(&mut hint.ids, swept);
+    }
+}
+
+/// Sweeps candidate `c` into the depth buffer; when it was not culled, counts it and records
+/// it for the next scan's hint.
+#[inline(always)]
+fn sweep_into(
+    buffer: &mut DepthBuffer<'_>,
+    c: &Candidate,
+    stats: &mut ScanStats,
+    swept: &mut Vec<u32>,
+) {
+    if buffer.sweep(c) {
+        stats.segments_swept += 1;
+        swept.push(c.id);
     }
 }
 
