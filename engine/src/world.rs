@@ -130,7 +130,7 @@ pub fn grid_boundary_segments(grid: &OccupancyGrid) -> Vec<Segment> {
 }
 
 /// Side of the square bins of the segment index, metres.
-const BIN_M: Real = 2.0;
+const BIN_M: Real = 4.0;
 
 /// Bins per side of a block, the coarse level of the index that the ray casting culls first.
 const BLOCK_BINS: usize = 4;
@@ -663,7 +663,7 @@ const CULL_SLACK: Real = 1e-5;
 const DISC_PAD_M: Real = 1e-3;
 
 /// Distance buckets of the nearest-first order (a counting sort, not a full sort).
-const DIST_BUCKETS: usize = 32;
+const DIST_BUCKETS: usize = 16;
 
 /// The kind of an [`Item`], in the top two bits of its id: a bin of walls (0), a block of
 /// bins, a box, or a cell of boxes.
@@ -677,7 +677,7 @@ const KIND_BITS: u32 = 3 << 30;
 const DIRECT_RANGE_M: Real = 10.0;
 
 /// Side of the cells that bin a [`BoxSet`], metres.
-const BOX_CELL_M: Real = 8.0;
+const BOX_CELL_M: Real = 12.0;
 
 /// An oriented rectangle that blocks beams, such as another robot's footprint.
 #[derive(Clone, Copy, Debug, PartialEq)]
