@@ -351,17 +351,31 @@ impl StaticWorld {
         let radius2 = radius_m * radius_m;
         for by in y0..=y1 {
             for bx in x0..=x1 {
-                let b = by * self.bins_w + bx;
-                if self.bin_start[b] == self.bin_start[b + 1] {
-                    continue;
-                }
-                let bin_center = self.bins_origin
-                    + (Vec2::new(bx as Real, by as Real) + Vec2::splat(0.5)) * BIN_M;
-                if square_distance2(bin_center, 0.5 * BIN_M, center) <= radius2 {
-                    visit(b as u32);
+                if let Some((b, _, _)) = self.bin_near(bx, by, center, radius2) {
+                    visit(b);
                 }
             }
         }
+    }
+
+    /// Bin `(x, y)` with its centre and squared distance to `center`, when it holds walls and
+    /// its square comes within `radius2` (squared) of `center`.
+    #[inline]
+    fn bin_near(
+        &self,
+        x: usize,
+        y: usize,
+        center: Vec2,
+        radius2: Real,
+    ) -> Option<(u32, Vec2, Real)> {
+        let b = y * self.bins_w + x;
+        if self.bin_start[b] == self.bin_start[b + 1] {
+            return None;
+        }
+        let bin_center =
+            self.bins_origin + (Vec2::new(x as Real, y as Real) + Vec2::splat(0.5)) * BIN_M;
+        let dist2 = square_distance2(bin_center, 0.5 * BIN_M, center);
+        (dist2 <= radius2).then_some((b as u32, bin_center, dist2))
     }
 
     /// True when the square of half side `radius_m` around `center` covers every bin.
@@ -427,15 +441,8 @@ impl StaticWorld {
         let radius2 = radius_m * radius_m;
         for y in by..(by + BLOCK_BINS).min(self.bins_h) {
             for x in bx..(bx + BLOCK_BINS).min(self.bins_w) {
-                let b = y * self.bins_w + x;
-                if self.bin_start[b] == self.bin_start[b + 1] {
-                    continue;
-                }
-                let bin_center =
-                    self.bins_origin + (Vec2::new(x as Real, y as Real) + Vec2::splat(0.5)) * BIN_M;
-                let dist2 = square_distance2(bin_center, 0.5 * BIN_M, center);
-                if dist2 <= radius2 {
-                    visit(b as u32, bin_center, dist2.sqrt());
+                if let Some((b, bin_center, dist2)) = self.bin_near(x, y, center, radius2) {
+                    visit(b, bin_center, dist2.sqrt());
                 }
             }
         }
@@ -1093,21 +1100,14 @@ impl DepthBuffer<'_> {
         let mut runs = [(0usize, 0usize, 0usize, 0usize); 3];
         let mut run_count = 0;
         for shift in [-TAU, 0.0, TAU] {
-            // Cheap rejection of the copies a turn away, which only matter for spans across
-            // the seam of a (nearly) full-circle pattern.
-            if (shift < 0.0 && start_rad + span_rad + END_MARGIN_RAD < TAU)
-                || (shift > 0.0 && start_rad + TAU - END_MARGIN_RAD > self.last_beam_rad)
-            {
+            if !self.copy_may_meet_beams(start_rad, span_rad, shift) {
                 continue;
             }
             let lo = start_rad + shift;
             let hi = lo + span_rad;
-            // Beams more than the margin outside the span cannot meet it.
-            let i0 = ceil_i32((lo - END_MARGIN_RAD) * self.inv_inc).max(0);
-            let i1 = floor_i32((hi + END_MARGIN_RAD) * self.inv_inc).min(self.last);
-            if i0 > i1 {
+            let Some((i0, i1)) = self.widened_beams(lo, span_rad) else {
                 continue;
-            }
+            };
             let j0 = ceil_i32((lo + END_MARGIN_RAD) * self.inv_inc).max(i0);
             let j1 = floor_i32((hi - END_MARGIN_RAD) * self.inv_inc).min(i1);
             let (j0, j1) = if j0 <= j1 {
@@ -1131,22 +1131,41 @@ impl DepthBuffer<'_> {
         use core::f32::consts::TAU;
         let start_rad = self.wrap_start(from_rad);
         let cull_below_m = dist_m * (1.0 - CULL_SLACK);
+        // The span itself first: the copies a turn away rarely meet any beam.
         self.blocks_deeper(start_rad, span_rad, cull_below_m)
-            || (start_rad + span_rad + END_MARGIN_RAD >= TAU
+            || (self.copy_may_meet_beams(start_rad, span_rad, -TAU)
                 && self.blocks_deeper(start_rad - TAU, span_rad, cull_below_m))
-            || (start_rad + TAU - END_MARGIN_RAD <= self.last_beam_rad
+            || (self.copy_may_meet_beams(start_rad, span_rad, TAU)
                 && self.blocks_deeper(start_rad + TAU, span_rad, cull_below_m))
+    }
+
+    /// False for a copy of the span `shift` (`-TAU`, 0 or `TAU`) away that surely meets no
+    /// beam: the copies a turn away only matter for spans across the seam of a (nearly)
+    /// full-circle pattern. `start_rad` is from the first beam, in `[0, TAU)`.
+    #[inline(always)]
+    fn copy_may_meet_beams(&self, start_rad: Real, span_rad: Real, shift: Real) -> bool {
+        use core::f32::consts::TAU;
+        !((shift < 0.0 && start_rad + span_rad + END_MARGIN_RAD < TAU)
+            || (shift > 0.0 && start_rad + TAU - END_MARGIN_RAD > self.last_beam_rad))
+    }
+
+    /// The first and last beam within `lo_rad ..= lo_rad + span_rad` from the first beam,
+    /// widened by [`END_MARGIN_RAD`] (beams more than the margin outside cannot meet it);
+    /// `None` when there is none.
+    #[inline(always)]
+    fn widened_beams(&self, lo_rad: Real, span_rad: Real) -> Option<(i32, i32)> {
+        let i0 = ceil_i32((lo_rad - END_MARGIN_RAD) * self.inv_inc).max(0);
+        let i1 = floor_i32((lo_rad + span_rad + END_MARGIN_RAD) * self.inv_inc).min(self.last);
+        (i0 <= i1).then_some((i0, i1))
     }
 
     /// True when a block of the beams within `lo_rad ..= lo_rad + span_rad` from the first
     /// beam (widened by [`END_MARGIN_RAD`]) holds a beam deeper than `cull_below_m`.
     #[inline(always)]
     fn blocks_deeper(&mut self, lo_rad: Real, span_rad: Real, cull_below_m: Real) -> bool {
-        let i0 = ceil_i32((lo_rad - END_MARGIN_RAD) * self.inv_inc).max(0);
-        let i1 = floor_i32((lo_rad + span_rad + END_MARGIN_RAD) * self.inv_inc).min(self.last);
-        if i0 > i1 {
+        let Some((i0, i1)) = self.widened_beams(lo_rad, span_rad) else {
             return false;
-        }
+        };
         for b in i0 as usize / BLOCK_BEAMS..=i1 as usize / BLOCK_BEAMS {
             if self.block_bound(b) > cull_below_m {
                 return true;
