@@ -516,6 +516,25 @@ pub fn extra_robot_name(index: usize) -> String {
     format!("robot{index}")
 }
 
+/// The robots `event` names (by its trigger, then its actions in order; not those it spawns),
+/// the one list both the scene check and the run's check go by.
+fn robots_named_by(event: &EventSpec) -> Vec<&str> {
+    let mut names = Vec::new();
+    if let TriggerSpec::Reached { robot, .. } | TriggerSpec::Blocked { robot, .. } = &event.when {
+        names.push(robot.as_str());
+    }
+    for a in &event.then {
+        if let ActionSpec::Remove(robot)
+        | ActionSpec::Goal { robot, .. }
+        | ActionSpec::Waypoints { robot, .. }
+        | ActionSpec::SetMaxSpeed { robot, .. } = a
+        {
+            names.push(robot.as_str());
+        }
+    }
+    names
+}
+
 /// The index of the extra robot `--robots N` would name `name`, for a scene of `scene_robots`
 /// robots (`None` for any other name).
 fn extra_robot_index(name: &str, scene_robots: usize) -> Option<usize> {
@@ -808,6 +827,9 @@ impl LoadedScene {
             }
         };
         for (i, e) in s.events.iter().enumerate() {
+            for name in robots_named_by(e) {
+                known_robot(i, name)?;
+            }
             match &e.when {
                 TriggerSpec::At(t) if !(*t >= 0.0 && t.is_finite()) => {
                     return Err(
@@ -822,25 +844,19 @@ impl LoadedScene {
                     return Err(self
                         .invalid_event(i, format!("Coverage is a fraction in (0, 1], found {c}")));
                 }
-                TriggerSpec::Reached {
-                    robot, tolerance_m, ..
-                } => {
-                    known_robot(i, robot)?;
-                    if !(*tolerance_m > 0.0) {
-                        return Err(self.invalid_event(
-                            i,
-                            format!("Reached needs tolerance_m > 0, found {tolerance_m}"),
-                        ));
-                    }
+                TriggerSpec::Reached { tolerance_m, .. } if !(*tolerance_m > 0.0) => {
+                    return Err(self.invalid_event(
+                        i,
+                        format!("Reached needs tolerance_m > 0, found {tolerance_m}"),
+                    ));
                 }
-                TriggerSpec::Blocked { robot, for_secs } => {
-                    known_robot(i, robot)?;
-                    if !(*for_secs >= 0.0 && for_secs.is_finite()) {
-                        return Err(self.invalid_event(
-                            i,
-                            format!("Blocked needs for_secs >= 0, found {for_secs}"),
-                        ));
-                    }
+                TriggerSpec::Blocked { for_secs, .. }
+                    if !(*for_secs >= 0.0 && for_secs.is_finite()) =>
+                {
+                    return Err(self.invalid_event(
+                        i,
+                        format!("Blocked needs for_secs >= 0, found {for_secs}"),
+                    ));
                 }
                 _ => {}
             }
@@ -859,22 +875,13 @@ impl LoadedScene {
                     ActionSpec::Spawn(spec) => {
                         self.validate_robot(spec, &format!("spawned robot \"{}\"", spec.name))?
                     }
-                    ActionSpec::Remove(robot) => known_robot(i, robot)?,
-                    ActionSpec::Goal { robot, x, y } => {
-                        known_robot(i, robot)?;
-                        if !(x.is_finite() && y.is_finite()) {
-                            return Err(
-                                self.invalid_event(i, "Goal needs finite coordinates".into())
-                            );
-                        }
+                    ActionSpec::Goal { x, y, .. } if !(x.is_finite() && y.is_finite()) => {
+                        return Err(self.invalid_event(i, "Goal needs finite coordinates".into()));
                     }
-                    ActionSpec::Waypoints { robot, points } => {
-                        known_robot(i, robot)?;
-                        if points.is_empty() {
-                            return Err(
-                                self.invalid_event(i, "Waypoints needs at least one point".into())
-                            );
-                        }
+                    ActionSpec::Waypoints { points, .. } if points.is_empty() => {
+                        return Err(
+                            self.invalid_event(i, "Waypoints needs at least one point".into())
+                        );
                     }
                     ActionSpec::OpenDoor(name) | ActionSpec::CloseDoor(name) => door(name)?,
                     ActionSpec::MoveObstacle { name, .. }
@@ -884,14 +891,9 @@ impl LoadedScene {
                             "no obstacle named \"{name}\"; declare it in `obstacles: [...]` or fix the name"
                         )));
                     }
-                    ActionSpec::SetMaxSpeed { robot, mps } => {
-                        known_robot(i, robot)?;
-                        if !(*mps > 0.0) {
-                            return Err(self.invalid_event(
-                                i,
-                                format!("SetMaxSpeed needs mps > 0, found {mps}"),
-                            ));
-                        }
+                    ActionSpec::SetMaxSpeed { mps, .. } if !(*mps > 0.0) => {
+                        return Err(self
+                            .invalid_event(i, format!("SetMaxSpeed needs mps > 0, found {mps}")));
                     }
                     ActionSpec::SetInflation(m) if !(*m >= 0.0 && m.is_finite()) => {
                         return Err(self.invalid_event(
@@ -917,23 +919,10 @@ impl LoadedScene {
 
     /// The robots the events name, as (event index, robot name), in event order.
     fn event_robot_references(&self) -> Vec<(usize, &str)> {
-        let mut out = Vec::new();
-        for (i, e) in self.scene.events.iter().enumerate() {
-            if let TriggerSpec::Reached { robot, .. } | TriggerSpec::Blocked { robot, .. } = &e.when
-            {
-                out.push((i, robot.as_str()));
-            }
-            for a in &e.then {
-                match a {
-                    ActionSpec::Remove(robot)
-                    | ActionSpec::Goal { robot, .. }
-                    | ActionSpec::Waypoints { robot, .. }
-                    | ActionSpec::SetMaxSpeed { robot, .. } => out.push((i, robot.as_str())),
-                    _ => {}
-                }
-            }
-        }
-        out
+        let events = self.scene.events.iter().enumerate();
+        events
+            .flat_map(|(i, e)| robots_named_by(e).into_iter().map(move |name| (i, name)))
+            .collect()
     }
 
     /// The fewest robots a run needs for every robot the events name: the scene's, or more
