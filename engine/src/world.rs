@@ -918,6 +918,9 @@ fn ceil_i32(x: Real) -> i32 {
     if (i as Real) < x { i + 1 } else { i }
 }
 
+/// How far past half a turn a pattern may span and still have segments behind it culled.
+const BEHIND_SLACK_RAD: Real = 1e-5;
+
 /// The sensor pose and range, and the segment-level culling that needs no depth buffer.
 struct SensorFrame {
     origin: Vec2,
@@ -934,8 +937,11 @@ impl SensorFrame {
         let (sin, cos) = world_from_sensor.theta.sin_cos();
         let pattern_span_rad =
             pattern.angle_increment_rad * pattern.len().saturating_sub(1) as Real;
+        // (A pattern of exactly half a turn spans a little more in f32, by rounding; its end
+        // beams are then BEHIND_SLACK_RAD / 2 at most behind that line, well inside the 1e-4
+        // rad margin of `candidate`'s test.)
         let behind = (pattern.angle_increment_rad >= 0.0
-            && pattern_span_rad <= core::f32::consts::PI)
+            && pattern_span_rad <= core::f32::consts::PI + BEHIND_SLACK_RAD)
             .then(|| {
                 let middle_rad = pattern.angle_min_rad + 0.5 * pattern_span_rad;
                 -Vec2::new(middle_rad.cos(), middle_rad.sin())
@@ -1956,6 +1962,25 @@ mod tests {
             segs.push(Segment::new(a, b));
         }
         assert_sweep_is_exact(segs, &random_boxes(20, 10.0, 12), 11.0, 13);
+    }
+
+    #[test]
+    fn a_half_turn_pattern_culls_what_is_behind_it() {
+        // -90..90 degrees spans a little more than PI in f32; its back is still culled.
+        let pattern = BeamPattern::new(-90f32.to_radians(), 90f32.to_radians(), 180);
+        let frame = SensorFrame::new(&Pose2::IDENTITY, &pattern, 8.0);
+        let back = frame.behind.expect("a half-turn pattern has a back");
+        assert!((back - Vec2::new(-1.0, 0.0)).length() < 1e-6, "{back}");
+        let behind = Segment::new(Vec2::new(-1.0, -2.0), Vec2::new(-1.0, 2.0));
+        assert!(frame.candidate(&behind, 0).is_none());
+        let beside = Segment::new(Vec2::new(-1.0, 1.0), Vec2::new(1.0, 1.0));
+        assert!(frame.candidate(&beside, 0).is_some());
+        let wider = BeamPattern::new(-91f32.to_radians(), 91f32.to_radians(), 180);
+        assert!(
+            SensorFrame::new(&Pose2::IDENTITY, &wider, 8.0)
+                .behind
+                .is_none()
+        );
     }
 
     #[test]
