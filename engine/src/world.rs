@@ -342,17 +342,17 @@ impl StaticWorld {
         }
     }
 
-    /// Calls `visit(bin)` for each bin holding walls whose square comes within `radius_m` of
-    /// `center`.
-    fn for_each_bin_near(&self, center: Vec2, radius_m: Real, mut visit: impl FnMut(u32)) {
+    /// Calls `visit(bin, bin centre)` for each bin holding walls whose square comes within
+    /// `radius_m` of `center`.
+    fn for_each_bin_near(&self, center: Vec2, radius_m: Real, mut visit: impl FnMut(u32, Vec2)) {
         let Some((x0, y0, x1, y1)) = self.bins_around(center, radius_m) else {
             return;
         };
         let radius2 = radius_m * radius_m;
         for by in y0..=y1 {
             for bx in x0..=x1 {
-                if let Some((b, _, _)) = self.bin_near(bx, by, center, radius2) {
-                    visit(b);
+                if let Some((b, bin_center, _)) = self.bin_near(bx, by, center, radius2) {
+                    visit(b, bin_center);
                 }
             }
         }
@@ -964,6 +964,19 @@ impl SensorFrame {
         )
     }
 
+    /// True when the disc of radius `radius_m` around `center` (world frame) lies wholly
+    /// behind a pattern of at most half a turn, with the margin of [`SensorFrame::candidate`]'s
+    /// test for every point of it: no beam meets anything in it.
+    #[inline]
+    fn disc_behind(&self, center: Vec2, radius_m: Real) -> bool {
+        let Some(back) = self.behind else {
+            return false;
+        };
+        // Each point q of the disc has q.back >= p.back - r and |q|_1 <= |p|_1 + sqrt(2) r.
+        let p = self.to_sensor(center);
+        p.dot(back) - radius_m > 1e-4 * (p.x.abs() + p.y.abs() + 1.5 * radius_m)
+    }
+
     /// The segment in the sensor frame, unless it is behind the sensor, out of range or seen
     /// edge-on.
     #[inline]
@@ -1432,6 +1445,7 @@ fn sweep_scan(
             }
         }
     }
+    let bin_radius_m = world.bin_half_diagonal_m() + DISC_PAD_M;
     // Within a short range, or where the range covers the whole index, the walls are few
     // enough to take one by one: culling bins would cost more than it saves.
     let covers_all = world.covers_all_bins(origin, range_max_m);
@@ -1448,7 +1462,12 @@ fn sweep_scan(
     } else if direct {
         // The walls of the bins within range (each once, by `seen`; those the hint took are
         // seen already).
-        world.for_each_bin_near(origin, range_max_m, |bin| {
+        world.for_each_bin_near(origin, range_max_m, |bin, center| {
+            // A bin wholly behind a half-turn pattern holds nothing in view there: a wall
+            // through it that is in view somewhere is listed in that bin too.
+            if frame.disc_behind(center, bin_radius_m) {
+                return;
+            }
             for &i in world.bin_segments(bin) {
                 let taken = &mut seen[i as usize];
                 if *taken == generation {
@@ -1476,8 +1495,10 @@ fn sweep_scan(
     let cell_half_m = 0.5 * boxes.grid.cell_m();
     if direct {
         // Likewise the few boxes in a short range.
-        boxes.for_each_near(origin, range_max_m, skip_box, |j, _| {
-            if box_seen[j as usize] == generation {
+        boxes.for_each_near(origin, range_max_m, skip_box, |j, b| {
+            if box_seen[j as usize] == generation
+                || frame.disc_behind(b.pose.translation(), boxes.reach_m[j as usize] + DISC_PAD_M)
+            {
                 return;
             }
             for s in facing_edges(&boxes.edges[j as usize], origin) {
@@ -1502,7 +1523,6 @@ fn sweep_scan(
                 }
             });
     }
-    let bin_radius_m = world.bin_half_diagonal_m() + DISC_PAD_M;
     let block_radius_m = world.block_half_diagonal_m() + DISC_PAD_M;
     let cell_radius_m = boxes.grid.cell_m() * core::f32::consts::FRAC_1_SQRT_2 + box_reach_m;
     for k in 0..DIST_BUCKETS {
@@ -1845,7 +1865,8 @@ mod tests {
                 rng.uniform_range(-half_m, half_m) as Real,
                 rng.uniform_range(-7.0, 7.0) as Real,
             );
-            let pattern = &patterns[k % patterns.len()];
+            // Every pattern with every range (and from inside a box or not).
+            let pattern = &patterns[(k / 3) % patterns.len()];
             let range = [30.0, 8.0, 3.5][k % 3];
             // Every third scan is cast from inside the first box, skipping it.
             let (pose, skip) = if k % 3 == 1 && !boxes.is_empty() {
