@@ -207,7 +207,7 @@ pub fn wander(
 ) {
     // Each robot reads and writes only its own components and random stream: the same result
     // on any number of threads.
-    let mut rows: Vec<_> = robots.iter_mut().collect();
+    let mut rows = crate::rows::gather(robots.iter_mut());
     rows.par_iter_mut()
         .with_min_len(64)
         .for_each(|(body, scan, status, rngs, state, command)| {

@@ -10,6 +10,7 @@ pub mod metrics;
 pub mod odometry;
 pub mod planning;
 pub mod record;
+pub mod rows;
 pub mod script;
 pub mod setup;
 pub mod slam;

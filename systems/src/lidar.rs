@@ -97,7 +97,7 @@ pub fn cast_lidar_rays(
     if !robots.iter().any(|r| fires(r.3)) {
         return;
     }
-    let mut rows: Vec<_> = robots.iter_mut().collect();
+    let mut rows = crate::rows::gather(robots.iter_mut());
     rows.sort_by_key(|r| r.0.index);
     let footprints = robot_footprints(rows.iter().map(|r| (r.1, r.2)));
     let stamp = clock.time_secs();

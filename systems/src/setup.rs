@@ -213,18 +213,20 @@ pub fn record_trajectories(
     if !clock.tick.is_multiple_of(log.every_ticks.max(1) as u64) {
         return;
     }
-    let mut rows: Vec<TrajectoryRow> = robots
-        .iter()
-        .map(|(robot, truth, odom, est)| TrajectoryRow {
+    // (Appended in place by `for_each`, see `crate::rows::gather`, then put in robot order.)
+    let rows = &mut log.rows;
+    let start = rows.len();
+    rows.reserve(robots.iter().size_hint().0);
+    robots.iter().for_each(|(robot, truth, odom, est)| {
+        rows.push(TrajectoryRow {
             tick: clock.tick,
             robot: robot.index,
             truth: truth.0,
             odometry: odom.pose,
             estimate: est.0,
         })
-        .collect();
-    rows.sort_by_key(|r| r.robot);
-    log.rows.extend(rows);
+    });
+    rows[start..].sort_by_key(|r| r.robot);
 }
 
 /// Marker of robots whose pose estimate comes from something better than dead reckoning

@@ -190,7 +190,7 @@ pub fn merge_maps(
     mut shared: ResMut<SharedMap>,
     robots: Query<(&Robot, &SlamState, &EstimatedPose, &Body)>,
 ) {
-    let mut rows: Vec<_> = robots.iter().collect();
+    let mut rows = crate::rows::gather(robots.iter());
     rows.sort_by_key(|r| r.0.index);
     let versions: Vec<u64> = rows.iter().map(|r| r.1.map_version).collect();
     if versions == shared.versions {
@@ -554,7 +554,7 @@ pub fn measure_coverage(
         return;
     }
     coverage.last_secs = now;
-    let mut rows: Vec<_> = robots.iter().collect();
+    let mut rows = crate::rows::gather(robots.iter());
     rows.sort_by_key(|r| r.0.index);
     let grids: Vec<&OccupancyGrid> = rows.iter().filter_map(|r| r.1.grid.as_ref()).collect();
     if grids.len() < rows.len() {

@@ -235,7 +235,7 @@ pub fn gather_core_streams(
     }
     frame.merged_map = None;
     frame.coverage_fraction = None;
-    let mut rows: Vec<_> = robots.iter().collect();
+    let mut rows = crate::rows::gather(robots.iter());
     rows.sort_by_key(|r| r.0.index);
     frame.robots.resize_with(rows.len(), RobotFrame::default);
     for (slot, (robot, body, lidar, scan, odom, velocity, estimate, truth)) in

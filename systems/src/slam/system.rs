@@ -157,7 +157,7 @@ pub fn match_scans(
         .map(|(robot, _, _, body, _, estimate)| (robot.index, estimate.0, body.0.half_extents_m()))
         .collect();
     team.sort_by_key(|t| t.0);
-    let mut rows: Vec<_> = robots.iter_mut().collect();
+    let mut rows = crate::rows::gather(robots.iter_mut());
     rows.sort_by_key(|r| r.0.index);
     rows.par_iter_mut()
         .for_each(|(robot, scan, odom, _, state, estimate)| {
@@ -194,7 +194,7 @@ pub fn match_scans(
 
 /// Integrates the matched scans into the maps and refreshes the trinary grids (the `Map` phase).
 pub fn update_maps(mut robots: Query<(&Robot, &mut SlamState)>) {
-    let mut rows: Vec<_> = robots.iter_mut().collect();
+    let mut rows = crate::rows::gather(robots.iter_mut());
     rows.sort_by_key(|r| r.0.index);
     rows.par_iter_mut().for_each(|(_, state)| {
         let seeded =
