@@ -102,7 +102,7 @@ const ROBOT_BIN_M: Real = 2.0;
 /// How far a robot gets towards its candidate pose with only the walls in the way: the
 /// fraction of the step and the pose. A wedged robot keeps what turning alone (or driving
 /// alone) allows, so it can turn away from a wall it touches instead of freezing.
-fn wall_limited_move(world: &StaticWorld, m: &MoverState) -> (Real, Pose2) {
+pub fn wall_limited_move(world: &StaticWorld, m: &MoverState) -> (Real, Pose2) {
     if m.candidate == m.pose {
         return (1.0, m.pose);
     }
@@ -127,18 +127,28 @@ fn wall_limited_move(world: &StaticWorld, m: &MoverState) -> (Real, Pose2) {
 /// poses of lower indices and the start poses of higher ones), so the result does not depend
 /// on the thread count.
 pub fn move_robots(world: &StaticWorld, movers: &[MoverState]) -> Vec<MoveResult> {
-    let grid = PointGrid::new(movers.iter().map(|m| m.pose.translation()), ROBOT_BIN_M);
-    let max_reach = movers
-        .iter()
-        .map(|m| m.half_extents_m.length())
-        .fold(0.0, Real::max);
-    let reach_of = |m: &MoverState| m.half_extents_m.length() + max_reach + 0.5;
     // First each robot against the walls alone, in parallel.
     let wall_limited: Vec<(Real, Pose2)> = movers
         .par_iter()
         .with_min_len(32)
         .map(|m| wall_limited_move(world, m))
         .collect();
+    resolve_robot_contacts(world, movers, &wall_limited)
+}
+
+/// The second half of [`move_robots`]: from each robot's [`wall_limited_move`] (in
+/// `wall_limited`, by index), the moves that also keep the robots apart.
+pub fn resolve_robot_contacts(
+    world: &StaticWorld,
+    movers: &[MoverState],
+    wall_limited: &[(Real, Pose2)],
+) -> Vec<MoveResult> {
+    let grid = PointGrid::new(movers.iter().map(|m| m.pose.translation()), ROBOT_BIN_M);
+    let max_reach = movers
+        .iter()
+        .map(|m| m.half_extents_m.length())
+        .fold(0.0, Real::max);
+    let reach_of = |m: &MoverState| m.half_extents_m.length() + max_reach + 0.5;
     // A robot whose target stays clear of each neighbour wherever on its path (from its start
     // to its own wall-limited target) that neighbour ends up needs nothing from the others:
     // its result is the same whatever order they move in, so it is settled here, in parallel
@@ -237,21 +247,25 @@ pub fn integrate_motion(
     )>,
 ) {
     let dt = clock.dt_secs as Real;
-    let mut rows: Vec<_> = robots.iter_mut().collect();
+    let mut rows = crate::rows::gather(robots.iter_mut());
     rows.sort_by_key(|r| r.0.index);
-    let movers: Vec<MoverState> = rows
+    // The limited velocities and the moves against the walls in one parallel pass (each
+    // fork-join costs the other threads' wake-up), then the contacts between robots.
+    let (movers, wall_limited): (Vec<MoverState>, Vec<(Real, Pose2)>) = rows
         .par_iter()
+        .with_min_len(32)
         .map(|(_, body, cmd, vel, pose, _)| {
             let velocity = limit_velocity(&body.0, **vel, **cmd, dt);
-            MoverState {
+            let mover = MoverState {
                 pose: pose.0,
                 half_extents_m: body.0.half_extents_m(),
                 velocity,
                 candidate: integrate_pose(&pose.0, velocity.v_mps, velocity.omega_rps, dt),
-            }
+            };
+            (mover, wall_limited_move(&world.0, &mover))
         })
-        .collect();
-    let results = move_robots(&world.0, &movers);
+        .unzip();
+    let results = resolve_robot_contacts(&world.0, &movers, &wall_limited);
     rows.par_iter_mut()
         .zip(movers.par_iter().zip(&results))
         .for_each(|((_, _, cmd, vel, pose, status), (mover, result))| {
