@@ -1110,12 +1110,12 @@ impl DepthBuffer<'_> {
         start_rad
     }
 
-    /// The beams within the angles `from_rad ..= from_rad + span_rad` (sensor frame; `from_rad`
-    /// in `[-2 TAU, 2 TAU)`, `span_rad` in `[0, PI)`), widened by [`END_MARGIN_RAD`].
+    /// The beams within the angles `start_rad ..= start_rad + span_rad` from the first beam
+    /// (`start_rad` from [`DepthBuffer::wrap_start`], `span_rad` in `[0, PI)`), widened by
+    /// [`END_MARGIN_RAD`]; `main` is `widened_beams(start_rad, span_rad)`.
     #[inline(always)]
-    fn runs(&self, from_rad: Real, span_rad: Real) -> Runs {
+    fn runs(&self, start_rad: Real, span_rad: Real, main: Option<(i32, i32)>) -> Runs {
         use core::f32::consts::TAU;
-        let start_rad = self.wrap_start(from_rad);
         let mut runs = [(0usize, 0usize, 0usize, 0usize); 3];
         let mut run_count = 0;
         for shift in [-TAU, 0.0, TAU] {
@@ -1124,7 +1124,12 @@ impl DepthBuffer<'_> {
             }
             let lo = start_rad + shift;
             let hi = lo + span_rad;
-            let Some((i0, i1)) = self.widened_beams(lo, span_rad) else {
+            let beams = if shift == 0.0 {
+                main
+            } else {
+                self.widened_beams(lo, span_rad)
+            };
+            let Some((i0, i1)) = beams else {
                 continue;
             };
             let j0 = ceil_i32((lo + END_MARGIN_RAD) * self.inv_inc).max(i0);
@@ -1147,11 +1152,25 @@ impl DepthBuffer<'_> {
     /// culled, and needs no beam runs.
     #[inline(always)]
     fn span_deeper(&mut self, from_rad: Real, span_rad: Real, dist_m: Real) -> bool {
-        use core::f32::consts::TAU;
         let start_rad = self.wrap_start(from_rad);
+        let main = self.widened_beams(start_rad, span_rad);
+        self.wrapped_span_deeper(start_rad, span_rad, main, dist_m)
+    }
+
+    /// [`DepthBuffer::span_deeper`] from `start_rad` already wrapped by
+    /// [`DepthBuffer::wrap_start`], with its `main = widened_beams(start_rad, span_rad)`.
+    #[inline(always)]
+    fn wrapped_span_deeper(
+        &mut self,
+        start_rad: Real,
+        span_rad: Real,
+        main: Option<(i32, i32)>,
+        dist_m: Real,
+    ) -> bool {
+        use core::f32::consts::TAU;
         let cull_below_m = dist_m * (1.0 - CULL_SLACK);
         // The span itself first: the copies a turn away rarely meet any beam.
-        self.blocks_deeper(start_rad, span_rad, cull_below_m)
+        self.beams_deeper(main, cull_below_m)
             || (self.copy_may_meet_beams(start_rad, span_rad, -TAU)
                 && self.blocks_deeper(start_rad - TAU, span_rad, cull_below_m))
             || (self.copy_may_meet_beams(start_rad, span_rad, TAU)
@@ -1182,7 +1201,14 @@ impl DepthBuffer<'_> {
     /// beam (widened by [`END_MARGIN_RAD`]) holds a beam deeper than `cull_below_m`.
     #[inline(always)]
     fn blocks_deeper(&mut self, lo_rad: Real, span_rad: Real, cull_below_m: Real) -> bool {
-        let Some((i0, i1)) = self.widened_beams(lo_rad, span_rad) else {
+        let beams = self.widened_beams(lo_rad, span_rad);
+        self.beams_deeper(beams, cull_below_m)
+    }
+
+    /// True when a block of the beams `i0 ..= i1` holds a beam deeper than `cull_below_m`.
+    #[inline(always)]
+    fn beams_deeper(&mut self, beams: Option<(i32, i32)>, cull_below_m: Real) -> bool {
+        let Some((i0, i1)) = beams else {
             return false;
         };
         for b in i0 as usize / BLOCK_BEAMS..=i1 as usize / BLOCK_BEAMS {
@@ -1229,10 +1255,12 @@ impl DepthBuffer<'_> {
             span_rad += core::f32::consts::TAU;
         }
         // Occlusion culling: skip when every beam of the span is already closer.
-        if !self.span_deeper(ang_a, span_rad, c.dist_m) {
+        let start_rad = self.wrap_start(ang_a);
+        let main = self.widened_beams(start_rad, span_rad);
+        if !self.wrapped_span_deeper(start_rad, span_rad, main, c.dist_m) {
             return false;
         }
-        let runs = self.runs(ang_a, span_rad);
+        let runs = self.runs(start_rad, span_rad, main);
         let e = c.rb - c.ra;
         let num = c.ra.perp_dot(e);
         for &(i0, j0, j1, i1) in &runs.0[..runs.1] {
