@@ -897,6 +897,32 @@ pub fn fast_atan2(y: Real, x: Real) -> Real {
     Real::from_bits(r.to_bits() ^ (((y < 0.0) as u32) << 31))
 }
 
+/// [`fast_atan2`] of two points at once (`(atan2(p.y, p.x), atan2(q.y, q.x))`), bit for bit
+/// the same: the same operations in the lanes of one vector, for the two ends of a segment.
+#[inline]
+pub fn fast_atan2_pair(p: Vec2, q: Vec2) -> (Real, Real) {
+    use core::f32::consts::{FRAC_PI_2, PI};
+    use glam::Vec4;
+    let c = Vec4::splat;
+    // (The upper lanes repeat the lower ones, so that no lane divides 0 by 0 needlessly.)
+    let y = Vec4::new(p.y, q.y, p.y, q.y);
+    let x = Vec4::new(p.x, q.x, p.x, q.x);
+    let (ax, ay) = (x.abs(), y.abs());
+    let (num, den) = (ax.min(ay), ax.max(ay));
+    let z = num / den;
+    let z2 = z * z;
+    let r = z
+        * (c(0.999_977_26)
+            + z2 * (c(-0.332_623_47)
+                + z2 * (c(0.193_543_46)
+                    + z2 * (c(-0.116_432_87) + z2 * (c(0.052_653_32) + z2 * c(-0.011_721_2))))));
+    let r = Vec4::select(ay.cmpgt(ax), c(FRAC_PI_2) - r, r);
+    let r = Vec4::select(x.cmplt(Vec4::ZERO), c(PI) - r, r);
+    let r = Vec4::select(y.cmplt(Vec4::ZERO), -r, r);
+    let r = Vec4::select(den.cmpeq(Vec4::ZERO), Vec4::ZERO, r);
+    (r.x, r.y)
+}
+
 /// `if cond { a } else { b }` by a bit mask, without a branch.
 #[inline(always)]
 fn select(cond: bool, a: Real, b: Real) -> Real {
@@ -1245,7 +1271,7 @@ impl DepthBuffer<'_> {
     /// segment was culled.
     #[inline(always)]
     fn sweep(&mut self, c: &Candidate) -> bool {
-        let (mut ang_a, mut ang_b) = (fast_atan2(c.ra.y, c.ra.x), fast_atan2(c.rb.y, c.rb.x));
+        let (mut ang_a, mut ang_b) = fast_atan2_pair(c.ra, c.rb);
         if c.cross_ab < 0.0 {
             core::mem::swap(&mut ang_a, &mut ang_b);
         }
@@ -1807,6 +1833,18 @@ mod tests {
                     "atan2({y}, {x})"
                 );
             }
+        }
+        // The two-lane form, with every pair of points of a grid.
+        let points: Vec<Vec2> = values
+            .iter()
+            .step_by(7)
+            .flat_map(|&y| values.iter().step_by(5).map(move |&x| Vec2::new(x, y)))
+            .collect();
+        for (i, &p) in points.iter().enumerate() {
+            let q = points[(i * 7919 + 13) % points.len()];
+            let (a, b) = fast_atan2_pair(p, q);
+            assert_eq!(a.to_bits(), fast_atan2(p.y, p.x).to_bits(), "atan2 of {p}");
+            assert_eq!(b.to_bits(), fast_atan2(q.y, q.x).to_bits(), "atan2 of {q}");
         }
     }
 
