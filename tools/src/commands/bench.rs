@@ -228,6 +228,9 @@ struct SimMeasurement {
     scan_stats: ScanStats,
     /// The time of one of those scans alone (no noise, one thread), seconds.
     cast_secs: f64,
+    /// The mean wall time of a tick in which the LiDARs fire, and of one in which they do
+    /// not (`None` when the row had no such tick), seconds.
+    tick_secs: [Option<f64>; 2],
 }
 
 /// CPU time used so far by each live thread of this process (thread id, seconds), from
@@ -299,12 +302,19 @@ fn measure_sim(
         let cpu_started = thread_cpu_secs();
         let started = Instant::now();
         let mut ticks = 0;
+        // Wall time and count of the ticks in which the LiDARs fire, and of the others.
+        let mut by_kind = [(0.0, 0u64); 2];
         while ticks == 0 || started.elapsed().as_secs_f64() < min_wall_secs {
             for _ in 0..batch {
+                let kind = usize::from(!run.sim.clock().tick.is_multiple_of(period));
+                let tick_started = Instant::now();
                 run.sim.step();
+                by_kind[kind].0 += tick_started.elapsed().as_secs_f64();
+                by_kind[kind].1 += 1;
             }
             ticks += batch;
         }
+        let tick_secs = by_kind.map(|(secs, n)| (n > 0).then(|| secs / n as f64));
         let wall = started.elapsed().as_secs_f64();
         let cpu_percent = cpu_started
             .zip(thread_cpu_secs())
@@ -321,6 +331,7 @@ fn measure_sim(
             cpu_percent,
             scan_stats,
             cast_secs,
+            tick_secs,
         })
     })
 }
@@ -480,10 +491,10 @@ fn bench_sim(rows: &SimRows) -> Result<()> {
         rows.sim_secs, rows.min_wall_secs
     );
     println!(
-        "(per scan from every robot's final pose: items are blocks and bins of walls, cells of robots and robots in range, and how many were not culled whole; segments are those in range and view, and how many were intersected with their beams; scan us is the time of one such scan alone, without noise, on one thread)"
+        "(per scan from every robot's final pose: items are blocks and bins of walls, cells of robots and robots in range, and how many were not culled whole; segments are those in range and view, and how many were intersected with their beams; scan us is the time of one such scan alone, without noise, on one thread; tick us is the mean wall time of a tick in which the LiDARs fire / of one in which they do not)"
     );
     println!(
-        "{:<34} {:>7} {:>8} {:>10} {:>14} {:>12} {:>6} {:>15} {:>15} {:>9}",
+        "{:<34} {:>7} {:>8} {:>10} {:>14} {:>12} {:>6} {:>15} {:>15} {:>9} {:>17}",
         "lidar",
         "robots",
         "threads",
@@ -493,7 +504,8 @@ fn bench_sim(rows: &SimRows) -> Result<()> {
         "cpu %",
         "items/visible",
         "segments/swept",
-        "scan us"
+        "scan us",
+        "tick us scan/other"
     );
     let lidars = [
         ("full 1081 beams 30 m 40 Hz", full, rows.full),
@@ -508,8 +520,11 @@ fn bench_sim(rows: &SimRows) -> Result<()> {
                     .map_or_else(|| "-".to_string(), |p| format!("{p:.0}"));
                 let st = m.scan_stats;
                 let per_scan = |x: u64| x as f64 / st.scans.max(1) as f64;
+                let [scan_tick, other_tick] = m
+                    .tick_secs
+                    .map(|t| t.map_or_else(|| "-".to_string(), |t| format!("{:.0}", t * 1e6)));
                 println!(
-                    "{:<34} {:>7} {:>8} {:>10.1} {:>14.0} {:>12.1} {:>6} {:>15} {:>15} {:>9.2}",
+                    "{:<34} {:>7} {:>8} {:>10.1} {:>14.0} {:>12.1} {:>6} {:>15} {:>15} {:>9.2} {:>17}",
                     label,
                     robots,
                     threads,
@@ -528,6 +543,7 @@ fn bench_sim(rows: &SimRows) -> Result<()> {
                         per_scan(st.segments_swept)
                     ),
                     m.cast_secs * 1e6,
+                    format!("{scan_tick}/{other_tick}"),
                 );
             }
         }
