@@ -885,16 +885,26 @@ pub fn fast_atan2(y: Real, x: Real) -> Real {
     if den == 0.0 {
         return 0.0;
     }
-    let z = num / den;
-    let z2 = z * z;
-    let r = z
-        * (0.999_977_26
-            + z2 * (-0.332_623_47
-                + z2 * (0.193_543_46
-                    + z2 * (-0.116_432_87 + z2 * (0.052_653_32 + z2 * -0.011_721_2)))));
+    let r = atan_octant(num / den, |c| c);
     let r = select(ay > ax, FRAC_PI_2 - r, r);
     let r = select(x < 0.0, PI - r, r);
     Real::from_bits(r.to_bits() ^ (((y < 0.0) as u32) << 31))
+}
+
+/// `atan(z)` for `z` in `[0, 1]` by the odd polynomial of [`fast_atan2`], in `f32` or in the
+/// lanes of a vector (`splat` makes a coefficient one): the same operations in the same order
+/// either way.
+#[inline(always)]
+fn atan_octant<T>(z: T, splat: impl Fn(Real) -> T) -> T
+where
+    T: Copy + core::ops::Mul<Output = T> + core::ops::Add<Output = T>,
+{
+    let z2 = z * z;
+    z * (splat(0.999_977_26)
+        + z2 * (splat(-0.332_623_47)
+            + z2 * (splat(0.193_543_46)
+                + z2 * (splat(-0.116_432_87)
+                    + z2 * (splat(0.052_653_32) + z2 * splat(-0.011_721_2))))))
 }
 
 /// [`fast_atan2`] of two points at once (`(atan2(p.y, p.x), atan2(q.y, q.x))`), bit for bit
@@ -909,13 +919,7 @@ pub fn fast_atan2_pair(p: Vec2, q: Vec2) -> (Real, Real) {
     let x = Vec4::new(p.x, q.x, p.x, q.x);
     let (ax, ay) = (x.abs(), y.abs());
     let (num, den) = (ax.min(ay), ax.max(ay));
-    let z = num / den;
-    let z2 = z * z;
-    let r = z
-        * (c(0.999_977_26)
-            + z2 * (c(-0.332_623_47)
-                + z2 * (c(0.193_543_46)
-                    + z2 * (c(-0.116_432_87) + z2 * (c(0.052_653_32) + z2 * c(-0.011_721_2))))));
+    let r = atan_octant(num / den, c);
     let r = Vec4::select(ay.cmpgt(ax), c(FRAC_PI_2) - r, r);
     let r = Vec4::select(x.cmplt(Vec4::ZERO), c(PI) - r, r);
     let r = Vec4::select(y.cmplt(Vec4::ZERO), -r, r);
@@ -1486,15 +1490,19 @@ fn sweep_scan(
                     sweep_into(&mut buffer, &c, stats, swept);
                 }
             };
-            if kind == BOX_KIND && index < box_count && box_seen[index] != generation {
-                box_seen[index] = generation;
+            if kind == BOX_KIND
+                && index < box_count
+                && first_visit(&mut box_seen[index], generation)
+            {
                 if Some(index) != skip_box {
                     for s in facing_edges(&boxes.edges[index], origin) {
                         take(frame.candidate(s, id));
                     }
                 }
-            } else if kind == 0 && index < segment_count && seen[index] != generation {
-                seen[index] = generation;
+            } else if kind == 0
+                && index < segment_count
+                && first_visit(&mut seen[index], generation)
+            {
                 take(frame.candidate(&world.segments[index], id));
             }
         }
@@ -1523,11 +1531,9 @@ fn sweep_scan(
                 return;
             }
             for &i in world.bin_segments(bin) {
-                let taken = &mut seen[i as usize];
-                if *taken == generation {
+                if !first_visit(&mut seen[i as usize], generation) {
                     continue;
                 }
-                *taken = generation;
                 if let Some(c) = frame.candidate(&world.segments[i as usize], i) {
                     stats.segments += 1;
                     pending[bucket_of(c.dist_m)].push(c);
@@ -1633,11 +1639,7 @@ fn sweep_scan(
                         if let Some(c) = frame.candidate(s, id | BOX_KIND) {
                             stats.segments += 1;
                             let at = bucket_of(c.dist_m);
-                            if at > k {
-                                pending[at].push(c);
-                            } else {
-                                sweep_into(&mut buffer, &c, stats, swept);
-                            }
+                            sweep_or_defer(c, at, k, &mut buffer, pending, stats, swept);
                         }
                     }
                 }
@@ -1664,20 +1666,13 @@ fn sweep_scan(
                 {
                     stats.items_visible += 1;
                     for &s in walls {
-                        let taken = &mut seen[s as usize];
-                        if *taken == generation {
+                        if !first_visit(&mut seen[s as usize], generation) {
                             continue;
                         }
-                        *taken = generation;
                         if let Some(c) = frame.candidate(&world.segments[s as usize], s) {
                             stats.segments += 1;
-                            // One of this bucket is swept at once rather than queued.
                             let at = bucket_of(c.dist_m);
-                            if at > k {
-                                pending[at].push(c);
-                            } else {
-                                sweep_into(&mut buffer, &c, stats, swept);
-                            }
+                            sweep_or_defer(c, at, k, &mut buffer, pending, stats, swept);
                         }
                     }
                 }
@@ -1687,6 +1682,34 @@ fn sweep_scan(
     // What this scan swept is the next one's hint (and the old hint's buffer is reused).
     if let Some(hint) = hint {
         core::mem::swap(&mut hint.ids, swept);
+    }
+}
+
+/// True the first time in a scan that the item with mark `mark` is visited (marking it so):
+/// a wall listed in several bins, or taken from the hint, is taken once; so is a box.
+#[inline(always)]
+fn first_visit(mark: &mut u32, generation: u32) -> bool {
+    let first = *mark != generation;
+    *mark = generation;
+    first
+}
+
+/// A candidate found while bucket `k` is processed, `at` its own bucket: one of this bucket
+/// (or a nearer one) is swept at once, one farther away waits for its bucket.
+#[inline(always)]
+fn sweep_or_defer(
+    c: Candidate,
+    at: usize,
+    k: usize,
+    buffer: &mut DepthBuffer<'_>,
+    pending: &mut [Vec<Candidate>],
+    stats: &mut ScanStats,
+    swept: &mut Vec<u32>,
+) {
+    if at > k {
+        pending[at].push(c);
+    } else {
+        sweep_into(buffer, &c, stats, swept);
     }
 }
 
