@@ -5,9 +5,15 @@
 /// its `next()`, which checks the table cursor on every row, per item. These gathers run on
 /// one thread while the others wait, once or twice per system and tick.
 pub fn gather<I: Iterator>(rows: I) -> Vec<I::Item> {
-    let mut out = Vec::with_capacity(rows.size_hint().0);
-    rows.for_each(|row| out.push(row));
+    let mut out = Vec::new();
+    gather_into(rows, &mut out);
     out
+}
+
+/// [`gather`], appending to `out`.
+pub fn gather_into<I: Iterator>(rows: I, out: &mut Vec<I::Item>) {
+    out.reserve(rows.size_hint().0);
+    rows.for_each(|row| out.push(row));
 }
 
 #[cfg(test)]

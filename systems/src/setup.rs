@@ -213,20 +213,19 @@ pub fn record_trajectories(
     if !clock.tick.is_multiple_of(log.every_ticks.max(1) as u64) {
         return;
     }
-    // (Appended in place by `for_each`, see `crate::rows::gather`, then put in robot order.)
-    let rows = &mut log.rows;
-    let start = rows.len();
-    rows.reserve(robots.iter().size_hint().0);
-    robots.iter().for_each(|(robot, truth, odom, est)| {
-        rows.push(TrajectoryRow {
+    // Appended in place, then put in robot order.
+    let start = log.rows.len();
+    let samples = robots
+        .iter()
+        .map(|(robot, truth, odom, est)| TrajectoryRow {
             tick: clock.tick,
             robot: robot.index,
             truth: truth.0,
             odometry: odom.pose,
             estimate: est.0,
-        })
-    });
-    rows[start..].sort_by_key(|r| r.robot);
+        });
+    crate::rows::gather_into(samples, &mut log.rows);
+    log.rows[start..].sort_by_key(|r| r.robot);
 }
 
 /// Marker of robots whose pose estimate comes from something better than dead reckoning

@@ -314,8 +314,8 @@ fn measure_sim(
             }
             ticks += batch;
         }
-        let tick_secs = by_kind.map(|(secs, n)| (n > 0).then(|| secs / n as f64));
         let wall = started.elapsed().as_secs_f64();
+        let tick_secs = by_kind.map(|(secs, n)| (n > 0).then(|| secs / n as f64));
         let cpu_percent = cpu_started
             .zip(thread_cpu_secs())
             .map(|(a, b)| cpu_secs_between(&a, &b) / wall * 100.0);
