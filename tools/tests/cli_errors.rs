@@ -22,15 +22,20 @@ const GOOD: &str = r#"Scene(
 )
 "#;
 
+/// `rove scene check` of the scene file at `path`.
+fn scene_check(path: &Path) -> std::process::Output {
+    rove()
+        .args(["scene", "check"])
+        .arg(path)
+        .output()
+        .expect("rove runs")
+}
+
 /// Runs `rove scene check` on `text` and returns stderr, asserting a clean failure.
 fn check_fails(text: &str) -> String {
     let dir = tempfile::tempdir().expect("temp dir");
     let path = write_scene(dir.path(), "bad.ron", text);
-    let out = rove()
-        .args(["scene", "check"])
-        .arg(&path)
-        .output()
-        .expect("rove runs");
+    let out = scene_check(&path);
     let stderr = String::from_utf8_lossy(&out.stderr).to_string();
     assert!(!out.status.success(), "a bad scene must fail: {stderr}");
     assert!(!stderr.contains("panicked"), "no panic: {stderr}");
@@ -43,11 +48,7 @@ fn check_fails(text: &str) -> String {
 fn good_scene_passes() {
     let dir = tempfile::tempdir().expect("temp dir");
     let path = write_scene(dir.path(), "good.ron", GOOD);
-    let out = rove()
-        .args(["scene", "check"])
-        .arg(&path)
-        .output()
-        .expect("rove runs");
+    let out = scene_check(&path);
     assert!(
         out.status.success(),
         "{}",
@@ -262,11 +263,7 @@ fn an_event_may_name_a_robot_that_only_robots_n_adds() {
         "    events: [\n        Event(when: At(0.1), then: [Goal(robot: \"robot2\", x: 1, y: 1)]),\n    ],\n",
     );
     let path = write_scene(dir.path(), "team.ron", &text);
-    let check = rove()
-        .args(["scene", "check"])
-        .arg(&path)
-        .output()
-        .expect("rove runs");
+    let check = scene_check(&path);
     assert!(
         check.status.success(),
         "robot2 exists with --robots 3: {}",

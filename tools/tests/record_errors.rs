@@ -21,6 +21,15 @@ fn run_limited(out: &Path, limit_blocks: Option<u64>) -> Output {
         .expect("sh runs rove")
 }
 
+/// The stderr of a run that failed cleanly: a non-zero exit and one line, no panic.
+fn failed_run_stderr(output: &Output) -> String {
+    let stderr = String::from_utf8_lossy(&output.stderr).to_string();
+    assert!(!output.status.success(), "the run fails: {stderr}");
+    assert!(!stderr.contains("panicked"), "no panic: {stderr}");
+    assert_eq!(stderr.trim().lines().count(), 1, "one line: {stderr}");
+    stderr
+}
+
 #[test]
 fn a_recording_that_cannot_be_written_fails_the_run_naming_the_file() {
     let dir = tempfile::tempdir().expect("temp dir");
@@ -39,11 +48,7 @@ fn a_recording_that_cannot_be_written_fails_the_run_naming_the_file() {
     let limit_blocks = (mcap_bytes + rrd_bytes) / 2 / 512;
 
     let out = dir.path().join("run");
-    let output = run_limited(&out, Some(limit_blocks));
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(!output.status.success(), "the run fails: {stderr}");
-    assert!(!stderr.contains("panicked"), "no panic: {stderr}");
-    assert_eq!(stderr.trim().lines().count(), 1, "one line: {stderr}");
+    let stderr = failed_run_stderr(&run_limited(&out, Some(limit_blocks)));
     assert!(
         stderr.contains("recording failed") && stderr.contains("run.mcap"),
         "names the file: {stderr}"
@@ -61,11 +66,7 @@ fn a_rerun_file_that_cannot_be_written_fails_the_run_instead_of_hanging() {
     let dir = tempfile::tempdir().expect("temp dir");
     let out = dir.path().join("run");
     let started = std::time::Instant::now();
-    let output = run_limited(&out, Some(64));
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(!output.status.success(), "the run fails: {stderr}");
-    assert!(!stderr.contains("panicked"), "no panic: {stderr}");
-    assert_eq!(stderr.trim().lines().count(), 1, "one line: {stderr}");
+    let stderr = failed_run_stderr(&run_limited(&out, Some(64)));
     assert!(
         stderr.contains("recording failed") && stderr.contains("/run/run."),
         "names the file: {stderr}"
