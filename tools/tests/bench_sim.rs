@@ -19,6 +19,8 @@ fn bench_sim_prints_a_row_with_tick_times() {
             "--min-wall-secs",
             "0",
             "--no-raycast",
+            "--stage-tick-ms",
+            "25,100",
         ])
         .output()
         .expect("rove runs");
@@ -28,23 +30,47 @@ fn bench_sim_prints_a_row_with_tick_times() {
         "bench failed: {stdout}\n{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let row = stdout
+    let rows: Vec<Vec<&str>> = stdout
         .lines()
-        .find(|l| l.starts_with("Stage 180 beams"))
-        .unwrap_or_else(|| panic!("no Stage row in:\n{stdout}"));
-    let fields: Vec<&str> = row.split_whitespace().collect();
-    // ... robots, threads, M rays/s, robot-ticks/s, x real time, cpu %, items, segments, scan us,
-    // tick us (scan/other).
-    let n = fields.len();
-    assert_eq!(fields[n - 10..n - 8], ["16", "2"], "{row}");
-    let real_time: f64 = fields[n - 6].parse().expect("a real-time factor");
-    assert!(real_time > 0.0, "{row}");
-    let ticks: Vec<f64> = fields[n - 1]
-        .split('/')
-        .map(|t| t.parse().expect("tick times in us"))
+        .filter(|l| l.starts_with("Stage 180 beams"))
+        .map(|l| l.split_whitespace().collect())
         .collect();
-    // 10 Hz scans at 40 Hz ticks: both kinds of tick ran (which costs more is not asserted:
-    // a test machine under load may stall any tick).
-    assert_eq!(ticks.len(), 2, "{row}");
-    assert!(ticks.iter().all(|&t| t > 0.0), "{row}");
+    assert_eq!(rows.len(), 2, "a Stage row per tick in:\n{stdout}");
+    for (fields, tick_ms) in rows.iter().zip(["25", "100"]) {
+        let row = fields.join(" ");
+        // ... tick ms, robots, threads, M rays/s, robot-ticks/s, x real time, cpu %, items,
+        // segments, scan us, tick us (scan/other).
+        let n = fields.len();
+        assert_eq!(fields[n - 11..n - 8], [tick_ms, "16", "2"], "{row}");
+        let real_time: f64 = fields[n - 6].parse().expect("a real-time factor");
+        assert!(real_time > 0.0, "{row}");
+        let ticks: Vec<&str> = fields[n - 1].split('/').collect();
+        assert_eq!(ticks.len(), 2, "{row}");
+        let scan_us: f64 = ticks[0].parse().expect("tick time in us");
+        assert!(scan_us > 0.0, "{row}");
+        if tick_ms == "25" {
+            // 10 Hz scans at 40 Hz ticks: both kinds of tick ran (which costs more is not
+            // asserted: a test machine under load may stall any tick).
+            let other_us: f64 = ticks[1].parse().expect("tick time in us");
+            assert!(other_us > 0.0, "{row}");
+        } else {
+            // At Stage's 100 ms step the laser fires every tick.
+            assert_eq!(ticks[1], "-", "{row}");
+        }
+    }
+}
+
+#[test]
+fn a_stage_tick_that_does_not_divide_the_laser_period_is_refused() {
+    let out = Command::new(env!("CARGO_BIN_EXE_rove"))
+        .args(["bench", "sim", "--stage-tick-ms", "30", "--no-raycast"])
+        .output()
+        .expect("rove runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("--stage-tick-ms 30") && stderr.contains("divide 100"),
+        "{stderr}"
+    );
+    assert!(out.stdout.is_empty(), "nothing measured before the refusal");
 }

@@ -2,8 +2,8 @@
 //! real-time factor for 1, 16, 256 and 1024 robots in the office scene (tiled into a larger
 //! floor beyond 16 robots: a 20 x 20 m office holds 16 Huskies comfortably, not 1024), with
 //! 1 and 2 threads, for the full 1081-beam 40 Hz LiDAR and Stage's benchmark laser (180 beams,
-//! 8 m, 10 Hz). It first measures the exact angular sweep against parry2d's BVH ray cast, the
-//! reference, on the same poses.
+//! 8 m, 10 Hz; at rove's 25 ms tick and at Stage's own 100 ms step). It first measures the
+//! exact angular sweep against parry2d's BVH ray cast, the reference, on the same poses.
 
 use crate::scene_arg::EMBEDDED_OFFICE;
 use anyhow::Result;
@@ -55,8 +55,16 @@ pub enum BenchCommand {
         /// Skip the sweep-against-parry2d ray casting comparison.
         #[arg(long)]
         no_raycast: bool,
+        /// Simulation ticks of the Stage rows, milliseconds (comma separated): rove's 25 (the
+        /// full LiDAR's 40 Hz) and Stage's own 100 (its `interval_sim`, the step of its 2008
+        /// benchmark). Each must divide the laser's 100 ms period.
+        #[arg(long, value_delimiter = ',', default_values_t = [25u32, 100])]
+        stage_tick_ms: Vec<u32>,
     },
 }
+
+/// The Stage laser's period, milliseconds (10 Hz).
+const STAGE_PERIOD_MS: u32 = 100;
 
 /// Which rows of the simulation table to run.
 struct SimRows {
@@ -64,6 +72,7 @@ struct SimRows {
     threads: Vec<usize>,
     full: bool,
     stage: bool,
+    stage_tick_ms: Vec<u32>,
     sim_secs: f64,
     min_wall_secs: f64,
 }
@@ -79,6 +88,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             threads,
             lidar,
             no_raycast,
+            stage_tick_ms,
         } => {
             let robots = if robots.is_empty() {
                 [1usize, 16, 256, 1024]
@@ -94,6 +104,14 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
                 "stage" => (false, true),
                 other => anyhow::bail!("--lidar {other}: expected full, stage or all"),
             };
+            if let Some(bad) = stage_tick_ms
+                .iter()
+                .find(|&&ms| ms == 0 || STAGE_PERIOD_MS % ms != 0)
+            {
+                anyhow::bail!(
+                    "--stage-tick-ms {bad}: the Stage laser fires every {STAGE_PERIOD_MS} ms, so a tick must divide {STAGE_PERIOD_MS} (for example 25 or 100)"
+                );
+            }
             if !no_raycast {
                 let office = LoadedScene::from_text(
                     Path::new("<embedded>/office.ron"),
@@ -107,6 +125,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
                 threads,
                 full,
                 stage,
+                stage_tick_ms,
                 sim_secs,
                 min_wall_secs,
             })
@@ -264,11 +283,13 @@ fn cpu_secs_between(start: &[(u64, f64)], end: &[(u64, f64)]) -> f64 {
 fn measure_sim(
     robots: usize,
     lidar: LidarSpec,
+    tick_secs: f64,
     threads: usize,
     sim_secs: f64,
     min_wall_secs: f64,
 ) -> Result<SimMeasurement> {
-    let loaded = tiled_office(robots, lidar)?;
+    let mut loaded = tiled_office(robots, lidar)?;
+    loaded.scene.dt_secs = tick_secs;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()?;
@@ -482,7 +503,7 @@ fn bench_sim(rows: &SimRows) -> Result<()> {
         angle_max_deg: 90.0,
         beams: 180,
         range_max_m: 8.0,
-        rate_hz: 10.0,
+        rate_hz: (1000 / STAGE_PERIOD_MS) as f32,
         ..LidarSpec::default()
     };
     println!();
@@ -494,8 +515,9 @@ fn bench_sim(rows: &SimRows) -> Result<()> {
         "(per scan from every robot's final pose: items are blocks and bins of walls, cells of robots and robots in range, and how many were not culled whole; segments are those in range and view, and how many were intersected with their beams; scan us is the time of one such scan alone, without noise, on one thread; tick us is the mean wall time of a tick in which the LiDARs fire / of one in which they do not)"
     );
     println!(
-        "{:<34} {:>7} {:>8} {:>10} {:>14} {:>12} {:>6} {:>15} {:>15} {:>9} {:>17}",
+        "{:<34} {:>7} {:>7} {:>8} {:>10} {:>14} {:>12} {:>6} {:>15} {:>15} {:>9} {:>17}",
         "lidar",
+        "tick ms",
         "robots",
         "threads",
         "M rays/s",
@@ -507,14 +529,29 @@ fn bench_sim(rows: &SimRows) -> Result<()> {
         "scan us",
         "tick us scan/other"
     );
-    let lidars = [
-        ("full 1081 beams 30 m 40 Hz", full, rows.full),
-        ("Stage 180 beams 8 m 10 Hz", stage, rows.stage),
-    ];
-    for (label, lidar, _) in lidars.into_iter().filter(|l| l.2) {
+    // The full LiDAR at its own 40 Hz; the Stage laser at each tick asked for.
+    let mut lidars = Vec::new();
+    if rows.full {
+        lidars.push(("full 1081 beams 30 m 40 Hz", full, 25));
+    }
+    if rows.stage {
+        lidars.extend(
+            rows.stage_tick_ms
+                .iter()
+                .map(|&ms| ("Stage 180 beams 8 m 10 Hz", stage, ms)),
+        );
+    }
+    for (label, lidar, tick_ms) in lidars {
         for &robots in &rows.robots {
             for &threads in &rows.threads {
-                let m = measure_sim(robots, lidar, threads, rows.sim_secs, rows.min_wall_secs)?;
+                let m = measure_sim(
+                    robots,
+                    lidar,
+                    f64::from(tick_ms) / 1000.0,
+                    threads,
+                    rows.sim_secs,
+                    rows.min_wall_secs,
+                )?;
                 let cpu = m
                     .cpu_percent
                     .map_or_else(|| "-".to_string(), |p| format!("{p:.0}"));
@@ -524,8 +561,9 @@ fn bench_sim(rows: &SimRows) -> Result<()> {
                     .tick_secs
                     .map(|t| t.map_or_else(|| "-".to_string(), |t| format!("{:.0}", t * 1e6)));
                 println!(
-                    "{:<34} {:>7} {:>8} {:>10.1} {:>14.0} {:>12.1} {:>6} {:>15} {:>15} {:>9.2} {:>17}",
+                    "{:<34} {:>7} {:>7} {:>8} {:>10.1} {:>14.0} {:>12.1} {:>6} {:>15} {:>15} {:>9.2} {:>17}",
                     label,
+                    tick_ms,
                     robots,
                     threads,
                     m.rays_per_sec / 1e6,
