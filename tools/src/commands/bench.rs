@@ -106,7 +106,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             };
             if let Some(bad) = stage_tick_ms
                 .iter()
-                .find(|&&ms| ms == 0 || STAGE_PERIOD_MS % ms != 0)
+                .find(|&&ms| !STAGE_PERIOD_MS.is_multiple_of(ms))
             {
                 anyhow::bail!(
                     "--stage-tick-ms {bad}: the Stage laser fires every {STAGE_PERIOD_MS} ms, so a tick must divide {STAGE_PERIOD_MS} (for example 25 or 100)"
