@@ -121,6 +121,106 @@ pub fn follow_waypoints(
     }
 }
 
+/// A reactive wanderer for benchmarks and crowds: drives ahead, and turns away (for a random
+/// while, from the robot's own stream) when its scan shows something close ahead or it is
+/// blocked. Reads only its own scan and status.
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
+pub struct Wander {
+    /// Ticks left in the current turn; 0 while driving.
+    pub turn_ticks: u32,
+    /// Direction of the current turn (+1 left, -1 right).
+    pub turn_sign: Real,
+}
+
+impl Wander {
+    /// Shortest turn, seconds.
+    pub const MIN_TURN_SECS: f64 = 0.25;
+    /// Longest turn, seconds (turn lengths are uniform between the two).
+    pub const MAX_TURN_SECS: f64 = 1.25;
+    /// Speed backwards while turning away from a contact, m/s.
+    pub const BACKING_MPS: Real = 0.2;
+
+    /// The command for one tick of `dt_secs`. A turn of a random length in seconds (the same
+    /// whatever the tick) starts when the way ahead is not clear or the robot is blocked;
+    /// otherwise full speed ahead.
+    pub fn command(
+        &mut self,
+        model: &rove_engine::scene::RobotModel,
+        front_clear: bool,
+        blocked: bool,
+        dt_secs: f64,
+        rng: &mut rove_engine::rng::RngStream,
+    ) -> VelocityCommand {
+        if self.turn_ticks == 0 && (!front_clear || blocked) {
+            let turn_secs =
+                Self::MIN_TURN_SECS + (Self::MAX_TURN_SECS - Self::MIN_TURN_SECS) * rng.uniform();
+            self.turn_ticks = ((turn_secs / dt_secs).round() as u32).max(1);
+            self.turn_sign = if rng.uniform() < 0.5 { -1.0 } else { 1.0 };
+        }
+        if self.turn_ticks > 0 {
+            self.turn_ticks -= 1;
+            VelocityCommand {
+                v_mps: if blocked { -Self::BACKING_MPS } else { 0.0 },
+                omega_rps: self.turn_sign * model.max_turn_rate_rps,
+            }
+        } else {
+            VelocityCommand {
+                v_mps: model.max_speed_mps,
+                omega_rps: 0.0,
+            }
+        }
+    }
+}
+
+/// The smallest of `ranges_m` (infinite when empty), in four lanes: a plain running minimum
+/// is a chain of dependent steps, which the compiler does not vectorise. Ranges are never NaN.
+fn nearest_m(ranges_m: &[Real]) -> Real {
+    let mut lanes = [Real::INFINITY; 4];
+    let mut chunks = ranges_m.chunks_exact(4);
+    for chunk in &mut chunks {
+        for (m, &r) in lanes.iter_mut().zip(chunk) {
+            *m = if r < *m { r } else { *m };
+        }
+    }
+    let m = Vec2::new(lanes[0].min(lanes[1]), lanes[2].min(lanes[3])).min_element();
+    chunks
+        .remainder()
+        .iter()
+        .fold(m, |m, &r| if r < m { r } else { m })
+}
+
+/// Drives the wanderers (the `Act` phase).
+pub fn wander(
+    clock: Res<rove_engine::components::SimClock>,
+    mut robots: Query<(
+        &Body,
+        &rove_engine::scan::LaserScan,
+        &rove_engine::components::MotionStatus,
+        &mut rove_engine::components::RobotRngs,
+        &mut Wander,
+        &mut VelocityCommand,
+    )>,
+) {
+    // Each robot reads and writes only its own components and random stream: the same result
+    // on any number of threads.
+    let dt_secs = clock.dt_secs;
+    let mut rows = crate::rows::gather(robots.iter_mut());
+    rows.par_iter_mut()
+        .with_min_len(64)
+        .for_each(|(body, scan, status, rngs, state, command)| {
+            // (No return is infinite, and so never closer than the threshold.)
+            let front_clear = nearest_m(&scan.ranges_m[scan.beams_within_rad(0.5)])
+                >= 0.6 + body.0.length_m * 0.5;
+            **command = state.command(
+                &body.0,
+                front_clear,
+                status.blocked,
+                dt_secs,
+                &mut rngs.behaviour,
+            );
+        });
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -164,75 +264,56 @@ mod tests {
         }
         assert!(reached, "never reached the target, ended at {pose:?}");
     }
-}
 
-/// A reactive wanderer for benchmarks and crowds: drives ahead, and turns away (for a random
-/// while, from the robot's own stream) when its scan shows something close ahead or it is
-/// blocked. Reads only its own scan and status.
-#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
-pub struct Wander {
-    /// Ticks left in the current turn; 0 while driving.
-    pub turn_ticks: u32,
-    /// Direction of the current turn (+1 left, -1 right).
-    pub turn_sign: Real,
-}
-
-/// The smallest of `ranges_m` (infinite when empty), in four lanes: a plain running minimum
-/// is a chain of dependent steps, which the compiler does not vectorise. Ranges are never NaN.
-fn nearest_m(ranges_m: &[Real]) -> Real {
-    let mut lanes = [Real::INFINITY; 4];
-    let mut chunks = ranges_m.chunks_exact(4);
-    for chunk in &mut chunks {
-        for (m, &r) in lanes.iter_mut().zip(chunk) {
-            *m = if r < *m { r } else { *m };
+    #[test]
+    fn a_wanderer_turns_for_the_same_time_whatever_the_tick() {
+        let model = rove_engine::scene::RobotModel::default();
+        for dt_secs in [0.025, 0.1] {
+            let mut rng = rove_engine::rng::RngStream::from_seed(3);
+            let mut turn_secs = Vec::new();
+            for _ in 0..200 {
+                let mut w = Wander::default();
+                let first = w.command(&model, false, false, dt_secs, &mut rng);
+                assert_eq!(first.v_mps, 0.0, "turns in place when the way is not clear");
+                assert_eq!(first.omega_rps.abs(), model.max_turn_rate_rps);
+                let mut ticks = 1;
+                // The way is clear again: the turn runs out, then it drives ahead.
+                while w.command(&model, true, false, dt_secs, &mut rng).v_mps == 0.0 {
+                    ticks += 1;
+                    assert!(ticks < 1000, "the turn ends");
+                }
+                turn_secs.push(ticks as f64 * dt_secs);
+            }
+            let (lo, hi) = turn_secs
+                .iter()
+                .fold((f64::MAX, 0.0f64), |(lo, hi), &t| (lo.min(t), hi.max(t)));
+            let mean = turn_secs.iter().sum::<f64>() / turn_secs.len() as f64;
+            // Uniform over [0.25, 1.25] s, to the nearest tick.
+            assert!(
+                lo >= Wander::MIN_TURN_SECS - dt_secs && hi <= Wander::MAX_TURN_SECS + dt_secs,
+                "dt {dt_secs}: turns of {lo}..{hi} s"
+            );
+            assert!(
+                (mean - 0.75).abs() < 0.08,
+                "dt {dt_secs}: mean turn {mean} s"
+            );
         }
     }
-    let m = Vec2::new(lanes[0].min(lanes[1]), lanes[2].min(lanes[3])).min_element();
-    chunks
-        .remainder()
-        .iter()
-        .fold(m, |m, &r| if r < m { r } else { m })
-}
 
-/// Drives the wanderers (the `Act` phase).
-pub fn wander(
-    mut robots: Query<(
-        &Body,
-        &rove_engine::scan::LaserScan,
-        &rove_engine::components::MotionStatus,
-        &mut rove_engine::components::RobotRngs,
-        &mut Wander,
-        &mut VelocityCommand,
-    )>,
-) {
-    // Each robot reads and writes only its own components and random stream: the same result
-    // on any number of threads.
-    let mut rows = crate::rows::gather(robots.iter_mut());
-    rows.par_iter_mut()
-        .with_min_len(64)
-        .for_each(|(body, scan, status, rngs, state, command)| {
-            // (No return is infinite, and so never closer than the threshold.)
-            let front_clear = nearest_m(&scan.ranges_m[scan.beams_within_rad(0.5)])
-                >= 0.6 + body.0.length_m * 0.5;
-            if state.turn_ticks == 0 && (!front_clear || status.blocked) {
-                state.turn_ticks = 10 + (rngs.behaviour.uniform() * 40.0) as u32;
-                state.turn_sign = if rngs.behaviour.uniform() < 0.5 {
-                    -1.0
-                } else {
-                    1.0
-                };
-            }
-            **command = if state.turn_ticks > 0 {
-                state.turn_ticks -= 1;
-                VelocityCommand {
-                    v_mps: if status.blocked { -0.2 } else { 0.0 },
-                    omega_rps: state.turn_sign * body.0.max_turn_rate_rps,
-                }
-            } else {
-                VelocityCommand {
-                    v_mps: body.0.max_speed_mps,
-                    omega_rps: 0.0,
-                }
-            };
-        });
+    #[test]
+    fn a_blocked_wanderer_backs_away_while_it_turns() {
+        let model = rove_engine::scene::RobotModel::default();
+        let mut rng = rove_engine::rng::RngStream::from_seed(4);
+        let mut w = Wander::default();
+        let c = w.command(&model, true, true, 0.025, &mut rng);
+        assert_eq!(c.v_mps, -Wander::BACKING_MPS, "{c:?}");
+        assert!(w.turn_ticks > 0, "a turn started");
+        let mut clear = Wander::default();
+        let c = clear.command(&model, true, false, 0.025, &mut rng);
+        assert_eq!(
+            (c.v_mps, c.omega_rps),
+            (model.max_speed_mps, 0.0),
+            "drives ahead"
+        );
+    }
 }

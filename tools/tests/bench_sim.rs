@@ -38,12 +38,17 @@ fn bench_sim_prints_a_row_with_tick_times() {
     assert_eq!(rows.len(), 2, "a Stage row per tick in:\n{stdout}");
     for (fields, tick_ms) in rows.iter().zip(["25", "100"]) {
         let row = fields.join(" ");
-        // ... tick ms, robots, threads, M rays/s, robot-ticks/s, x real time, cpu %, items,
-        // segments, scan us, tick us (scan/other).
+        // ... tick ms, robots, threads, M rays/s, robot-ticks/s, x real time, cpu %, m/s,
+        // contacts/min, items, segments, scan us, tick us (scan/other).
         let n = fields.len();
-        assert_eq!(fields[n - 11..n - 8], [tick_ms, "16", "2"], "{row}");
-        let real_time: f64 = fields[n - 6].parse().expect("a real-time factor");
+        assert_eq!(fields[n - 13..n - 10], [tick_ms, "16", "2"], "{row}");
+        let real_time: f64 = fields[n - 8].parse().expect("a real-time factor");
         assert!(real_time > 0.0, "{row}");
+        // The robots move and run into things (the Stage benchmark's "moving and colliding").
+        let speed_mps: f64 = fields[n - 6].parse().expect("a speed");
+        let contacts_per_min: f64 = fields[n - 5].parse().expect("a contact rate");
+        assert!(speed_mps > 0.2 && speed_mps <= 1.0, "{row}");
+        assert!(contacts_per_min.is_finite(), "{row}");
         let ticks: Vec<&str> = fields[n - 1].split('/').collect();
         assert_eq!(ticks.len(), 2, "{row}");
         let scan_us: f64 = ticks[0].parse().expect("tick time in us");

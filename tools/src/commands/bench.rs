@@ -10,7 +10,7 @@ use anyhow::Result;
 use bevy_ecs::prelude::*;
 use clap::Subcommand;
 use rove_engine::components::{
-    Body, GroundTruthMap, GroundTruthPose, Lidar, LidarHint, Robot, WorldGeometry,
+    Body, GroundTruthMap, GroundTruthPose, Lidar, LidarHint, MotionStatus, Robot, WorldGeometry,
 };
 use rove_engine::grid::Occupancy;
 use rove_engine::math::{Pose2, Real};
@@ -250,6 +250,20 @@ struct SimMeasurement {
     /// The mean wall time of a tick in which the LiDARs fire, and of one in which they do
     /// not (`None` when the row had no such tick), seconds.
     tick_secs: [Option<f64>; 2],
+    /// Mean ground-truth speed of a robot over the row, m/s.
+    speed_mps: f64,
+    /// Times a robot was stopped by a wall or another robot, per robot and simulated minute.
+    contacts_per_min: f64,
+}
+
+/// Total distance travelled and contacts of all robots so far.
+fn motion_totals(world: &mut World) -> (f64, u64) {
+    world
+        .query::<&MotionStatus>()
+        .iter(world)
+        .fold((0.0, 0), |(d, c), s| {
+            (d + s.distance_m, c + u64::from(s.contacts))
+        })
 }
 
 /// CPU time used so far by each live thread of this process (thread id, seconds), from
@@ -319,6 +333,7 @@ fn measure_sim(
             run.sim.step();
         }
         let batch = (sim_secs / dt).ceil() as u64;
+        let motion_before = motion_totals(&mut run.sim.world);
         let start_tick = run.sim.clock().tick;
         let cpu_started = thread_cpu_secs();
         let started = Instant::now();
@@ -340,6 +355,8 @@ fn measure_sim(
         let cpu_percent = cpu_started
             .zip(thread_cpu_secs())
             .map(|(a, b)| cpu_secs_between(&a, &b) / wall * 100.0);
+        let motion_after = motion_totals(&mut run.sim.world);
+        let robot_secs = robots as f64 * ticks as f64 * dt;
         let (scan_stats, cast_secs) = scan_stats(&mut run.sim.world);
         let firing_ticks = (start_tick..start_tick + ticks)
             .filter(|t| t % period == 0)
@@ -353,6 +370,8 @@ fn measure_sim(
             scan_stats,
             cast_secs,
             tick_secs,
+            speed_mps: (motion_after.0 - motion_before.0) / robot_secs,
+            contacts_per_min: (motion_after.1 - motion_before.1) as f64 / robot_secs * 60.0,
         })
     })
 }
@@ -512,10 +531,10 @@ fn bench_sim(rows: &SimRows) -> Result<()> {
         rows.sim_secs, rows.min_wall_secs
     );
     println!(
-        "(per scan from every robot's final pose: items are blocks and bins of walls, cells of robots and robots in range, and how many were not culled whole; segments are those in range and view, and how many were intersected with their beams; scan us is the time of one such scan alone, without noise, on one thread; tick us is the mean wall time of a tick in which the LiDARs fire / of one in which they do not)"
+        "(m/s is a robot's mean true speed over the row and contacts/min the times a robot was stopped by a wall or another robot, per robot and simulated minute; per scan from every robot's final pose: items are blocks and bins of walls, cells of robots and robots in range, and how many were not culled whole; segments are those in range and view, and how many were intersected with their beams; scan us is the time of one such scan alone, without noise, on one thread; tick us is the mean wall time of a tick in which the LiDARs fire / of one in which they do not)"
     );
     println!(
-        "{:<34} {:>7} {:>7} {:>8} {:>10} {:>14} {:>12} {:>6} {:>15} {:>15} {:>9} {:>17}",
+        "{:<34} {:>7} {:>7} {:>8} {:>10} {:>14} {:>12} {:>6} {:>5} {:>12} {:>15} {:>15} {:>9} {:>17}",
         "lidar",
         "tick ms",
         "robots",
@@ -524,6 +543,8 @@ fn bench_sim(rows: &SimRows) -> Result<()> {
         "robot-ticks/s",
         "x real time",
         "cpu %",
+        "m/s",
+        "contacts/min",
         "items/visible",
         "segments/swept",
         "scan us",
@@ -561,7 +582,7 @@ fn bench_sim(rows: &SimRows) -> Result<()> {
                     .tick_secs
                     .map(|t| t.map_or_else(|| "-".to_string(), |t| format!("{:.0}", t * 1e6)));
                 println!(
-                    "{:<34} {:>7} {:>7} {:>8} {:>10.1} {:>14.0} {:>12.1} {:>6} {:>15} {:>15} {:>9.2} {:>17}",
+                    "{:<34} {:>7} {:>7} {:>8} {:>10.1} {:>14.0} {:>12.1} {:>6} {:>5.2} {:>12.1} {:>15} {:>15} {:>9.2} {:>17}",
                     label,
                     tick_ms,
                     robots,
@@ -570,6 +591,8 @@ fn bench_sim(rows: &SimRows) -> Result<()> {
                     m.robot_ticks_per_sec,
                     m.real_time_factor,
                     cpu,
+                    m.speed_mps,
+                    m.contacts_per_min,
                     format!(
                         "{:.0}/{:.0}",
                         per_scan(st.items),
