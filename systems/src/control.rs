@@ -293,8 +293,9 @@ mod tests {
                 lo >= Wander::MIN_TURN_SECS - dt_secs && hi <= Wander::MAX_TURN_SECS + dt_secs,
                 "dt {dt_secs}: turns of {lo}..{hi} s"
             );
+            let middle = 0.5 * (Wander::MIN_TURN_SECS + Wander::MAX_TURN_SECS);
             assert!(
-                (mean - 0.75).abs() < 0.08,
+                (mean - middle).abs() < 0.08,
                 "dt {dt_secs}: mean turn {mean} s"
             );
         }

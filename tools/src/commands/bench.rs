@@ -297,13 +297,13 @@ fn cpu_secs_between(start: &[(u64, f64)], end: &[(u64, f64)]) -> f64 {
 fn measure_sim(
     robots: usize,
     lidar: LidarSpec,
-    tick_secs: f64,
+    dt_secs: f64,
     threads: usize,
     sim_secs: f64,
     min_wall_secs: f64,
 ) -> Result<SimMeasurement> {
     let mut loaded = tiled_office(robots, lidar)?;
-    loaded.scene.dt_secs = tick_secs;
+    loaded.scene.dt_secs = dt_secs;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()?;
@@ -327,12 +327,11 @@ fn measure_sim(
         run.sim
             .schedule
             .add_systems(wander.in_set(SimSystems::Act).after(follow_waypoints));
-        let dt = loaded.scene.dt_secs;
-        let period = Lidar::new(lidar, dt).period_ticks as u64;
+        let period = Lidar::new(lidar, dt_secs).period_ticks as u64;
         for _ in 0..10 {
             run.sim.step();
         }
-        let batch = (sim_secs / dt).ceil() as u64;
+        let batch = (sim_secs / dt_secs).ceil() as u64;
         let motion_before = motion_totals(&mut run.sim.world);
         let start_tick = run.sim.clock().tick;
         let cpu_started = thread_cpu_secs();
@@ -356,7 +355,7 @@ fn measure_sim(
             .zip(thread_cpu_secs())
             .map(|(a, b)| cpu_secs_between(&a, &b) / wall * 100.0);
         let motion_after = motion_totals(&mut run.sim.world);
-        let robot_secs = robots as f64 * ticks as f64 * dt;
+        let robot_secs = robots as f64 * ticks as f64 * dt_secs;
         let (scan_stats, cast_secs) = scan_stats(&mut run.sim.world);
         let firing_ticks = (start_tick..start_tick + ticks)
             .filter(|t| t % period == 0)
@@ -365,7 +364,7 @@ fn measure_sim(
         Ok(SimMeasurement {
             rays_per_sec: rays / wall,
             robot_ticks_per_sec: (ticks as f64 * robots as f64) / wall,
-            real_time_factor: ticks as f64 * dt / wall,
+            real_time_factor: ticks as f64 * dt_secs / wall,
             cpu_percent,
             scan_stats,
             cast_secs,
@@ -550,10 +549,12 @@ fn bench_sim(rows: &SimRows) -> Result<()> {
         "scan us",
         "tick us scan/other"
     );
-    // The full LiDAR at its own 40 Hz; the Stage laser at each tick asked for.
+    // The full LiDAR at a tick of its own period (25 ms at 40 Hz); the Stage laser at each
+    // tick asked for.
     let mut lidars = Vec::new();
     if rows.full {
-        lidars.push(("full 1081 beams 30 m 40 Hz", full, 25));
+        let tick_ms = (1000.0 / full.rate_hz).round() as u32;
+        lidars.push(("full 1081 beams 30 m 40 Hz", full, tick_ms));
     }
     if rows.stage {
         lidars.extend(
