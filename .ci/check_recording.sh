@@ -15,11 +15,10 @@ PY="$VENV/bin/python"
 RERUN="$VENV/bin/rerun"
 "$RERUN" analytics disable >/dev/null 2>&1 || true
 if [ -z "${ROVE:-}" ]; then
-    # The binary `cargo test --workspace` already built (dev profile, deps at opt-level 2):
-    # `cargo build -p rove_tools` would resolve the dependencies' features apart from the
-    # tests' and build rerun a second time inside CI's time budget.
-    cargo test --workspace --no-run --quiet
-    ROVE="$CARGO_TARGET_DIR/debug/rove"
+    # The binary `cargo test --workspace --release` already built; `cargo build --release
+    # --bin rove` resolves the same features (tools/Cargo.toml keeps it so) and reuses it.
+    cargo build --release --bin rove --quiet
+    ROVE="$CARGO_TARGET_DIR/release/rove"
 fi
 WORK="$(mktemp -d)"
 trap 'rm -rf "$WORK"' EXIT

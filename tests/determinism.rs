@@ -2,7 +2,8 @@
 //! trajectories whatever the thread count.
 
 use rove::engine::scene::LoadedScene;
-use rove::systems::setup::{RunOptions, TrajectoryLog, build_simulation};
+use rove::systems::setup::{RunOptions, build_simulation};
+use rove::systems::trajectory::TrajectoryLog;
 use std::path::Path;
 
 fn trajectory_csv(threads: usize, robots: usize) -> String {

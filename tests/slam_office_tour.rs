@@ -6,8 +6,9 @@
 use rove::engine::components::{GroundTruthMap, Robot};
 use rove::engine::grid::Occupancy;
 use rove::engine::scene::LoadedScene;
-use rove::systems::setup::{RunOptions, TrajectoryLog, build_simulation};
+use rove::systems::setup::{RunOptions, build_simulation};
 use rove::systems::slam::system::SlamState;
+use rove::systems::trajectory::TrajectoryLog;
 use std::path::Path;
 
 #[test]

@@ -21,9 +21,17 @@ pub struct LaserScan {
     pub ranges_m: Vec<Real>,
     /// Time the scan was taken, simulation seconds.
     pub stamp_secs: f64,
+    /// The simulation tick in which the scan was taken (`None` for scans from a log): the one
+    /// notion of a fresh scan, see [`LaserScan::is_fresh_at`].
+    pub stamp_tick: Option<u64>,
 }
 
 impl LaserScan {
+    /// True when this scan was taken in tick `tick` (the LiDAR fired this tick).
+    pub fn is_fresh_at(&self, tick: u64) -> bool {
+        self.stamp_tick == Some(tick) && !self.ranges_m.is_empty()
+    }
+
     /// Angle of the last beam, radians.
     pub fn angle_max_rad(&self) -> Real {
         self.angle_min_rad

@@ -52,6 +52,15 @@ pub fn new_tick_schedule() -> Schedule {
     schedule
 }
 
+/// A subsystem that adds itself to a simulation, bevy-style: it inserts its resources, adds
+/// its systems to the [`SimSystems`] phases, declares its own public `SystemSet` for others to
+/// order against, and registers the observers that attach its per-robot state when a robot
+/// appears. Taken by value: a plugin may own what it hands over (sinks, compiled scripts).
+pub trait SimPlugin {
+    /// Adds the subsystem to `sim`.
+    fn build(self, sim: &mut Simulation);
+}
+
 /// A world and its tick schedule.
 pub struct Simulation {
     /// All entities and resources.
@@ -70,6 +79,40 @@ impl Simulation {
             world,
             schedule: new_tick_schedule(),
         }
+    }
+
+    /// Adds a plugin (see [`SimPlugin`]).
+    pub fn add_plugin(&mut self, plugin: impl SimPlugin) -> &mut Self {
+        plugin.build(self);
+        self
+    }
+
+    /// Adds systems to the tick schedule.
+    pub fn add_systems<M>(
+        &mut self,
+        systems: impl bevy_ecs::schedule::IntoScheduleConfigs<bevy_ecs::system::ScheduleSystem, M>,
+    ) -> &mut Self {
+        self.schedule.add_systems(systems);
+        self
+    }
+
+    /// Builds the tick schedule with bevy's ambiguity detection as an error: fails with the
+    /// list of unordered pairs of systems that touch the same data (one would make runs depend
+    /// on the order the executor happens to pick).
+    pub fn check_ambiguities(&mut self) -> Result<(), String> {
+        use bevy_ecs::schedule::{LogLevel, ScheduleBuildSettings};
+        let previous = self.schedule.get_build_settings();
+        self.schedule.set_build_settings(ScheduleBuildSettings {
+            ambiguity_detection: LogLevel::Error,
+            ..previous.clone()
+        });
+        let result = self
+            .schedule
+            .initialize(&mut self.world)
+            .map(|_| ())
+            .map_err(|err| format!("{err}"));
+        self.schedule.set_build_settings(previous);
+        result
     }
 
     /// Runs one tick, then advances the clock.

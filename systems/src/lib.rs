@@ -2,6 +2,7 @@
 //! thin bevy_ecs systems that adapt them to the simulation tick. Every algorithm is usable without
 //! the ECS, by the offline tools and the benchmarks.
 
+pub mod body;
 pub mod control;
 pub mod explore;
 pub mod kinematics;
@@ -10,7 +11,9 @@ pub mod metrics;
 pub mod odometry;
 pub mod planning;
 pub mod record;
+pub mod robots;
 pub mod rows;
 pub mod script;
 pub mod setup;
 pub mod slam;
+pub mod trajectory;

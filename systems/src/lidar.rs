@@ -8,6 +8,7 @@ use rove_engine::components::{
 };
 use rove_engine::math::{Pose2, Real};
 use rove_engine::scan::LaserScan;
+use rove_engine::sim::{SimPlugin, SimSystems, Simulation};
 use rove_engine::world::{BoxObstacle, BoxSet, Occluders, ScanHint, ScanScratch, cast_scan_hinted};
 
 /// Reusable buffers of [`simulate_scan`], one per worker thread.
@@ -124,7 +125,29 @@ pub fn cast_lidar_rays(
                 )
             });
             scan.stamp_secs = stamp;
+            scan.stamp_tick = Some(tick);
         });
+}
+
+/// The systems of the LiDAR plugin.
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum LidarSystems {
+    /// `cast_lidar_rays` (`Sense`).
+    Cast,
+}
+
+/// The simulated LiDAR of every robot.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct LidarPlugin;
+
+impl SimPlugin for LidarPlugin {
+    fn build(self, sim: &mut Simulation) {
+        sim.add_systems(
+            cast_lidar_rays
+                .in_set(LidarSystems::Cast)
+                .in_set(SimSystems::Sense),
+        );
+    }
 }
 
 thread_local! {

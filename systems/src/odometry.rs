@@ -1,9 +1,10 @@
 //! Wheel odometry: the true motion of each tick, corrupted by drift that grows with distance
 //! and rotation, integrated into a pose distinct from ground truth.
 
+use crate::robots::HasPoseEstimator;
 use bevy_ecs::prelude::*;
 use rayon::prelude::*;
-use rove_engine::components::{GroundTruthPose, Odometry, RobotRngs};
+use rove_engine::components::{EstimatedPose, GroundTruthPose, Odometry, RobotRngs};
 use rove_engine::math::{Pose2, Real};
 use rove_engine::rng::RngStream;
 use rove_engine::scene::OdometryNoise;
@@ -59,6 +60,16 @@ pub fn update_odometry(
             odom.pose = odom.pose.compose(&delta);
             previous.0 = truth.0;
         });
+}
+
+/// Dead reckoning: robots without a pose estimator believe their odometry (the `Integrate`
+/// phase, after `update_odometry`, so the estimate is of the same instant as the odometry).
+pub fn estimate_pose_from_odometry(
+    mut robots: Query<(&Odometry, &mut EstimatedPose), Without<HasPoseEstimator>>,
+) {
+    for (odom, mut est) in &mut robots {
+        est.0 = odom.pose;
+    }
 }
 
 #[cfg(test)]

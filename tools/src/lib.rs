@@ -2,5 +2,6 @@
 //! call them in-process. Each subcommand is one small module in `commands/`.
 
 pub mod commands;
+pub mod plot;
 pub mod record;
 pub mod scene_arg;

@@ -44,11 +44,37 @@ fn bench_sim_prints_a_row_with_tick_times() {
         assert_eq!(fields[n - 13..n - 10], [tick_ms, "16", "2"], "{row}");
         let real_time: f64 = fields[n - 8].parse().expect("a real-time factor");
         assert!(real_time > 0.0, "{row}");
+        // The figures agree with one another (not with a speed: that is the bench's to
+        // measure): robot-ticks/s = robots x real-time factor / tick, and rays/s = robots x
+        // 180 beams x 10 scans per simulated second x real-time factor.
+        let tick_secs: f64 = tick_ms.parse::<f64>().expect("a tick") / 1000.0;
+        let robot_ticks: f64 = fields[n - 9].parse().expect("robot-ticks/s");
+        let rays_m: f64 = fields[n - 10].parse().expect("M rays/s");
+        let close = |a: f64, b: f64| (a - b).abs() <= 0.02 * b.abs() + 0.1;
+        assert!(
+            close(robot_ticks, 16.0 * real_time / tick_secs),
+            "robot-ticks/s {robot_ticks} vs 16 x {real_time} / {tick_secs}: {row}"
+        );
+        assert!(
+            close(rays_m * 1e6, 16.0 * 180.0 * 10.0 * real_time),
+            "M rays/s {rays_m} vs 16 x 1800 x {real_time}: {row}"
+        );
+        // Culling counts of one scan: what is culled is a part of what is in range, and the
+        // office has walls in view of every robot.
+        for column in [fields[n - 4], fields[n - 3]] {
+            let (all, kept) = column.split_once('/').expect("a pair of counts");
+            let (all, kept): (f64, f64) = (
+                all.parse().expect("a count"),
+                kept.parse().expect("a count"),
+            );
+            assert!(kept > 0.0 && kept <= all, "{column}: {row}");
+        }
         // The robots move and run into things (the Stage benchmark's "moving and colliding").
         let speed_mps: f64 = fields[n - 6].parse().expect("a speed");
         let contacts_per_min: f64 = fields[n - 5].parse().expect("a contact rate");
         assert!(speed_mps > 0.2 && speed_mps <= 1.0, "{row}");
-        assert!(contacts_per_min.is_finite(), "{row}");
+        // Measured: 0-15 stops per robot and minute for wanderers in the tiled office.
+        assert!((0.0..60.0).contains(&contacts_per_min), "{row}");
         let ticks: Vec<&str> = fields[n - 1].split('/').collect();
         assert_eq!(ticks.len(), 2, "{row}");
         let scan_us: f64 = ticks[0].parse().expect("tick time in us");

@@ -3,7 +3,7 @@
 
 use rove_engine::scene::LoadedScene;
 use rove_systems::record::ros2::{LaserScanMsg, Ros2Message, TfMessage};
-use rove_systems::record::{Recorders, add_recording};
+use rove_systems::record::{RecordPlugin, Recorders};
 use rove_systems::setup::{RunOptions, build_simulation};
 use rove_tools::record::{McapConfig, McapRecorder, McapStats};
 use std::any::Any;
@@ -25,12 +25,8 @@ fn record(path: &Path, ticks: u64, config: McapConfig) -> McapStats {
         BTreeMap::from([("scene".to_string(), "room".to_string())]),
     )
     .expect("creates");
-    add_recording(
-        &mut run.sim.schedule,
-        &mut run.sim.world,
-        vec![Box::new(recorder)],
-        true,
-    );
+    run.sim
+        .add_plugin(RecordPlugin::new(vec![Box::new(recorder)]));
     for _ in 0..ticks {
         run.sim.step();
     }

@@ -115,6 +115,7 @@ impl LaserRecord {
                 })
                 .collect(),
             stamp_secs: self.ipc_stamp_secs,
+            stamp_tick: None,
         }
     }
 }

@@ -165,8 +165,6 @@ struct Recovery {
 pub struct PathFollower {
     /// The settings.
     pub config: FollowConfig,
-    /// The robot's body and limits.
-    pub model: RobotModel,
     path: Vec<Vec2>,
     cumulative_m: Vec<Real>,
     segment: usize,
@@ -192,10 +190,9 @@ pub struct PathFollower {
 
 impl PathFollower {
     /// A follower with no path.
-    pub fn new(config: FollowConfig, model: RobotModel) -> Self {
+    pub fn new(config: FollowConfig) -> Self {
         Self {
             config,
-            model,
             path: Vec::new(),
             cumulative_m: Vec::new(),
             segment: 0,
@@ -348,8 +345,8 @@ impl PathFollower {
 
     /// Distance from the front of the footprint to the nearest return inside the corridor
     /// ahead (footprint width plus margins), metres; infinite when clear or without a scan.
-    pub fn clearance_ahead_m(&self, scan: &LaserScan) -> Real {
-        let half = self.model.half_extents_m();
+    pub fn clearance_ahead_m(&self, scan: &LaserScan, model: &RobotModel) -> Real {
+        let half = model.half_extents_m();
         let half_width = half.y + self.config.safety_side_margin_m;
         let mut nearest = Real::INFINITY;
         for (i, r) in scan.ranges_m.iter().enumerate() {
@@ -443,14 +440,16 @@ impl PathFollower {
         FollowStatus::Recovering(kind)
     }
 
-    /// One control step at `now_secs` from the estimated `pose`, the body `velocity` and the
-    /// robot's latest scan (in its own frame; `None` skips the safety check).
+    /// One control step at `now_secs` from the estimated `pose`, the body `velocity`, the
+    /// robot's latest scan (in its own frame; `None` skips the safety check) and its body and
+    /// limits as they are now (`model`: a script may change the top speed).
     pub fn step(
         &mut self,
         now_secs: f64,
         pose: &Pose2,
         velocity: BodyVelocity,
         scan: Option<&LaserScan>,
+        model: &RobotModel,
     ) -> FollowOutput {
         let stop = VelocityCommand::default();
         if self.path.is_empty() {
@@ -504,14 +503,14 @@ impl PathFollower {
                 let command = match rec.kind {
                     RecoveryKind::RotateInPlace => VelocityCommand {
                         v_mps: 0.0,
-                        omega_rps: rec.direction * self.model.max_turn_rate_rps * 0.5,
+                        omega_rps: rec.direction * model.max_turn_rate_rps * 0.5,
                     },
                     RecoveryKind::BackOff => VelocityCommand {
-                        v_mps: -cfg.backoff_speed_mps.min(self.model.max_reverse_mps),
+                        v_mps: -cfg.backoff_speed_mps.min(model.max_reverse_mps),
                         omega_rps: 0.0,
                     },
                     RecoveryKind::CreepForward => VelocityCommand {
-                        v_mps: if scan.is_none_or(|s| self.clearance_ahead_m(s) > 0.05) {
+                        v_mps: if scan.is_none_or(|s| self.clearance_ahead_m(s, model) > 0.05) {
                             cfg.backoff_speed_mps
                         } else {
                             0.0
@@ -583,7 +582,7 @@ impl PathFollower {
             self.turn_check = None;
             self.turn_the_long_way = None;
         }
-        let max_w = self.model.max_turn_rate_rps;
+        let max_w = model.max_turn_rate_rps;
         let mut command = if let Some(direction) = self.turn_the_long_way {
             VelocityCommand {
                 v_mps: 0.0,
@@ -596,17 +595,17 @@ impl PathFollower {
             }
         } else {
             let curvature = 2.0 * alpha.sin() / distance;
-            let mut v = self.model.max_speed_mps;
+            let mut v = model.max_speed_mps;
             if curvature.abs() > 1e-6 {
                 v = v
                     .min(max_w / curvature.abs())
                     .min((cfg.max_lateral_accel_mps2 / curvature.abs()).sqrt());
             }
             let to_go = remaining.max(to_end_m);
-            v = v.min(self.model.max_speed_mps * (to_go / cfg.slowdown_m).min(1.0));
-            v = v.min((2.0 * 0.8 * self.model.max_accel_mps2 * to_go).sqrt());
+            v = v.min(model.max_speed_mps * (to_go / cfg.slowdown_m).min(1.0));
+            v = v.min((2.0 * 0.8 * model.max_accel_mps2 * to_go).sqrt());
             v *= alpha.cos().max(0.3);
-            v = v.max(cfg.min_speed_mps).min(self.model.max_speed_mps);
+            v = v.max(cfg.min_speed_mps).min(model.max_speed_mps);
             VelocityCommand {
                 v_mps: v,
                 omega_rps: (v * curvature).clamp(-max_w, max_w),
@@ -618,7 +617,7 @@ impl PathFollower {
         if let Some(scan) = scan
             && command.v_mps > 0.0
         {
-            let clearance = self.clearance_ahead_m(scan);
+            let clearance = self.clearance_ahead_m(scan, model);
             if clearance <= cfg.safety_stop_m {
                 command.v_mps = 0.0;
                 status = FollowStatus::Blocked;
@@ -650,7 +649,7 @@ mod tests {
     /// distance from the path seen.
     fn simulate(path: &[Vec2], start: Pose2, secs: f64) -> (FollowStatus, Pose2, Real) {
         let model = RobotModel::default();
-        let mut follower = PathFollower::new(FollowConfig::default(), model);
+        let mut follower = PathFollower::new(FollowConfig::default());
         follower.set_path(path);
         let dt = 0.025;
         let mut pose = start;
@@ -658,7 +657,7 @@ mod tests {
         let mut worst: Real = 0.0;
         let steps = (secs / dt as f64) as usize;
         for k in 0..steps {
-            let out = follower.step(k as f64 * dt as f64, &pose, velocity, None);
+            let out = follower.step(k as f64 * dt as f64, &pose, velocity, None, &model);
             assert!(
                 out.command.v_mps <= model.max_speed_mps + 1e-6,
                 "speed limit: {out:?}"
@@ -690,7 +689,7 @@ mod tests {
             worst = worst.max(off);
         }
         (
-            follower.step(secs, &pose, velocity, None).status,
+            follower.step(secs, &pose, velocity, None, &model).status,
             pose,
             worst,
         )
@@ -739,13 +738,14 @@ mod tests {
             |t| Vec2::new(2.0 * (t * 6.0).sin(), 2.0 - 2.0 * (t * 6.0).cos()),
             80,
         );
-        let mut follower = PathFollower::new(FollowConfig::default(), RobotModel::default());
+        let mut follower = PathFollower::new(FollowConfig::default());
         follower.set_path(&path);
         let out = follower.step(
             0.0,
             &Pose2::new(0.0, 0.0, 0.0),
             BodyVelocity::default(),
             None,
+            &RobotModel::default(),
         );
         assert_eq!(out.status, FollowStatus::Following, "{out:?}");
         let (status, pose, worst) = simulate(&path, Pose2::new(0.0, 0.0, 0.0), 30.0);
@@ -756,13 +756,14 @@ mod tests {
     #[test]
     fn turns_in_place_for_a_path_behind() {
         let path = vec![Vec2::ZERO, Vec2::new(-3.0, 0.0)];
-        let mut follower = PathFollower::new(FollowConfig::default(), RobotModel::default());
+        let mut follower = PathFollower::new(FollowConfig::default());
         follower.set_path(&path);
         let out = follower.step(
             0.0,
             &Pose2::new(0.0, 0.0, 0.0),
             BodyVelocity::default(),
             None,
+            &RobotModel::default(),
         );
         assert_eq!(out.command.v_mps, 0.0, "turns in place first: {out:?}");
         assert!(out.command.omega_rps.abs() > 1.0);
@@ -775,7 +776,7 @@ mod tests {
         use rove_engine::grid::GridGeometry;
         let mut grid =
             OccupancyGrid::filled(GridGeometry::new(Vec2::ZERO, 0.1, 60, 20), Occupancy::Free);
-        let mut follower = PathFollower::new(FollowConfig::default(), RobotModel::default());
+        let mut follower = PathFollower::new(FollowConfig::default());
         let path = sampled(|t| Vec2::new(0.5 + 5.0 * t, 1.0), 50);
         follower.set_path(&path);
         assert!(!follower.remaining_path_blocked(&grid, 0.3));
@@ -811,21 +812,22 @@ mod tests {
             range_max_m: 30.0,
             ranges_m: ranges,
             stamp_secs: 0.0,
+            stamp_tick: None,
         }
     }
 
     #[test]
     fn stops_for_an_obstacle_then_recovers_then_asks_for_a_replan() {
         let model = RobotModel::default();
-        let mut follower = PathFollower::new(FollowConfig::default(), model);
+        let mut follower = PathFollower::new(FollowConfig::default());
         follower.set_path(&[Vec2::ZERO, Vec2::new(5.0, 0.0)]);
         let scan = scan_with_wall_ahead(0.6);
         let pose = Pose2::new(0.0, 0.0, 0.0);
-        let out = follower.step(0.0, &pose, BodyVelocity::default(), Some(&scan));
+        let out = follower.step(0.0, &pose, BodyVelocity::default(), Some(&scan), &model);
         assert_eq!(out.status, FollowStatus::Blocked, "{out:?}");
         assert_eq!(out.command.v_mps, 0.0);
         let far = scan_with_wall_ahead(0.9);
-        let slow = PathFollower::new(FollowConfig::default(), model).clearance_ahead_m(&far);
+        let slow = PathFollower::new(FollowConfig::default()).clearance_ahead_m(&far, &model);
         assert!(
             (slow - (0.9 - model.length_m / 2.0)).abs() < 1e-3,
             "clearance from the front: {slow}"
@@ -836,7 +838,7 @@ mod tests {
         let mut seen = Vec::new();
         let mut t = 0.0;
         while t < 60.0 {
-            let out = follower.step(t, &pose, BodyVelocity::default(), Some(&scan));
+            let out = follower.step(t, &pose, BodyVelocity::default(), Some(&scan), &model);
             if seen.last() != Some(&out.status) {
                 seen.push(out.status);
             }
@@ -862,7 +864,7 @@ mod tests {
         let mut first_recovery = None;
         let mut t = 60.0;
         while t < 120.0 && first_recovery.is_none() {
-            let out = follower.step(t, &pose, BodyVelocity::default(), Some(&scan));
+            let out = follower.step(t, &pose, BodyVelocity::default(), Some(&scan), &model);
             if let FollowStatus::Recovering(kind) = out.status {
                 first_recovery = Some(kind);
             }
@@ -874,11 +876,11 @@ mod tests {
     #[test]
     fn a_blocked_turn_in_place_turns_the_long_way_round() {
         let model = RobotModel::default();
-        let mut follower = PathFollower::new(FollowConfig::default(), model);
+        let mut follower = PathFollower::new(FollowConfig::default());
         // The path leads behind the robot's right: the short way is clockwise.
         follower.set_path(&[Vec2::ZERO, Vec2::new(-0.5, -3.0)]);
         let pose = Pose2::new(0.0, 0.0, 0.0);
-        let first = follower.step(0.0, &pose, BodyVelocity::default(), None);
+        let first = follower.step(0.0, &pose, BodyVelocity::default(), None, &model);
         assert!(
             first.command.omega_rps < 0.0,
             "turns clockwise first: {first:?}"
@@ -888,7 +890,7 @@ mod tests {
         let mut last = first;
         while t < 2.0 * FollowConfig::default().turn_stall_secs {
             t += 0.025;
-            last = follower.step(t, &pose, BodyVelocity::default(), None);
+            last = follower.step(t, &pose, BodyVelocity::default(), None, &model);
         }
         assert!(
             last.command.omega_rps > 0.0 && last.command.v_mps == 0.0,

@@ -12,7 +12,7 @@
 //! utilities, by Kuhn-Munkres, [`hungarian_min_cost`]). Both are deterministic: ties go to the
 //! lower robot index, then the lower target index.
 
-use super::cost::{DistanceField, PathCost};
+use super::distance_field::{DistanceField, PathCost};
 use super::follow::FollowStatus;
 use super::frontier::{Frontier, FrontierMap};
 use rove_engine::grid::{Occupancy, OccupancyGrid};
@@ -791,7 +791,7 @@ pub fn hungarian_min_cost(cost: &[f64], rows: usize, cols: usize) -> Vec<Option<
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::explore::cost::DistanceFieldConfig;
+    use crate::explore::distance_field::DistanceFieldConfig;
     use crate::explore::frontier::FrontierConfig;
     use rove_engine::grid::GridGeometry;
     use rove_engine::rng::RngStream;

@@ -1,47 +1,53 @@
-//! Autonomous frontier exploration: the plain algorithm cores, with no ECS in them.
+//! Autonomous frontier exploration: the plain algorithm cores, with no ECS in them, and
+//! [`system`], the thin ECS adapter ([`system::ExplorePlugin`]).
 //!
 //! - [`frontier`]: frontier cells (free cells next to unknown ones) clustered into frontiers,
 //!   recomputed incrementally where the map changed.
-//! - [`cost`]: the [`cost::PathCost`] trait goal choice takes path costs through, and
-//!   [`cost::DistanceField`], an 8-connected Dijkstra (Dial bucket queue) distance transform
-//!   from the robot that gives costs to every frontier in one pass.
+//! - [`distance_field`]: the [`distance_field::PathCost`] trait goal choice takes path costs
+//!   through, and [`distance_field::DistanceField`], an 8-connected Dijkstra (Dial bucket
+//!   queue) distance transform from the robot that gives costs to every frontier in one pass.
 //! - [`goals`]: one robot's goal choice (utility = gain - lambda * cost, hysteresis, blacklist,
 //!   replan reasons) and multi-robot assignment (Burgard et al. 2005 greedy with discounting,
 //!   and an optimal Hungarian assignment).
+//! - [`explorer`]: one robot's exploration state and the run's settings.
+//! - [`team_goals`]: one round of goal assignment for the team (commanded goals, a robot
+//!   alone, the Hungarian assignment), with the paths planned for the goals.
 //! - [`follow`]: pure pursuit path following within the robot's limits, with a scan safety check
 //!   and a recovery state machine.
-//! - [`coverage`]: coverage and overlap metrics against the ground truth, T_90 / T_99, and a
-//!   coverage-over-time PNG.
+//! - [`coverage`]: coverage and overlap metrics against the ground truth, T_90 / T_99.
 //! - [`merge`]: merging several robots' maps that share the world frame.
 //!
-//! Wiring, per robot and tick (the end-to-end tests below do exactly this):
-//! 1. `detect_frontiers`: `FrontierMap::update(&map, Some(changed_cells))` after the map update.
-//! 2. `assign_goals` (every few ticks, or at once on feedback): one robot:
-//!    `GoalSelector::decide(now, &map, &frontiers, pose, &mut distance_field, feedback)`; on
-//!    `GoalDecision::New` plan a path (A*, or `DistanceField::extract_path`, whose field
-//!    `decide` has just computed) and `PathFollower::set_path`. Several robots: merge maps,
-//!    one `DistanceField::compute` per robot, `assignment_costs`, `assign_hungarian` or
-//!    `assign_greedy_burgard` with each robot's current target for hysteresis.
-//! 3. `follow_paths`: `PathFollower::step(now, &pose, velocity, Some(&scan))` gives the
-//!    `VelocityCommand`; feed `GoalFeedback::from_follow_status(status)` (or `PathBlocked` when
-//!    `remaining_path_blocked`) to the next `decide`.
-//! 4. `measure_coverage`: `GroundTruthCoverage::measure(&maps)`, `CoverageTracker::record`.
+//! Wiring, per tick ([`system`]; the end-to-end test below drives the cores the same way):
+//! 1. `merge_maps` (`Map`, after SLAM's map updates): the robots' maps merged, then
+//!    `FrontierMap::update(&merged, None)`.
+//! 2. `assign_goals` (`Plan`, every `replan_period_secs` or at once on feedback):
+//!    [`team_goals::GoalRounds::run`]. One robot: `GoalSelector::decide(now, &map, &frontiers,
+//!    pose, &mut distance_field, feedback)`; several: one `DistanceField::compute` per robot,
+//!    `assignment_costs`, `assign_hungarian` with each robot's current target for hysteresis;
+//!    then an A* path (or `DistanceField::extract_path`) and `PathFollower::set_path`.
+//! 3. `follow_paths` (`Act`): `PathFollower::step(now, &pose, velocity, Some(&scan))` gives the
+//!    `VelocityCommand`; its status becomes the `GoalFeedback` of the next round.
+//! 4. `measure_coverage` (`Record`): `GroundTruthCoverage::measure_into(&maps, ..)`,
+//!    `CoverageTracker::record`, and the run's end at the coverage target or when nothing is
+//!    left to explore.
 
-pub mod cost;
 pub mod coverage;
+pub mod distance_field;
+pub mod explorer;
 pub mod follow;
 pub mod frontier;
 pub mod goals;
 pub mod merge;
 pub mod system;
+pub mod team_goals;
 
 #[cfg(test)]
 mod tests {
     //! The cores wired together the way the ECS systems will: a robot with a perfect pose and
     //! a ray-cast range sensor explores a two-room map until no frontier is left.
 
-    use super::cost::{DistanceField, DistanceFieldConfig};
     use super::coverage::{CoverageTracker, GroundTruthCoverage};
+    use super::distance_field::{DistanceField, DistanceFieldConfig};
     use super::follow::{FollowConfig, PathFollower};
     use super::frontier::{CellRect, FrontierConfig, FrontierMap};
     use super::goals::{GoalConfig, GoalDecision, GoalFeedback, GoalSelector};
@@ -121,7 +127,7 @@ mod tests {
         let mut frontiers = FrontierMap::new(FrontierConfig::default());
         let mut field = DistanceField::new(DistanceFieldConfig::default());
         let mut selector = GoalSelector::new(GoalConfig::default());
-        let mut follower = PathFollower::new(FollowConfig::default(), model);
+        let mut follower = PathFollower::new(FollowConfig::default());
         let mut path = Vec::new();
         let mut pose = Pose2::new(start.x, start.y, 0.0);
         let mut velocity = BodyVelocity::default();
@@ -159,7 +165,7 @@ mod tests {
                     }
                 }
             }
-            let out = follower.step(now, &pose, velocity, None);
+            let out = follower.step(now, &pose, velocity, None, &model);
             feedback = GoalFeedback::from_follow_status(out.status);
             if follower.remaining_path_blocked(&map, 0.2) {
                 feedback = GoalFeedback::PathBlocked;
@@ -208,7 +214,7 @@ mod tests {
         let mut velocities = vec![BodyVelocity::default(); starts.len()];
         let mut followers: Vec<PathFollower> = starts
             .iter()
-            .map(|_| PathFollower::new(FollowConfig::default(), model))
+            .map(|_| PathFollower::new(FollowConfig::default()))
             .collect();
         let mut fields: Vec<DistanceField> = starts
             .iter()
@@ -279,7 +285,7 @@ mod tests {
                 }
             }
             for r in 0..starts.len() {
-                let out = followers[r].step(now, &poses[r], velocities[r], None);
+                let out = followers[r].step(now, &poses[r], velocities[r], None, &model);
                 velocities[r] = limit_velocity(&model, velocities[r], out.command, dt);
                 poses[r] =
                     integrate_pose(&poses[r], velocities[r].v_mps, velocities[r].omega_rps, dt);

@@ -6,85 +6,27 @@
 //! Everything here reads only the robots' estimated poses and SLAM maps; the ground truth is
 //! read by `measure_coverage` alone, to score.
 
-use super::cost::{DistanceField, DistanceFieldConfig};
 use super::coverage::{CoverageSample, CoverageTracker, GroundTruthCoverage};
-use super::follow::{FollowConfig, FollowStatus, PathFollower};
-use super::frontier::{FrontierConfig, FrontierMap};
-use super::goals::{
-    AssignmentProblem, CoordinationConfig, GoalConfig, GoalDecision, GoalFeedback, GoalSelector,
-    assign_hungarian, assignment_costs, information_gain,
-};
+pub use super::explorer::{ExplorationSettings, Explorer};
+use super::follow::FollowStatus;
+use super::frontier::FrontierMap;
+use super::goals::GoalFeedback;
 use super::merge::merge_trinary;
-use crate::control::{WaypointTour, follow_waypoints};
-use crate::planning::{CostConfig, CostGrid, CostPlanner};
-use crate::record::MapSnapshot;
-use crate::slam::system::{SlamState, update_maps};
+use super::team_goals::{GoalRounds, TeamMap, TeamMember};
+use crate::body::BodySystems;
+use crate::control::WaypointTour;
+use crate::planning::CostGrid;
+use crate::record::{MapSnapshot, MergedMapFeed, RecordFrame, RecordSystems};
+use crate::slam::system::{SlamState, SlamSystems};
 use bevy_ecs::prelude::*;
-use rayon::prelude::*;
 use rove_engine::components::{
     Body, BodyVelocity, EstimatedPose, GroundTruthMap, Robot, RunOutcome, SimClock, VelocityCommand,
 };
 use rove_engine::grid::OccupancyGrid;
 use rove_engine::math::{Real, Vec2};
 use rove_engine::scan::LaserScan;
-use rove_engine::sim::SimSystems;
+use rove_engine::sim::{SimPlugin, SimSystems, Simulation};
 use std::sync::Arc;
-
-/// Settings of exploration, one resource for the run.
-#[derive(Resource, Clone, Debug)]
-pub struct ExplorationSettings {
-    /// Single-robot goal choice.
-    pub goal: GoalConfig,
-    /// Multi-robot assignment.
-    pub coordination: CoordinationConfig,
-    /// Path following.
-    pub follow: FollowConfig,
-    /// Frontier detection.
-    pub frontier: FrontierConfig,
-    /// Distance field used for goal costs.
-    pub field: DistanceFieldConfig,
-    /// A* cost map (inflation).
-    pub cost: CostConfig,
-    /// Goals are reconsidered this often, seconds (and at once when a robot reaches or fails
-    /// its goal). Default 1.0.
-    pub replan_period_secs: f64,
-    /// Coverage is measured this often, seconds. Default 0.5.
-    pub coverage_period_secs: f64,
-    /// End the run once the union coverage reaches this fraction. Default none.
-    pub stop_at_coverage: Option<f64>,
-    /// The run ends when every robot has found nothing to explore for this long, seconds.
-    /// Default 65 (longer than the goal blacklist lasts, so blacklisted goals get retried).
-    pub exhausted_for_secs: f64,
-}
-
-impl Default for ExplorationSettings {
-    /// The cores' defaults, with clearances for a Husky: paths keep 0.5 m (between the
-    /// inscribed 0.285 m and circumscribed 0.567 m radii, so the robot can still turn where it
-    /// stops and still fits 1.2 m doors), goals 0.5 m from walls.
-    fn default() -> Self {
-        let mut cost = CostConfig::default();
-        cost.inflation.inscribed_radius_m = 0.5;
-        Self {
-            goal: GoalConfig::default(),
-            coordination: CoordinationConfig::default(),
-            follow: FollowConfig::default(),
-            frontier: FrontierConfig {
-                goal_clearance_m: 0.5,
-                ..FrontierConfig::default()
-            },
-            field: DistanceFieldConfig {
-                inflation_m: 0.5,
-                start_search_m: 1.0,
-                ..DistanceFieldConfig::default()
-            },
-            cost,
-            replan_period_secs: 1.0,
-            coverage_period_secs: 0.5,
-            stop_at_coverage: None,
-            exhausted_for_secs: 65.0,
-        }
-    }
-}
 
 /// The map the robots share: the merge of every robot's SLAM map, its frontiers and A* costs.
 #[derive(Resource, Default)]
@@ -99,69 +41,6 @@ pub struct SharedMap {
     pub frontiers: Option<FrontierMap>,
     cost: Option<CostGrid>,
     cost_version: u64,
-}
-
-/// One robot's exploration state.
-#[derive(Component)]
-pub struct Explorer {
-    /// Goal choice with hysteresis and blacklist.
-    pub selector: GoalSelector,
-    /// Pure pursuit with recovery.
-    pub follower: PathFollower,
-    /// Distance field from the robot over the shared map (goal costs).
-    pub field: DistanceField,
-    planner: CostPlanner,
-    /// The current path, world metres.
-    pub path: Vec<Vec2>,
-    /// The current goal, world metres.
-    pub target: Option<Vec2>,
-    feedback: GoalFeedback,
-    needs_plan: bool,
-    /// True once no reachable frontier is left for this robot.
-    pub exhausted: bool,
-    /// Since when (sim seconds) the robot has found nothing to explore.
-    pub exhausted_since: Option<f64>,
-    /// Goals chosen so far.
-    pub goals_chosen: u32,
-    /// Plans that failed (no path).
-    pub plan_failures: u32,
-    /// A goal given from outside (a scene event): driven to along an A* path on the shared
-    /// map instead of a frontier, then exploration resumes.
-    pub commanded_goal: Option<Vec2>,
-}
-
-impl Explorer {
-    /// An explorer for a robot of `body` with `settings`.
-    pub fn new(settings: &ExplorationSettings, body: &Body) -> Self {
-        Self {
-            selector: GoalSelector::new(settings.goal),
-            follower: PathFollower::new(settings.follow, body.0),
-            field: DistanceField::new(settings.field),
-            planner: CostPlanner::new(),
-            path: Vec::new(),
-            target: None,
-            feedback: GoalFeedback::None,
-            needs_plan: true,
-            exhausted: false,
-            exhausted_since: None,
-            goals_chosen: 0,
-            plan_failures: 0,
-            commanded_goal: None,
-        }
-    }
-}
-
-impl Explorer {
-    /// Drops the current goal and path and asks for a new plan (used when a scripted goal
-    /// overrides exploration, so the robot replans from where it is when it resumes).
-    pub fn interrupt(&mut self) {
-        self.commanded_goal = None;
-        self.follower.clear();
-        self.path.clear();
-        self.target = None;
-        self.feedback = GoalFeedback::None;
-        self.needs_plan = true;
-    }
 }
 
 /// Coverage over time against the ground truth (scoring only).
@@ -219,7 +98,7 @@ pub fn merge_maps(
     }
     let frontiers = shared
         .frontiers
-        .get_or_insert_with(|| FrontierMap::new(settings.frontier));
+        .get_or_insert_with(|| FrontierMap::new(settings.frontier_config()));
     frontiers.update(&merged, None);
     shared.grid = Some(merged);
     shared.versions = versions;
@@ -273,238 +152,89 @@ fn clear_footprint(
     }
 }
 
+/// True for a robot that explores now (no unfinished scripted tour).
 fn exploring(tour: Option<&WaypointTour>) -> bool {
     tour.is_none_or(|t| t.is_done())
 }
 
-/// Plans a path for `explorer` to `goal` on the cost map, falling back to the distance field's
-/// path; on failure the goal is reported as failed.
-fn plan_to(explorer: &mut Explorer, cost: &CostGrid, from: Vec2, goal: Vec2, now: f64) {
-    explorer.target = Some(goal);
-    explorer.goals_chosen += 1;
-    let mut path = std::mem::take(&mut explorer.path);
-    let planned = explorer
-        .planner
-        .plan_into(cost, from, goal, &mut path)
-        .is_ok()
-        || explorer.field.extract_path(goal, &mut path);
-    if planned && path.len() >= 2 {
-        explorer.follower.set_path(&path);
-    } else {
-        explorer.plan_failures += 1;
-        explorer.selector.report_failure(goal, now);
-        explorer.follower.clear();
-        path.clear();
-    }
-    explorer.path = path;
+/// The components `assign_goals` reads and writes, per robot.
+#[derive(bevy_ecs::query::QueryData)]
+#[query_data(mutable)]
+pub struct GoalRow {
+    robot: &'static Robot,
+    estimate: &'static EstimatedPose,
+    tour: Option<&'static WaypointTour>,
+    explorer: &'static mut Explorer,
 }
 
-/// Gives the robots goals and paths (the `Plan` phase): every `replan_period_secs`, or at once
-/// when a robot reached or failed its goal.
+/// Gives the exploring robots goals and paths (the `Plan` phase): a [`GoalRounds`] round every
+/// `replan_period_secs`, or at once when a robot reached or failed its goal.
 pub fn assign_goals(
     clock: Res<SimClock>,
     settings: Res<ExplorationSettings>,
     mut shared: ResMut<SharedMap>,
-    mut last_round: Local<Option<f64>>,
-    mut robots: Query<(&Robot, &EstimatedPose, Option<&WaypointTour>, &mut Explorer)>,
+    mut rounds: Local<GoalRounds>,
+    mut robots: Query<GoalRow>,
 ) {
     let now = clock.time_secs();
-    let mut rows: Vec<_> = robots.iter_mut().filter(|r| exploring(r.2)).collect();
-    rows.sort_by_key(|r| r.0.index);
-    let urgent = rows.iter().any(|r| r.3.needs_plan);
-    let due = last_round.is_none_or(|t| now - t >= settings.replan_period_secs - 1e-9);
-    if rows.is_empty() || !(urgent || due) {
+    let mut rows: Vec<GoalRowItem<'_, '_>> =
+        robots.iter_mut().filter(|r| exploring(r.tour)).collect();
+    rows.sort_by_key(|r| r.robot.index);
+    let urgent = rows.iter().any(|r| r.explorer.needs_plan);
+    if rows.is_empty() || !rounds.is_due(now, settings.replan_period_secs, urgent) {
         return;
     }
     let shared = &mut *shared;
     let (Some(grid), Some(frontiers)) = (&shared.grid, &shared.frontiers) else {
         return;
     };
-    *last_round = Some(now);
     if shared.cost.is_none() || shared.cost_version != shared.version {
-        shared.cost = Some(CostGrid::build(grid, &settings.cost));
+        shared.cost = Some(CostGrid::build(grid, &settings.cost_config()));
         shared.cost_version = shared.version;
     }
     let Some(cost) = &shared.cost else { return };
-    // Commanded goals first: planned on the shared map, outside the frontier assignment.
-    for (_, estimate, _, explorer) in rows.iter_mut() {
-        let explorer = &mut **explorer;
-        if let Some(goal) = explorer.commanded_goal {
-            explorer.exhausted = false;
-            let needs_plan = std::mem::replace(&mut explorer.needs_plan, false);
-            explorer.feedback = GoalFeedback::None;
-            if needs_plan || explorer.path.is_empty() {
-                plan_to(explorer, cost, estimate.0.translation(), goal, now);
-                if explorer.path.is_empty() {
-                    // No path to it on the map: give it up and explore again.
-                    explorer.commanded_goal = None;
-                    explorer.needs_plan = true;
-                }
-            }
-        }
-    }
-    rows.retain(|r| r.3.commanded_goal.is_none());
-    if rows.is_empty() {
-        return;
-    }
-    if rows.len() == 1 {
-        let (_, estimate, _, explorer) = &mut rows[0];
-        let explorer = &mut **explorer;
-        let position = estimate.0.translation();
-        let feedback = std::mem::replace(&mut explorer.feedback, GoalFeedback::None);
-        let needs_plan = std::mem::replace(&mut explorer.needs_plan, false);
-        let decision = explorer.selector.decide(
-            now,
-            grid,
-            frontiers,
-            position,
-            &mut explorer.field,
-            feedback,
-        );
-        match decision {
-            GoalDecision::New { goal, .. } => {
-                explorer.exhausted = false;
-                plan_to(explorer, cost, position, goal.goal_m, now);
-            }
-            GoalDecision::Keep(goal) => {
-                explorer.exhausted = false;
-                if needs_plan || explorer.path.is_empty() {
-                    plan_to(explorer, cost, position, goal.goal_m, now);
-                }
-            }
-            GoalDecision::Exhausted { .. } => {
-                explorer.exhausted = true;
-                explorer.target = None;
-                explorer.follower.clear();
-                explorer.path.clear();
-            }
-        }
-        return;
-    }
-    // Several robots: one distance field each over the shared map, then an optimal assignment.
-    rows.par_iter_mut().for_each(|(_, estimate, _, explorer)| {
-        explorer.field.compute(grid, estimate.0.translation());
-    });
-    let blacklist_radius = settings.goal.blacklist_radius_m;
-    let targets: Vec<(Vec2, Real)> = frontiers
-        .frontiers()
-        .iter()
-        .filter(|f| {
-            !rows.iter().any(|r| {
-                r.3.selector
-                    .blacklist()
-                    .contains(f.goal_m, blacklist_radius)
-            })
-        })
-        .map(|f| (f.goal_m, information_gain(&settings.goal.gain, grid, f)))
-        .collect();
-    let targets_m: Vec<Vec2> = targets.iter().map(|t| t.0).collect();
-    let gains: Vec<Real> = targets.iter().map(|t| t.1).collect();
-    let fields: Vec<DistanceField> = rows
-        .iter_mut()
-        .map(|r| std::mem::replace(&mut r.3.field, DistanceField::new(settings.field)))
-        .collect();
-    let costs = assignment_costs(&fields, &targets_m);
-    for (row, field) in rows.iter_mut().zip(fields) {
-        row.3.field = field;
-    }
-    let match_m = settings.goal.goal_match_m;
-    let current: Vec<Option<usize>> = rows
-        .iter()
-        .map(|r| {
-            r.3.target.and_then(|t| {
-                targets_m
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, p)| (**p - t).length() < match_m)
-                    .min_by(|a, b| (*a.1 - t).length().total_cmp(&(*b.1 - t).length()))
-                    .map(|(i, _)| i)
-            })
-        })
-        .collect();
-    let problem = AssignmentProblem {
-        targets_m: &targets_m,
-        gains: &gains,
-        costs_m: &costs,
-        robots: rows.len(),
-        current: &current,
+    let map = TeamMap {
+        grid,
+        frontiers,
+        cost,
     };
-    let assignment = assign_hungarian(&settings.coordination, &problem);
-    for (k, (_, estimate, _, explorer)) in rows.iter_mut().enumerate() {
-        let explorer = &mut **explorer;
-        let position = estimate.0.translation();
-        let failed = matches!(
-            explorer.feedback,
-            GoalFeedback::FollowFailed | GoalFeedback::PathBlocked
-        );
-        if failed && let Some(t) = explorer.target {
-            explorer.selector.report_failure(t, now);
-        }
-        explorer.feedback = GoalFeedback::None;
-        let needs_plan = std::mem::replace(&mut explorer.needs_plan, false);
-        match assignment.get(k).copied().flatten() {
-            Some(i) => {
-                explorer.exhausted = false;
-                let same = current[k] == Some(i);
-                if !same || needs_plan || explorer.path.is_empty() {
-                    plan_to(explorer, cost, position, targets_m[i], now);
-                }
-            }
-            None => {
-                // Not assigned (more robots than frontiers, or nothing reachable in the
-                // assignment): choose on its own rather than stand idle.
-                let decision = explorer.selector.decide(
-                    now,
-                    grid,
-                    frontiers,
-                    position,
-                    &mut explorer.field,
-                    GoalFeedback::None,
-                );
-                match decision.goal() {
-                    Some(goal) => {
-                        explorer.exhausted = false;
-                        let goal_m = goal.goal_m;
-                        if explorer
-                            .target
-                            .is_none_or(|t| (t - goal_m).length() > match_m)
-                            || needs_plan
-                            || explorer.path.is_empty()
-                        {
-                            plan_to(explorer, cost, position, goal_m, now);
-                        }
-                    }
-                    None => {
-                        explorer.exhausted = true;
-                        explorer.target = None;
-                        explorer.follower.clear();
-                        explorer.path.clear();
-                    }
-                }
-            }
-        }
-    }
+    let mut members: Vec<TeamMember<'_>> = rows
+        .iter_mut()
+        .map(|row| TeamMember {
+            position_m: row.estimate.0.translation(),
+            explorer: &mut *row.explorer,
+        })
+        .collect();
+    rounds.run(now, &settings, &map, &mut members);
 }
 
-/// Drives every exploring robot along its path (the `Act` phase), reading only its estimate
-/// and its own scan.
-#[expect(
-    clippy::type_complexity,
-    reason = "a system's query names the components it touches"
-)]
-pub fn follow_paths(
-    clock: Res<SimClock>,
-    mut robots: Query<(
-        &EstimatedPose,
-        &BodyVelocity,
-        &LaserScan,
-        Option<&WaypointTour>,
-        &mut Explorer,
-        &mut VelocityCommand,
-    )>,
-) {
+/// The components `follow_paths` reads and writes, per robot.
+#[derive(bevy_ecs::query::QueryData)]
+#[query_data(mutable)]
+pub struct FollowerRow {
+    estimate: &'static EstimatedPose,
+    velocity: &'static BodyVelocity,
+    scan: &'static LaserScan,
+    body: &'static Body,
+    tour: Option<&'static WaypointTour>,
+    explorer: &'static mut Explorer,
+    command: &'static mut VelocityCommand,
+}
+
+/// Drives every exploring robot along its path (the `Act` phase), reading only its estimate,
+/// its own scan and its body as it is now.
+pub fn follow_paths(clock: Res<SimClock>, mut robots: Query<FollowerRow>) {
     let now = clock.time_secs();
-    for (estimate, velocity, scan, tour, mut explorer, mut command) in &mut robots {
+    for row in &mut robots {
+        let FollowerRowItem {
+            estimate,
+            velocity,
+            scan,
+            body,
+            tour,
+            mut explorer,
+            mut command,
+        } = row;
         if !exploring(tour) {
             continue;
         }
@@ -515,7 +245,7 @@ pub fn follow_paths(
         }
         let out = explorer
             .follower
-            .step(now, &estimate.0, *velocity, Some(scan));
+            .step(now, &estimate.0, *velocity, Some(scan), &body.0);
         *command = out.command;
         match out.status {
             FollowStatus::Reached if explorer.commanded_goal.is_some() => {
@@ -591,42 +321,83 @@ pub fn measure_coverage(
     }
 }
 
-/// Makes every robot explore: inserts the resources and gives each robot an [`Explorer`].
-/// Robots need [`SlamState`] (see [`crate::slam::system::attach_slam`]).
-pub fn attach_exploration(world: &mut World, settings: ExplorationSettings) {
-    let truth = world.resource::<GroundTruthMap>().grid.clone();
-    let robots: Vec<(Entity, Body)> = world
-        .query::<(Entity, &Body)>()
-        .iter(world)
-        .map(|(e, b)| (e, *b))
-        .collect();
-    for (entity, body) in robots {
-        world
-            .entity_mut(entity)
-            .insert(Explorer::new(&settings, &body));
-    }
-    world.insert_resource(CoverageState {
-        ground_truth: GroundTruthCoverage::new(&truth),
-        tracker: CoverageTracker::new(),
-        latest: CoverageSample::default(),
-        last_secs: f64::NEG_INFINITY,
-    });
-    world.insert_resource(SharedMap::default());
-    world.insert_resource(settings);
+/// The systems of the exploration plugin, for other plugins to order against.
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ExploreSystems {
+    /// `merge_maps`: the shared map and its frontiers (`Map`, after SLAM's map updates).
+    MergeMaps,
+    /// `assign_goals`: goals and paths (`Plan`).
+    AssignGoals,
+    /// `follow_paths`: velocity commands (`Act`, after the waypoint tours).
+    FollowPaths,
+    /// `measure_coverage`: coverage against the ground truth and the run's end (`Record`,
+    /// before the recording gathers its streams).
+    MeasureCoverage,
 }
 
-/// Adds the exploration systems to a tick schedule.
-pub fn add_exploration_systems(schedule: &mut Schedule) {
-    schedule.add_systems(merge_maps.in_set(SimSystems::Map).after(update_maps));
-    schedule.add_systems(assign_goals.in_set(SimSystems::Plan));
-    schedule.add_systems(follow_paths.in_set(SimSystems::Act).after(follow_waypoints));
-    schedule.add_systems(measure_coverage.in_set(SimSystems::Record));
+/// Gives a robot its explorer as it appears (scene robots and scripted spawns alike).
+fn attach_explorer(
+    add: On<Add<Robot>>,
+    settings: Res<ExplorationSettings>,
+    mut commands: Commands,
+) {
+    commands
+        .entity(add.event().entity)
+        .insert(Explorer::new(&settings));
+}
+
+/// Frontier exploration for every robot: the shared map, goal assignment, planning, path
+/// following and coverage. Needs the SLAM plugin (the robots' maps) and the `GroundTruthMap`
+/// resource (coverage is scored against it).
+#[derive(Clone, Debug, Default)]
+pub struct ExplorePlugin {
+    /// The settings of the run.
+    pub settings: ExplorationSettings,
+}
+
+impl SimPlugin for ExplorePlugin {
+    fn build(self, sim: &mut Simulation) {
+        let truth = sim.world.resource::<GroundTruthMap>().grid.clone();
+        sim.world.insert_resource(CoverageState {
+            ground_truth: GroundTruthCoverage::new(&truth),
+            tracker: CoverageTracker::new(),
+            latest: CoverageSample::default(),
+            last_secs: f64::NEG_INFINITY,
+        });
+        sim.world.insert_resource(SharedMap::default());
+        sim.world.insert_resource(self.settings);
+        sim.world.insert_resource(MergedMapFeed);
+        sim.world.add_observer(attach_explorer);
+        sim.schedule
+            .configure_sets(ExploreSystems::MeasureCoverage.before(RecordSystems::Core));
+        sim.add_systems((
+            merge_maps
+                .in_set(ExploreSystems::MergeMaps)
+                .in_set(SimSystems::Map)
+                .after(SlamSystems::UpdateMaps),
+            assign_goals
+                .in_set(ExploreSystems::AssignGoals)
+                .in_set(SimSystems::Plan),
+            follow_paths
+                .in_set(ExploreSystems::FollowPaths)
+                .in_set(SimSystems::Act)
+                .after(BodySystems::FollowWaypoints),
+            measure_coverage
+                .in_set(ExploreSystems::MeasureCoverage)
+                .in_set(SimSystems::Record),
+            gather_exploration_streams
+                .in_set(RecordSystems::Gather)
+                .in_set(SimSystems::Record)
+                .after(ExploreSystems::MeasureCoverage)
+                .run_if(resource_exists::<RecordFrame>),
+        ));
+    }
 }
 
 /// Puts the exploration streams into the recording frame: each robot's plan, SLAM map and the
 /// frontiers it may choose from, the merged map and the coverage (the `Record` phase, gather set).
 pub fn gather_exploration_streams(
-    mut frame: ResMut<crate::record::RecordFrame>,
+    mut frame: ResMut<RecordFrame>,
     shared: Option<Res<SharedMap>>,
     coverage: Option<Res<CoverageState>>,
     robots: Query<(&Robot, &SlamState, Option<&Explorer>)>,

@@ -1,4 +1,4 @@
-//! Search buffers reused across queries: generation-stamped node arrays and a binary-heap open
+//! Search buffers reused across queries: generation-stamped node arrays and a radix-heap open
 //! list with lazy deletion.
 
 /// Parent value of the start node.

@@ -9,7 +9,7 @@ use rove_engine::components::{
 use rove_engine::grid::{GridGeometry, Occupancy, OccupancyGrid};
 use rove_engine::math::{Pose2, Vec2};
 use rove_engine::scan::LaserScan;
-use rove_engine::sim::SimSystems;
+use rove_engine::sim::{SimPlugin, SimSystems, Simulation};
 use std::sync::Arc;
 
 /// A map as the recorders store it: ROS `nav_msgs/OccupancyGrid` cell values (`-1` unknown,
@@ -81,8 +81,11 @@ pub struct RobotFrame {
     pub half_extents_m: Vec2,
     /// True when the LiDAR fired this tick and `scan` is new.
     pub scan_fresh: bool,
-    /// The latest scan (in the robot frame).
+    /// The latest scan (in the robot frame), taken at `scan.stamp_secs`.
     pub scan: LaserScan,
+    /// The robot's pose estimate at the instant of the latest scan (where its points lie in the
+    /// map frame; `estimate` is one tick of motion later).
+    pub scan_estimate: Pose2,
     /// Time between scans, s.
     pub scan_period_secs: f64,
     /// Wheel odometry pose in the odometry frame.
@@ -105,10 +108,11 @@ pub struct RobotFrame {
 /// Everything recorded at one tick; a resource rebuilt in the `Record` phase.
 #[derive(Resource, Clone, Debug, Default, PartialEq)]
 pub struct RecordFrame {
-    /// Tick number.
+    /// The frame's instant in ticks completed: the end of tick `tick - 1`, after its motion
+    /// (as in `traj.csv`). A fresh scan was taken at the start of that tick (its own stamp).
     pub tick: u64,
-    /// Simulation time of the tick, s (the poses are those at the end of the tick, stamped
-    /// with the tick's time, as in `traj.csv`).
+    /// Simulation time of the frame's instant, s (`tick * dt_secs`): the poses are those of
+    /// this instant.
     pub time_secs: f64,
     /// Fixed step, s.
     pub dt_secs: f64,
@@ -192,14 +196,46 @@ impl Recorders {
     }
 }
 
-/// The phases of recording inside `SimSystems::Record`.
+/// The systems of recording: `NoteScanPoses` in `SimSystems::Plan`, the others inside
+/// `SimSystems::Record`, in this order.
 #[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum RecordSet {
-    /// Systems that put streams into the `RecordFrame`.
+pub enum RecordSystems {
+    /// `note_scan_poses`: the estimates at the instant of this tick's scans (`Plan`, after the
+    /// estimate and before motion).
+    NoteScanPoses,
+    /// `gather_core_streams`: the frame's clock and every robot's core streams.
+    Core,
+    /// Systems of other plugins that put their streams into the `RecordFrame` (plans, maps,
+    /// coverage): after `Core`.
     Gather,
     /// `record_tick`: the sinks consume the frame.
     Write,
 }
+
+/// The estimated poses at the instant of this tick's fresh scans, by robot index.
+#[derive(Resource, Clone, Debug, Default, PartialEq)]
+pub struct ScanPoses(pub Vec<(u32, Pose2)>);
+
+/// Notes where each robot with a fresh scan believes it is at the scan's instant (the
+/// `Plan` phase: the estimate is of the tick's start until motion).
+pub fn note_scan_poses(
+    clock: Res<SimClock>,
+    mut poses: ResMut<ScanPoses>,
+    robots: Query<(&Robot, &LaserScan, &EstimatedPose)>,
+) {
+    poses.0.clear();
+    let fresh = robots
+        .iter()
+        .filter(|(_, scan, _)| scan.is_fresh_at(clock.tick))
+        .map(|(robot, _, estimate)| (robot.index, estimate.0));
+    crate::rows::gather_into(fresh, &mut poses.0);
+    poses.0.sort_by_key(|p| p.0);
+}
+
+/// Marker resource of a run whose merged map some plugin puts into the frame; without it the
+/// recording carries the ground-truth map as `/map`.
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct MergedMapFeed;
 
 /// The components `gather_core_streams` reads.
 type CoreStreams = (
@@ -213,19 +249,22 @@ type CoreStreams = (
     &'static GroundTruthPose,
 );
 
-/// Fills the frame with what every run has: clock, scans, odometry, estimate, ground truth;
-/// resets the optional streams; decides whether maps are due.
+/// Fills the frame with what every run has: clock, scans, odometry, estimate, ground truth
+/// (the state at the end of the tick, the frame's instant); resets the optional streams;
+/// decides whether maps are due.
 pub fn gather_core_streams(
     clock: Res<SimClock>,
     config: Res<RecordConfig>,
     mut recorders: ResMut<Recorders>,
     mut frame: ResMut<RecordFrame>,
+    scan_poses: Res<ScanPoses>,
     robots: Query<CoreStreams>,
 ) {
     let frame = &mut *frame;
-    frame.tick = clock.tick;
+    // The frame's instant: the end of the tick, `clock.tick + 1` ticks completed.
+    frame.tick = clock.tick + 1;
     frame.dt_secs = clock.dt_secs;
-    frame.time_secs = clock.time_secs();
+    frame.time_secs = frame.tick as f64 * clock.dt_secs;
     let period_ticks = (config.map_period_secs / clock.dt_secs).round().max(1.0) as u64;
     frame.maps_due = recorders
         .last_map_tick
@@ -246,10 +285,12 @@ pub fn gather_core_streams(
             slot.name.clone_from(&robot.name);
         }
         slot.half_extents_m = body.0.half_extents_m();
-        slot.scan_fresh =
-            !scan.ranges_m.is_empty() && clock.tick.is_multiple_of(lidar.period_ticks as u64);
+        slot.scan_fresh = scan.is_fresh_at(clock.tick);
         if slot.scan_fresh {
             slot.scan.clone_from(scan);
+            if let Ok(k) = scan_poses.0.binary_search_by_key(&robot.index, |p| p.0) {
+                slot.scan_estimate = scan_poses.0[k].1;
+            }
         }
         slot.scan_period_secs = lidar.period_ticks as f64 * clock.dt_secs;
         slot.odometry = odom.pose;
@@ -288,38 +329,58 @@ pub fn record_tick(frame: Res<RecordFrame>, mut recorders: ResMut<Recorders>) {
     });
 }
 
-/// Adds recording to a simulation: the frame, the config, the sinks and the systems. Without
-/// a merged-map producer, `with_ground_truth_map` records the ground-truth map as `/map`.
-pub fn add_recording(
-    schedule: &mut Schedule,
-    world: &mut World,
-    sinks: Vec<Box<dyn FrameSink>>,
-    with_ground_truth_map: bool,
-) {
-    world.insert_resource(RecordFrame::default());
-    world.init_resource::<RecordConfig>();
-    world.insert_resource(Recorders::new(sinks));
-    schedule.configure_sets(
-        (RecordSet::Gather, RecordSet::Write)
-            .chain()
-            .in_set(SimSystems::Record),
-    );
-    schedule.add_systems(gather_core_streams.in_set(RecordSet::Gather));
-    if with_ground_truth_map {
-        schedule.add_systems(
-            gather_ground_truth_map
-                .in_set(RecordSet::Gather)
-                .after(gather_core_streams),
-        );
+/// Recording: the frame, the config, the sinks and the systems of `SimSystems::Record`.
+/// Other plugins add their streams in [`RecordSystems::Gather`]; without a
+/// [`MergedMapFeed`] the ground-truth map is recorded as `/map`.
+pub struct RecordPlugin {
+    /// The sinks, fed in order.
+    pub sinks: Vec<Box<dyn FrameSink>>,
+    /// How often things are recorded.
+    pub config: RecordConfig,
+}
+
+impl RecordPlugin {
+    /// Recording into `sinks` at the default rates.
+    pub fn new(sinks: Vec<Box<dyn FrameSink>>) -> Self {
+        Self {
+            sinks,
+            config: RecordConfig::default(),
+        }
     }
-    schedule.add_systems(record_tick.in_set(RecordSet::Write));
+}
+
+impl SimPlugin for RecordPlugin {
+    fn build(self, sim: &mut Simulation) {
+        sim.world.insert_resource(RecordFrame::default());
+        sim.world.insert_resource(self.config);
+        sim.world.insert_resource(Recorders::new(self.sinks));
+        sim.world.init_resource::<ScanPoses>();
+        sim.schedule.configure_sets(
+            (
+                RecordSystems::Core,
+                RecordSystems::Gather,
+                RecordSystems::Write,
+            )
+                .chain()
+                .in_set(SimSystems::Record),
+        );
+        sim.add_systems((
+            note_scan_poses
+                .in_set(RecordSystems::NoteScanPoses)
+                .in_set(SimSystems::Plan),
+            gather_core_streams.in_set(RecordSystems::Core),
+            gather_ground_truth_map
+                .in_set(RecordSystems::Gather)
+                .run_if(not(resource_exists::<MergedMapFeed>)),
+            record_tick.in_set(RecordSystems::Write),
+        ));
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::setup::{RunOptions, build_simulation};
-    use bevy_ecs::schedule::{LogLevel, ScheduleBuildSettings};
     use rove_engine::scene::LoadedScene;
     use std::path::Path;
     use std::sync::Mutex;
@@ -344,16 +405,9 @@ mod tests {
             LoadedScene::from_text(Path::new("room.ron"), ROOM.into()).expect("scene parses");
         let mut run = build_simulation(&loaded, &RunOptions::default()).expect("builds");
         let frames = Arc::new(Mutex::new(Vec::new()));
-        add_recording(
-            &mut run.sim.schedule,
-            &mut run.sim.world,
-            vec![Box::new(Capture(frames.clone()))],
-            true,
-        );
-        run.sim.schedule.set_build_settings(ScheduleBuildSettings {
-            ambiguity_detection: LogLevel::Error,
-            ..Default::default()
-        });
+        run.sim
+            .add_plugin(RecordPlugin::new(vec![Box::new(Capture(frames.clone()))]));
+        run.sim.check_ambiguities().expect("no ambiguous systems");
         for _ in 0..80 {
             run.sim.step();
         }
@@ -376,13 +430,13 @@ mod tests {
             .filter(|f| f.merged_map.is_some())
             .map(|f| f.tick)
             .collect();
-        assert_eq!(maps, vec![0], "the ground-truth map is sent once");
+        assert_eq!(maps, vec![1], "the ground-truth map is sent once");
         let due: Vec<u64> = frames
             .iter()
             .filter(|f| f.maps_due)
             .map(|f| f.tick)
             .collect();
-        assert_eq!(due, vec![0, 40], "maps are due at 1 Hz");
+        assert_eq!(due, vec![1, 41], "maps are due at 1 Hz");
         let last = frames.last().expect("frames");
         let mut q = run.sim.world.query::<(&Robot, &GroundTruthPose)>();
         let truth = q
@@ -459,7 +513,7 @@ mod tests {
         let loaded =
             LoadedScene::from_text(Path::new("room.ron"), ROOM.into()).expect("scene parses");
         let mut run = build_simulation(&loaded, &RunOptions::default()).expect("builds");
-        add_recording(&mut run.sim.schedule, &mut run.sim.world, Vec::new(), true);
-        crate::setup::assert_no_ambiguous_systems(&mut run);
+        run.sim.add_plugin(RecordPlugin::new(Vec::new()));
+        run.sim.check_ambiguities().expect("no ambiguous systems");
     }
 }

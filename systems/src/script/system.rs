@@ -18,9 +18,9 @@ use super::geometry::{DynamicGeometry, outline_blocks_robot};
 use super::host::{RobotView, ScriptError, WorldView};
 use super::timeline::{Timeline, all_robot_specs};
 use crate::control::WaypointTour;
-use crate::explore::cost::DistanceField;
+use crate::explore::distance_field::DistanceField;
 use crate::explore::system::{CoverageState, ExplorationSettings, Explorer, SharedMap};
-use crate::setup::spawn_robot;
+use crate::robots::{RobotRoster, spawn_robot};
 use bevy_ecs::prelude::*;
 use rove_engine::components::{
     Body, GroundTruthMap, GroundTruthPose, MotionStatus, Robot, RunOutcome, SimClock, WorldGeometry,
@@ -28,7 +28,7 @@ use rove_engine::components::{
 use rove_engine::grid::GridGeometry;
 use rove_engine::math::Vec2;
 use rove_engine::scene::{ActionSpec, LoadedScene, RobotSpec, SceneError, wall_segments};
-use rove_engine::sim::SimSystems;
+use rove_engine::sim::{SimPlugin, SimSystems, Simulation};
 use rove_engine::world::{Segment, rectangles_overlap};
 use std::path::PathBuf;
 
@@ -63,13 +63,50 @@ enum Applied {
     Wait,
 }
 
-/// Inserts the [`ScriptState`] of a scene: compiles its scripts (errors name the file and
-/// line) over its static walls. Needs `GroundTruthMap` (its grid is the one coverage uses).
-pub fn attach_timeline(
-    world: &mut World,
+/// The systems of the scripting plugin.
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ScriptSystems {
+    /// `run_timeline` (`Script`).
+    RunTimeline,
+}
+
+/// A scene's timeline: its events, scripts, doors and obstacles, compiled.
+pub struct ScriptPlugin {
+    state: ScriptState,
+}
+
+impl ScriptPlugin {
+    /// Compiles a scene's scripts (errors name the file and line) over its static walls, for
+    /// the simulation whose world is `world` (it needs `WorldGeometry` and `GroundTruthMap`:
+    /// the ground truth's grid is the one coverage uses).
+    pub fn compile(
+        loaded: &LoadedScene,
+        static_segments: Vec<Segment>,
+        world: &World,
+    ) -> Result<Self, SceneError> {
+        Ok(Self {
+            state: compile_timeline(world, loaded, static_segments)?,
+        })
+    }
+}
+
+impl SimPlugin for ScriptPlugin {
+    fn build(self, sim: &mut Simulation) {
+        sim.world.insert_resource(self.state);
+        sim.add_systems(
+            run_timeline
+                .in_set(ScriptSystems::RunTimeline)
+                .in_set(SimSystems::Script),
+        );
+    }
+}
+
+/// The [`ScriptState`] of a scene.
+fn compile_timeline(
+    world: &World,
     loaded: &LoadedScene,
     static_segments: Vec<Segment>,
-) -> Result<(), SceneError> {
+) -> Result<ScriptState, SceneError> {
     let timeline = Timeline::from_scene(loaded)?;
     let geometry = DynamicGeometry::new(loaded, static_segments);
     // A spawned robot must not start inside a static wall.
@@ -95,7 +132,7 @@ pub fn attach_timeline(
         }
     }
     let truth_geometry = world.resource::<GroundTruthMap>().grid.geometry;
-    world.insert_resource(ScriptState {
+    Ok(ScriptState {
         timeline,
         geometry,
         truth_geometry,
@@ -105,13 +142,7 @@ pub fn attach_timeline(
         error: None,
         fired: Vec::new(),
         delayed_actions: 0,
-    });
-    Ok(())
-}
-
-/// Adds `run_timeline` to the `Script` phase.
-pub fn add_timeline_systems(schedule: &mut Schedule) {
-    schedule.add_systems(run_timeline.in_set(SimSystems::Script));
+    })
 }
 
 /// Steps the timeline and applies what fires (the `Script` phase; exclusive: it spawns and
@@ -314,10 +345,7 @@ impl ScriptState {
             }
             ActionSpec::Spawn(spec) => {
                 if find_robot(world, &spec.name).is_some()
-                    || world
-                        .resource::<crate::setup::RobotRoster>()
-                        .names
-                        .contains(&spec.name)
+                    || world.resource::<RobotRoster>().names.contains(&spec.name)
                 {
                     return Err(self.error_at(
                         line,
@@ -387,26 +415,25 @@ impl ScriptState {
                 if let Some(mut body) = e.get_mut::<Body>() {
                     body.0.max_speed_mps = *mps;
                 }
-                if let Some(mut explorer) = e.get_mut::<Explorer>() {
-                    explorer.follower.model.max_speed_mps = *mps;
-                }
                 done
             }
             ActionSpec::SetInflation(m) => {
                 let Some(mut settings) = world.get_resource_mut::<ExplorationSettings>() else {
                     return Ok(done);
                 };
-                settings.cost.inflation.inscribed_radius_m = *m;
-                settings.field.inflation_m = *m;
-                let field = settings.field;
+                settings.clearance_m = *m;
+                let field = settings.field_config();
                 let mut q = world.query::<&mut Explorer>();
                 for mut explorer in q.iter_mut(world) {
                     explorer.field = DistanceField::new(field);
                     explorer.interrupt();
                 }
                 if let Some(mut shared) = world.get_resource_mut::<SharedMap>() {
-                    // A new version makes the planner rebuild its inflated cost map.
+                    // A new version makes the planner rebuild its inflated cost map; the
+                    // frontiers are found anew with the new goal clearance at the next merge.
                     shared.version += 1;
+                    shared.frontiers = None;
+                    shared.versions.clear();
                 }
                 done
             }
@@ -442,7 +469,8 @@ fn drive(world: &mut World, entity: Entity, points: Vec<Vec2>) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::setup::{RobotRoster, RunOptions, SimRun, TrajectoryLog, build_simulation};
+    use crate::setup::{RunOptions, SimRun, build_simulation};
+    use crate::trajectory::TrajectoryLog;
     use rove_engine::scan::LaserScan;
     use std::path::Path;
 
@@ -504,7 +532,7 @@ mod tests {
             false,
         );
         let mut run = build(&loaded, false);
-        crate::setup::assert_no_ambiguous_systems(&mut run);
+        run.sim.check_ambiguities().expect("no ambiguous systems");
     }
 
     #[test]

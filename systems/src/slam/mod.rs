@@ -7,10 +7,11 @@
 //!   from the scan, growing with the explored area;
 //! - [`HectorMatcher`] (`ScanMatcher`): Gauss-Newton matching coarse to fine (eq. 4-12);
 //! - [`HectorSlam`]: the orchestrator, one per robot (`Send + Sync`, no globals), with one main
-//!   method [`HectorSlam::update`]. An ECS adapter stores it as a `Component` and calls `update`
-//!   from `match_scans`; the map update happens inside `update` (hector's design: the match and
-//!   the map update share the scan's points), so `update_maps` only needs to publish
-//!   [`HectorSlam::to_occupancy_grid`] when [`SlamUpdate::map_updated`] is set.
+//!   method [`HectorSlam::update`] (what `rove slam` calls per scan), which is
+//!   [`HectorSlam::match_scan`] followed by [`HectorSlam::update_map`]. The ECS adapter
+//!   ([`system`]) keeps it in a `SlamState` component and calls the two halves in two phases:
+//!   `match_scans` (`Estimate`) calls `match_scan`, `update_maps` (`Map`) calls `update_map` and
+//!   refreshes the trinary grid ([`HectorSlam::to_occupancy_grid`]) when the map changed.
 //!
 //! Beyond hector_mapping, rove adds (each a [`HectorConfig`] field): a range filter and point
 //! spacing filter, alternative initial guesses when the odometry disagrees with the recent motion

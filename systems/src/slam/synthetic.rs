@@ -84,6 +84,7 @@ impl SegmentWorld {
             range_max_m,
             ranges_m,
             stamp_secs: 0.0,
+            stamp_tick: None,
         }
     }
 }

@@ -1,16 +1,20 @@
-//! The thin ECS adapter of Hector SLAM: each robot runs its own [`HectorSlam`]; scans are matched
-//! in the `Estimate` phase (in parallel across robots) and integrated in the `Map` phase. The
-//! estimate between scans is the last SLAM pose composed with the odometry since that scan.
+//! The thin ECS adapter of Hector SLAM ([`SlamPlugin`]): each robot runs its own [`HectorSlam`],
+//! attached when the robot appears; fresh scans are matched in the `Estimate` phase (in parallel
+//! across robots) and integrated in the `Map` phase. After motion (`Integrate`) the estimate is
+//! carried to the end of the tick: the last SLAM pose composed with the odometry since that
+//! scan, so that the estimate, the odometry and the ground truth recorded for a tick are of
+//! one instant.
 
 use super::{HectorConfig, HectorSlam, MatchStatus, SlamUpdate};
-use crate::setup::HasPoseEstimator;
+use crate::body::BodySystems;
+use crate::robots::HasPoseEstimator;
 use bevy_ecs::prelude::*;
 use rayon::prelude::*;
 use rove_engine::components::{Body, EstimatedPose, Lidar, Odometry, Robot, SimClock};
 use rove_engine::grid::OccupancyGrid;
 use rove_engine::math::{Pose2, Real, Vec2};
 use rove_engine::scan::LaserScan;
-use rove_engine::sim::SimSystems;
+use rove_engine::sim::{SimPlugin, SimSystems, Simulation};
 
 /// One robot's SLAM: the algorithm, its last result, and its map as a trinary grid (refreshed
 /// whenever the map changes) for planning, exploration and recording.
@@ -131,7 +135,7 @@ pub fn mask_teammates(
 }
 
 /// Matches every fresh scan against its robot's map and writes the estimate (the `Estimate`
-/// phase). Robots without a fresh scan dead-reckon from their last SLAM pose.
+/// phase). Between scans the estimate is carried forward by [`propagate_estimates`].
 #[expect(
     clippy::type_complexity,
     reason = "a system's query names the components it touches"
@@ -150,7 +154,10 @@ pub fn match_scans(
         With<HasPoseEstimator>,
     >,
 ) {
-    let now = clock.time_secs();
+    let tick = clock.tick;
+    if !robots.iter().any(|r| r.1.is_fresh_at(tick)) {
+        return;
+    }
     // Where the teammates believe they are (what a team would share), before any moves.
     let mut team: Vec<(u32, Pose2, Vec2)> = robots
         .iter()
@@ -161,35 +168,47 @@ pub fn match_scans(
     rows.sort_by_key(|r| r.0.index);
     rows.par_iter_mut()
         .for_each(|(robot, scan, odom, _, state, estimate)| {
-            if scan.stamp_secs == now && !scan.ranges_m.is_empty() {
-                let state = &mut **state;
-                // A robot alone matches its scan as it is (no copy on the hot path).
-                let masked = team.len() > 1 && {
-                    let teammates: Vec<(Pose2, Vec2)> = team
-                        .iter()
-                        .filter(|t| t.0 != robot.index)
-                        .map(|t| (t.1, t.2))
-                        .collect();
-                    mask_teammates(scan, &estimate.0, &teammates, &mut state.masked_scan)
-                };
-                let to_match: &LaserScan = if masked { &state.masked_scan } else { scan };
-                let update = state.slam.match_scan(to_match, Some(odom.pose));
-                if matches!(
-                    update.status,
-                    MatchStatus::Degenerate | MatchStatus::Rejected
-                ) {
-                    state.poor_matches += 1;
-                }
-                state.odom_at_scan = odom.pose;
-                estimate.0 = update.pose;
-                state.last_update = Some(update);
-            } else if state.last_update.is_some() {
-                let since_scan = state.odom_at_scan.between(&odom.pose);
-                estimate.0 = state.slam.pose().compose(&since_scan);
-            } else {
-                estimate.0 = odom.pose;
+            if !scan.is_fresh_at(tick) {
+                return;
             }
+            let state = &mut **state;
+            // A robot alone matches its scan as it is (no copy on the hot path).
+            let masked = team.len() > 1 && {
+                let teammates: Vec<(Pose2, Vec2)> = team
+                    .iter()
+                    .filter(|t| t.0 != robot.index)
+                    .map(|t| (t.1, t.2))
+                    .collect();
+                mask_teammates(scan, &estimate.0, &teammates, &mut state.masked_scan)
+            };
+            let to_match: &LaserScan = if masked { &state.masked_scan } else { scan };
+            let update = state.slam.match_scan(to_match, Some(odom.pose));
+            if matches!(
+                update.status,
+                MatchStatus::Degenerate | MatchStatus::Rejected
+            ) {
+                state.poor_matches += 1;
+            }
+            state.odom_at_scan = odom.pose;
+            estimate.0 = update.pose;
+            state.last_update = Some(update);
         });
+}
+
+/// Carries every SLAM robot's estimate to the end of the tick (the `Integrate` phase, after
+/// the odometry): the last SLAM pose composed with the odometry since that scan; before the
+/// first scan, the odometry itself.
+pub fn propagate_estimates(
+    mut robots: Query<(&Odometry, &SlamState, &mut EstimatedPose), With<HasPoseEstimator>>,
+) {
+    for (odom, state, mut estimate) in &mut robots {
+        estimate.0 = if state.last_update.is_some() {
+            let since_scan = state.odom_at_scan.between(&odom.pose);
+            state.slam.pose().compose(&since_scan)
+        } else {
+            odom.pose
+        };
+    }
 }
 
 /// Integrates the matched scans into the maps and refreshes the trinary grids (the `Map` phase).
@@ -207,25 +226,62 @@ pub fn update_maps(mut robots: Query<(&Robot, &mut SlamState)>) {
     });
 }
 
-/// Gives every robot in the world its own SLAM (`config` for all), so that its estimate comes
-/// from SLAM instead of dead reckoning.
-pub fn attach_slam(world: &mut World, config: &HectorConfig) {
-    let robots: Vec<(Entity, Lidar)> = world
-        .query::<(Entity, &Lidar)>()
-        .iter(world)
-        .map(|(e, l)| (e, l.clone()))
-        .collect();
-    for (entity, lidar) in robots {
-        world
-            .entity_mut(entity)
-            .insert((SlamState::new(config.clone(), &lidar), HasPoseEstimator));
+/// The SLAM configuration every robot's [`SlamState`] starts from (its LiDAR then sets the
+/// range limits, see [`SlamState::new`]).
+#[derive(Resource, Clone, Debug)]
+pub struct SlamSettings(pub HectorConfig);
+
+/// The systems of the SLAM plugin, for other plugins to order against.
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum SlamSystems {
+    /// `match_scans` (`Estimate`).
+    Match,
+    /// `update_maps`: the robots' maps and trinary grids are current after it (`Map`).
+    UpdateMaps,
+    /// `propagate_estimates` (`Integrate`, after the odometry).
+    Propagate,
+}
+
+/// Gives a robot its SLAM as it appears (scene robots and scripted spawns alike).
+fn attach_slam(
+    add: On<Add<Robot>>,
+    settings: Res<SlamSettings>,
+    lidars: Query<&Lidar>,
+    mut commands: Commands,
+) {
+    let entity = add.event().entity;
+    if let Ok(lidar) = lidars.get(entity) {
+        commands
+            .entity(entity)
+            .insert((SlamState::new(settings.0.clone(), lidar), HasPoseEstimator));
     }
 }
 
-/// Adds the SLAM systems to a tick schedule.
-pub fn add_slam_systems(schedule: &mut Schedule) {
-    schedule.add_systems(match_scans.in_set(SimSystems::Estimate));
-    schedule.add_systems(update_maps.in_set(SimSystems::Map));
+/// Hector SLAM for every robot: its estimate comes from scan matching instead of dead
+/// reckoning.
+#[derive(Clone, Debug, Default)]
+pub struct SlamPlugin {
+    /// The configuration every robot starts from.
+    pub config: HectorConfig,
+}
+
+impl SimPlugin for SlamPlugin {
+    fn build(self, sim: &mut Simulation) {
+        sim.world.insert_resource(SlamSettings(self.config));
+        sim.world.add_observer(attach_slam);
+        sim.add_systems((
+            match_scans
+                .in_set(SlamSystems::Match)
+                .in_set(SimSystems::Estimate),
+            update_maps
+                .in_set(SlamSystems::UpdateMaps)
+                .in_set(SimSystems::Map),
+            propagate_estimates
+                .in_set(SlamSystems::Propagate)
+                .in_set(SimSystems::Integrate)
+                .after(BodySystems::Odometry),
+        ));
+    }
 }
 
 #[cfg(test)]
@@ -242,6 +298,7 @@ mod tests {
             range_max_m: 30.0,
             ranges_m: vec![3.0, 3.0],
             stamp_secs: 0.0,
+            stamp_tick: None,
         };
         let teammate = (Pose2::new(3.3, 0.0, 0.0), Vec2::new(0.49, 0.285));
         let mut out = LaserScan::default();

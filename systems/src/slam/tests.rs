@@ -300,6 +300,7 @@ fn no_return_beams_clear_up_to_their_range_and_mark_nothing() {
         range_max_m: 30.0,
         ranges_m,
         stamp_secs: 0.0,
+        stamp_tick: None,
     };
     let update = slam.update(&scan, None);
     assert!(update.map_updated);
@@ -354,6 +355,7 @@ fn empty_scan(beams: usize) -> LaserScan {
         range_max_m: 30.0,
         ranges_m: vec![Real::INFINITY; beams],
         stamp_secs: 0.0,
+        stamp_tick: None,
     }
 }
 

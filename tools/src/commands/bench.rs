@@ -22,7 +22,8 @@ use rove_engine::sim::SimSystems;
 use rove_engine::world::{
     BeamPattern, Occluders, ScanHint, ScanScratch, ScanStats, cast_scan, cast_scan_hinted,
 };
-use rove_systems::control::{Wander, follow_waypoints, wander};
+use rove_systems::body::BodySystems;
+use rove_systems::control::{Wander, wander};
 use rove_systems::lidar::robot_footprints;
 use rove_systems::setup::{RunOptions, build_simulation};
 use std::path::Path;
@@ -324,9 +325,11 @@ fn measure_sim(
         for e in entities {
             run.sim.world.entity_mut(e).insert(Wander::default());
         }
-        run.sim
-            .schedule
-            .add_systems(wander.in_set(SimSystems::Act).after(follow_waypoints));
+        run.sim.schedule.add_systems(
+            wander
+                .in_set(SimSystems::Act)
+                .after(BodySystems::FollowWaypoints),
+        );
         let period = Lidar::new(lidar, dt_secs).period_ticks as u64;
         for _ in 0..10 {
             run.sim.step();

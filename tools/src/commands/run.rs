@@ -10,8 +10,9 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rove_engine::formats::nav2::write_atomically;
 use rove_engine::scene::LoadedScene;
 use rove_systems::metrics::robot_metrics;
-use rove_systems::record::{FrameSink, RecordError, Recorders, ThreadedSink, add_recording};
-use rove_systems::setup::{RunOptions, SimRun, TrajectoryLog, build_simulation};
+use rove_systems::record::{FrameSink, RecordError, RecordPlugin, Recorders, ThreadedSink};
+use rove_systems::setup::{RunOptions, SimRun, build_simulation};
+use rove_systems::trajectory::TrajectoryLog;
 use serde_json::json;
 use std::any::Any;
 use std::collections::BTreeMap;
@@ -125,12 +126,7 @@ pub fn execute_run(
     config: &RunConfig,
     bar: &ProgressBar,
 ) -> Result<RunReport> {
-    let mut run = build_simulation(loaded, options)?;
-    std::fs::create_dir_all(out)
-        .with_context(|| format!("{}: cannot create the output folder", out.display()))?;
-    if config.record {
-        start_recording(&mut run, &loaded.scene.name, out)?;
-    }
+    let mut run = prepare_run(loaded, options, out, config.record)?;
     bar.set_length(run.max_ticks);
     bar.set_style(
         ProgressStyle::with_template(
@@ -182,6 +178,23 @@ pub fn execute_run(
     })
 }
 
+/// The simulation `rove run` steps: the scene's plugins (see [`build_simulation`]) and, when
+/// `record`, the recorders writing into `out` (created if missing).
+pub fn prepare_run(
+    loaded: &LoadedScene,
+    options: &RunOptions,
+    out: &Path,
+    record: bool,
+) -> Result<SimRun> {
+    let mut run = build_simulation(loaded, options)?;
+    std::fs::create_dir_all(out)
+        .with_context(|| format!("{}: cannot create the output folder", out.display()))?;
+    if record {
+        start_recording(&mut run, &loaded.scene.name, out)?;
+    }
+    Ok(run)
+}
+
 /// The recording id of a run: the same scene, robot count and seed give the same id (and
 /// recording); runs of one scene and seed with different robot counts (as a sweep makes) get
 /// different ids, so that a viewer holding both keeps them apart.
@@ -213,10 +226,6 @@ pub fn start_recording(run: &mut SimRun, scene_name: &str, out: &Path) -> Result
             format!("{},{}", h.x, h.y),
         );
     }
-    let explores = run
-        .sim
-        .world
-        .contains_resource::<rove_systems::explore::system::SharedMap>();
     let (mcap_path, rrd_path) = (out.join("run.mcap"), out.join("run.rrd"));
     let mcap = McapRecorder::create(&mcap_path, McapConfig::default(), metadata)?;
     let rerun = RerunRecorder::create(&rrd_path, &id, RerunConfig::default())?;
@@ -228,15 +237,7 @@ pub fn start_recording(run: &mut SimRun, scene_name: &str, out: &Path) -> Result
         threaded(&mcap_path, Box::new(mcap))?,
         threaded(&rrd_path, Box::new(rerun))?,
     ];
-    add_recording(&mut run.sim.schedule, &mut run.sim.world, sinks, !explores);
-    if explores {
-        use bevy_ecs::schedule::IntoScheduleConfigs;
-        run.sim.schedule.add_systems(
-            rove_systems::explore::system::gather_exploration_streams
-                .in_set(rove_systems::record::RecordSet::Gather)
-                .after(rove_systems::record::gather_core_streams),
-        );
-    }
+    run.sim.add_plugin(RecordPlugin::new(sinks));
     Ok(())
 }
 
@@ -465,7 +466,7 @@ fn exploration_metrics(
     run: &mut SimRun,
     out: &std::path::Path,
 ) -> Result<Option<ExplorationReport>> {
-    use rove_systems::explore::coverage::CoveragePlotOptions;
+    use crate::plot::{CoveragePlotOptions, write_coverage_png};
     use rove_systems::explore::system::{CoverageState, Explorer};
     let Some(state) = run.sim.world.get_resource::<CoverageState>() else {
         return Ok(None);
@@ -486,10 +487,11 @@ fn exploration_metrics(
             .map_err(|e| anyhow::anyhow!("cannot write the final SLAM map: {e}"))?;
     }
     let png = out.join("coverage.png");
-    state
-        .tracker
-        .write_png(&png, &CoveragePlotOptions::default())
-        .map_err(|e| anyhow::anyhow!("{}: cannot write the coverage plot: {e}", png.display()))?;
+    write_coverage_png(
+        &png,
+        state.tracker.samples(),
+        &CoveragePlotOptions::default(),
+    )?;
     // The robots present at the end, in index order (the order of `per_robot`).
     let mut present = run.sim.world.query::<&rove_engine::components::Robot>();
     let mut live: Vec<(u32, String)> = present
@@ -567,6 +569,36 @@ fn slam_error_metrics(run: &SimRun) -> serde_json::Value {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_schedule_of_rove_run_has_no_ambiguous_systems() {
+        // Exploration, scripting (a spawn and a moved obstacle) and both recorders: everything
+        // `rove run` can put into one schedule.
+        let scene =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/office_join.ron");
+        let loaded = crate::scene_arg::load_scene(Some(&scene)).expect("the shipped scene loads");
+        let dir = tempfile::tempdir().expect("a temporary folder");
+        let mut run = super::prepare_run(&loaded, &super::RunOptions::default(), dir.path(), true)
+            .expect("the run builds");
+        assert!(
+            run.sim
+                .world
+                .contains_resource::<rove_systems::script::system::ScriptState>()
+                && run
+                    .sim
+                    .world
+                    .contains_resource::<rove_systems::explore::system::SharedMap>()
+                && run
+                    .sim
+                    .world
+                    .contains_resource::<rove_systems::record::Recorders>(),
+            "scripting, exploration and recording are all on"
+        );
+        if let Err(err) = run.sim.check_ambiguities() {
+            panic!("{err}");
+        }
+        super::finish_recording(&mut run, dir.path()).expect("the recorders finish");
+    }
+
     use super::*;
 
     #[test]

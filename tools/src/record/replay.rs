@@ -337,6 +337,7 @@ pub fn replay(
                         range_max_m: msg.range_max,
                         ranges_m: msg.ranges,
                         stamp_secs: msg.header.stamp.as_nanos() as f64 * 1e-9,
+                        stamp_tick: None,
                     };
                     let at = tfs
                         .get(&name)

@@ -487,7 +487,7 @@ impl FrameSink for RerunRecorder {
             let i = self.robot(&r.name, Some(r.half_extents_m));
             self.log_pose(i, frame.time_secs, r.estimate, Some(r.ground_truth))?;
             if r.scan_fresh {
-                self.log_scan(i, frame.time_secs, &r.scan, r.estimate)?;
+                self.log_scan(i, frame.time_secs, &r.scan, r.scan_estimate)?;
             }
             self.log_plan(i, r.plan.as_deref())?;
             self.log_frontiers(i, r.frontiers.as_deref())?;

@@ -1,0 +1,441 @@
+//! One round of goal assignment for the exploring robots of a team, plain and unit-tested:
+//! commanded goals first (planned on the shared map, outside the frontier assignment); one
+//! robot chooses its own goal ([`GoalSelector`]); several get an optimal assignment over the
+//! shared frontiers (cost/gain, Hungarian), and a robot left without one chooses on its own
+//! rather than stand idle. Every goal gets an A* path on the inflated cost map (or, failing
+//! that, the distance field's path). The ECS system `assign_goals` only gathers the robots and
+//! calls [`GoalRounds::run`].
+
+use super::distance_field::DistanceField;
+use super::explorer::{ExplorationSettings, Explorer};
+use super::frontier::FrontierMap;
+use super::goals::{
+    AssignmentProblem, GoalDecision, GoalFeedback, assign_hungarian, assignment_costs,
+    information_gain,
+};
+use crate::planning::CostGrid;
+use rayon::prelude::*;
+use rove_engine::grid::OccupancyGrid;
+use rove_engine::math::{Real, Vec2};
+
+/// One exploring robot in a round: where it believes it is, and its explorer.
+pub struct TeamMember<'a> {
+    /// The robot's estimated position, world metres.
+    pub position_m: Vec2,
+    /// Its exploration state, updated by the round.
+    pub explorer: &'a mut Explorer,
+}
+
+/// The shared map a round plans on.
+pub struct TeamMap<'a> {
+    /// The merged trinary map.
+    pub grid: &'a OccupancyGrid,
+    /// Its frontiers.
+    pub frontiers: &'a FrontierMap,
+    /// Its A* cost map.
+    pub cost: &'a CostGrid,
+}
+
+/// When rounds run: every `replan_period_secs`, or at once when a robot asks (reached or failed
+/// its goal, or was interrupted).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct GoalRounds {
+    last_round_secs: Option<f64>,
+}
+
+impl GoalRounds {
+    /// True when a round is due at `now` (seconds): the period has passed since the last one,
+    /// or a member `urgent`ly needs a plan.
+    pub fn is_due(&self, now: f64, period_secs: f64, urgent: bool) -> bool {
+        urgent
+            || self
+                .last_round_secs
+                .is_none_or(|t| now - t >= period_secs - 1e-9)
+    }
+
+    /// Runs one round at `now` over `members` (in robot index order).
+    pub fn run(
+        &mut self,
+        now: f64,
+        settings: &ExplorationSettings,
+        map: &TeamMap<'_>,
+        members: &mut Vec<TeamMember<'_>>,
+    ) {
+        self.last_round_secs = Some(now);
+        plan_commanded_goals(now, map.cost, members);
+        members.retain(|m| m.explorer.commanded_goal.is_none());
+        match members.len() {
+            0 => {}
+            1 => choose_alone(now, map, &mut members[0]),
+            _ => assign_team(now, settings, map, members),
+        }
+    }
+}
+
+/// Plans a path for `explorer` to `goal` on the cost map, falling back to the distance field's
+/// path; on failure the goal is reported as failed.
+pub(crate) fn plan_to(explorer: &mut Explorer, cost: &CostGrid, from: Vec2, goal: Vec2, now: f64) {
+    explorer.target = Some(goal);
+    explorer.goals_chosen += 1;
+    let mut path = std::mem::take(&mut explorer.path);
+    let planned = explorer
+        .planner
+        .plan_into(cost, from, goal, &mut path)
+        .is_ok()
+        || explorer.field.extract_path(goal, &mut path);
+    if planned && path.len() >= 2 {
+        explorer.follower.set_path(&path);
+    } else {
+        explorer.plan_failures += 1;
+        explorer.selector.report_failure(goal, now);
+        explorer.follower.clear();
+        path.clear();
+    }
+    explorer.path = path;
+}
+
+/// Commanded goals: planned on the shared map, outside the frontier assignment; a goal with no
+/// path is given up (the robot explores again).
+fn plan_commanded_goals(now: f64, cost: &CostGrid, members: &mut [TeamMember<'_>]) {
+    for member in members.iter_mut() {
+        let explorer = &mut *member.explorer;
+        let Some(goal) = explorer.commanded_goal else {
+            continue;
+        };
+        explorer.exhausted = false;
+        let needs_plan = std::mem::replace(&mut explorer.needs_plan, false);
+        explorer.feedback = GoalFeedback::None;
+        if needs_plan || explorer.path.is_empty() {
+            plan_to(explorer, cost, member.position_m, goal, now);
+            if explorer.path.is_empty() {
+                explorer.commanded_goal = None;
+                explorer.needs_plan = true;
+            }
+        }
+    }
+}
+
+/// Marks an explorer as having nothing left to explore.
+fn set_exhausted(explorer: &mut Explorer) {
+    explorer.exhausted = true;
+    explorer.target = None;
+    explorer.follower.clear();
+    explorer.path.clear();
+}
+
+/// A robot alone: its own goal choice, with hysteresis and feedback.
+fn choose_alone(now: f64, map: &TeamMap<'_>, member: &mut TeamMember<'_>) {
+    let explorer = &mut *member.explorer;
+    let position = member.position_m;
+    let feedback = std::mem::replace(&mut explorer.feedback, GoalFeedback::None);
+    let needs_plan = std::mem::replace(&mut explorer.needs_plan, false);
+    let decision = explorer.selector.decide(
+        now,
+        map.grid,
+        map.frontiers,
+        position,
+        &mut explorer.field,
+        feedback,
+    );
+    match decision {
+        GoalDecision::New { goal, .. } => {
+            explorer.exhausted = false;
+            plan_to(explorer, map.cost, position, goal.goal_m, now);
+        }
+        GoalDecision::Keep(goal) => {
+            explorer.exhausted = false;
+            if needs_plan || explorer.path.is_empty() {
+                plan_to(explorer, map.cost, position, goal.goal_m, now);
+            }
+        }
+        GoalDecision::Exhausted { .. } => set_exhausted(explorer),
+    }
+}
+
+/// Several robots: one distance field each over the shared map, then an optimal assignment of
+/// the frontiers no member has blacklisted; a robot left without one chooses on its own.
+fn assign_team(
+    now: f64,
+    settings: &ExplorationSettings,
+    map: &TeamMap<'_>,
+    members: &mut [TeamMember<'_>],
+) {
+    let grid = map.grid;
+    members.par_iter_mut().for_each(|m| {
+        m.explorer.field.compute(grid, m.position_m);
+    });
+    let blacklist_radius = settings.goal.blacklist_radius_m;
+    let targets: Vec<(Vec2, Real)> = map
+        .frontiers
+        .frontiers()
+        .iter()
+        .filter(|f| {
+            !members.iter().any(|m| {
+                m.explorer
+                    .selector
+                    .blacklist()
+                    .contains(f.goal_m, blacklist_radius)
+            })
+        })
+        .map(|f| (f.goal_m, information_gain(&settings.goal.gain, grid, f)))
+        .collect();
+    let targets_m: Vec<Vec2> = targets.iter().map(|t| t.0).collect();
+    let gains: Vec<Real> = targets.iter().map(|t| t.1).collect();
+    let fields: Vec<DistanceField> = members
+        .iter_mut()
+        .map(|m| {
+            std::mem::replace(
+                &mut m.explorer.field,
+                DistanceField::new(settings.field_config()),
+            )
+        })
+        .collect();
+    let costs = assignment_costs(&fields, &targets_m);
+    for (member, field) in members.iter_mut().zip(fields) {
+        member.explorer.field = field;
+    }
+    let match_m = settings.goal.goal_match_m;
+    let current: Vec<Option<usize>> = members
+        .iter()
+        .map(|m| {
+            m.explorer.target.and_then(|t| {
+                targets_m
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, p)| (**p - t).length() < match_m)
+                    .min_by(|a, b| (*a.1 - t).length().total_cmp(&(*b.1 - t).length()))
+                    .map(|(i, _)| i)
+            })
+        })
+        .collect();
+    let problem = AssignmentProblem {
+        targets_m: &targets_m,
+        gains: &gains,
+        costs_m: &costs,
+        robots: members.len(),
+        current: &current,
+    };
+    let assignment = assign_hungarian(&settings.coordination, &problem);
+    for (k, member) in members.iter_mut().enumerate() {
+        let explorer = &mut *member.explorer;
+        let position = member.position_m;
+        let failed = matches!(
+            explorer.feedback,
+            GoalFeedback::FollowFailed | GoalFeedback::PathBlocked
+        );
+        if failed && let Some(t) = explorer.target {
+            explorer.selector.report_failure(t, now);
+        }
+        explorer.feedback = GoalFeedback::None;
+        let needs_plan = std::mem::replace(&mut explorer.needs_plan, false);
+        match assignment.get(k).copied().flatten() {
+            Some(i) => {
+                explorer.exhausted = false;
+                let same = current[k] == Some(i);
+                if !same || needs_plan || explorer.path.is_empty() {
+                    plan_to(explorer, map.cost, position, targets_m[i], now);
+                }
+            }
+            None => {
+                // Not assigned (more robots than frontiers, or nothing reachable in the
+                // assignment): choose on its own rather than stand idle.
+                let decision = explorer.selector.decide(
+                    now,
+                    grid,
+                    map.frontiers,
+                    position,
+                    &mut explorer.field,
+                    GoalFeedback::None,
+                );
+                match decision.goal() {
+                    Some(goal) => {
+                        explorer.exhausted = false;
+                        let goal_m = goal.goal_m;
+                        if explorer
+                            .target
+                            .is_none_or(|t| (t - goal_m).length() > match_m)
+                            || needs_plan
+                            || explorer.path.is_empty()
+                        {
+                            plan_to(explorer, map.cost, position, goal_m, now);
+                        }
+                    }
+                    None => set_exhausted(explorer),
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rove_engine::grid::{GridGeometry, Occupancy};
+
+    /// A 20 x 6 m corridor at 0.1 m with walls along its long sides: known free from x = 2 to
+    /// 18 m, unknown beyond both ends (a frontier at each end).
+    fn corridor() -> OccupancyGrid {
+        let mut grid = OccupancyGrid::filled(
+            GridGeometry::new(Vec2::ZERO, 0.1, 200, 60),
+            Occupancy::Unknown,
+        );
+        for x in 20..180 {
+            for y in 0..60 {
+                let wall = y == 0 || y == 59;
+                grid.set(
+                    x,
+                    y,
+                    if wall {
+                        Occupancy::Occupied
+                    } else {
+                        Occupancy::Free
+                    },
+                );
+            }
+        }
+        grid
+    }
+
+    struct Fixture {
+        settings: ExplorationSettings,
+        grid: OccupancyGrid,
+        frontiers: FrontierMap,
+        cost: CostGrid,
+    }
+
+    impl Fixture {
+        fn new(grid: OccupancyGrid) -> Self {
+            let settings = ExplorationSettings::default();
+            let mut frontiers = FrontierMap::new(settings.frontier_config());
+            frontiers.update(&grid, None);
+            let cost = CostGrid::build(&grid, &settings.cost_config());
+            Self {
+                settings,
+                grid,
+                frontiers,
+                cost,
+            }
+        }
+
+        fn explorer(&self) -> Explorer {
+            Explorer::new(&self.settings)
+        }
+
+        /// One round at `now` for explorers at `positions`.
+        fn round(&self, rounds: &mut GoalRounds, now: f64, team: &mut [(Vec2, &mut Explorer)]) {
+            let map = TeamMap {
+                grid: &self.grid,
+                frontiers: &self.frontiers,
+                cost: &self.cost,
+            };
+            let mut members: Vec<TeamMember<'_>> = team
+                .iter_mut()
+                .map(|(position_m, explorer)| TeamMember {
+                    position_m: *position_m,
+                    explorer: &mut **explorer,
+                })
+                .collect();
+            rounds.run(now, &self.settings, &map, &mut members);
+        }
+    }
+
+    #[test]
+    fn two_robots_take_the_two_ends_of_a_corridor_each_the_nearer() {
+        let fixture = Fixture::new(corridor());
+        assert!(
+            fixture.frontiers.frontiers().len() >= 2,
+            "a frontier at each end"
+        );
+        let (mut west, mut east) = (fixture.explorer(), fixture.explorer());
+        let mut rounds = GoalRounds::default();
+        fixture.round(
+            &mut rounds,
+            0.0,
+            &mut [
+                (Vec2::new(5.0, 3.0), &mut west),
+                (Vec2::new(15.0, 3.0), &mut east),
+            ],
+        );
+        let (w, e) = (
+            west.target.expect("west has a goal"),
+            east.target.expect("east has a goal"),
+        );
+        assert!(
+            w.x < 5.0 && e.x > 15.0,
+            "each takes its own end: {w:?}, {e:?}"
+        );
+        for explorer in [&west, &east] {
+            assert!(explorer.path.len() >= 2, "a path to the goal");
+            let end = *explorer.path.last().expect("a path");
+            assert!(
+                (end - explorer.target.expect("goal")).length() < 0.2,
+                "the path ends at the goal"
+            );
+            assert!(!explorer.exhausted);
+        }
+    }
+
+    #[test]
+    fn a_commanded_goal_is_planned_outside_the_assignment() {
+        let fixture = Fixture::new(corridor());
+        let (mut commanded, mut other) = (fixture.explorer(), fixture.explorer());
+        let goal = Vec2::new(10.0, 3.0);
+        commanded.commanded_goal = Some(goal);
+        let mut rounds = GoalRounds::default();
+        fixture.round(
+            &mut rounds,
+            0.0,
+            &mut [
+                (Vec2::new(5.0, 3.0), &mut commanded),
+                (Vec2::new(15.0, 3.0), &mut other),
+            ],
+        );
+        assert_eq!(commanded.target, Some(goal), "driven to its commanded goal");
+        assert!(commanded.path.len() >= 2);
+        let t = other.target.expect("the other robot explores");
+        assert!(t.x < 2.5 || t.x > 17.5, "a frontier at an end: {t:?}");
+    }
+
+    #[test]
+    fn robots_are_exhausted_once_nothing_is_left_to_explore() {
+        let mut known = corridor();
+        for cell in known.cells.iter_mut() {
+            if *cell == Occupancy::Unknown {
+                *cell = Occupancy::Occupied;
+            }
+        }
+        let fixture = Fixture::new(known);
+        assert!(fixture.frontiers.frontiers().is_empty());
+        for team_size in [1, 2] {
+            let mut explorers: Vec<Explorer> = (0..team_size).map(|_| fixture.explorer()).collect();
+            let mut team: Vec<(Vec2, &mut Explorer)> = explorers
+                .iter_mut()
+                .enumerate()
+                .map(|(k, e)| (Vec2::new(5.0 + 5.0 * k as Real, 3.0), e))
+                .collect();
+            fixture.round(&mut GoalRounds::default(), 0.0, &mut team);
+            assert!(
+                explorers
+                    .iter()
+                    .all(|e| e.exhausted && e.target.is_none() && e.path.is_empty()),
+                "{team_size} robot(s): nothing left"
+            );
+        }
+    }
+
+    #[test]
+    fn rounds_run_every_period_or_at_once_when_asked() {
+        let fixture = Fixture::new(corridor());
+        let mut explorer = fixture.explorer();
+        let mut rounds = GoalRounds::default();
+        assert!(rounds.is_due(0.0, 1.0, false), "the first round is due");
+        fixture.round(
+            &mut rounds,
+            0.0,
+            &mut [(Vec2::new(5.0, 3.0), &mut explorer)],
+        );
+        assert!(!rounds.is_due(0.5, 1.0, false), "not before the period");
+        assert!(rounds.is_due(0.5, 1.0, true), "at once when a robot asks");
+        assert!(rounds.is_due(1.0, 1.0, false), "after the period");
+    }
+}
