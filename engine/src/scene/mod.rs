@@ -1,0 +1,15 @@
+//! Scenes: a human-writable RON description of a world, its robots and the run's limits.
+//!
+//! See `scenes/README.md` for the format with examples. Unknown fields are errors; every field
+//! with a default may be left out. Paths inside a scene are relative to the scene file.
+
+mod build;
+mod schema;
+mod validate;
+
+pub use build::{BuiltWorld, DEFAULT_SCENE_NAME, LoadedScene, wall_segments};
+pub use schema::{
+    ActionSpec, Behaviour, DoorSpec, EventSpec, LidarSpec, ObstacleSpec, OdometryNoise, PoseSpec,
+    RobotModel, RobotSpec, Scene, ShapeSpec, TriggerSpec, WallSpec, WorldSpec,
+};
+pub use validate::{SceneError, extra_robot_name, line_of, line_of_nth};

@@ -1,0 +1,481 @@
+//! Scene validation: the checks serde cannot make, and the errors that name the file and line
+//! (found by [`line_of`]) with what to fix.
+
+use super::build::{LoadedScene, wall_segments};
+use super::schema::{ActionSpec, EventSpec, RobotSpec, ShapeSpec, TriggerSpec, WorldSpec};
+use std::path::PathBuf;
+
+/// Why a scene could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    /// The scene file could not be read.
+    #[error("{path}: cannot read the scene: {source}")]
+    Io {
+        /// The scene file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The RON text does not parse or has an unknown or ill-typed field.
+    #[error("{path}:{line}:{column}: {message}")]
+    Parse {
+        /// The scene file.
+        path: PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// The parser's message.
+        message: String,
+    },
+    /// The scene parses but describes something impossible.
+    #[error("{path}{}: {message}", line.map(|l| format!(":{l}")).unwrap_or_default())]
+    Invalid {
+        /// The scene file.
+        path: PathBuf,
+        /// 1-based line of the offending item, where it can be found.
+        line: Option<usize>,
+        /// What is wrong and how to fix it.
+        message: String,
+    },
+    /// A referenced map could not be loaded.
+    #[error("{path}: world map: {source}")]
+    Map {
+        /// The scene file.
+        path: PathBuf,
+        /// The map reader's error (it names the map file and line).
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+}
+
+/// The name `--robots N` gives the extra robot at `index` (the scene's robots come first;
+/// a name a scene robot already has gets a `_` appended).
+pub fn extra_robot_name(index: usize) -> String {
+    format!("robot{index}")
+}
+
+/// The robots `event` names (by its trigger, then its actions in order; not those it spawns),
+/// the one list both the scene check and the run's check go by.
+fn robots_named_by(event: &EventSpec) -> Vec<&str> {
+    let mut names = Vec::new();
+    if let TriggerSpec::Reached { robot, .. } | TriggerSpec::Blocked { robot, .. } = &event.when {
+        names.push(robot.as_str());
+    }
+    for a in &event.then {
+        if let ActionSpec::Remove(robot)
+        | ActionSpec::Goal { robot, .. }
+        | ActionSpec::Waypoints { robot, .. }
+        | ActionSpec::SetMaxSpeed { robot, .. } = a
+        {
+            names.push(robot.as_str());
+        }
+    }
+    names
+}
+
+/// The index of the extra robot `--robots N` would name `name`, for a scene of `scene_robots`
+/// robots (`None` for any other name).
+fn extra_robot_index(name: &str, scene_robots: usize) -> Option<usize> {
+    let k: usize = name.strip_prefix("robot")?.parse().ok()?;
+    (k >= scene_robots && extra_robot_name(k) == name).then_some(k)
+}
+
+/// The 1-based line of the first occurrence of `needle` in `text`.
+pub fn line_of(text: &str, needle: &str) -> Option<usize> {
+    text.find(needle)
+        .map(|at| text[..at].lines().count().max(1) + usize::from(text[..at].ends_with('\n')))
+}
+
+/// The 1-based line of the `n`-th (0-based) occurrence of `needle` in `text`.
+pub fn line_of_nth(text: &str, needle: &str, n: usize) -> Option<usize> {
+    let (at, _) = text.match_indices(needle).nth(n)?;
+    Some(text[..at].matches('\n').count() + 1)
+}
+
+impl LoadedScene {
+    pub(super) fn invalid(&self, needle: Option<&str>, message: String) -> SceneError {
+        SceneError::Invalid {
+            path: self.path.clone(),
+            line: needle.and_then(|n| line_of(&self.text, n)),
+            message,
+        }
+    }
+
+    /// Checks the numbers that serde cannot: positive steps and ranges, beams, unique names.
+    #[expect(
+        clippy::neg_cmp_op_on_partial_ord,
+        reason = "`!(x > 0.0)` also rejects NaN, which `x <= 0.0` would let through"
+    )]
+    pub fn validate(&self) -> Result<(), SceneError> {
+        let s = &self.scene;
+        if !(s.dt_secs > 0.0 && s.dt_secs <= 1.0) {
+            return Err(self.invalid(
+                Some("dt_secs"),
+                format!("dt_secs must be in (0, 1], found {}", s.dt_secs),
+            ));
+        }
+        if !(s.duration_secs > 0.0 && s.duration_secs.is_finite()) {
+            return Err(self.invalid(
+                Some("duration_secs"),
+                format!("duration_secs must be positive, found {}", s.duration_secs),
+            ));
+        }
+        if let Some(c) = s.stop_at_coverage
+            && !(c > 0.0 && c <= 1.0)
+        {
+            return Err(self.invalid(
+                Some("stop_at_coverage"),
+                format!("stop_at_coverage is a fraction in (0, 1], found {c}"),
+            ));
+        }
+        if let WorldSpec::MovingAiMap { cell_m, .. } = &s.world
+            && !(*cell_m > 0.0)
+        {
+            return Err(self.invalid(
+                Some("cell_m"),
+                format!("cell_m must be positive, found {cell_m}"),
+            ));
+        }
+        if let WorldSpec::FloorPlan { resolution_m, .. } = &s.world
+            && !(*resolution_m > 0.0 && resolution_m.is_finite())
+        {
+            return Err(self.invalid(
+                Some("resolution_m"),
+                format!("resolution_m (metres per pixel) must be positive, found {resolution_m}"),
+            ));
+        }
+        for (i, r) in s.robots.iter().enumerate() {
+            let at = format!("\"{}\"", r.name);
+            let here = Some(at.as_str());
+            let who = format!("robot {i} \"{}\"", r.name);
+            if s.robots[..i].iter().any(|o| o.name == r.name) {
+                return Err(self.invalid(
+                    here,
+                    format!("{who}: the name is used twice; give each robot its own name"),
+                ));
+            }
+            self.validate_robot(r, &who)?;
+        }
+        self.validate_timeline()
+    }
+
+    /// Checks one robot's name and numbers; `who` names it in messages.
+    #[expect(
+        clippy::neg_cmp_op_on_partial_ord,
+        reason = "`!(x > 0.0)` also rejects NaN, which `x <= 0.0` would let through"
+    )]
+    fn validate_robot(&self, r: &RobotSpec, who: &str) -> Result<(), SceneError> {
+        let at = format!("\"{}\"", r.name);
+        let here = Some(at.as_str());
+        if r.name.is_empty()
+            || !r
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_')
+        {
+            return Err(self.invalid(
+                here,
+                format!("{who}: names use letters, digits and _ only (they become topic names)"),
+            ));
+        }
+        let l = &r.lidar;
+        if l.beams == 0 {
+            return Err(self.invalid(
+                here,
+                format!("{who}: lidar.beams is 0; a LiDAR needs at least one beam"),
+            ));
+        }
+        if !(l.range_min_m >= 0.0) || !(l.range_max_m > l.range_min_m) {
+            return Err(self.invalid(here, format!(
+                    "{who}: lidar ranges must satisfy 0 <= range_min_m < range_max_m, found {} and {}",
+                    l.range_min_m, l.range_max_m
+                )));
+        }
+        if !(l.angle_max_deg >= l.angle_min_deg) || l.angle_max_deg - l.angle_min_deg > 360.0 {
+            return Err(self.invalid(here, format!(
+                    "{who}: lidar angles must satisfy angle_min_deg <= angle_max_deg within 360 degrees, found {} and {}",
+                    l.angle_min_deg, l.angle_max_deg
+                )));
+        }
+        if !(l.rate_hz > 0.0) || !(l.noise_std_m >= 0.0) {
+            return Err(self.invalid(
+                here,
+                format!("{who}: lidar.rate_hz must be positive and noise_std_m non-negative"),
+            ));
+        }
+        let m = &r.model;
+        if !(m.length_m > 0.0
+            && m.width_m > 0.0
+            && m.max_speed_mps > 0.0
+            && m.max_turn_rate_rps > 0.0)
+        {
+            return Err(self.invalid(
+                here,
+                format!("{who}: model sizes, speed and turn rate must be positive"),
+            ));
+        }
+        if !(m.max_accel_mps2 > 0.0 && m.max_turn_accel_rps2 > 0.0 && m.max_reverse_mps >= 0.0) {
+            return Err(self.invalid(
+                here,
+                format!("{who}: model acceleration limits must be positive"),
+            ));
+        }
+        let o = &r.odometry;
+        if [o.trans_per_m, o.trans_per_rad, o.rot_per_rad, o.rot_per_m]
+            .iter()
+            .any(|v| !(*v >= 0.0))
+        {
+            return Err(self.invalid(
+                here,
+                format!("{who}: odometry noise terms must be non-negative"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The line of event `index` (its `Event(`), for messages.
+    pub fn event_line(&self, index: usize) -> Option<usize> {
+        line_of_nth(&self.text, "Event(", index)
+    }
+
+    fn invalid_event(&self, index: usize, message: String) -> SceneError {
+        let name = &self.scene.events[index].name;
+        let who = if name.is_empty() {
+            format!("event {index}")
+        } else {
+            format!("event {index} \"{name}\"")
+        };
+        SceneError::Invalid {
+            path: self.path.clone(),
+            line: self.event_line(index),
+            message: format!("{who}: {message}"),
+        }
+    }
+
+    /// Checks doors, obstacles and events: unique names, known references, sensible numbers.
+    #[expect(
+        clippy::neg_cmp_op_on_partial_ord,
+        reason = "`!(x > 0.0)` also rejects NaN, which `x <= 0.0` would let through"
+    )]
+    fn validate_timeline(&self) -> Result<(), SceneError> {
+        let s = &self.scene;
+        let mut items: Vec<&str> = Vec::new();
+        for name in s
+            .doors
+            .iter()
+            .map(|d| &d.name)
+            .chain(s.obstacles.iter().map(|o| &o.name))
+        {
+            let at = format!("\"{name}\"");
+            if name.is_empty() || items.contains(&name.as_str()) {
+                return Err(self.invalid(
+                    Some(&at),
+                    format!("door or obstacle \"{name}\": give each door and obstacle its own non-empty name"),
+                ));
+            }
+            items.push(name);
+        }
+        for d in &s.doors {
+            if d.walls.iter().flat_map(wall_segments).next().is_none() {
+                return Err(self.invalid(
+                    Some(&format!("\"{}\"", d.name)),
+                    format!(
+                        "door \"{}\" has no walls; give it a Segment across the doorway",
+                        d.name
+                    ),
+                ));
+            }
+        }
+        for o in &s.obstacles {
+            let ok = match &o.shape {
+                ShapeSpec::Box((w, h)) => *w > 0.0 && *h > 0.0,
+                ShapeSpec::Polygon(points) => points.len() >= 3,
+            };
+            if !ok {
+                return Err(self.invalid(
+                    Some(&format!("\"{}\"", o.name)),
+                    format!(
+                        "obstacle \"{}\": a Box needs a positive size, a Polygon at least 3 points",
+                        o.name
+                    ),
+                ));
+            }
+        }
+        // Every robot an event may name: the scene's and the spawned ones.
+        let mut robots: Vec<&str> = s.robots.iter().map(|r| r.name.as_str()).collect();
+        for (i, e) in s.events.iter().enumerate() {
+            for a in &e.then {
+                if let ActionSpec::Spawn(spec) = a {
+                    if robots.contains(&spec.name.as_str()) {
+                        return Err(self.invalid_event(i, format!(
+                            "spawns robot \"{}\", a name already in use; give the new robot its own name",
+                            spec.name
+                        )));
+                    }
+                    if e.repeat || matches!(e.when, TriggerSpec::Every(_)) {
+                        return Err(self.invalid_event(i, "a repeating event cannot spawn (robot names must stay unique); use one event per robot".into()));
+                    }
+                    robots.push(&spec.name);
+                }
+            }
+        }
+        // (A robot `--robots N` adds, such as "robot5", is checked when the run is built: see
+        // `check_event_robots`.)
+        let known_robot = |i: usize, name: &str| -> Result<(), SceneError> {
+            if robots.contains(&name) || extra_robot_index(name, s.robots.len()).is_some() {
+                Ok(())
+            } else {
+                Err(self.invalid_event(
+                    i,
+                    format!(
+                        "no robot named \"{name}\" (robots: {}, or robot{} and on with --robots); fix the name",
+                        robots.join(", "),
+                        s.robots.len()
+                    ),
+                ))
+            }
+        };
+        for (i, e) in s.events.iter().enumerate() {
+            for name in robots_named_by(e) {
+                known_robot(i, name)?;
+            }
+            match &e.when {
+                TriggerSpec::At(t) if !(*t >= 0.0 && t.is_finite()) => {
+                    return Err(
+                        self.invalid_event(i, format!("At needs a time >= 0 seconds, found {t}"))
+                    );
+                }
+                TriggerSpec::Every(t) if !(*t > 0.0 && t.is_finite()) => {
+                    return Err(self
+                        .invalid_event(i, format!("Every needs a period > 0 seconds, found {t}")));
+                }
+                TriggerSpec::Coverage(c) if !(*c > 0.0 && *c <= 1.0) => {
+                    return Err(self
+                        .invalid_event(i, format!("Coverage is a fraction in (0, 1], found {c}")));
+                }
+                TriggerSpec::Reached { tolerance_m, .. } if !(*tolerance_m > 0.0) => {
+                    return Err(self.invalid_event(
+                        i,
+                        format!("Reached needs tolerance_m > 0, found {tolerance_m}"),
+                    ));
+                }
+                TriggerSpec::Blocked { for_secs, .. }
+                    if !(*for_secs >= 0.0 && for_secs.is_finite()) =>
+                {
+                    return Err(self.invalid_event(
+                        i,
+                        format!("Blocked needs for_secs >= 0, found {for_secs}"),
+                    ));
+                }
+                _ => {}
+            }
+            for a in &e.then {
+                let door = |name: &String| {
+                    if s.doors.iter().any(|d| &d.name == name) {
+                        Ok(())
+                    } else {
+                        Err(self.invalid_event(i, format!(
+                            "no door named \"{name}\" (doors: {}); declare it in `doors: [...]` or fix the name",
+                            s.doors.iter().map(|d| d.name.as_str()).collect::<Vec<_>>().join(", ")
+                        )))
+                    }
+                };
+                match a {
+                    ActionSpec::Spawn(spec) => {
+                        self.validate_robot(spec, &format!("spawned robot \"{}\"", spec.name))?
+                    }
+                    ActionSpec::Goal { x, y, .. } if !(x.is_finite() && y.is_finite()) => {
+                        return Err(self.invalid_event(i, "Goal needs finite coordinates".into()));
+                    }
+                    ActionSpec::Waypoints { points, .. } if points.is_empty() => {
+                        return Err(
+                            self.invalid_event(i, "Waypoints needs at least one point".into())
+                        );
+                    }
+                    ActionSpec::OpenDoor(name) | ActionSpec::CloseDoor(name) => door(name)?,
+                    ActionSpec::MoveObstacle { name, .. }
+                        if !s.obstacles.iter().any(|o| &o.name == name) =>
+                    {
+                        return Err(self.invalid_event(i, format!(
+                            "no obstacle named \"{name}\"; declare it in `obstacles: [...]` or fix the name"
+                        )));
+                    }
+                    ActionSpec::SetMaxSpeed { mps, .. } if !(*mps > 0.0) => {
+                        return Err(self
+                            .invalid_event(i, format!("SetMaxSpeed needs mps > 0, found {mps}")));
+                    }
+                    ActionSpec::SetInflation(m) if !(*m >= 0.0 && m.is_finite()) => {
+                        return Err(self.invalid_event(
+                            i,
+                            format!("SetInflation needs metres >= 0, found {m}"),
+                        ));
+                    }
+                    ActionSpec::SetStopAtCoverage(Some(c)) if !(*c > 0.0 && *c <= 1.0) => {
+                        return Err(self.invalid_event(
+                            i,
+                            format!("SetStopAtCoverage is a fraction in (0, 1], found {c}"),
+                        ));
+                    }
+                    ActionSpec::End(outcome) if outcome.trim().is_empty() => {
+                        return Err(self.invalid_event(i, "End needs an outcome text".into()));
+                    }
+                    _ => {}
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The robots the events name, as (event index, robot name), in event order.
+    fn event_robot_references(&self) -> Vec<(usize, &str)> {
+        let events = self.scene.events.iter().enumerate();
+        events
+            .flat_map(|(i, e)| robots_named_by(e).into_iter().map(move |name| (i, name)))
+            .collect()
+    }
+
+    /// The fewest robots a run needs for every robot the events name: the scene's, or more
+    /// when an event names one that only `--robots N` adds (robot5 needs 6).
+    pub fn robots_events_need(&self) -> usize {
+        let scene_robots = self.scene.robots.len();
+        self.event_robot_references()
+            .into_iter()
+            .filter_map(|(_, name)| extra_robot_index(name, scene_robots))
+            .map(|k| k + 1)
+            .fold(scene_robots, usize::max)
+    }
+
+    /// Checks that every robot the events name is in a run with the robots `run_robots` (the
+    /// scene's, less those `--robots N` left out, plus those it added) or spawned by an event:
+    /// a scene may name a robot that only `--robots N` adds, such as "robot5", and a run with
+    /// too few robots for it is refused before it starts, naming the event and the fix.
+    pub fn check_event_robots(&self, run_robots: &[&str]) -> Result<(), SceneError> {
+        let spawned = self
+            .scene
+            .events
+            .iter()
+            .flat_map(|e| &e.then)
+            .filter_map(|a| match a {
+                ActionSpec::Spawn(spec) => Some(spec.name.as_str()),
+                _ => None,
+            });
+        let known: Vec<&str> = run_robots.iter().copied().chain(spawned).collect();
+        for (i, name) in self.event_robot_references() {
+            if known.contains(&name) {
+                continue;
+            }
+            let needs = match extra_robot_index(name, self.scene.robots.len()) {
+                Some(k) => format!("run it with --robots {} or more", k + 1),
+                None => "run it with more robots (--robots) or fix the name".into(),
+            };
+            return Err(self.invalid_event(
+                i,
+                format!(
+                    "names robot \"{name}\", which this run of {} robots does not have; {needs}",
+                    run_robots.len()
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
