@@ -2,9 +2,12 @@
 //! relations; default data folder `<workspace>/../shared/data`), scans in file order, odometry as
 //! the initial guess. Skips with a message when the data is absent.
 //!
-//! The thresholds are a little looser than the targets (the real hector_mapping core
-//! scores median 0.028 m, 10.1 % above 0.5 m, mean 1.47 m), and tight enough to catch a broken
-//! matcher: raw odometry alone scores median 0.043 m.
+//! Measured with this build (`rove slam ../shared/data/carmen/mit-csail.clf --relations ...`):
+//! translational mean 0.029 m, median 0.024 m, 0.0% of relations above 0.5 m, rotational
+//! median under 0.3 deg; raw odometry alone scores mean 1.70 m, median 0.043 m (the real
+//! hector_mapping core: median 0.028 m, 10.1% above 0.5 m, mean 1.47 m). The bounds sit within
+//! a small factor of rove's figures, so a SLAM that slid or diverged on even a few percent of
+//! the log fails.
 
 use rove_systems::slam::offline::{OfflineOptions, run_log};
 use std::path::PathBuf;
@@ -53,12 +56,14 @@ fn csail_relations_beat_hector_targets() {
         "translational median {:.4} m > 0.030 m",
         t.median
     );
+    // Measured 0.0%: one relation in a hundred above 0.5 m already means a broken stretch.
     assert!(
-        slam.share_translation_above_half_m <= 0.11,
+        slam.share_translation_above_half_m <= 0.01,
         "share above 0.5 m {:.3}",
         slam.share_translation_above_half_m
     );
-    assert!(t.mean <= 1.6, "translational mean {:.3} m > 1.6 m", t.mean);
+    // Measured 0.029 m (odometry alone: 1.70 m).
+    assert!(t.mean <= 0.045, "translational mean {:.4} m > 0.045 m", t.mean);
     assert!(
         slam.rotation_deg.median <= 0.5,
         "rotational median {:.3} deg",

@@ -284,7 +284,8 @@ pub enum ActionSpec {
         /// The new top speed, m/s (positive).
         mps: Real,
     },
-    /// Sets the exploration clearance (path inflation and goal distance field), metres.
+    /// Sets the exploration clearance (path inflation, goal distance field and frontier goal
+    /// clearance: `ExplorationSettings::clearance_m`), metres.
     SetInflation(Real),
     /// Sets (or, with `None`, clears) the coverage fraction that ends the run.
     SetStopAtCoverage(Option<f64>),

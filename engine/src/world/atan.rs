@@ -5,7 +5,7 @@ use crate::math::{Real, Vec2};
 
 /// `atan2(y, x)` by a degree-11 odd polynomial on the first octant, error below 1e-5 rad
 /// (checked by a test); 0 at the origin. The sweep only uses it to choose which beams to test,
-/// with [`END_MARGIN_RAD`](super::sweep::END_MARGIN_RAD) of slack, so the ranges stay exact.
+/// with a margin of slack (1e-4 rad, ten times that error), so the ranges stay exact.
 #[inline]
 pub fn fast_atan2(y: Real, x: Real) -> Real {
     use core::f32::consts::{FRAC_PI_2, PI};

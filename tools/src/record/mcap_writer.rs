@@ -352,6 +352,29 @@ impl McapRecorder {
                 self.last_frontiers.push(None);
             }
         }
+        // Scans first, at their own instant (the start of the tick: the previous frame's
+        // instant), then the state at the end of the tick: log times never go back.
+        for r in &frame.robots {
+            let t = &self.topics[r.index as usize];
+            if r.scan_fresh {
+                let s = &r.scan;
+                let scan_stamp = secs_to_nanos(s.stamp_secs);
+                let m = &mut self.scan_msg;
+                m.header = Header::new(scan_stamp, t.base_frame.clone());
+                m.angle_min = s.angle_min_rad;
+                m.angle_max = s.angle_max_rad();
+                m.angle_increment = s.angle_increment_rad;
+                m.time_increment = 0.0;
+                m.scan_time = r.scan_period_secs as f32;
+                m.range_min = s.range_min_m;
+                m.range_max = s.range_max_m;
+                m.ranges.clone_from(&s.ranges_m);
+                let msg = std::mem::take(&mut self.scan_msg);
+                let result = self.writer.publish(&t.scan, scan_stamp, &msg);
+                self.scan_msg = msg;
+                result?;
+            }
+        }
         self.writer.publish(
             "/clock",
             stamp,
@@ -387,23 +410,6 @@ impl McapRecorder {
         for r in &frame.robots {
             let i = r.index as usize;
             let t = &self.topics[i];
-            if r.scan_fresh {
-                let s = &r.scan;
-                let m = &mut self.scan_msg;
-                m.header = Header::new(secs_to_nanos(s.stamp_secs), t.base_frame.clone());
-                m.angle_min = s.angle_min_rad;
-                m.angle_max = s.angle_max_rad();
-                m.angle_increment = s.angle_increment_rad;
-                m.time_increment = 0.0;
-                m.scan_time = r.scan_period_secs as f32;
-                m.range_min = s.range_min_m;
-                m.range_max = s.range_max_m;
-                m.ranges.clone_from(&s.ranges_m);
-                let msg = std::mem::take(&mut self.scan_msg);
-                let result = self.writer.publish(&t.scan, stamp, &msg);
-                self.scan_msg = msg;
-                result?;
-            }
             let mut odom = OdometryMsg {
                 header: Header::new(stamp, t.odom_frame.clone()),
                 child_frame_id: t.base_frame.clone(),
