@@ -4,8 +4,8 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use rove_engine::grid::{GridGeometry, Occupancy, OccupancyGrid};
 use rove_engine::math::Vec2;
-use rove_systems::explore::cost::{DistanceField, DistanceFieldConfig};
 use rove_systems::explore::coverage::GroundTruthCoverage;
+use rove_systems::explore::distance_field::{DistanceField, DistanceFieldConfig};
 use rove_systems::explore::frontier::{CellRect, FrontierConfig, FrontierMap};
 use std::hint::black_box;
 

@@ -2,9 +2,9 @@
 //!
 //! - [`frontier`]: frontier cells (free cells next to unknown ones) clustered into frontiers,
 //!   recomputed incrementally where the map changed.
-//! - [`cost`]: the [`cost::PathCost`] trait goal choice takes path costs through, and
-//!   [`cost::DistanceField`], an 8-connected Dijkstra (Dial bucket queue) distance transform
-//!   from the robot that gives costs to every frontier in one pass.
+//! - [`distance_field`]: the [`distance_field::PathCost`] trait goal choice takes path costs
+//!   through, and [`distance_field::DistanceField`], an 8-connected Dijkstra (Dial bucket
+//!   queue) distance transform from the robot that gives costs to every frontier in one pass.
 //! - [`goals`]: one robot's goal choice (utility = gain - lambda * cost, hysteresis, blacklist,
 //!   replan reasons) and multi-robot assignment (Burgard et al. 2005 greedy with discounting,
 //!   and an optimal Hungarian assignment).
@@ -27,8 +27,8 @@
 //!    `remaining_path_blocked`) to the next `decide`.
 //! 4. `measure_coverage`: `GroundTruthCoverage::measure(&maps)`, `CoverageTracker::record`.
 
-pub mod cost;
 pub mod coverage;
+pub mod distance_field;
 pub mod follow;
 pub mod frontier;
 pub mod goals;
@@ -40,8 +40,8 @@ mod tests {
     //! The cores wired together the way the ECS systems will: a robot with a perfect pose and
     //! a ray-cast range sensor explores a two-room map until no frontier is left.
 
-    use super::cost::{DistanceField, DistanceFieldConfig};
     use super::coverage::{CoverageTracker, GroundTruthCoverage};
+    use super::distance_field::{DistanceField, DistanceFieldConfig};
     use super::follow::{FollowConfig, PathFollower};
     use super::frontier::{CellRect, FrontierConfig, FrontierMap};
     use super::goals::{GoalConfig, GoalDecision, GoalFeedback, GoalSelector};

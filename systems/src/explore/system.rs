@@ -6,8 +6,8 @@
 //! Everything here reads only the robots' estimated poses and SLAM maps; the ground truth is
 //! read by `measure_coverage` alone, to score.
 
-use super::cost::{DistanceField, DistanceFieldConfig};
 use super::coverage::{CoverageSample, CoverageTracker, GroundTruthCoverage};
+use super::distance_field::{DistanceField, DistanceFieldConfig};
 use super::follow::{FollowConfig, FollowStatus, PathFollower};
 use super::frontier::{FrontierConfig, FrontierMap};
 use super::goals::{

@@ -18,7 +18,7 @@ use super::geometry::{DynamicGeometry, outline_blocks_robot};
 use super::host::{RobotView, ScriptError, WorldView};
 use super::timeline::{Timeline, all_robot_specs};
 use crate::control::WaypointTour;
-use crate::explore::cost::DistanceField;
+use crate::explore::distance_field::DistanceField;
 use crate::explore::system::{CoverageState, ExplorationSettings, Explorer, SharedMap};
 use crate::setup::spawn_robot;
 use bevy_ecs::prelude::*;

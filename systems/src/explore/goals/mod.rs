@@ -36,7 +36,7 @@ pub use team::{
 mod test_support {
     //! A corridor map with a frontier at each end, for the goal-choice and assignment tests.
 
-    use crate::explore::cost::{DistanceField, DistanceFieldConfig};
+    use crate::explore::distance_field::{DistanceField, DistanceFieldConfig};
     use crate::explore::frontier::{FrontierConfig, FrontierMap};
     use rove_engine::grid::{GridGeometry, Occupancy, OccupancyGrid};
     use rove_engine::math::Vec2;

@@ -5,7 +5,7 @@
 //! termination signal.
 
 use super::gain::{GainModel, information_gain};
-use crate::explore::cost::PathCost;
+use crate::explore::distance_field::PathCost;
 use crate::explore::follow::FollowStatus;
 use crate::explore::frontier::FrontierMap;
 use rove_engine::grid::OccupancyGrid;

@@ -5,7 +5,7 @@
 //! [`CoordinationConfig`], the [`AssignmentProblem`] inputs and [`assignment_costs`] from one
 //! distance field per robot.
 
-use crate::explore::cost::DistanceField;
+use crate::explore::distance_field::DistanceField;
 use rove_engine::math::{Real, Vec2};
 
 /// Settings of multi-robot assignment.
