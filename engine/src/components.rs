@@ -2,7 +2,7 @@
 //! maps, plans, frontiers) lives with its system in `rove_systems`.
 
 use crate::grid::OccupancyGrid;
-use crate::math::{Pose2, Real};
+use crate::math::{Pose2, Real, Vec2};
 use crate::rng::RngStream;
 use crate::scene::{LidarSpec, OdometryNoise, RobotModel};
 use crate::world::{BeamPattern, ScanHint, StaticWorld};
@@ -113,6 +113,37 @@ pub struct RobotRngs {
     /// Behaviour tie-breaks.
     pub behaviour: RngStream,
 }
+
+/// A scripted tour: points driven to in order.
+#[derive(Component, Clone, Debug, Default, PartialEq)]
+pub struct WaypointTour {
+    /// The points, world metres.
+    pub points: Vec<Vec2>,
+    /// Index of the point being driven to; `points.len()` once done.
+    pub next: usize,
+    /// Distance at which a point counts as reached, metres. Default 0.3.
+    pub tolerance_m: Real,
+}
+
+impl WaypointTour {
+    /// A tour over `points`.
+    pub fn new(points: Vec<Vec2>) -> Self {
+        Self {
+            points,
+            next: 0,
+            tolerance_m: 0.3,
+        }
+    }
+
+    /// True once every point was reached.
+    pub fn is_done(&self) -> bool {
+        self.next >= self.points.len()
+    }
+}
+
+/// The ground-truth pose at the start of the tick, kept to measure the tick's true motion.
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
+pub struct PreviousPose(pub Pose2);
 
 /// The simulation clock.
 #[derive(Resource, Clone, Copy, Debug, PartialEq)]

@@ -64,32 +64,7 @@ pub fn drive_towards(
     }
 }
 
-/// A scripted tour: points driven to in order.
-#[derive(Component, Clone, Debug, Default, PartialEq)]
-pub struct WaypointTour {
-    /// The points, world metres.
-    pub points: Vec<Vec2>,
-    /// Index of the point being driven to; `points.len()` once done.
-    pub next: usize,
-    /// Distance at which a point counts as reached, metres. Default 0.3.
-    pub tolerance_m: Real,
-}
-
-impl WaypointTour {
-    /// A tour over `points`.
-    pub fn new(points: Vec<Vec2>) -> Self {
-        Self {
-            points,
-            next: 0,
-            tolerance_m: 0.3,
-        }
-    }
-
-    /// True once every point was reached.
-    pub fn is_done(&self) -> bool {
-        self.next >= self.points.len()
-    }
-}
+pub use rove_engine::components::WaypointTour;
 
 /// Drives every robot with an unfinished tour towards its next point (the `Act` phase),
 /// reading only the estimated pose.

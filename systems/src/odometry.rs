@@ -34,9 +34,7 @@ pub fn noisy_delta(true_delta: &Pose2, noise: &OdometryNoise, rng: &mut RngStrea
     )
 }
 
-/// The ground-truth pose at the start of the tick, kept to measure the tick's true motion.
-#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
-pub struct PreviousPose(pub Pose2);
+pub use rove_engine::components::PreviousPose;
 
 /// Integrates the tick's noisy motion into each robot's odometry (the `Integrate` phase,
 /// after `integrate_motion`).

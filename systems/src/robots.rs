@@ -4,8 +4,6 @@
 //! `Add<Robot>`, registered by the subsystem's plugin), so a robot spawned by a script gets
 //! the same SLAM and explorer as one from the scene file.
 
-use crate::control::WaypointTour;
-use crate::odometry::PreviousPose;
 use bevy_ecs::prelude::*;
 use rove_engine::components::*;
 use rove_engine::grid::{Occupancy, OccupancyGrid};
