@@ -8,8 +8,11 @@ use rove::systems::explore::system::CoverageState;
 use rove::systems::setup::{RunOptions, build_simulation};
 use std::path::Path;
 
-/// (T_90 seconds, final coverage, contacts) of the office with one robot and `seed`.
-fn explore_office(seed: u64) -> (Option<f64>, f64, u32) {
+/// What a run of the office gave: T_90 (seconds), final coverage, contacts.
+type Outcome = (Option<f64>, f64, u32);
+
+/// The [`Outcome`] of the office with one robot and `seed`.
+fn explore_office(seed: u64) -> Outcome {
     let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/office.ron");
     let loaded = LoadedScene::from_file(&scene).expect("the office scene loads");
     let mut run = build_simulation(
@@ -36,7 +39,7 @@ fn explore_office(seed: u64) -> (Option<f64>, f64, u32) {
 
 #[test]
 fn one_robot_maps_ninety_percent_of_the_office_on_every_seed() {
-    let results: Vec<(u64, (Option<f64>, f64, u32))> = std::thread::scope(|scope| {
+    let results: Vec<(u64, Outcome)> = std::thread::scope(|scope| {
         let runs: Vec<_> = (1..=5)
             .map(|seed| scope.spawn(move || (seed, explore_office(seed))))
             .collect();

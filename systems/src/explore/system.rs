@@ -1,5 +1,5 @@
 //! The thin ECS adapter of exploration: merge the robots' SLAM maps into a shared map, find
-//! its frontiers, give each robot a goal (one robot: [`GoalSelector`]; several: an optimal
+//! its frontiers, give each robot a goal (one robot: [`GoalSelector`](super::goals::GoalSelector); several: an optimal
 //! Hungarian assignment over the shared frontiers), plan a path with A* on the inflated map,
 //! follow it with pure pursuit, and measure coverage against the ground truth.
 //!
@@ -202,7 +202,7 @@ pub fn assign_goals(
         .iter_mut()
         .map(|row| TeamMember {
             position_m: row.estimate.0.translation(),
-            explorer: &mut *row.explorer,
+            explorer: &mut row.explorer,
         })
         .collect();
     rounds.run(now, &settings, &map, &mut members);

@@ -1,6 +1,6 @@
 //! One round of goal assignment for the exploring robots of a team, plain and unit-tested:
 //! commanded goals first (planned on the shared map, outside the frontier assignment); one
-//! robot chooses its own goal ([`GoalSelector`]); several get an optimal assignment over the
+//! robot chooses its own goal ([`GoalSelector`](super::goals::GoalSelector)); several get an optimal assignment over the
 //! shared frontiers (cost/gain, Hungarian), and a robot left without one chooses on its own
 //! rather than stand idle. Every goal gets an A* path on the inflated cost map (or, failing
 //! that, the distance field's path). The ECS system `assign_goals` only gathers the robots and
@@ -332,7 +332,7 @@ mod tests {
                 .iter_mut()
                 .map(|(position_m, explorer)| TeamMember {
                     position_m: *position_m,
-                    explorer: &mut **explorer,
+                    explorer,
                 })
                 .collect();
             rounds.run(now, &self.settings, &map, &mut members);

@@ -10,7 +10,7 @@
 //!   obstacles inflated by the footprint (Nav2-style decaying cost), weighted A* that is optimal for
 //!   the weighted cost, world-coordinate input and output with line-of-sight shortcutting.
 //! - [`plan_many`]: many robots' queries in parallel with rayon, results in input order.
-//! - [`bench`]: the Moving AI scenario harness used by `rove plan-bench` and the benches.
+//! - [`bench`](mod@bench): the Moving AI scenario harness used by `rove plan-bench` and the benches.
 //!
 //! Movement rules everywhere: 8-connected, straight step 1 and diagonal step sqrt(2) (times the
 //! cell size in metres for the world planner), and a diagonal step needs both side cells free (no
