@@ -106,11 +106,11 @@ impl Simulation {
             ambiguity_detection: LogLevel::Error,
             ..previous.clone()
         });
-        let result = self
-            .schedule
-            .initialize(&mut self.world)
-            .map(|_| ())
-            .map_err(|err| format!("{err}"));
+        let result = match self.schedule.initialize(&mut self.world) {
+            Ok(_) => Ok(()),
+            // With the systems' and components' names, not their keys.
+            Err(err) => Err(err.to_string(self.schedule.graph(), &self.world)),
+        };
         self.schedule.set_build_settings(previous);
         result
     }

@@ -203,7 +203,8 @@ pub enum RecordSystems {
     /// `note_scan_poses`: the estimates at the instant of this tick's scans (`Plan`, after the
     /// estimate and before motion).
     NoteScanPoses,
-    /// `gather_core_streams`: the frame's clock and every robot's core streams.
+    /// `gather_core_streams`: the frame's clock and every robot's core streams; then, without
+    /// a [`MergedMapFeed`], `gather_ground_truth_map`.
     Core,
     /// Systems of other plugins that put their streams into the `RecordFrame` (plans, maps,
     /// coverage): after `Core`.
@@ -331,7 +332,7 @@ pub fn record_tick(frame: Res<RecordFrame>, mut recorders: ResMut<Recorders>) {
 
 /// Recording: the frame, the config, the sinks and the systems of `SimSystems::Record`.
 /// Other plugins add their streams in [`RecordSystems::Gather`]; without a
-/// [`MergedMapFeed`] the ground-truth map is recorded as `/map`.
+/// [`MergedMapFeed`] the ground-truth map is recorded as `/map` (in [`RecordSystems::Core`]).
 pub struct RecordPlugin {
     /// The sinks, fed in order.
     pub sinks: Vec<Box<dyn FrameSink>>,
@@ -368,10 +369,12 @@ impl SimPlugin for RecordPlugin {
             note_scan_poses
                 .in_set(RecordSystems::NoteScanPoses)
                 .in_set(SimSystems::Plan),
-            gather_core_streams.in_set(RecordSystems::Core),
-            gather_ground_truth_map
-                .in_set(RecordSystems::Gather)
-                .run_if(not(resource_exists::<MergedMapFeed>)),
+            (
+                gather_core_streams,
+                gather_ground_truth_map.run_if(not(resource_exists::<MergedMapFeed>)),
+            )
+                .chain()
+                .in_set(RecordSystems::Core),
             record_tick.in_set(RecordSystems::Write),
         ));
     }
@@ -430,7 +433,8 @@ mod tests {
             .filter(|f| f.merged_map.is_some())
             .map(|f| f.tick)
             .collect();
-        assert_eq!(maps, vec![1], "the ground-truth map is sent once");
+        // The room is explored: the merged SLAM map (not the ground truth) whenever maps are due.
+        assert_eq!(maps, vec![1, 41], "the merged map at 1 Hz");
         let due: Vec<u64> = frames
             .iter()
             .filter(|f| f.maps_due)
