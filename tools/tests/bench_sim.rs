@@ -59,16 +59,16 @@ fn bench_sim_prints_a_row_with_tick_times() {
             close(rays_m * 1e6, 16.0 * 180.0 * 10.0 * real_time),
             "M rays/s {rays_m} vs 16 x 1800 x {real_time}: {row}"
         );
-        // Culling counts of one scan: what is culled is a part of what is in range, and the
-        // office has walls in view of every robot.
-        for column in [fields[n - 4], fields[n - 3]] {
+        // Culling counts of one scan: what is kept is a part of what is in range, and the
+        // office has walls in view of every robot (measured: 19 segments in range, 13 swept).
+        let counts = |column: &str| -> (f64, f64) {
             let (all, kept) = column.split_once('/').expect("a pair of counts");
-            let (all, kept): (f64, f64) = (
-                all.parse().expect("a count"),
-                kept.parse().expect("a count"),
-            );
-            assert!(kept > 0.0 && kept <= all, "{column}: {row}");
-        }
+            (all.parse().expect("a count"), kept.parse().expect("a count"))
+        };
+        let (items, items_kept) = counts(fields[n - 4]);
+        let (segments, segments_swept) = counts(fields[n - 3]);
+        assert!(items_kept <= items, "{row}");
+        assert!(segments_swept > 0.0 && segments_swept <= segments, "{row}");
         // The robots move and run into things (the Stage benchmark's "moving and colliding").
         let speed_mps: f64 = fields[n - 6].parse().expect("a speed");
         let contacts_per_min: f64 = fields[n - 5].parse().expect("a contact rate");

@@ -63,8 +63,8 @@ fn the_mcap_reads_back_with_its_counts_and_schemas() {
         "40 Hz LiDAR, one scan per tick"
     );
     assert_eq!(
-        stats.messages_per_topic["/map"], 1,
-        "the ground-truth map once"
+        stats.messages_per_topic["/map"], 2,
+        "the room is explored: the merged SLAM map at 1 Hz (ticks 1 and 41 of 80)"
     );
     let mut per_topic: BTreeMap<String, u64> = BTreeMap::new();
     let mut scans = 0;
