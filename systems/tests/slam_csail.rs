@@ -63,7 +63,11 @@ fn csail_relations_beat_hector_targets() {
         slam.share_translation_above_half_m
     );
     // Measured 0.029 m (odometry alone: 1.70 m).
-    assert!(t.mean <= 0.045, "translational mean {:.4} m > 0.045 m", t.mean);
+    assert!(
+        t.mean <= 0.045,
+        "translational mean {:.4} m > 0.045 m",
+        t.mean
+    );
     assert!(
         slam.rotation_deg.median <= 0.5,
         "rotational median {:.3} deg",

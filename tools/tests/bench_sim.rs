@@ -63,7 +63,10 @@ fn bench_sim_prints_a_row_with_tick_times() {
         // office has walls in view of every robot (measured: 19 segments in range, 13 swept).
         let counts = |column: &str| -> (f64, f64) {
             let (all, kept) = column.split_once('/').expect("a pair of counts");
-            (all.parse().expect("a count"), kept.parse().expect("a count"))
+            (
+                all.parse().expect("a count"),
+                kept.parse().expect("a count"),
+            )
         };
         let (items, items_kept) = counts(fields[n - 4]);
         let (segments, segments_swept) = counts(fields[n - 3]);
