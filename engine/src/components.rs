@@ -92,8 +92,12 @@ pub struct MotionStatus {
     pub blocked: bool,
     /// Consecutive ticks spent blocked.
     pub blocked_ticks: u32,
-    /// Number of times the robot was stopped by contact.
+    /// Number of times the robot was stopped by contact (walls and robots).
     pub contacts: u32,
+    /// Of `contacts`, the times a wall or obstacle stopped it.
+    pub wall_contacts: u32,
+    /// Of `contacts`, the times another robot stopped it.
+    pub robot_contacts: u32,
     /// Ground-truth distance travelled, metres.
     pub distance_m: f64,
 }

@@ -94,6 +94,8 @@ pub struct MoveResult {
     pub pose: Pose2,
     /// False when a wall or robot stopped the motion short.
     pub completed: bool,
+    /// True when a wall (not only a robot) stopped it.
+    pub by_wall: bool,
 }
 
 /// Side of the bins of the robot index, metres.
@@ -182,6 +184,7 @@ pub fn resolve_robot_contacts(
         .map(|&(frac, pose)| MoveResult {
             pose,
             completed: frac >= 1.0,
+            by_wall: frac < 1.0,
         })
         .collect();
     let mut neighbours = Vec::new();
@@ -228,6 +231,7 @@ pub fn resolve_robot_contacts(
         results[i] = MoveResult {
             pose,
             completed: frac >= 1.0 && frac2 >= 1.0,
+            by_wall: frac < 1.0,
         };
     }
     results
@@ -279,6 +283,11 @@ pub fn integrate_motion(
             } else {
                 if !status.blocked {
                     status.contacts += 1;
+                    if result.by_wall {
+                        status.wall_contacts += 1;
+                    } else {
+                        status.robot_contacts += 1;
+                    }
                 }
                 status.blocked = wants_to_move;
                 status.blocked_ticks += 1;
@@ -402,6 +411,7 @@ mod tests {
             results.push(MoveResult {
                 pose,
                 completed: frac >= 1.0 && frac2 >= 1.0,
+                by_wall: frac < 1.0,
             });
         }
         results

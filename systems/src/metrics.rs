@@ -12,6 +12,10 @@ pub struct RobotMetrics {
     pub distance_m: f64,
     /// Times a wall or robot stopped it.
     pub contacts: u32,
+    /// Of `contacts`, times a wall or obstacle stopped it.
+    pub wall_contacts: u32,
+    /// Of `contacts`, times another robot stopped it.
+    pub robot_contacts: u32,
     /// Whether it ended blocked.
     pub blocked_at_end: bool,
     /// Final position error of odometry against ground truth, metres.
@@ -39,6 +43,8 @@ pub fn robot_metrics(run: &mut SimRun) -> BTreeMap<String, RobotMetrics> {
                 RobotMetrics {
                     distance_m: status.distance_m,
                     contacts: status.contacts,
+                    wall_contacts: status.wall_contacts,
+                    robot_contacts: status.robot_contacts,
                     blocked_at_end: status.blocked,
                     odometry_error_m: (odom.pose.translation() - truth.0.translation()).length()
                         as f64,

@@ -137,6 +137,36 @@ impl DistanceField {
         true
     }
 
+    /// [`Self::compute`] over the map `prepared` was last computed on (`grid`), taking its
+    /// traversable cells instead of deriving them again: the robots of a team share one map, so
+    /// one obstacle transform serves them all. Falls back to [`Self::compute`] when `prepared`
+    /// was computed on another geometry or with another inflation.
+    pub fn compute_like(
+        &mut self,
+        prepared: &DistanceField,
+        grid: &OccupancyGrid,
+        start_m: Vec2,
+    ) -> bool {
+        let g = grid.geometry;
+        if prepared.geometry != Some(g)
+            || prepared.config.inflation_m != self.config.inflation_m
+            || prepared.traversable.len() != g.len()
+        {
+            return self.compute(grid, start_m);
+        }
+        self.geometry = Some(g);
+        self.traversable.clear();
+        self.traversable.extend_from_slice(&prepared.traversable);
+        self.distance.clear();
+        self.distance.resize(g.len(), UNREACHED);
+        self.collect_seeds(&g, start_m);
+        if self.seeds.is_empty() {
+            return false;
+        }
+        self.run_dial(&g);
+        true
+    }
+
     /// Marks the traversable cells: free, and at least the inflation away from occupied cells.
     /// The obstacle distance is a two-pass 10/14 chamfer transform (exact on axes, within 1%
     /// elsewhere), O(cells).

@@ -6,6 +6,7 @@ use super::distance_field::{DistanceField, DistanceFieldConfig};
 use super::follow::{FollowConfig, PathFollower};
 use super::frontier::FrontierConfig;
 use super::goals::{CoordinationConfig, GoalConfig, GoalFeedback, GoalSelector};
+use super::guard::Obstacles;
 use crate::planning::{CostConfig, CostPlanner};
 use bevy_ecs::prelude::*;
 use rove_engine::math::{Real, Vec2};
@@ -36,11 +37,17 @@ pub struct ExplorationSettings {
     pub replan_period_secs: f64,
     /// Coverage is measured this often, seconds. Default 0.5.
     pub coverage_period_secs: f64,
+    /// The robots' maps are merged (and the shared frontiers found) at most this often,
+    /// seconds. Default 0.5 (goals are reconsidered every `replan_period_secs`).
+    pub merge_period_secs: f64,
     /// End the run once the union coverage reaches this fraction. Default none.
     pub stop_at_coverage: Option<f64>,
     /// The run ends when every robot has found nothing to explore for this long, seconds.
     /// Default 65 (longer than the goal blacklist lasts, so blacklisted goals get retried).
     pub exhausted_for_secs: f64,
+    /// A robot with a goal that stays within 0.5 m of one spot this long is wedged: counted in
+    /// its metrics, and the run ends when every exploring robot is, seconds. Default 60.
+    pub wedged_after_secs: f64,
 }
 
 impl Default for ExplorationSettings {
@@ -66,8 +73,10 @@ impl Default for ExplorationSettings {
             cost,
             replan_period_secs: 1.0,
             coverage_period_secs: 0.5,
+            merge_period_secs: 0.5,
             stop_at_coverage: None,
             exhausted_for_secs: 65.0,
+            wedged_after_secs: 60.0,
         }
     }
 }
@@ -124,7 +133,23 @@ pub struct Explorer {
     /// A goal given from outside (a scene event): driven to along an A* path on the shared
     /// map instead of a frontier, then exploration resumes.
     pub commanded_goal: Option<Vec2>,
+    /// What the motion guard checks commands against (reused buffer).
+    pub(crate) obstacles: Obstacles,
+    /// Where and since when (sim seconds) the robot has stayed within
+    /// [`WEDGED_RADIUS_M`] while it had a goal.
+    pub(crate) still_since: Option<(Vec2, f64)>,
+    /// Seconds spent wedged: with a goal, yet not moving from one spot for longer than
+    /// [`ExplorationSettings::wedged_after_secs`] (counted from that point on).
+    pub wedged_secs: f64,
+    /// When the robot was first found wedged, sim seconds, and where.
+    pub first_wedged: Option<(f64, Vec2)>,
+    /// True while the robot is wedged.
+    pub is_wedged: bool,
 }
+
+/// A robot that stays within this distance of one spot while it has a goal is not getting
+/// anywhere, metres.
+pub const WEDGED_RADIUS_M: Real = 0.5;
 
 impl Explorer {
     /// An explorer with `settings` (the follower reads the robot's body as it is at each step).
@@ -143,11 +168,33 @@ impl Explorer {
             goals_chosen: 0,
             plan_failures: 0,
             commanded_goal: None,
+            obstacles: Obstacles::default(),
+            still_since: None,
+            wedged_secs: 0.0,
+            first_wedged: None,
+            is_wedged: false,
         }
     }
-}
 
-impl Explorer {
+    /// Tracks whether the robot at `position` is getting anywhere at `now` (sim seconds, ticks
+    /// of `dt_secs`): with a goal, moving less than [`WEDGED_RADIUS_M`] for longer than
+    /// `after_secs` makes it wedged, until it moves away.
+    pub fn track_progress(&mut self, now: f64, dt_secs: f64, position: Vec2, after_secs: f64) {
+        let busy = self.target.is_some() || self.commanded_goal.is_some() || !self.path.is_empty();
+        let (anchor, since) = *self.still_since.get_or_insert((position, now));
+        if !busy || (position - anchor).length() > WEDGED_RADIUS_M {
+            self.still_since = Some((position, now));
+            self.is_wedged = false;
+            return;
+        }
+        if now - since > after_secs {
+            if !self.is_wedged && self.first_wedged.is_none() {
+                self.first_wedged = Some((now, position));
+            }
+            self.is_wedged = true;
+            self.wedged_secs += dt_secs;
+        }
+    }
     /// Drops the current goal and path and asks for a new plan (used when a scripted goal
     /// overrides exploration, so the robot replans from where it is when it resumes).
     pub fn interrupt(&mut self) {

@@ -10,6 +10,7 @@
 //! towards the more open side, (2) back off a short distance, (3) report
 //! [`FollowStatus::NeedsReplan`] (the goal choice then counts a failure or blacklists).
 
+use super::guard::{GuardConfig, MotionGuard, Obstacles};
 use rove_engine::components::{BodyVelocity, VelocityCommand};
 use rove_engine::grid::{Occupancy, OccupancyGrid};
 use rove_engine::math::{Pose2, Real, Vec2, wrap_angle};
@@ -77,6 +78,9 @@ pub struct FollowConfig {
     /// Progress after a recovery that resets the escalation to its first step, metres.
     /// Default 1.0.
     pub recovery_reset_m: Real,
+    /// The motion guard every command passes when obstacles are given
+    /// ([`PathFollower::step_guarded`]).
+    pub guard: GuardConfig,
 }
 
 impl Default for FollowConfig {
@@ -107,6 +111,7 @@ impl Default for FollowConfig {
             backoff_speed_mps: 0.25,
             recovery_timeout_secs: 4.0,
             recovery_reset_m: 1.0,
+            guard: GuardConfig::default(),
         }
     }
 }
@@ -120,6 +125,9 @@ pub enum RecoveryKind {
     BackOff,
     /// Creeping forward a short distance (when wedged with the rear against something).
     CreepForward,
+    /// The short motion that gains the most clearance ([`MotionGuard::escape`]), when the
+    /// guard refuses what the path asks for.
+    Escape,
 }
 
 /// What the follower is doing.
@@ -158,6 +166,8 @@ struct Recovery {
     start_pose: Pose2,
     started_secs: f64,
     direction: Real,
+    /// The escape motion chosen when an [`RecoveryKind::Escape`] step started.
+    escape: Option<VelocityCommand>,
 }
 
 /// A pure pursuit path follower for one robot. Buffers are reused between paths.
@@ -186,6 +196,8 @@ pub struct PathFollower {
     /// the short way, which was blocked.
     turn_the_long_way: Option<Real>,
     latched: Option<FollowStatus>,
+    /// The last escape found no safe motion.
+    wedged: bool,
 }
 
 impl PathFollower {
@@ -208,6 +220,7 @@ impl PathFollower {
             turn_check: None,
             turn_the_long_way: None,
             latched: None,
+            wedged: false,
         }
     }
 
@@ -388,15 +401,17 @@ impl PathFollower {
     }
 
     /// Starts the next recovery step. The steps escalate: rotate in place towards the open side;
-    /// then, cycling while the robot is still near where this began, back off, rotate the other
-    /// way, creep forward and give up (replan). A step that cannot move the robot ends early.
-    /// `turn_blocked` skips the first rotation (it is what failed).
+    /// then, cycling while the robot is still near where this began: escape (with a guard:
+    /// the motion that gains the most clearance), back off, rotate the other way, creep forward
+    /// and give up (replan). A step that cannot move the robot ends early. `turn_blocked` skips
+    /// the first rotation (it is what failed).
     fn start_recovery(
         &mut self,
         now_secs: f64,
         pose: &Pose2,
         scan: Option<&LaserScan>,
         turn_blocked: bool,
+        guarded: Option<(&Obstacles, &RobotModel, BodyVelocity)>,
     ) -> FollowStatus {
         let position = pose.translation();
         let moved_away = self
@@ -412,43 +427,84 @@ impl PathFollower {
         if turn_blocked && self.escalation == 0 {
             self.escalation = 1;
         }
-        // 0: rotate towards the open side; then, cycling while the robot stays here: back off,
-        // rotate the other way, creep forward, give up (replan).
         let open_side = Self::open_side(scan);
         let step = if self.escalation == 0 {
             0
         } else {
-            1 + (self.escalation - 1) % 4
+            1 + (self.escalation - 1) % 5
         };
         self.escalation += 1;
         let (kind, direction) = match step {
             0 => (RecoveryKind::RotateInPlace, open_side),
-            1 => (RecoveryKind::BackOff, open_side),
-            2 => (RecoveryKind::RotateInPlace, -open_side),
-            3 => (RecoveryKind::CreepForward, open_side),
+            1 => (RecoveryKind::Escape, open_side),
+            2 => (RecoveryKind::BackOff, open_side),
+            3 => (RecoveryKind::RotateInPlace, -open_side),
+            4 => (RecoveryKind::CreepForward, open_side),
             _ => {
                 self.latched = Some(FollowStatus::NeedsReplan);
                 return FollowStatus::NeedsReplan;
             }
+        };
+        let escape = match (kind, guarded) {
+            (RecoveryKind::Escape, Some((obstacles, model, velocity))) => {
+                match MotionGuard::new(self.config.guard).escape(obstacles, model, velocity) {
+                    Some(command) => Some(command),
+                    None => {
+                        // Nothing is safe from here: wedged (the caller reports it when it
+                        // lasts); try the next step at once.
+                        self.wedged = true;
+                        return self.start_recovery(now_secs, pose, scan, true, guarded);
+                    }
+                }
+            }
+            // Without obstacles there is nothing to escape from: back off instead.
+            (RecoveryKind::Escape, None) => {
+                return self.start_recovery(now_secs, pose, scan, true, None);
+            }
+            _ => None,
         };
         self.recovery = Some(Recovery {
             kind,
             start_pose: *pose,
             started_secs: now_secs,
             direction,
+            escape,
         });
         FollowStatus::Recovering(kind)
     }
 
     /// One control step at `now_secs` from the estimated `pose`, the body `velocity`, the
     /// robot's latest scan (in its own frame; `None` skips the safety check) and its body and
-    /// limits as they are now (`model`: a script may change the top speed).
+    /// limits as they are now (`model`: a script may change the top speed), with no motion
+    /// guard ([`Self::step_guarded`] has one).
     pub fn step(
         &mut self,
         now_secs: f64,
         pose: &Pose2,
         velocity: BodyVelocity,
         scan: Option<&LaserScan>,
+        model: &RobotModel,
+    ) -> FollowOutput {
+        self.step_guarded(now_secs, pose, velocity, scan, None, model)
+    }
+
+    /// True when the last escape found no safe motion at all (cleared once the robot moves on
+    /// along a path).
+    pub fn wedged(&self) -> bool {
+        self.wedged
+    }
+
+    /// [`Self::step`] with every command passed through the motion guard against `obstacles`
+    /// (the robot's surroundings in its own frame): what the guard refuses is slowed or stopped,
+    /// a refused turn in place tries the long way round and then a recovery, and a refused
+    /// recovery step gives way to the next one at once.
+    pub fn step_guarded(
+        &mut self,
+        now_secs: f64,
+        pose: &Pose2,
+        velocity: BodyVelocity,
+        scan: Option<&LaserScan>,
+        obstacles: Option<&Obstacles>,
         model: &RobotModel,
     ) -> FollowOutput {
         let stop = VelocityCommand::default();
@@ -459,6 +515,20 @@ impl PathFollower {
             return self.output(stop, status);
         }
         let cfg = self.config;
+        let guard = MotionGuard::new(cfg.guard);
+        let guarded = obstacles.map(|o| (o, model, velocity));
+        // The guard's verdict on a command: the command to give and whether it was refused
+        // outright (a motion asked for, a stop given).
+        let check = |command: VelocityCommand| -> (VelocityCommand, bool) {
+            match obstacles {
+                Some(o) => {
+                    let (safe, changed) = guard.filter(o, model, velocity, command);
+                    let refused = changed && safe.v_mps == 0.0 && safe.omega_rps == 0.0;
+                    (safe, refused)
+                }
+                None => (command, false),
+            }
+        };
         let position = pose.translation();
         self.update_projection(position);
         let end = self.path[self.path.len() - 1];
@@ -476,27 +546,25 @@ impl PathFollower {
         if self.progress_m > self.best_progress_m + cfg.progress_min_m {
             self.best_progress_m = self.progress_m;
             self.last_progress_secs = Some(now_secs);
+            self.wedged = false;
         }
 
         // A running recovery step.
         if let Some(rec) = self.recovery {
             let elapsed = now_secs - rec.started_secs;
+            let moved_m = (position - rec.start_pose.translation()).length();
+            let turned_rad = wrap_angle(pose.theta - rec.start_pose.theta).abs();
             let done = match rec.kind {
-                RecoveryKind::RotateInPlace => {
-                    wrap_angle(pose.theta - rec.start_pose.theta).abs() >= cfg.recovery_rotate_rad
-                }
-                RecoveryKind::BackOff | RecoveryKind::CreepForward => {
-                    (position - rec.start_pose.translation()).length() >= cfg.backoff_m
-                }
+                RecoveryKind::RotateInPlace => turned_rad >= cfg.recovery_rotate_rad,
+                RecoveryKind::BackOff | RecoveryKind::CreepForward => moved_m >= cfg.backoff_m,
+                RecoveryKind::Escape => elapsed >= cfg.guard.escape_secs as f64,
             };
             // A step that has not moved the robot at all after a while is blocked too: go on
             // to the next one at once.
-            let stalled = elapsed > cfg.turn_stall_secs
-                && (position - rec.start_pose.translation()).length() < 0.02
-                && wrap_angle(pose.theta - rec.start_pose.theta).abs() < 0.05;
+            let stalled = elapsed > cfg.turn_stall_secs && moved_m < 0.02 && turned_rad < 0.05;
             if stalled {
                 self.recovery = None;
-                let status = self.start_recovery(now_secs, pose, scan, true);
+                let status = self.start_recovery(now_secs, pose, scan, true, guarded);
                 return self.output(stop, status);
             }
             if !done && elapsed < cfg.recovery_timeout_secs {
@@ -517,7 +585,15 @@ impl PathFollower {
                         },
                         omega_rps: 0.0,
                     },
+                    RecoveryKind::Escape => rec.escape.unwrap_or_default(),
                 };
+                let (command, refused) = check(command);
+                if refused {
+                    // The guard stops this step (it would touch something): the next one.
+                    self.recovery = None;
+                    let status = self.start_recovery(now_secs, pose, scan, true, guarded);
+                    return self.output(stop, status);
+                }
                 return self.output(command, FollowStatus::Recovering(rec.kind));
             }
             self.recovery = None;
@@ -526,7 +602,7 @@ impl PathFollower {
             self.best_progress_m = self.progress_m;
             self.turning_in_place = false;
         } else if now_secs - last_progress > cfg.progress_timeout_secs {
-            let status = self.start_recovery(now_secs, pose, scan, false);
+            let status = self.start_recovery(now_secs, pose, scan, false, guarded);
             return self.output(stop, status);
         }
 
@@ -569,12 +645,7 @@ impl PathFollower {
                 self.turn_check = Some((now_secs, pose.theta));
             } else if now_secs - since > cfg.turn_stall_secs {
                 self.turn_check = None;
-                if self.turn_the_long_way.is_none() {
-                    self.turn_the_long_way = Some(if alpha >= 0.0 { -1.0 } else { 1.0 });
-                } else {
-                    self.turn_the_long_way = None;
-                    self.turning_in_place = false;
-                    let status = self.start_recovery(now_secs, pose, scan, true);
+                if let Some(status) = self.turn_blocked(now_secs, pose, scan, alpha, guarded) {
                     return self.output(stop, status);
                 }
             }
@@ -583,15 +654,37 @@ impl PathFollower {
             self.turn_the_long_way = None;
         }
         let max_w = model.max_turn_rate_rps;
-        let mut command = if let Some(direction) = self.turn_the_long_way {
-            VelocityCommand {
+        let turn_command = |direction: Option<Real>| match direction {
+            Some(direction) => VelocityCommand {
                 v_mps: 0.0,
                 omega_rps: direction * max_w,
-            }
-        } else if self.turning_in_place {
-            VelocityCommand {
+            },
+            None => VelocityCommand {
                 v_mps: 0.0,
                 omega_rps: (cfg.heading_gain * alpha).clamp(-max_w, max_w),
+            },
+        };
+        let mut command = if self.turning_in_place || self.turn_the_long_way.is_some() {
+            let (command, refused) = check(turn_command(self.turn_the_long_way));
+            if !refused {
+                command
+            } else {
+                // The guard refuses this turn (a corner would touch): the other way round at
+                // once, and a recovery when that is refused too.
+                self.turn_check = None;
+                match self.turn_blocked(now_secs, pose, scan, alpha, guarded) {
+                    Some(status) => return self.output(stop, status),
+                    None => {
+                        let (command, refused) = check(turn_command(self.turn_the_long_way));
+                        if refused {
+                            self.turn_the_long_way = None;
+                            self.turning_in_place = false;
+                            let status = self.start_recovery(now_secs, pose, scan, true, guarded);
+                            return self.output(stop, status);
+                        }
+                        command
+                    }
+                }
             }
         } else {
             let curvature = 2.0 * alpha.sin() / distance;
@@ -626,17 +719,44 @@ impl PathFollower {
                 command.v_mps *= f.clamp(0.0, 1.0).max(0.2);
             }
         }
+        if command.v_mps != 0.0 {
+            let (safe, refused) = check(command);
+            command = safe;
+            if refused {
+                status = FollowStatus::Blocked;
+            }
+        }
         if status == FollowStatus::Blocked {
             let since = *self.blocked_since_secs.get_or_insert(now_secs);
             if now_secs - since > cfg.blocked_timeout_secs {
                 self.blocked_since_secs = None;
-                let status = self.start_recovery(now_secs, pose, scan, false);
+                let status = self.start_recovery(now_secs, pose, scan, false, guarded);
                 return self.output(stop, status);
             }
         } else {
             self.blocked_since_secs = None;
         }
         self.output(command, status)
+    }
+
+    /// A turn in place did not turn or was refused: turn the long way round (`None`: go on),
+    /// or, when that was what failed, start a recovery (its status).
+    fn turn_blocked(
+        &mut self,
+        now_secs: f64,
+        pose: &Pose2,
+        scan: Option<&LaserScan>,
+        alpha: Real,
+        guarded: Option<(&Obstacles, &RobotModel, BodyVelocity)>,
+    ) -> Option<FollowStatus> {
+        if self.turn_the_long_way.is_none() {
+            self.turn_the_long_way = Some(if alpha >= 0.0 { -1.0 } else { 1.0 });
+            None
+        } else {
+            self.turn_the_long_way = None;
+            self.turning_in_place = false;
+            Some(self.start_recovery(now_secs, pose, scan, true, guarded))
+        }
     }
 }
 

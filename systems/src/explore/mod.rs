@@ -37,6 +37,7 @@ pub mod explorer;
 pub mod follow;
 pub mod frontier;
 pub mod goals;
+pub mod guard;
 pub mod merge;
 pub mod system;
 pub mod team_goals;

@@ -26,7 +26,7 @@ use rove_engine::grid::OccupancyGrid;
 use rove_engine::math::{Real, Vec2};
 use rove_engine::scan::LaserScan;
 use rove_engine::sim::{SimPlugin, SimSystems, Simulation};
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 /// The map the robots share: the merge of every robot's SLAM map, its frontiers and A* costs.
 #[derive(Resource, Default)]
@@ -39,8 +39,11 @@ pub struct SharedMap {
     pub version: u64,
     /// The frontiers of the merged map.
     pub frontiers: Option<FrontierMap>,
-    cost: Option<CostGrid>,
+    /// The A* cost map of `grid`, built when a round first needs it.
+    cost: OnceLock<CostGrid>,
     cost_version: u64,
+    /// When the last merge was made, sim seconds.
+    merged_at_secs: Option<f64>,
 }
 
 /// Coverage over time against the ground truth (scoring only).
@@ -65,10 +68,19 @@ impl CoverageState {
 /// Merges the robots' maps and refreshes the frontiers when any map changed (the `Map` phase,
 /// after `update_maps`).
 pub fn merge_maps(
+    clock: Res<SimClock>,
     settings: Res<ExplorationSettings>,
     mut shared: ResMut<SharedMap>,
     robots: Query<(&Robot, &SlamState, &EstimatedPose, &Body)>,
 ) {
+    let now = clock.time_secs();
+    if shared.grid.is_some()
+        && shared
+            .merged_at_secs
+            .is_some_and(|t| now - t < settings.merge_period_secs - 1e-9)
+    {
+        return;
+    }
     let mut rows = crate::rows::gather(robots.iter());
     rows.sort_by_key(|r| r.0.index);
     let versions: Vec<u64> = rows.iter().map(|r| r.1.map_version).collect();
@@ -85,8 +97,9 @@ pub fn merge_maps(
         merge_trinary(&grids).ok()
     };
     let Some(merged) = merged else { return };
-    // A SLAM map ends where observation ends; frontiers at its edge need unknown cells beyond.
-    let mut merged = pad_with_unknown(&merged, 8);
+    // Planning needs only the observed part of the maps (a SLAM map is sized for any run, most
+    // of it unknown), with unknown cells around it: frontiers at its edge need them.
+    let mut merged = crop_to_known(&merged, 20, 32);
     // The robots see each other as obstacles; the team knows where its members are, so their
     // bodies are not obstacles to plan around (their maps keep them until scans clear them).
     for (_, _, estimate, body) in &rows {
@@ -103,23 +116,55 @@ pub fn merge_maps(
     shared.grid = Some(merged);
     shared.versions = versions;
     shared.version += 1;
+    shared.merged_at_secs = Some(now);
 }
 
-/// `grid` with `margin` unknown cells added on every side.
-fn pad_with_unknown(grid: &OccupancyGrid, margin: u32) -> OccupancyGrid {
+/// The part of `grid` around its known (free or occupied) cells: their bounding box grown by
+/// `margin` cells on every side (beyond `grid`'s own edge too, as unknown cells), its corners
+/// rounded out to multiples of `align` cells so that it keeps its geometry while exploration
+/// stays inside. A grid with no known cell is returned padded whole.
+pub fn crop_to_known(grid: &OccupancyGrid, margin: u32, align: u32) -> OccupancyGrid {
+    use rove_engine::grid::{GridGeometry, Occupancy};
     let g = grid.geometry;
-    let geometry = rove_engine::grid::GridGeometry::new(
-        g.origin_m - Vec2::splat(margin as Real * g.cell_m),
+    let (w, h) = (g.width as i64, g.height as i64);
+    let (mut x0, mut y0, mut x1, mut y1) = (w, h, -1i64, -1i64);
+    for y in 0..h {
+        let row = &grid.cells[(y * w) as usize..((y + 1) * w) as usize];
+        let Some(first) = row.iter().position(|c| *c != Occupancy::Unknown) else {
+            continue;
+        };
+        let last = row
+            .iter()
+            .rposition(|c| *c != Occupancy::Unknown)
+            .unwrap_or(first);
+        x0 = x0.min(first as i64);
+        x1 = x1.max(last as i64);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+    }
+    if x1 < 0 {
+        (x0, y0, x1, y1) = (0, 0, w - 1, h - 1);
+    }
+    let (m, a) = (margin as i64, align.max(1) as i64);
+    let lo = |v: i64| (v - m).div_euclid(a) * a;
+    let hi = |v: i64| (v + m + 1 + a - 1).div_euclid(a) * a;
+    let (cx0, cy0, cx1, cy1) = (lo(x0), lo(y0), hi(x1), hi(y1));
+    let geometry = GridGeometry::new(
+        g.origin_m + Vec2::new(cx0 as Real, cy0 as Real) * g.cell_m,
         g.cell_m,
-        g.width + 2 * margin,
-        g.height + 2 * margin,
+        (cx1 - cx0) as u32,
+        (cy1 - cy0) as u32,
     );
-    let mut out = OccupancyGrid::filled(geometry, rove_engine::grid::Occupancy::Unknown);
-    for y in 0..g.height {
-        let src = g.index(0, y);
-        let dst = geometry.index(margin, y + margin);
-        out.cells[dst..dst + g.width as usize]
-            .copy_from_slice(&grid.cells[src..src + g.width as usize]);
+    let mut out = OccupancyGrid::filled(geometry, Occupancy::Unknown);
+    let (sx0, sx1) = (cx0.max(0), cx1.min(w));
+    for y in cy0.max(0)..cy1.min(h) {
+        if sx1 <= sx0 {
+            break;
+        }
+        let src = (y * w + sx0) as usize;
+        let dst = ((y - cy0) * (cx1 - cx0) + (sx0 - cx0)) as usize;
+        let n = (sx1 - sx0) as usize;
+        out.cells[dst..dst + n].copy_from_slice(&grid.cells[src..src + n]);
     }
     out
 }
@@ -185,18 +230,18 @@ pub fn assign_goals(
         return;
     }
     let shared = &mut *shared;
+    if shared.cost_version != shared.version {
+        shared.cost = OnceLock::new();
+        shared.cost_version = shared.version;
+    }
     let (Some(grid), Some(frontiers)) = (&shared.grid, &shared.frontiers) else {
         return;
     };
-    if shared.cost.is_none() || shared.cost_version != shared.version {
-        shared.cost = Some(CostGrid::build(grid, &settings.cost_config()));
-        shared.cost_version = shared.version;
-    }
-    let Some(cost) = &shared.cost else { return };
     let map = TeamMap {
         grid,
         frontiers,
-        cost,
+        cost: &shared.cost,
+        cost_config: settings.cost_config(),
     };
     let mut members: Vec<TeamMember<'_>> = rows
         .iter_mut()
@@ -212,6 +257,8 @@ pub fn assign_goals(
 #[derive(bevy_ecs::query::QueryData)]
 #[query_data(mutable)]
 pub struct FollowerRow {
+    robot: &'static Robot,
+    slam: Option<&'static SlamState>,
     estimate: &'static EstimatedPose,
     velocity: &'static BodyVelocity,
     scan: &'static LaserScan,
@@ -222,11 +269,24 @@ pub struct FollowerRow {
 }
 
 /// Drives every exploring robot along its path (the `Act` phase), reading only its estimate,
-/// its own scan and its body as it is now.
-pub fn follow_paths(clock: Res<SimClock>, mut robots: Query<FollowerRow>) {
+/// its own scan, its own SLAM map, its body as it is now and its teammates' estimated poses
+/// (the motion guard's obstacles).
+pub fn follow_paths(
+    clock: Res<SimClock>,
+    settings: Res<ExplorationSettings>,
+    team: Query<(&Robot, &EstimatedPose, &Body)>,
+    mut robots: Query<FollowerRow>,
+) {
     let now = clock.time_secs();
+    let mut teammates: Vec<(u32, rove_engine::math::Pose2, Vec2)> = team
+        .iter()
+        .map(|(r, e, b)| (r.index, e.0, b.0.half_extents_m()))
+        .collect();
+    teammates.sort_by_key(|t| t.0);
     for row in &mut robots {
         let FollowerRowItem {
+            robot,
+            slam,
             estimate,
             velocity,
             scan,
@@ -243,9 +303,33 @@ pub fn follow_paths(clock: Res<SimClock>, mut robots: Query<FollowerRow>) {
         } else {
             explorer.exhausted_since = None;
         }
-        let out = explorer
-            .follower
-            .step(now, &estimate.0, *velocity, Some(scan), &body.0);
+        let explorer = &mut *explorer;
+        explorer.track_progress(
+            now,
+            clock.dt_secs,
+            estimate.0.translation(),
+            settings.wedged_after_secs,
+        );
+        let obstacles = &mut explorer.obstacles;
+        obstacles.begin(&body.0, &explorer.follower.config.guard);
+        obstacles.add_scan(scan);
+        if let Some(grid) = slam.and_then(|s| s.grid.as_ref()) {
+            obstacles.add_map(grid, &estimate.0);
+        }
+        for (index, pose, half) in &teammates {
+            if *index != robot.index {
+                // Inflated by what a teammate can move before it stops.
+                obstacles.add_rectangle(&estimate.0, pose, *half + Vec2::splat(0.1), 0.05);
+            }
+        }
+        let out = explorer.follower.step_guarded(
+            now,
+            &estimate.0,
+            *velocity,
+            Some(scan),
+            Some(&explorer.obstacles),
+            &body.0,
+        );
         *command = out.command;
         match out.status {
             FollowStatus::Reached if explorer.commanded_goal.is_some() => {
@@ -318,6 +402,23 @@ pub fn measure_coverage(
     };
     if !explorers.is_empty() && explorers.iter().all(settled) {
         outcome.0 = Some("explored: no reachable frontier left".to_string());
+        return;
+    }
+    // Every exploring robot wedged (with a goal, not moving from one spot for a minute): the run
+    // says so instead of spinning to the time limit.
+    if !explorers.is_empty() && explorers.iter().all(|e| e.is_wedged) {
+        let places: Vec<String> = rows
+            .iter()
+            .filter(|r| exploring(r.3))
+            .filter_map(|r| {
+                let (t, p) = r.2?.first_wedged?;
+                Some(format!(
+                    "{} at ({:.1}, {:.1}) since {t:.0} s",
+                    r.0.name, p.x, p.y
+                ))
+            })
+            .collect();
+        outcome.0 = Some(format!("wedged: {}", places.join(", ")));
     }
 }
 
@@ -339,11 +440,12 @@ pub enum ExploreSystems {
 fn attach_explorer(
     add: On<Add<Robot>>,
     settings: Res<ExplorationSettings>,
+    clock: Res<SimClock>,
     mut commands: Commands,
 ) {
-    commands
-        .entity(add.event().entity)
-        .insert(Explorer::new(&settings));
+    let mut explorer = Explorer::new(&settings);
+    explorer.follower.config.guard.control_period_secs = clock.dt_secs as Real;
+    commands.entity(add.event().entity).insert(explorer);
 }
 
 /// Frontier exploration for every robot: the shared map, goal assignment, planning, path
@@ -427,5 +529,43 @@ pub fn gather_exploration_streams(
         && !coverage.tracker.samples().is_empty()
     {
         frame.coverage_fraction = Some(coverage.tracker.latest());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::crop_to_known;
+    use rove_engine::grid::{GridGeometry, Occupancy, OccupancyGrid};
+    use rove_engine::math::Vec2;
+
+    #[test]
+    fn the_shared_map_is_cropped_to_what_was_seen_with_unknown_around_it() {
+        let g = GridGeometry::new(Vec2::new(-10.0, -10.0), 0.05, 400, 400);
+        let mut grid = OccupancyGrid::filled(g, Occupancy::Unknown);
+        // A seen patch in the middle, and one cell at the grid's lower-left corner.
+        for y in 190..210 {
+            for x in 150..260 {
+                grid.set(x, y, Occupancy::Free);
+            }
+        }
+        grid.set(200, 200, Occupancy::Occupied);
+        let crop = crop_to_known(&grid, 8, 32);
+        let c = crop.geometry;
+        assert!(c.width < 200 && c.height < 100, "{}x{}", c.width, c.height);
+        assert_eq!(c.width % 32, 0);
+        // Every cell keeps its world position and value.
+        for (x, y) in [(150, 190), (259, 209), (200, 200), (140, 185)] {
+            let p = g.cell_center(x, y);
+            let (cx, cy) = c.cell_of(p).expect("inside the crop");
+            assert_eq!(crop.get(cx as i64, cy as i64), grid.get(x as i64, y as i64));
+        }
+        // At least the margin of unknown cells around the seen part.
+        let (cx, cy) = c.cell_of(g.cell_center(150, 190)).unwrap();
+        assert!(cx >= 8 && cy >= 8);
+        grid.set(0, 0, Occupancy::Free);
+        let crop = crop_to_known(&grid, 8, 32);
+        let (cx, cy) = crop.geometry.cell_of(g.cell_center(0, 0)).unwrap();
+        assert!(cx >= 8 && cy >= 8, "padded beyond the grid's own edge");
+        assert_eq!(crop.get(cx as i64 - 1, cy as i64), Occupancy::Unknown);
     }
 }

@@ -13,10 +13,11 @@ use super::goals::{
     AssignmentProblem, GoalDecision, GoalFeedback, assign_hungarian, assignment_costs,
     information_gain,
 };
-use crate::planning::CostGrid;
+use crate::planning::{CostConfig, CostGrid};
 use rayon::prelude::*;
 use rove_engine::grid::OccupancyGrid;
 use rove_engine::math::{Real, Vec2};
+use std::sync::OnceLock;
 
 /// One exploring robot in a round: where it believes it is, and its explorer.
 pub struct TeamMember<'a> {
@@ -32,8 +33,19 @@ pub struct TeamMap<'a> {
     pub grid: &'a OccupancyGrid,
     /// Its frontiers.
     pub frontiers: &'a FrontierMap,
-    /// Its A* cost map.
-    pub cost: &'a CostGrid,
+    /// Its A* cost map, built the first time a round plans a path (most rounds keep every
+    /// goal and plan nothing).
+    pub cost: &'a OnceLock<CostGrid>,
+    /// The cost map's settings.
+    pub cost_config: CostConfig,
+}
+
+impl TeamMap<'_> {
+    /// The A* cost map of the shared map (built on first use).
+    pub fn cost(&self) -> &CostGrid {
+        self.cost
+            .get_or_init(|| CostGrid::build(self.grid, &self.cost_config))
+    }
 }
 
 /// When rounds run: every `replan_period_secs`, or at once when a robot asks (reached or failed
@@ -62,7 +74,7 @@ impl GoalRounds {
         members: &mut Vec<TeamMember<'_>>,
     ) {
         self.last_round_secs = Some(now);
-        plan_commanded_goals(now, map.cost, members);
+        plan_commanded_goals(now, map, members);
         members.retain(|m| m.explorer.commanded_goal.is_none());
         match members.len() {
             0 => {}
@@ -96,7 +108,7 @@ pub(crate) fn plan_to(explorer: &mut Explorer, cost: &CostGrid, from: Vec2, goal
 
 /// Commanded goals: planned on the shared map, outside the frontier assignment; a goal with no
 /// path is given up (the robot explores again).
-fn plan_commanded_goals(now: f64, cost: &CostGrid, members: &mut [TeamMember<'_>]) {
+fn plan_commanded_goals(now: f64, map: &TeamMap<'_>, members: &mut [TeamMember<'_>]) {
     for member in members.iter_mut() {
         let explorer = &mut *member.explorer;
         let Some(goal) = explorer.commanded_goal else {
@@ -106,7 +118,7 @@ fn plan_commanded_goals(now: f64, cost: &CostGrid, members: &mut [TeamMember<'_>
         let needs_plan = std::mem::replace(&mut explorer.needs_plan, false);
         explorer.feedback = GoalFeedback::None;
         if needs_plan || explorer.path.is_empty() {
-            plan_to(explorer, cost, member.position_m, goal, now);
+            plan_to(explorer, map.cost(), member.position_m, goal, now);
             if explorer.path.is_empty() {
                 explorer.commanded_goal = None;
                 explorer.needs_plan = true;
@@ -140,12 +152,12 @@ fn choose_alone(now: f64, map: &TeamMap<'_>, member: &mut TeamMember<'_>) {
     match decision {
         GoalDecision::New { goal, .. } => {
             explorer.exhausted = false;
-            plan_to(explorer, map.cost, position, goal.goal_m, now);
+            plan_to(explorer, map.cost(), position, goal.goal_m, now);
         }
         GoalDecision::Keep(goal) => {
             explorer.exhausted = false;
             if needs_plan || explorer.path.is_empty() {
-                plan_to(explorer, map.cost, position, goal.goal_m, now);
+                plan_to(explorer, map.cost(), position, goal.goal_m, now);
             }
         }
         GoalDecision::Exhausted { .. } => set_exhausted(explorer),
@@ -161,9 +173,14 @@ fn assign_team(
     members: &mut [TeamMember<'_>],
 ) {
     let grid = map.grid;
-    members.par_iter_mut().for_each(|m| {
-        m.explorer.field.compute(grid, m.position_m);
-    });
+    // The first member derives the traversable cells; the others reuse them.
+    if let Some((first, rest)) = members.split_first_mut() {
+        first.explorer.field.compute(grid, first.position_m);
+        let prepared = &first.explorer.field;
+        rest.par_iter_mut().for_each(|m| {
+            m.explorer.field.compute_like(prepared, grid, m.position_m);
+        });
+    }
     let blacklist_radius = settings.goal.blacklist_radius_m;
     let targets: Vec<(Vec2, Real)> = map
         .frontiers
@@ -233,7 +250,7 @@ fn assign_team(
                 explorer.exhausted = false;
                 let same = current[k] == Some(i);
                 if !same || needs_plan || explorer.path.is_empty() {
-                    plan_to(explorer, map.cost, position, targets_m[i], now);
+                    plan_to(explorer, map.cost(), position, targets_m[i], now);
                 }
             }
             None => {
@@ -257,7 +274,7 @@ fn assign_team(
                             || needs_plan
                             || explorer.path.is_empty()
                         {
-                            plan_to(explorer, map.cost, position, goal_m, now);
+                            plan_to(explorer, map.cost(), position, goal_m, now);
                         }
                     }
                     None => set_exhausted(explorer),
@@ -300,7 +317,7 @@ mod tests {
         settings: ExplorationSettings,
         grid: OccupancyGrid,
         frontiers: FrontierMap,
-        cost: CostGrid,
+        cost: OnceLock<CostGrid>,
     }
 
     impl Fixture {
@@ -308,7 +325,7 @@ mod tests {
             let settings = ExplorationSettings::default();
             let mut frontiers = FrontierMap::new(settings.frontier_config());
             frontiers.update(&grid, None);
-            let cost = CostGrid::build(&grid, &settings.cost_config());
+            let cost = OnceLock::from(CostGrid::build(&grid, &settings.cost_config()));
             Self {
                 settings,
                 grid,
@@ -327,6 +344,7 @@ mod tests {
                 grid: &self.grid,
                 frontiers: &self.frontiers,
                 cost: &self.cost,
+                cost_config: self.settings.cost_config(),
             };
             let mut members: Vec<TeamMember<'_>> = team
                 .iter_mut()

@@ -346,6 +346,10 @@ pub fn finish_run(
         "outcome": outcome,
         "distance_m": robots.iter().map(|(n, m)| (n.clone(), json!(m.distance_m))).collect::<serde_json::Map<_, _>>(),
         "distance_total_m": robots.values().map(|m| m.distance_m).sum::<f64>(),
+        "wall_contacts": robots.values().map(|m| m.wall_contacts).sum::<u32>(),
+        "robot_contacts": robots.values().map(|m| m.robot_contacts).sum::<u32>(),
+        "contacts_per_robot_minute": robots.values().map(|m| m.contacts).sum::<u32>() as f64
+            / (robots.len().max(1) as f64 * sim_secs.max(1e-9) / 60.0),
         "per_robot": robots,
     });
     let mut metrics = metrics;
@@ -413,9 +417,11 @@ pub fn finish_run(
     );
     for (name, m) in &robots {
         s.push_str(&format!(
-            "  {name:<12} distance {:7.2} m  contacts {:3}  odometry error {:5.2} m  estimate error {:5.2} m{}\n",
+            "  {name:<12} distance {:7.2} m  contacts {:3} (walls {}, robots {})  odometry error {:5.2} m  estimate error {:5.2} m{}\n",
             m.distance_m,
             m.contacts,
+            m.wall_contacts,
+            m.robot_contacts,
             m.odometry_error_m,
             m.estimate_error_m,
             if m.blocked_at_end { "  (blocked)" } else { "" }
@@ -509,6 +515,17 @@ fn exploration_metrics(
         .map(|(r, e)| (r.index, e.goals_chosen, e.plan_failures))
         .collect();
     goals.sort();
+    let mut wedged: Vec<(u32, String, f64, Option<(f64, rove_engine::math::Vec2)>)> = q
+        .iter(&run.sim.world)
+        .map(|(r, e)| (r.index, r.name.clone(), e.wedged_secs, e.first_wedged))
+        .collect();
+    wedged.sort_by_key(|w| w.0);
+    // Explore-Bench's spread of the work: the standard deviation of the robots' own coverage.
+    let coverage_std = {
+        let n = per_robot.len().max(1) as f64;
+        let mean = per_robot.iter().sum::<f64>() / n;
+        (per_robot.iter().map(|c| (c - mean).powi(2)).sum::<f64>() / n).sqrt()
+    };
     let fmt_t = |t: Option<f64>| {
         t.map(|v| format!("{v:.1} s"))
             .unwrap_or_else(|| "never".into())
@@ -528,8 +545,14 @@ fn exploration_metrics(
         "t99_secs": t99,
         "overlap": overlap,
         "coverage_per_robot": names.iter().cloned().zip(per_robot).collect::<std::collections::BTreeMap<_, _>>(),
+        "coverage_std": coverage_std,
         "goals_chosen": goals.iter().map(|g| g.1).sum::<u32>(),
         "plan_failures": goals.iter().map(|g| g.2).sum::<u32>(),
+        "wedged_secs": wedged.iter().map(|w| (w.1.clone(), json!(w.2))).collect::<serde_json::Map<_, _>>(),
+        "first_wedged": wedged.iter().filter_map(|w| {
+            let (t, p) = w.3?;
+            Some(json!({"robot": w.1, "secs": t, "x_m": p.x, "y_m": p.y}))
+        }).collect::<Vec<_>>(),
         "coverage_over_time": samples.iter().step_by(2).map(|(t, c)| json!([t, c])).collect::<Vec<_>>(),
     });
     Ok(Some(ExplorationReport { json, summary }))

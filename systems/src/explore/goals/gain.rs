@@ -46,8 +46,10 @@ pub fn information_gain(model: &GainModel, grid: &OccupancyGrid, frontier: &Fron
                 while dx <= r {
                     if dx * dx + dy * dy <= r2 {
                         let (x, y) = (cx + dx, cy + dy);
-                        if g.contains(x, y)
-                            && grid.cells[g.index(x as u32, y as u32)] == Occupancy::Unknown
+                        // Beyond the grid is unknown too (a shared map is cropped to what
+                        // was seen).
+                        if !g.contains(x, y)
+                            || grid.cells[g.index(x as u32, y as u32)] == Occupancy::Unknown
                         {
                             unknown += 1;
                         }

@@ -1,0 +1,510 @@
+//! The motion guard: no command a robot's explorer gives may bring its footprint into what it
+//! knows is there.
+//!
+//! [`Obstacles`] are points in the robot's own frame: the returns of its latest scan, the
+//! occupied cells of its own SLAM map around it (the memory of what the 270-degree LiDAR saw
+//! behind it before it turned) and the footprints of its teammates at their estimated poses.
+//! [`MotionGuard::check`] rolls the robot's own motion model ([`limit_velocity`] and
+//! [`integrate_pose`], the same as the simulation's) forward: the command for one tick, then
+//! braking to a stop, and measures the smallest distance from the footprint rectangle to any
+//! point on the way. A command is safe when that distance never falls below the margin (or below
+//! what it is now, for a robot already closer than the margin, which may then only move away).
+//! So the robot can always stop in what it has seen to be free: turning in place sweeps the
+//! rectangle's corners, backing up is checked against the memory behind it.
+//! [`MotionGuard::filter`] returns the nominal command when safe, else the same curvature slower,
+//! else a stop; [`MotionGuard::escape`] picks the short motion that gains the most clearance
+//! when the robot is wedged.
+
+use crate::kinematics::{integrate_pose, limit_velocity};
+use rove_engine::components::{BodyVelocity, VelocityCommand};
+use rove_engine::grid::{Occupancy, OccupancyGrid};
+use rove_engine::math::{Pose2, Real, Vec2};
+use rove_engine::scan::LaserScan;
+use rove_engine::scene::RobotModel;
+
+/// Settings of the motion guard.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GuardConfig {
+    /// Distance the footprint keeps from every known obstacle point, metres. Default 0.08
+    /// (map cells are 0.05 m and the estimate is a few centimetres off).
+    pub margin_m: Real,
+    /// The control period the guard rolls the motion model with, seconds: the simulation's
+    /// tick (set from the scene when the explorer is made). Default 0.025.
+    pub control_period_secs: Real,
+    /// Poses along a rolled-out motion are checked at least this often, metres of travel of
+    /// the footprint's farthest corner. Default 0.03.
+    pub check_step_m: Real,
+    /// Speeds tried, as fractions of the nominal command, when it is not safe. Default
+    /// `[0.5, 0.25]`.
+    pub slower: [Real; 2],
+    /// How long an escape motion is rolled out when choosing it, seconds. Default 1.0.
+    pub escape_secs: Real,
+    /// Forward or reverse speed of escape motions, m/s. Default 0.25.
+    pub escape_speed_mps: Real,
+}
+
+impl Default for GuardConfig {
+    fn default() -> Self {
+        Self {
+            margin_m: 0.08,
+            control_period_secs: 0.025,
+            check_step_m: 0.03,
+            slower: [0.5, 0.25],
+            escape_secs: 1.0,
+            escape_speed_mps: 0.25,
+        }
+    }
+}
+
+/// Obstacle points around one robot, in its own frame (x ahead, y to the left), metres.
+#[derive(Clone, Debug, Default)]
+pub struct Obstacles {
+    points: Vec<Vec2>,
+    /// Half extents of the robot's footprint, set by [`Obstacles::begin`]: points inside it are
+    /// not obstacles (the robot is there).
+    half_extents_m: Vec2,
+    /// Points farther than this from the robot's centre are not kept, metres.
+    within_m: Real,
+}
+
+impl Obstacles {
+    /// Starts a new set for a robot of `model` that moves at most `model.max_speed_mps`: keeps
+    /// the points within reach of one braked step (`guard`'s margin included).
+    pub fn begin(&mut self, model: &RobotModel, guard: &GuardConfig) {
+        self.points.clear();
+        self.half_extents_m = model.half_extents_m();
+        let v = model.max_speed_mps.max(model.max_reverse_mps);
+        let stop_m = v * v / (2.0 * model.max_accel_mps2.max(1e-3))
+            + v * guard.control_period_secs
+            + guard.escape_speed_mps * guard.escape_secs;
+        self.within_m = model.circumscribed_radius_m() + stop_m + guard.margin_m + 0.1;
+    }
+
+    /// The points, robot frame.
+    pub fn points(&self) -> &[Vec2] {
+        &self.points
+    }
+
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// True when there are none.
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    fn push(&mut self, p: Vec2) {
+        if p.length_squared() > self.within_m * self.within_m {
+            return;
+        }
+        let h = self.half_extents_m + Vec2::splat(0.01);
+        if p.x.abs() < h.x && p.y.abs() < h.y {
+            return;
+        }
+        self.points.push(p);
+    }
+
+    /// Adds the returns of `scan` (in the robot's frame).
+    pub fn add_scan(&mut self, scan: &LaserScan) {
+        for (i, r) in scan.ranges_m.iter().enumerate() {
+            if !scan.is_hit(i) || *r > self.within_m {
+                continue;
+            }
+            let (s, c) = scan.beam_angle_rad(i).sin_cos();
+            self.push(Vec2::new(c * r, s * r));
+        }
+    }
+
+    /// Adds the centres of the occupied cells of `grid` (world frame) around `pose` (the
+    /// robot's estimated pose in that frame).
+    pub fn add_map(&mut self, grid: &OccupancyGrid, pose: &Pose2) {
+        let g = &grid.geometry;
+        let centre = pose.translation();
+        let lo = g.world_to_grid(centre - Vec2::splat(self.within_m)).floor();
+        let hi = g.world_to_grid(centre + Vec2::splat(self.within_m)).ceil();
+        let inverse = pose.inverse();
+        let (x0, y0) = (lo.x.max(0.0) as i64, lo.y.max(0.0) as i64);
+        let (x1, y1) = (
+            (hi.x as i64).min(g.width as i64 - 1),
+            (hi.y as i64).min(g.height as i64 - 1),
+        );
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                if grid.cells[g.index(x as u32, y as u32)] == Occupancy::Occupied {
+                    self.push(inverse.transform_point(g.cell_center(x as u32, y as u32)));
+                }
+            }
+        }
+    }
+
+    /// Adds the outline of another robot's footprint (`other` pose and half extents, world
+    /// frame) seen from `pose`, a point every `spacing_m` along its edges.
+    pub fn add_rectangle(&mut self, pose: &Pose2, other: &Pose2, half_m: Vec2, spacing_m: Real) {
+        if (other.translation() - pose.translation()).length() > self.within_m + half_m.length() {
+            return;
+        }
+        let to_robot = pose.inverse().compose(other);
+        let corners = [
+            Vec2::new(half_m.x, half_m.y),
+            Vec2::new(-half_m.x, half_m.y),
+            Vec2::new(-half_m.x, -half_m.y),
+            Vec2::new(half_m.x, -half_m.y),
+        ];
+        for k in 0..4 {
+            let (a, b) = (corners[k], corners[(k + 1) % 4]);
+            let n = ((b - a).length() / spacing_m.max(0.01)).ceil().max(1.0) as usize;
+            for j in 0..n {
+                let p = a + (b - a) * (j as Real / n as Real);
+                self.push(to_robot.transform_point(p));
+            }
+        }
+    }
+}
+
+/// Distance from the rectangle of `half_m` at `pose` to point `p` (both in one frame); 0 inside.
+fn rectangle_distance(pose: &Pose2, half_m: Vec2, p: Vec2) -> Real {
+    let (s, c) = pose.theta.sin_cos();
+    let d = p - pose.translation();
+    let local = Vec2::new(c * d.x + s * d.y, -s * d.x + c * d.y);
+    (local.abs() - half_m).max(Vec2::ZERO).length()
+}
+
+/// The smallest distance from the rectangle at `pose` to any of `points`.
+fn clearance_at(pose: &Pose2, half_m: Vec2, points: &[Vec2]) -> Real {
+    points
+        .iter()
+        .map(|p| rectangle_distance(pose, half_m, *p))
+        .fold(Real::INFINITY, Real::min)
+}
+
+/// What a rolled-out motion found.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rollout {
+    /// Smallest clearance on the way, metres.
+    pub min_clearance_m: Real,
+    /// Clearance where the motion stopped, metres.
+    pub final_clearance_m: Real,
+    /// Where it stopped, in the robot's frame at the start.
+    pub end: Pose2,
+}
+
+/// The motion guard of one robot.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct MotionGuard {
+    /// The settings.
+    pub config: GuardConfig,
+}
+
+impl MotionGuard {
+    /// A guard with `config`.
+    pub fn new(config: GuardConfig) -> Self {
+        Self { config }
+    }
+
+    /// Rolls the motion model out from the robot's pose (the origin of `obstacles`' frame) at
+    /// `velocity`: `command` for `hold_secs` (at least one control period), then braking to a
+    /// stop.
+    pub fn rollout(
+        &self,
+        obstacles: &Obstacles,
+        model: &RobotModel,
+        velocity: BodyVelocity,
+        command: VelocityCommand,
+        hold_secs: Real,
+    ) -> Rollout {
+        let half = model.half_extents_m();
+        let reach = half.length();
+        let dt = self.config.control_period_secs.max(1e-3);
+        let all = obstacles.points();
+        let now = clearance_at(&Pose2::IDENTITY, half, all);
+        let mut out = Rollout {
+            min_clearance_m: now,
+            final_clearance_m: now,
+            end: Pose2::IDENTITY,
+        };
+        if all.is_empty() {
+            return out;
+        }
+        // The poses to check: the hold, then braking (bounded: a few seconds from top speed).
+        let hold_ticks = (hold_secs / dt).round().max(1.0) as u32;
+        let (mut pose, mut vel) = (Pose2::IDENTITY, velocity);
+        let mut checked = pose;
+        let mut poses: Vec<Pose2> = Vec::new();
+        let mut farthest: Real = 0.0;
+        let stop = VelocityCommand::default();
+        let max_ticks = hold_ticks + (4.0 / dt) as u32;
+        for k in 0..max_ticks {
+            vel = limit_velocity(model, vel, if k < hold_ticks { command } else { stop }, dt);
+            pose = integrate_pose(&pose, vel.v_mps, vel.omega_rps, dt);
+            let still = vel.v_mps == 0.0 && vel.omega_rps == 0.0;
+            let done = still && k + 1 >= hold_ticks;
+            let swept = (pose.translation() - checked.translation()).length()
+                + reach * rove_engine::math::wrap_angle(pose.theta - checked.theta).abs();
+            if swept >= self.config.check_step_m || done || k + 1 == max_ticks {
+                poses.push(pose);
+                farthest = farthest.max(pose.translation().length());
+                checked = pose;
+            }
+            if done {
+                break;
+            }
+        }
+        out.end = pose;
+        // Only points the footprint can come near on the way matter.
+        let near = reach + farthest + self.config.margin_m + 0.05;
+        let points: Vec<Vec2> = all
+            .iter()
+            .copied()
+            .filter(|p| p.length_squared() <= near * near)
+            .collect();
+        if points.is_empty() {
+            out.final_clearance_m = clearance_at(&out.end, half, all);
+            return out;
+        }
+        for p in &poses {
+            let c = clearance_at(p, half, &points);
+            out.min_clearance_m = out.min_clearance_m.min(c);
+            out.final_clearance_m = c;
+        }
+        out
+    }
+
+    /// True when `rollout` keeps the margin (or, for a robot already inside the margin,
+    /// never gets closer than it is now).
+    fn keeps_clear(&self, now_m: Real, rollout: &Rollout) -> bool {
+        rollout.min_clearance_m >= self.config.margin_m.min(now_m) - 1e-3
+            && rollout.min_clearance_m > 0.0
+    }
+
+    /// True when giving `command` now (then braking) keeps the footprint clear.
+    pub fn is_safe(
+        &self,
+        obstacles: &Obstacles,
+        model: &RobotModel,
+        velocity: BodyVelocity,
+        command: VelocityCommand,
+    ) -> bool {
+        let now = clearance_at(&Pose2::IDENTITY, model.half_extents_m(), obstacles.points());
+        let r = self.rollout(obstacles, model, velocity, command, 0.0);
+        self.keeps_clear(now, &r)
+    }
+
+    /// The nominal `command` when it is safe; else the same curvature at the slower speeds of
+    /// the settings; else a stop. The flag is true when the command was changed.
+    pub fn filter(
+        &self,
+        obstacles: &Obstacles,
+        model: &RobotModel,
+        velocity: BodyVelocity,
+        command: VelocityCommand,
+    ) -> (VelocityCommand, bool) {
+        let moving = command.v_mps != 0.0 || command.omega_rps != 0.0;
+        if !moving || self.is_safe(obstacles, model, velocity, command) {
+            return (command, false);
+        }
+        for f in self.config.slower {
+            let slower = VelocityCommand {
+                v_mps: command.v_mps * f,
+                omega_rps: command.omega_rps * f,
+            };
+            if self.is_safe(obstacles, model, velocity, slower) {
+                return (slower, true);
+            }
+        }
+        (VelocityCommand::default(), true)
+    }
+
+    /// The short motion (forward, reverse or in place, straight or curved) that gains the most
+    /// clearance and is safe, or `None` when no motion is: the robot is wedged. Forward motions
+    /// win ties.
+    pub fn escape(
+        &self,
+        obstacles: &Obstacles,
+        model: &RobotModel,
+        velocity: BodyVelocity,
+    ) -> Option<VelocityCommand> {
+        let now = clearance_at(&Pose2::IDENTITY, model.half_extents_m(), obstacles.points());
+        let v = self.config.escape_speed_mps;
+        let w = model.max_turn_rate_rps * 0.5;
+        let mut best: Option<(VelocityCommand, Real)> = None;
+        for (v_mps, omega_rps) in [
+            (v, 0.0),
+            (v, w),
+            (v, -w),
+            (-v.min(model.max_reverse_mps), 0.0),
+            (-v.min(model.max_reverse_mps), w),
+            (-v.min(model.max_reverse_mps), -w),
+            (0.0, w),
+            (0.0, -w),
+        ] {
+            let command = VelocityCommand { v_mps, omega_rps };
+            let r = self.rollout(obstacles, model, velocity, command, self.config.escape_secs);
+            if !self.keeps_clear(now, &r) || r.final_clearance_m <= now + 1e-3 {
+                continue;
+            }
+            let score = r.final_clearance_m.min(3.0 * self.config.margin_m);
+            if best.is_none_or(|b| score > b.1 + 1e-4) {
+                best = Some((command, score));
+            }
+        }
+        best.map(|b| b.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn husky() -> RobotModel {
+        RobotModel::default()
+    }
+
+    /// Points along a wall parallel to the robot's heading, `distance_m` to its left side.
+    fn wall_left(model: &RobotModel, gap_m: Real) -> Obstacles {
+        let mut o = Obstacles::default();
+        o.begin(model, &GuardConfig::default());
+        let y = model.half_extents_m().y + gap_m;
+        for k in -60..=60 {
+            o.push(Vec2::new(k as Real * 0.025, y));
+        }
+        o
+    }
+
+    #[test]
+    fn a_turn_in_place_next_to_a_wall_is_refused_driving_along_it_is_not() {
+        let model = husky();
+        let guard = MotionGuard::default();
+        // 0.2 m from the left side: closer than the corners sweep (0.565 - 0.285 = 0.28 m).
+        let obstacles = wall_left(&model, 0.2);
+        let still = BodyVelocity::default();
+        let turn = VelocityCommand {
+            v_mps: 0.0,
+            omega_rps: 1.0,
+        };
+        assert!(!guard.is_safe(&obstacles, &model, still, turn));
+        let (filtered, changed) = guard.filter(&obstacles, &model, still, turn);
+        assert!(changed);
+        assert_eq!(filtered, VelocityCommand::default());
+        let ahead = VelocityCommand {
+            v_mps: 1.0,
+            omega_rps: 0.0,
+        };
+        assert!(guard.is_safe(&obstacles, &model, still, ahead));
+        // 0.35 m from it the corners clear the wall when turning.
+        assert!(guard.is_safe(&wall_left(&model, 0.35), &model, still, turn));
+    }
+
+    #[test]
+    fn driving_at_a_wall_slows_then_stops_before_the_margin() {
+        let model = husky();
+        let guard = MotionGuard::default();
+        let mut o = Obstacles::default();
+        o.begin(&model, &guard.config);
+        let x_wall = model.half_extents_m().x + 0.6;
+        for k in -40..=40 {
+            o.push(Vec2::new(x_wall, k as Real * 0.025));
+        }
+        let fast = BodyVelocity {
+            v_mps: 1.0,
+            omega_rps: 0.0,
+        };
+        let ahead = VelocityCommand {
+            v_mps: 1.0,
+            omega_rps: 0.0,
+        };
+        // Braking from 1 m/s takes 0.33 m; 0.6 m ahead with a 0.08 m margin is still safe.
+        assert!(guard.is_safe(&o, &model, fast, ahead));
+        // Closed loop: the robot never gets nearer than the margin and never touches.
+        let dt = guard.config.control_period_secs;
+        let (mut pose, mut vel) = (Pose2::IDENTITY, fast);
+        let world: Vec<Vec2> = o.points().to_vec();
+        for _ in 0..200 {
+            let mut local = Obstacles::default();
+            local.begin(&model, &guard.config);
+            let inverse = pose.inverse();
+            for p in &world {
+                local.push(inverse.transform_point(*p));
+            }
+            let (cmd, _) = guard.filter(&local, &model, vel, ahead);
+            vel = limit_velocity(&model, vel, cmd, dt);
+            pose = integrate_pose(&pose, vel.v_mps, vel.omega_rps, dt);
+        }
+        let gap = x_wall - (pose.x + model.half_extents_m().x);
+        assert!(
+            gap >= guard.config.margin_m - 0.01 && gap < 0.2,
+            "stopped {gap} m short of the wall"
+        );
+    }
+
+    #[test]
+    fn backing_up_is_checked_against_what_is_behind() {
+        let model = husky();
+        let guard = MotionGuard::default();
+        let mut o = Obstacles::default();
+        o.begin(&model, &guard.config);
+        for k in -20..=20 {
+            o.push(Vec2::new(
+                -model.half_extents_m().x - 0.1,
+                k as Real * 0.025,
+            ));
+        }
+        let back = VelocityCommand {
+            v_mps: -0.25,
+            omega_rps: 0.0,
+        };
+        assert!(!guard.is_safe(&o, &model, BodyVelocity::default(), back));
+    }
+
+    #[test]
+    fn a_wedged_robot_escapes_towards_clearance_or_says_it_cannot() {
+        let model = husky();
+        let guard = MotionGuard::default();
+        // Close to a wall on the left: the escape moves away from it (turning right or
+        // reversing with a right turn both gain clearance; none turns into the wall).
+        let o = wall_left(&model, 0.03);
+        let cmd = guard
+            .escape(&o, &model, BodyVelocity::default())
+            .expect("free to the right");
+        let r = guard.rollout(&o, &model, BodyVelocity::default(), cmd, 1.0);
+        assert!(r.final_clearance_m > 0.03, "{cmd:?} {r:?}");
+        // Boxed in on all four sides at 2 cm: nothing is safe.
+        let mut boxed = Obstacles::default();
+        boxed.begin(&model, &guard.config);
+        let h = model.half_extents_m() + Vec2::splat(0.02);
+        for k in -40..=40 {
+            let t = k as Real / 40.0;
+            boxed.push(Vec2::new(h.x * t, h.y));
+            boxed.push(Vec2::new(h.x * t, -h.y));
+            boxed.push(Vec2::new(h.x, h.y * t));
+            boxed.push(Vec2::new(-h.x, h.y * t));
+        }
+        assert_eq!(guard.escape(&boxed, &model, BodyVelocity::default()), None);
+    }
+
+    #[test]
+    fn points_inside_the_footprint_and_far_away_are_dropped() {
+        let model = husky();
+        let mut o = Obstacles::default();
+        o.begin(&model, &GuardConfig::default());
+        o.push(Vec2::new(0.1, 0.0));
+        o.push(Vec2::new(50.0, 0.0));
+        assert!(o.is_empty());
+        let mut other = Obstacles::default();
+        other.begin(&model, &GuardConfig::default());
+        other.add_rectangle(
+            &Pose2::IDENTITY,
+            &Pose2::new(1.2, 0.0, 0.0),
+            model.half_extents_m(),
+            0.1,
+        );
+        assert!(other.len() > 20);
+        assert!(
+            other
+                .points()
+                .iter()
+                .all(|p| p.x >= 1.2 - model.half_extents_m().x - 1e-4)
+        );
+    }
+}
