@@ -34,6 +34,8 @@ pub struct RunOptions {
     pub trajectory_every_ticks: u32,
     /// Only the core plugins: no SLAM, no exploration (robots dead-reckon; for benchmarks).
     pub core_only: bool,
+    /// Replace the scene's exploration strategy.
+    pub strategy: Option<rove_engine::scene::Strategy>,
 }
 
 /// A simulation ready to step, with what the runner needs to know about it.
@@ -177,10 +179,15 @@ pub fn build_simulation(loaded: &LoadedScene, options: &RunOptions) -> Result<Si
     if !options.core_only {
         sim.add_plugin(SlamPlugin::default());
         if scene.behaviour == Behaviour::Explore {
+            let mut spec = scene.exploration;
+            if let Some(strategy) = options.strategy {
+                spec.strategy = strategy;
+            }
+            let lidar_range_m = robots.first().map_or(30.0, |r| r.lidar.range_max_m);
             sim.add_plugin(ExplorePlugin {
                 settings: ExplorationSettings {
                     stop_at_coverage: scene.stop_at_coverage,
-                    ..Default::default()
+                    ..ExplorationSettings::from_spec(&spec, lidar_range_m, seed)
                 },
             });
         }

@@ -34,6 +34,10 @@ pub struct Scene {
     /// Ends the run once this fraction (0..1) of the reachable free area is mapped. Default none.
     #[serde(default)]
     pub stop_at_coverage: Option<f64>,
+    /// How the robots choose where to explore: the strategy and its parameters. Default
+    /// `Exploration()` (every field at its default).
+    #[serde(default)]
+    pub exploration: ExplorationSpec,
     /// Named doors: walls that events open and close. Default none.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub doors: Vec<DoorSpec>,
@@ -53,6 +57,126 @@ fn default_duration() -> f64 {
 }
 fn default_dt() -> f64 {
     0.025
+}
+
+/// How exploring robots choose their goals (`exploration: (strategy: ...)` in a scene,
+/// `rove run --strategy NAME`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Strategy {
+    /// Each robot to its nearest frontier by path length, no coordination (Explore-Bench's
+    /// cost-based baseline).
+    Nearest,
+    /// Burgard et al. 2005: the best utility (gain - weight x cost) first, the gain around
+    /// goals already taken discounted for the next robots.
+    Greedy,
+    /// The optimal one-to-one assignment of the same utilities (Kuhn-Munkres).
+    #[default]
+    Hungarian,
+    /// The seed paper's rule: frontiers on the robot's left (anticlockwise from its heading)
+    /// first, nearest first; the right side only when the left has none.
+    Anticlockwise,
+    /// Explore-Bench's multi-robot potential field: frontiers attract (by gain over path
+    /// length), teammates repel.
+    Mmpf,
+    /// Frontier points found by growing a rapidly-exploring random tree over the known free
+    /// space (Umari and Mukhopadhyay 2017), fed to the Hungarian assignment.
+    Rrt,
+}
+
+impl Strategy {
+    /// Every strategy, in the order of the docs.
+    pub const ALL: [Strategy; 6] = [
+        Strategy::Nearest,
+        Strategy::Greedy,
+        Strategy::Hungarian,
+        Strategy::Anticlockwise,
+        Strategy::Mmpf,
+        Strategy::Rrt,
+    ];
+
+    /// The name used in scenes, on the command line and in run folders.
+    pub fn name(self) -> &'static str {
+        match self {
+            Strategy::Nearest => "nearest",
+            Strategy::Greedy => "greedy",
+            Strategy::Hungarian => "hungarian",
+            Strategy::Anticlockwise => "anticlockwise",
+            Strategy::Mmpf => "mmpf",
+            Strategy::Rrt => "rrt",
+        }
+    }
+
+    /// The strategy of `name`, or an error listing the names there are.
+    pub fn from_name(name: &str) -> Result<Strategy, String> {
+        Strategy::ALL
+            .into_iter()
+            .find(|s| s.name() == name.trim())
+            .ok_or_else(|| {
+                let names: Vec<&str> = Strategy::ALL.iter().map(|s| s.name()).collect();
+                format!(
+                    "unknown strategy `{}`; the strategies are {}",
+                    name.trim(),
+                    names.join(", ")
+                )
+            })
+    }
+}
+
+/// How the information gain of a frontier is estimated.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GainKind {
+    /// The unknown area the LiDAR would see from the frontier's goal: rays cast over the map
+    /// to the gain radius, stopped by occupied cells (unknown cells are taken as see-through).
+    #[default]
+    Visible,
+    /// The unknown area within the gain radius of the goal, walls or not.
+    Disc,
+    /// The frontier's length.
+    FrontierLength,
+}
+
+/// The scene's `exploration` section: the strategy and its parameters.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ExplorationSpec {
+    /// The goal choice. Default `hungarian`.
+    pub strategy: Strategy,
+    /// How a frontier's information gain is estimated. Default `visible`.
+    pub gain: GainKind,
+    /// The radius of the gain estimate, metres. Default none: the first robot's LiDAR range.
+    pub gain_radius_m: Option<Real>,
+    /// Gain (m^2 of unknown area) given up per metre of path. Default 0.5.
+    pub cost_weight_per_m: Real,
+    /// Hysteresis: a robot keeps its goal unless another is better by this much utility
+    /// (m^2). Default 2.0.
+    pub hysteresis: Real,
+    /// `mmpf`: a teammate closer than this to a frontier repels from it, metres. Default none:
+    /// twice the gain radius.
+    pub repulsion_radius_m: Option<Real>,
+    /// `mmpf`: the repulsion of a teammate at a frontier, metres of path it is worth. Default 5.
+    pub repulsion_m: Real,
+    /// `rrt`: tree growth steps per goal round. Default 400.
+    pub rrt_iterations: u32,
+    /// `rrt`: the tree's step length, metres. Default 0.5.
+    pub rrt_step_m: Real,
+}
+
+impl Default for ExplorationSpec {
+    fn default() -> Self {
+        Self {
+            strategy: Strategy::Hungarian,
+            gain: GainKind::Visible,
+            gain_radius_m: None,
+            cost_weight_per_m: 0.5,
+            hysteresis: 2.0,
+            repulsion_radius_m: None,
+            repulsion_m: 5.0,
+            rrt_iterations: 400,
+            rrt_step_m: 0.5,
+        }
+    }
 }
 
 /// What robots without a waypoint tour do.

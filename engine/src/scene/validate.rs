@@ -128,6 +128,41 @@ impl LoadedScene {
                 format!("stop_at_coverage is a fraction in (0, 1], found {c}"),
             ));
         }
+        let e = &s.exploration;
+        let positive = [
+            ("gain_radius_m", e.gain_radius_m),
+            ("repulsion_radius_m", e.repulsion_radius_m),
+            ("rrt_step_m", Some(e.rrt_step_m)),
+        ];
+        for (field, value) in positive {
+            if let Some(v) = value
+                && !(v > 0.0 && v.is_finite())
+            {
+                return Err(self.invalid(
+                    Some(field),
+                    format!("exploration.{field} must be a positive number of metres, found {v}"),
+                ));
+            }
+        }
+        let non_negative = [
+            ("cost_weight_per_m", e.cost_weight_per_m),
+            ("hysteresis", e.hysteresis),
+            ("repulsion_m", e.repulsion_m),
+        ];
+        for (field, v) in non_negative {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(self.invalid(
+                    Some(field),
+                    format!("exploration.{field} must be zero or more, found {v}"),
+                ));
+            }
+        }
+        if e.rrt_iterations == 0 {
+            return Err(self.invalid(
+                Some("rrt_iterations"),
+                "exploration.rrt_iterations must be at least 1".to_string(),
+            ));
+        }
         if let WorldSpec::MovingAiMap { cell_m, .. } = &s.world
             && !(*cell_m > 0.0)
         {

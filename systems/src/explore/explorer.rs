@@ -5,15 +5,24 @@
 use super::distance_field::{DistanceField, DistanceFieldConfig};
 use super::follow::{FollowConfig, PathFollower};
 use super::frontier::FrontierConfig;
-use super::goals::{CoordinationConfig, GoalConfig, GoalFeedback, GoalSelector};
+use super::goals::{CoordinationConfig, GainModel, GoalConfig, GoalFeedback, GoalSelector};
 use super::guard::Obstacles;
 use crate::planning::{CostConfig, CostPlanner};
 use bevy_ecs::prelude::*;
 use rove_engine::math::{Real, Vec2};
+use rove_engine::scene::{ExplorationSpec, GainKind, Strategy};
 
 /// Settings of exploration, one resource for the run.
 #[derive(Resource, Clone, Debug)]
 pub struct ExplorationSettings {
+    /// How goals are chosen. Default `hungarian`.
+    pub strategy: Strategy,
+    /// The `mmpf` strategy's potential field.
+    pub mmpf: MmpfConfig,
+    /// The `rrt` strategy's tree.
+    pub rrt: RrtConfig,
+    /// Seed of the `rrt` strategy's random tree (the scene's seed).
+    pub seed: u64,
     /// Single-robot goal choice.
     pub goal: GoalConfig,
     /// Multi-robot assignment.
@@ -57,6 +66,10 @@ impl Default for ExplorationSettings {
         let mut cost = CostConfig::default();
         cost.inflation.inscribed_radius_m = clearance_m;
         Self {
+            strategy: Strategy::Hungarian,
+            mmpf: MmpfConfig::default(),
+            rrt: RrtConfig::default(),
+            seed: 1,
             clearance_m,
             goal: GoalConfig::default(),
             coordination: CoordinationConfig::default(),
@@ -81,7 +94,84 @@ impl Default for ExplorationSettings {
     }
 }
 
+/// The `mmpf` strategy's potential field: a robot's potential at a frontier is its path
+/// length there minus the frontier's gain (times `1 / cost_weight`), plus `repulsion_m` for
+/// each teammate closer to the frontier than `radius_m` (scaled by how much closer).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MmpfConfig {
+    /// A teammate closer than this to a frontier repels, metres. Default 7 (twice a 3.5 m
+    /// gain radius).
+    pub radius_m: Real,
+    /// The repulsion of a teammate standing at the frontier, metres of path. Default 5.
+    pub repulsion_m: Real,
+}
+
+impl Default for MmpfConfig {
+    fn default() -> Self {
+        Self {
+            radius_m: 7.0,
+            repulsion_m: 5.0,
+        }
+    }
+}
+
+/// The `rrt` strategy's tree.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RrtConfig {
+    /// Growth steps per goal round. Default 400.
+    pub iterations: u32,
+    /// Step length, metres. Default 0.5.
+    pub step_m: Real,
+}
+
+impl Default for RrtConfig {
+    fn default() -> Self {
+        Self {
+            iterations: 400,
+            step_m: 0.5,
+        }
+    }
+}
+
 impl ExplorationSettings {
+    /// The settings of a scene's `exploration` section, for robots whose LiDAR reaches
+    /// `lidar_range_m` (the gain radius unless the section gives one), with `seed` for the
+    /// strategies that draw random numbers.
+    pub fn from_spec(spec: &ExplorationSpec, lidar_range_m: Real, seed: u64) -> Self {
+        let mut s = Self {
+            strategy: spec.strategy,
+            seed,
+            ..Self::default()
+        };
+        let radius = spec.gain_radius_m.unwrap_or(lidar_range_m);
+        s.goal.gain = match spec.gain {
+            GainKind::Visible => GainModel::Visible {
+                range_m: radius,
+                rays: 90,
+            },
+            GainKind::Disc => GainModel::UnknownArea {
+                radius_m: radius,
+                cap_m2: 0.7 * core::f32::consts::PI * radius * radius,
+                stride: ((radius / 3.0).ceil() as u32 * 2).max(2),
+            },
+            GainKind::FrontierLength => GainModel::FrontierLength,
+        };
+        s.goal.cost_weight_per_m = spec.cost_weight_per_m;
+        s.goal.switch_margin = spec.hysteresis;
+        s.coordination.cost_weight_per_m = spec.cost_weight_per_m;
+        s.coordination.keep_bonus = spec.hysteresis;
+        s.coordination.sensor_range_m = radius;
+        s.mmpf = MmpfConfig {
+            radius_m: spec.repulsion_radius_m.unwrap_or(2.0 * radius),
+            repulsion_m: spec.repulsion_m,
+        };
+        s.rrt = RrtConfig {
+            iterations: spec.rrt_iterations,
+            step_m: spec.rrt_step_m,
+        };
+        s
+    }
+
     /// The A* cost map's settings, inflated by `clearance_m`.
     pub fn cost_config(&self) -> CostConfig {
         let mut cost = self.cost;

@@ -39,6 +39,7 @@ pub mod frontier;
 pub mod goals;
 pub mod guard;
 pub mod merge;
+pub mod rrt;
 pub mod system;
 pub mod team_goals;
 

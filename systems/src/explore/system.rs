@@ -247,6 +247,7 @@ pub fn assign_goals(
         .iter_mut()
         .map(|row| TeamMember {
             position_m: row.estimate.0.translation(),
+            heading_rad: row.estimate.0.theta,
             explorer: &mut row.explorer,
         })
         .collect();

@@ -10,19 +10,24 @@ use super::distance_field::DistanceField;
 use super::explorer::{ExplorationSettings, Explorer};
 use super::frontier::FrontierMap;
 use super::goals::{
-    AssignmentProblem, GoalDecision, GoalFeedback, assign_hungarian, assignment_costs,
-    information_gain,
+    AssignmentProblem, GoalDecision, GoalFeedback, assign_anticlockwise, assign_greedy_burgard,
+    assign_hungarian, assign_nearest, assign_potential_field, assignment_costs, information_gain,
+    information_gain_at,
 };
+use super::rrt::RrtFrontiers;
 use crate::planning::{CostConfig, CostGrid};
 use rayon::prelude::*;
 use rove_engine::grid::OccupancyGrid;
 use rove_engine::math::{Real, Vec2};
+use rove_engine::scene::Strategy;
 use std::sync::OnceLock;
 
 /// One exploring robot in a round: where it believes it is, and its explorer.
 pub struct TeamMember<'a> {
     /// The robot's estimated position, world metres.
     pub position_m: Vec2,
+    /// The robot's estimated heading, radians.
+    pub heading_rad: Real,
     /// Its exploration state, updated by the round.
     pub explorer: &'a mut Explorer,
 }
@@ -50,9 +55,11 @@ impl TeamMap<'_> {
 
 /// When rounds run: every `replan_period_secs`, or at once when a robot asks (reached or failed
 /// its goal, or was interrupted).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default)]
 pub struct GoalRounds {
     last_round_secs: Option<f64>,
+    /// The `rrt` strategy's tree (made on its first round).
+    rrt: Option<RrtFrontiers>,
 }
 
 impl GoalRounds {
@@ -76,10 +83,24 @@ impl GoalRounds {
         self.last_round_secs = Some(now);
         plan_commanded_goals(now, map, members);
         members.retain(|m| m.explorer.commanded_goal.is_none());
-        match members.len() {
-            0 => {}
-            1 => choose_alone(now, map, &mut members[0]),
-            _ => assign_team(now, settings, map, members),
+        if settings.strategy == Strategy::Rrt {
+            let rrt = self
+                .rrt
+                .get_or_insert_with(|| RrtFrontiers::new(settings.seed));
+            let roots: Vec<Vec2> = members.iter().map(|m| m.position_m).collect();
+            rrt.grow(
+                map.grid,
+                &roots,
+                settings.rrt.iterations,
+                settings.rrt.step_m,
+            );
+        }
+        match (members.len(), settings.strategy) {
+            (0, _) => {}
+            // One robot: the utility choice with hysteresis (Burgard's and the optimal
+            // assignment of one robot are that choice).
+            (1, Strategy::Hungarian | Strategy::Greedy) => choose_alone(now, map, &mut members[0]),
+            _ => assign_team(now, settings, map, self.rrt.as_ref(), members),
         }
     }
 }
@@ -170,6 +191,7 @@ fn assign_team(
     now: f64,
     settings: &ExplorationSettings,
     map: &TeamMap<'_>,
+    rrt: Option<&RrtFrontiers>,
     members: &mut [TeamMember<'_>],
 ) {
     let grid = map.grid;
@@ -181,21 +203,54 @@ fn assign_team(
             m.explorer.field.compute_like(prepared, grid, m.position_m);
         });
     }
+    // Failed goals count against their place (blacklisted after a few), and so does a goal
+    // reached that is still a frontier: driving there did not reveal it.
+    let match_m = settings.goal.goal_match_m;
+    let still_target = |t: Vec2| match (settings.strategy, rrt) {
+        (Strategy::Rrt, Some(rrt)) => rrt.points().iter().any(|p| (*p - t).length() < match_m),
+        _ => map
+            .frontiers
+            .frontiers()
+            .iter()
+            .any(|f| (f.goal_m - t).length() < match_m),
+    };
+    for m in members.iter_mut() {
+        let explorer = &mut *m.explorer;
+        let Some(t) = explorer.target else { continue };
+        let failed = match explorer.feedback {
+            GoalFeedback::FollowFailed | GoalFeedback::PathBlocked => true,
+            GoalFeedback::Reached => still_target(t),
+            _ => false,
+        };
+        if failed {
+            explorer.selector.report_failure(t, now);
+        }
+    }
     let blacklist_radius = settings.goal.blacklist_radius_m;
-    let targets: Vec<(Vec2, Real)> = map
-        .frontiers
-        .frontiers()
-        .iter()
-        .filter(|f| {
-            !members.iter().any(|m| {
-                m.explorer
-                    .selector
-                    .blacklist()
-                    .contains(f.goal_m, blacklist_radius)
-            })
+    let blacklisted = |p: Vec2| {
+        members.iter().any(|m| {
+            m.explorer
+                .selector
+                .blacklist()
+                .contains(p, blacklist_radius)
         })
-        .map(|f| (f.goal_m, information_gain(&settings.goal.gain, grid, f)))
-        .collect();
+    };
+    // The targets: the grid's frontiers, or the tree's frontier points.
+    let targets: Vec<(Vec2, Real)> = match (settings.strategy, rrt) {
+        (Strategy::Rrt, Some(rrt)) => rrt
+            .targets(1.0)
+            .into_iter()
+            .filter(|p| !blacklisted(*p))
+            .map(|p| (p, information_gain_at(&settings.goal.gain, grid, p)))
+            .collect(),
+        _ => map
+            .frontiers
+            .frontiers()
+            .iter()
+            .filter(|f| !blacklisted(f.goal_m))
+            .map(|f| (f.goal_m, information_gain(&settings.goal.gain, grid, f)))
+            .collect(),
+    };
     let targets_m: Vec<Vec2> = targets.iter().map(|t| t.0).collect();
     let gains: Vec<Real> = targets.iter().map(|t| t.1).collect();
     let fields: Vec<DistanceField> = members
@@ -211,7 +266,6 @@ fn assign_team(
     for (member, field) in members.iter_mut().zip(fields) {
         member.explorer.field = field;
     }
-    let match_m = settings.goal.goal_match_m;
     let current: Vec<Option<usize>> = members
         .iter()
         .map(|m| {
@@ -232,17 +286,32 @@ fn assign_team(
         robots: members.len(),
         current: &current,
     };
-    let assignment = assign_hungarian(&settings.coordination, &problem);
+    let c = &settings.coordination;
+    let assignment = match settings.strategy {
+        Strategy::Hungarian | Strategy::Rrt => assign_hungarian(c, &problem),
+        Strategy::Greedy => assign_greedy_burgard(c, &problem),
+        Strategy::Nearest => assign_nearest(c, &problem),
+        Strategy::Anticlockwise => {
+            let poses: Vec<(Vec2, Real)> = members
+                .iter()
+                .map(|m| (m.position_m, m.heading_rad))
+                .collect();
+            assign_anticlockwise(&problem, &poses)
+        }
+        Strategy::Mmpf => {
+            let positions: Vec<Vec2> = members.iter().map(|m| m.position_m).collect();
+            assign_potential_field(
+                c,
+                &problem,
+                &positions,
+                settings.mmpf.radius_m,
+                settings.mmpf.repulsion_m,
+            )
+        }
+    };
     for (k, member) in members.iter_mut().enumerate() {
         let explorer = &mut *member.explorer;
         let position = member.position_m;
-        let failed = matches!(
-            explorer.feedback,
-            GoalFeedback::FollowFailed | GoalFeedback::PathBlocked
-        );
-        if failed && let Some(t) = explorer.target {
-            explorer.selector.report_failure(t, now);
-        }
         explorer.feedback = GoalFeedback::None;
         let needs_plan = std::mem::replace(&mut explorer.needs_plan, false);
         match assignment.get(k).copied().flatten() {
@@ -350,6 +419,7 @@ mod tests {
                 .iter_mut()
                 .map(|(position_m, explorer)| TeamMember {
                     position_m: *position_m,
+                    heading_rad: 0.0,
                     explorer,
                 })
                 .collect();

@@ -223,6 +223,7 @@ fn tiled_office(robots: usize, lidar: LidarSpec) -> Result<LoadedScene> {
         robots: specs,
         behaviour: Behaviour::Idle,
         stop_at_coverage: None,
+        exploration: Default::default(),
         doors: Vec::new(),
         obstacles: Vec::new(),
         events: Vec::new(),

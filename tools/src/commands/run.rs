@@ -9,6 +9,7 @@ use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use rove_engine::formats::nav2::write_atomically;
 use rove_engine::scene::LoadedScene;
+use rove_engine::scene::Strategy;
 use rove_systems::metrics::robot_metrics;
 use rove_systems::record::{FrameSink, RecordError, RecordPlugin, Recorders, ThreadedSink};
 use rove_systems::setup::{RunOptions, SimRun, build_simulation};
@@ -48,6 +49,15 @@ pub struct Args {
     /// Open the recording in the Rerun viewer when the run ends (needs `rerun` on PATH).
     #[arg(long)]
     pub spawn: bool,
+    /// Exploration strategy (default: the scene's): nearest, greedy, hungarian,
+    /// anticlockwise, mmpf or rrt.
+    #[arg(long, value_parser = parse_strategy)]
+    pub strategy: Option<Strategy>,
+}
+
+/// Parses a strategy name for clap.
+pub fn parse_strategy(text: &str) -> Result<Strategy, String> {
+    Strategy::from_name(text)
 }
 
 /// Runs `rove run`.
@@ -59,6 +69,7 @@ pub fn run(args: Args) -> Result<()> {
         duration_secs: args.duration,
         trajectory_every_ticks: 0,
         core_only: false,
+        strategy: args.strategy,
     };
     let out = args.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!(
@@ -334,8 +345,14 @@ pub fn finish_run(
         .unwrap_or_else(|| "time limit".to_string());
     let exploration = exploration_metrics(run, out)?;
     let slam_error = slam_error_metrics(run);
+    let strategy = run
+        .sim
+        .world
+        .get_resource::<rove_systems::explore::system::ExplorationSettings>()
+        .map(|s| s.strategy.name());
     let metrics = json!({
         "scene": scene_name,
+        "strategy": strategy,
         "seed": run.seed,
         "robots": robots.len(),
         "ticks": ticks,

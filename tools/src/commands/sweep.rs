@@ -1,22 +1,26 @@
-//! `rove sweep SCENE --seeds 1..20 --robots 1,2,4 --out DIR`: the cross product of seeds and
-//! robot counts as independent runs, several at a time, one folder per run
-//! (`DIR/r{robots}-s{seed}/`, the files of `rove run`), then `DIR/summary.csv` and
-//! `DIR/summary.json` over every completed run in `DIR`.
+//! `rove sweep SCENE... --seeds 1..20 --robots 1,2,4 --strategies a,b --out DIR`: the cross
+//! product of scenes, strategies, robot counts and seeds as independent runs, several at a
+//! time, one folder per run (the files of `rove run`), then over every completed run in `DIR`:
+//! `summary.csv` / `summary.json` (one row per run), `aggregate.csv` / `aggregate.json` (per
+//! scene, strategy and robot count: mean, std, min and max across seeds) and a coverage plot
+//! per scene (`coverage_{scene}.png` and `.svg`); `rove report DIR` redraws those.
 //!
-//! Each run is simulated on a rayon pool of its own with one thread, so a run's results do not
-//! depend on `--jobs` (and runs are deterministic whatever the thread count anyway). A run is
-//! complete when its `metrics.json` exists and parses; `rove run` writes that file last and
-//! atomically, so a killed run is redone by the next sweep and a complete one is skipped. A
-//! complete folder of another scene, seed, robot count or duration limit is an error, not a
-//! skip. `--shard i/n` (0-based: `0/n` .. `{n-1}/n`) runs only the runs whose index in the sweep's
-//! order (robots, then seed) is `i` modulo `n`.
+//! A run's folder is `r{robots}-s{seed}`, prefixed by `{strategy}-` when `--strategies` is
+//! given and by `{scene}-` when several scenes are. Each run is simulated on a rayon pool of its
+//! own with one thread, so a run's results do not depend on `--jobs` (and runs are
+//! deterministic whatever the thread count anyway). A run is complete when its `metrics.json`
+//! exists and parses; `rove run` writes that file last and atomically, so a killed run is redone
+//! by the next sweep and a complete one is skipped. A complete folder of another scene,
+//! strategy, seed, robot count or duration limit is an error, not a skip. `--shard i/n` (0-based:
+//! `0/n` .. `{n-1}/n`) runs only the runs whose index in the sweep's order (scene, strategy,
+//! robots, then seed) is `i` modulo `n`.
 
 use crate::commands::run::{RunConfig, execute_run};
 use crate::scene_arg::load_scene;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use rove_engine::formats::nav2::write_atomically;
-use rove_engine::scene::LoadedScene;
+use rove_engine::scene::{LoadedScene, Strategy};
 use rove_systems::setup::RunOptions;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -26,14 +30,18 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 /// Arguments of `rove sweep`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct Args {
-    /// Scene file or shipped scene name; default: the embedded office scene.
-    pub scene: Option<PathBuf>,
+    /// Scene files or shipped scene names; default: the embedded office scene.
+    pub scenes: Vec<PathBuf>,
     /// Seeds: `A..B` (inclusive at both ends), a comma list, or both: `1..20`, `1,5,9`, `1..3,10`.
     #[arg(long)]
     pub seeds: String,
-    /// Robot counts, the same syntax as --seeds: `1,2,4` (default: the scene's robots).
+    /// Robot counts, the same syntax as --seeds: `1,2,4` (default: each scene's robots).
     #[arg(long)]
     pub robots: Option<String>,
+    /// Exploration strategies, a comma list (`nearest,hungarian`) or `all` (default: each
+    /// scene's own).
+    #[arg(long)]
+    pub strategies: Option<String>,
     /// Simulated duration limit of every run, seconds (default: the scene's).
     #[arg(long)]
     pub duration: Option<f64>,
@@ -43,7 +51,7 @@ pub struct Args {
     /// Run only shard `i` of `n` (`i` from 0 to n-1): the runs whose index is i modulo n.
     #[arg(long)]
     pub shard: Option<String>,
-    /// Output folder: one sub-folder per run plus summary.csv and summary.json.
+    /// Output folder: one sub-folder per run plus the summary, aggregate and plots.
     #[arg(long)]
     pub out: PathBuf,
     /// Record every run (run.mcap, run.rrd); off by default in sweeps.
@@ -57,16 +65,63 @@ pub struct Args {
 /// One run of a sweep.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 pub struct RunKey {
+    /// Index of the scene in the sweep's scene list.
+    pub scene: usize,
+    /// The strategy, when the sweep sets one (`None`: the scene's own).
+    pub strategy: Option<StrategyKey>,
     /// Robot count.
     pub robots: usize,
     /// Seed.
     pub seed: u64,
 }
 
+/// A strategy as a sweep axis, ordered as given on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub struct StrategyKey {
+    /// Position in `--strategies`.
+    pub order: usize,
+    /// The strategy.
+    pub strategy: StrategyOrd,
+}
+
+/// [`Strategy`] with an order (by its position in [`Strategy::ALL`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StrategyOrd(pub Strategy);
+
+impl PartialOrd for StrategyOrd {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for StrategyOrd {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        let index = |s: Strategy| Strategy::ALL.iter().position(|x| *x == s);
+        index(self.0).cmp(&index(other.0))
+    }
+}
+
 impl RunKey {
-    /// The run's folder name inside the sweep folder: `r{robots}-s{seed}`.
-    pub fn folder(&self) -> String {
-        format!("r{}-s{}", self.robots, self.seed)
+    /// The run's folder name inside the sweep folder: `r{robots}-s{seed}`, after
+    /// `{strategy}-` when the sweep sets strategies and `{scene}-` when it has several scenes
+    /// (`scene_prefix`).
+    pub fn folder(&self, scene_prefix: Option<&str>) -> String {
+        let mut name = String::new();
+        if let Some(scene) = scene_prefix {
+            name.push_str(scene);
+            name.push('-');
+        }
+        if let Some(s) = self.strategy {
+            name.push_str(s.strategy.0.name());
+            name.push('-');
+        }
+        name.push_str(&format!("r{}-s{}", self.robots, self.seed));
+        name
+    }
+
+    /// The strategy, when the sweep sets one.
+    pub fn strategy(&self) -> Option<Strategy> {
+        self.strategy.map(|s| s.strategy.0)
     }
 }
 
@@ -77,6 +132,22 @@ pub struct Shard {
     pub index: usize,
     /// Number of shards, at least 1.
     pub count: usize,
+}
+
+/// Parses `--strategies`: a comma list of names, or `all`.
+pub fn parse_strategies(text: &str) -> Result<Vec<Strategy>> {
+    if text.trim() == "all" {
+        return Ok(Strategy::ALL.to_vec());
+    }
+    let mut out: Vec<Strategy> = Vec::new();
+    for item in text.split(',') {
+        let s =
+            Strategy::from_name(item).map_err(|e| anyhow::anyhow!("--strategies {text}: {e}"))?;
+        if !out.contains(&s) {
+            out.push(s);
+        }
+    }
+    Ok(out)
 }
 
 /// Parses `A..B` (inclusive), `A` and comma lists of them into a sorted list without repeats.
@@ -133,13 +204,31 @@ pub fn parse_shard(text: &str) -> Result<Shard> {
     Ok(Shard { index, count })
 }
 
-/// Every run of the sweep in its fixed order (robot count, then seed); a run's index is its
-/// position in this list.
-pub fn plan_runs(robot_counts: &[usize], seeds: &[u64]) -> Vec<RunKey> {
-    let mut runs: Vec<RunKey> = robot_counts
-        .iter()
-        .flat_map(|&robots| seeds.iter().map(move |&seed| RunKey { robots, seed }))
-        .collect();
+/// Every run of the sweep in its fixed order (scene, strategy, robot count, then seed; the
+/// robot counts of each scene); a run's index is its position in this list.
+pub fn plan_runs(
+    robot_counts: &[Vec<usize>],
+    strategies: &[Option<Strategy>],
+    seeds: &[u64],
+) -> Vec<RunKey> {
+    let mut runs = Vec::new();
+    for (scene, counts) in robot_counts.iter().enumerate() {
+        for (order, strategy) in strategies.iter().enumerate() {
+            for &robots in counts {
+                for &seed in seeds {
+                    runs.push(RunKey {
+                        scene,
+                        strategy: strategy.map(|s| StrategyKey {
+                            order,
+                            strategy: StrategyOrd(s),
+                        }),
+                        robots,
+                        seed,
+                    });
+                }
+            }
+        }
+    }
     runs.sort();
     runs.dedup();
     runs
@@ -166,16 +255,41 @@ pub fn completed_metrics(run_dir: &Path) -> Option<serde_json::Value> {
 /// Runs `rove sweep`.
 pub fn run(args: Args) -> Result<()> {
     let seeds = parse_list("--seeds", &args.seeds)?;
-    let loaded = load_scene(args.scene.as_deref())?;
-    let robot_counts: Vec<usize> = match &args.robots {
+    let scenes: Vec<LoadedScene> = if args.scenes.is_empty() {
+        vec![load_scene(None)?]
+    } else {
+        args.scenes
+            .iter()
+            .map(|p| load_scene(Some(p)))
+            .collect::<Result<_>>()?
+    };
+    for (i, a) in scenes.iter().enumerate() {
+        if let Some(b) = scenes[..i].iter().find(|b| b.scene.name == a.scene.name) {
+            anyhow::bail!(
+                "{} and {}: two scenes named `{}` in one sweep; their run folders would clash",
+                b.path.display(),
+                a.path.display(),
+                a.scene.name
+            );
+        }
+    }
+    let robot_counts: Vec<Vec<usize>> = match &args.robots {
         Some(text) => {
             let counts = parse_list("--robots", text)?;
             if counts.contains(&0) {
                 anyhow::bail!("--robots {text}: robot counts must be at least 1");
             }
-            counts.into_iter().map(|n| n as usize).collect()
+            let counts: Vec<usize> = counts.into_iter().map(|n| n as usize).collect();
+            vec![counts; scenes.len()]
         }
-        None => vec![loaded.scene.robots.len().max(1)],
+        None => scenes
+            .iter()
+            .map(|l| vec![l.scene.robots.len().max(1)])
+            .collect(),
+    };
+    let strategies: Vec<Option<Strategy>> = match &args.strategies {
+        Some(text) => parse_strategies(text)?.into_iter().map(Some).collect(),
+        None => vec![None],
     };
     let shard = args.shard.as_deref().map(parse_shard).transpose()?;
     if let Some(d) = args.duration
@@ -188,18 +302,20 @@ pub fn run(args: Args) -> Result<()> {
         Some(n) => n,
         None => std::thread::available_parallelism().map_or(1, |n| n.get()),
     };
-    let all = plan_runs(&robot_counts, &seeds);
+    let all = plan_runs(&robot_counts, &strategies, &seeds);
     let mine = shard_runs(&all, shard);
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("{}: cannot create the sweep folder", args.out.display()))?;
+    let prefix = |key: &RunKey| (scenes.len() > 1).then(|| scenes[key.scene].scene.name.clone());
+    let folder = |key: &RunKey| key.folder(prefix(key).as_deref());
 
     let mut pending = Vec::new();
     let mut skipped = 0usize;
     for key in &mine {
-        let dir = args.out.join(key.folder());
+        let dir = args.out.join(folder(key));
         match completed_metrics(&dir) {
             Some(m) => {
-                check_same_run(&dir, &m, &loaded, key, args.duration)?;
+                check_same_run(&dir, &m, &scenes[key.scene], key, args.duration)?;
                 skipped += 1;
             }
             None => pending.push(*key),
@@ -221,15 +337,14 @@ pub fn run(args: Args) -> Result<()> {
         record: args.record,
         realtime: false,
     };
-    let failures = run_all(
-        &loaded,
-        &pending,
-        &args.out,
-        args.duration,
-        &config,
-        jobs,
-        &bar,
-    );
+    let jobs_run = Jobs {
+        scenes: &scenes,
+        out: &args.out,
+        duration_secs: args.duration,
+        config: &config,
+        folder: &folder,
+    };
+    let failures = run_all(&jobs_run, &pending, jobs, &bar);
     bar.finish_and_clear();
 
     let rows = write_summary(&args.out)?;
@@ -237,21 +352,21 @@ pub fn run(args: Args) -> Result<()> {
         let shard_text = shard
             .map(|s| format!(" (shard {}/{} of {} runs)", s.index, s.count, all.len()))
             .unwrap_or_default();
+        let names: Vec<&str> = scenes.iter().map(|l| l.scene.name.as_str()).collect();
         println!(
-            "sweep {}: {} runs{shard_text}: ran {}, skipped {skipped} already complete, failed {} ({} at a time)\n  summary of {rows} completed runs in {} and {}",
-            loaded.scene.name,
+            "sweep {}: {} runs{shard_text}: ran {}, skipped {skipped} already complete, failed {} ({} at a time)\n  {rows} completed runs in {}: summary.csv, aggregate.csv and coverage plots",
+            names.join(", "),
             mine.len(),
             pending.len() - failures.len(),
             failures.len(),
             jobs.min(pending.len()).max(1),
-            args.out.join("summary.csv").display(),
-            args.out.join("summary.json").display(),
+            args.out.display(),
         );
     }
     if !failures.is_empty() {
         let list: Vec<String> = failures
             .iter()
-            .map(|(k, e)| format!("{}: {e}", k.folder()))
+            .map(|(k, e)| format!("{}: {e}", folder(k)))
             .collect();
         anyhow::bail!(
             "{} of {} runs failed: {}",
@@ -263,8 +378,8 @@ pub fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
-/// A complete folder must hold the run its name says, of this scene and duration limit (not
-/// an older sweep's).
+/// A complete folder must hold the run its name says, of this scene, strategy and duration
+/// limit (not an older sweep's).
 fn check_same_run(
     dir: &Path,
     metrics: &serde_json::Value,
@@ -289,28 +404,42 @@ fn check_same_run(
     let found_scene = metrics.get("scene").and_then(|v| v.as_str()).unwrap_or("");
     let found_seed = metrics.get("seed").and_then(|v| v.as_u64());
     let found_robots = metrics.get("robots").and_then(|v| v.as_u64());
+    let found_strategy = metrics.get("strategy").and_then(|v| v.as_str());
+    let strategy_differs = key
+        .strategy()
+        .is_some_and(|s| found_strategy != Some(s.name()));
     if found_scene != scene
         || found_seed != Some(key.seed)
         || found_robots != Some(key.robots as u64)
+        || strategy_differs
     {
         anyhow::bail!(
-            "{}: holds a run of scene `{found_scene}` (seed {found_seed:?}, robots {found_robots:?}), not `{scene}` seed {} with {} robots; sweep into another --out",
+            "{}: holds a run of scene `{found_scene}` (strategy {found_strategy:?}, seed {found_seed:?}, robots {found_robots:?}), not `{scene}` seed {} with {} robots{}; sweep into another --out",
             dir.display(),
             key.seed,
-            key.robots
+            key.robots,
+            key.strategy()
+                .map(|s| format!(" and strategy {}", s.name()))
+                .unwrap_or_default()
         );
     }
     Ok(())
 }
 
+/// What every run of a sweep shares.
+struct Jobs<'a> {
+    scenes: &'a [LoadedScene],
+    out: &'a Path,
+    duration_secs: Option<f64>,
+    config: &'a RunConfig,
+    folder: &'a (dyn Fn(&RunKey) -> String + Sync),
+}
+
 /// Runs `pending` with `jobs` workers, each on a one-thread rayon pool; returns the failures in
 /// run order.
 fn run_all(
-    loaded: &LoadedScene,
+    shared: &Jobs<'_>,
     pending: &[RunKey],
-    out: &Path,
-    duration_secs: Option<f64>,
-    config: &RunConfig,
     jobs: usize,
     bar: &ProgressBar,
 ) -> Vec<(RunKey, String)> {
@@ -338,20 +467,27 @@ fn run_all(
                     let options = RunOptions {
                         robots: Some(key.robots),
                         seed: Some(key.seed),
-                        duration_secs,
+                        duration_secs: shared.duration_secs,
                         trajectory_every_ticks: 0,
                         core_only: false,
+                        strategy: key.strategy(),
                     };
-                    let dir = out.join(key.folder());
+                    let name = (shared.folder)(key);
+                    let dir = shared.out.join(&name);
+                    let loaded = &shared.scenes[key.scene];
                     let result = pool.install(|| {
-                        execute_run(loaded, &options, &dir, config, &ProgressBar::hidden())
+                        execute_run(
+                            loaded,
+                            &options,
+                            &dir,
+                            shared.config,
+                            &ProgressBar::hidden(),
+                        )
                     });
                     match result {
-                        Ok(report) => bar.set_message(format!(
-                            "{} done in {:.1} s",
-                            key.folder(),
-                            report.wall_secs
-                        )),
+                        Ok(report) => {
+                            bar.set_message(format!("{name} done in {:.1} s", report.wall_secs))
+                        }
                         // Reported once, with every other failure, when the sweep ends.
                         Err(e) => failures
                             .lock()
@@ -525,7 +661,7 @@ mod tests {
         for bad in ["3/2", "2/2", "0/0", "1", "a/2", "1/b"] {
             assert!(parse_shard(bad).is_err(), "{bad}");
         }
-        let runs = plan_runs(&[1, 2, 4], &[1, 2, 3, 4, 5]);
+        let runs = plan_runs(&[vec![1, 2, 4]], &[None], &[1, 2, 3, 4, 5]);
         assert_eq!(runs.len(), 15);
         let mut union: Vec<RunKey> = (0..4)
             .flat_map(|i| shard_runs(&runs, Some(Shard { index: i, count: 4 })))

@@ -4,11 +4,22 @@
 
 use crate::explore::frontier::Frontier;
 use rove_engine::grid::{Occupancy, OccupancyGrid};
-use rove_engine::math::Real;
+use rove_engine::math::{Real, Vec2};
 
 /// How the information gain of a frontier is estimated.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum GainModel {
+    /// The unknown area a sensor of `range_m` would see from the goal, m^2: `rays` rays cast
+    /// over the map in steps of one cell, stopped by occupied cells (unknown cells and the
+    /// space beyond the grid are taken as see-through and unknown); each unknown sample
+    /// counts the area of its piece of the ray's sector (`r * dtheta * dr`), so cells near
+    /// the goal, crossed by many rays, are not counted many times.
+    Visible {
+        /// The sensor's range, metres.
+        range_m: Real,
+        /// Rays over the full circle.
+        rays: u32,
+    },
     /// The frontier's length, metres (cells times the cell side).
     FrontierLength,
     /// The unknown area within `radius_m` of the goal, m^2, capped at `cap_m2`; every
@@ -25,16 +36,27 @@ pub enum GainModel {
 
 /// The information gain of a frontier under `model`.
 pub fn information_gain(model: &GainModel, grid: &OccupancyGrid, frontier: &Frontier) -> Real {
+    match *model {
+        GainModel::FrontierLength => frontier.length_m(&grid.geometry),
+        _ => information_gain_at(model, grid, frontier.goal_m),
+    }
+}
+
+/// The information gain of a goal point under `model` (a point has no frontier length: 1 m
+/// under [`GainModel::FrontierLength`]).
+pub fn information_gain_at(model: &GainModel, grid: &OccupancyGrid, goal_m: Vec2) -> Real {
     let g = &grid.geometry;
     match *model {
-        GainModel::FrontierLength => frontier.length_m(g),
+        GainModel::FrontierLength => 1.0,
+        GainModel::Visible { range_m, rays } => visible_unknown_area(grid, goal_m, range_m, rays),
         GainModel::UnknownArea {
             radius_m,
             cap_m2,
             stride,
         } => {
             let stride = stride.max(1) as i64;
-            let (cx, cy) = (frontier.goal_cell.0 as i64, frontier.goal_cell.1 as i64);
+            let c = g.world_to_grid(goal_m);
+            let (cx, cy) = (c.x.floor() as i64, c.y.floor() as i64);
             let r = (radius_m / g.cell_m).floor() as i64;
             let r2 = r * r;
             let mut unknown = 0u64;
@@ -64,10 +86,71 @@ pub fn information_gain(model: &GainModel, grid: &OccupancyGrid, frontier: &Fron
     }
 }
 
+/// The unknown area seen from `from_m` by `rays` rays of `range_m` over `grid`, m^2 (see
+/// [`GainModel::Visible`]).
+pub fn visible_unknown_area(grid: &OccupancyGrid, from_m: Vec2, range_m: Real, rays: u32) -> Real {
+    let g = &grid.geometry;
+    let rays = rays.max(8);
+    let d_theta = core::f32::consts::TAU / rays as Real;
+    let dr = g.cell_m;
+    let steps = (range_m / dr).ceil() as u32;
+    let mut area = 0.0;
+    for k in 0..rays {
+        let (s, c) = (k as Real * d_theta).sin_cos();
+        let dir = Vec2::new(c, s);
+        for i in 1..=steps {
+            let r = (i as Real - 0.5) * dr;
+            let p = g.world_to_grid(from_m + dir * r);
+            let (x, y) = (p.x.floor() as i64, p.y.floor() as i64);
+            let cell = if g.contains(x, y) {
+                grid.cells[g.index(x as u32, y as u32)]
+            } else {
+                Occupancy::Unknown
+            };
+            match cell {
+                Occupancy::Occupied => break,
+                Occupancy::Unknown => area += r * d_theta * dr,
+                Occupancy::Free => {}
+            }
+        }
+    }
+    area
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::explore::goals::test_support::{corridor, frontiers_of};
+
+    #[test]
+    fn visible_gain_is_the_unknown_area_in_sight() {
+        use rove_engine::grid::GridGeometry;
+        // All unknown: the full disc.
+        let g = GridGeometry::new(Vec2::ZERO, 0.05, 200, 200);
+        let mut map = OccupancyGrid::filled(g, Occupancy::Unknown);
+        let centre = Vec2::new(5.0, 5.0);
+        let disc = core::f32::consts::PI * 3.0 * 3.0;
+        let all = visible_unknown_area(&map, centre, 3.0, 180);
+        assert!((all - disc).abs() / disc < 0.03, "{all} vs {disc}");
+        // A wall 1 m to the east hides what lies behind it: about a third of the disc is
+        // behind a wall that long... here a wall across the whole grid, so the east part
+        // beyond x = 6 m is out of sight.
+        for y in 0..200 {
+            map.set(120, y, Occupancy::Occupied);
+        }
+        let walled = visible_unknown_area(&map, centre, 3.0, 180);
+        // The segment of a 3 m disc beyond a chord 1 m from the centre: r^2 acos(d/r) - d sqrt(r^2-d^2).
+        let (r, d): (Real, Real) = (3.0, 1.0);
+        let hidden = r * r * (d / r).acos() - d * (r * r - d * d).sqrt();
+        let expected = disc - hidden;
+        assert!(
+            (walled - expected).abs() / expected < 0.05,
+            "{walled} vs {expected}"
+        );
+        // Known free cells are no gain.
+        let free = OccupancyGrid::filled(g, Occupancy::Free);
+        assert_eq!(visible_unknown_area(&free, centre, 3.0, 180), 0.0);
+    }
 
     #[test]
     fn unknown_area_gain_is_capped_and_strided() {

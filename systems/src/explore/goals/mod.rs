@@ -22,14 +22,15 @@ mod gain;
 mod select;
 mod team;
 
-pub use gain::{GainModel, information_gain};
+pub use gain::{GainModel, information_gain, information_gain_at, visible_unknown_area};
 pub use select::{
     ActiveGoal, Blacklist, Candidate, GoalConfig, GoalDecision, GoalFeedback, GoalSelector,
     ReplanReason,
 };
 pub use team::{
-    AssignmentProblem, CoordinationConfig, assign_greedy_burgard, assign_hungarian,
-    assignment_costs, disc_overlap_fraction, hungarian_min_cost,
+    AssignmentProblem, CoordinationConfig, assign_anticlockwise, assign_greedy_burgard,
+    assign_hungarian, assign_nearest, assign_potential_field, assignment_costs,
+    disc_overlap_fraction, hungarian_min_cost,
 };
 
 #[cfg(test)]

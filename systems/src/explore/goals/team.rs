@@ -192,6 +192,111 @@ pub fn assign_hungarian(
     assignment
 }
 
+/// Each robot to the target of least path cost, with no regard for the others (Explore-Bench's
+/// cost-based baseline); its current target counts `keep_bonus / cost_weight_per_m` metres
+/// nearer (hysteresis).
+pub fn assign_nearest(
+    config: &CoordinationConfig,
+    problem: &AssignmentProblem,
+) -> Vec<Option<usize>> {
+    let keep_m = config.keep_bonus / config.cost_weight_per_m.max(1e-6);
+    (0..problem.robots)
+        .map(|r| {
+            best_target(problem, |t| {
+                let cost = problem.cost(r, t)?;
+                let keep = if problem.current.get(r).copied().flatten() == Some(t) {
+                    keep_m
+                } else {
+                    0.0
+                };
+                Some(cost - keep)
+            })
+        })
+        .collect()
+}
+
+/// The target of least `score` (`None` where it is not defined); ties to the lower index.
+fn best_target(
+    problem: &AssignmentProblem,
+    score: impl Fn(usize) -> Option<Real>,
+) -> Option<usize> {
+    let mut best: Option<(usize, Real)> = None;
+    for t in 0..problem.targets_m.len() {
+        if let Some(v) = score(t)
+            && best.is_none_or(|b| v < b.1)
+        {
+            best = Some((t, v));
+        }
+    }
+    best.map(|b| b.0)
+}
+
+/// The seed paper's rule, per robot and uncoordinated: the targets on the robot's left (bearing
+/// from its heading in `[0, pi)`, counter-clockwise) first, nearest by path first; the right
+/// side only when none is on the left. A robot keeps its current target while it is still one.
+/// `poses` holds each robot's position and heading.
+pub fn assign_anticlockwise(
+    problem: &AssignmentProblem,
+    poses: &[(Vec2, Real)],
+) -> Vec<Option<usize>> {
+    (0..problem.robots)
+        .map(|r| {
+            if let Some(t) = problem.current.get(r).copied().flatten()
+                && problem.cost(r, t).is_some()
+            {
+                return Some(t);
+            }
+            let (position, heading) = poses[r];
+            let left = |t: usize| {
+                let d = problem.targets_m[t] - position;
+                let bearing = rove_engine::math::wrap_angle(d.y.atan2(d.x) - heading);
+                (0.0..core::f32::consts::PI).contains(&bearing)
+            };
+            best_target(problem, |t| problem.cost(r, t).filter(|_| left(t)))
+                .or_else(|| best_target(problem, |t| problem.cost(r, t)))
+        })
+        .collect()
+}
+
+/// Explore-Bench's multi-robot potential field, per robot: the potential at a target is its path
+/// cost minus its gain over the cost weight (frontiers attract), plus `repulsion_m` times
+/// `1 - d / radius_m` for every teammate `d < radius_m` from it (teammates repel); each robot
+/// descends to the target of least potential (its current one `keep_bonus / cost_weight`
+/// metres lower). `positions` holds each robot's position.
+pub fn assign_potential_field(
+    config: &CoordinationConfig,
+    problem: &AssignmentProblem,
+    positions: &[Vec2],
+    radius_m: Real,
+    repulsion_m: Real,
+) -> Vec<Option<usize>> {
+    let w = config.cost_weight_per_m.max(1e-6);
+    let keep_m = config.keep_bonus / w;
+    (0..problem.robots)
+        .map(|r| {
+            best_target(problem, |t| {
+                let cost = problem.cost(r, t)?;
+                let target = problem.targets_m[t];
+                let repulsion: Real = positions
+                    .iter()
+                    .enumerate()
+                    .filter(|(j, _)| *j != r)
+                    .map(|(_, p)| {
+                        let d = (*p - target).length();
+                        repulsion_m * (1.0 - d / radius_m.max(1e-6)).max(0.0)
+                    })
+                    .sum();
+                let keep = if problem.current.get(r).copied().flatten() == Some(t) {
+                    keep_m
+                } else {
+                    0.0
+                };
+                Some(cost - problem.gains[t] / w + repulsion - keep)
+            })
+        })
+        .collect()
+}
+
 /// Kuhn-Munkres (Hungarian algorithm with potentials, O(n^2 m)) on a rectangular `rows x cols`
 /// row-major cost matrix: the assignment of least total cost with each row given at most one
 /// column and each column at most one row; every row gets a column when `rows <= cols`,
@@ -287,6 +392,52 @@ mod tests {
     use crate::explore::goals::gain::{GainModel, information_gain};
     use crate::explore::goals::test_support::{corridor, field, frontiers_of};
     use rove_engine::rng::RngStream;
+
+    #[test]
+    fn uncoordinated_strategies_pick_per_robot_and_the_field_spreads_the_team() {
+        // Two robots at x = 1 and 2, targets at x = 0 and x = 10 (costs are distances).
+        let targets = [Vec2::new(0.0, 0.0), Vec2::new(10.0, 0.0)];
+        let gains = [5.0, 5.0];
+        let positions = [Vec2::new(1.0, 0.0), Vec2::new(2.0, 0.0)];
+        let costs: Vec<Option<Real>> = positions
+            .iter()
+            .flat_map(|p| targets.iter().map(move |t| Some((*t - *p).length())))
+            .collect();
+        let problem = AssignmentProblem {
+            targets_m: &targets,
+            gains: &gains,
+            costs_m: &costs,
+            robots: 2,
+            current: &[],
+        };
+        let config = CoordinationConfig::default();
+        // Nearest: both to the same near target.
+        assert_eq!(assign_nearest(&config, &problem), vec![Some(0), Some(0)]);
+        // The potential field: the second robot is repelled from the target next to the first.
+        let field = assign_potential_field(&config, &problem, &positions, 7.0, 10.0);
+        assert_eq!(field, vec![Some(0), Some(1)]);
+        // Anticlockwise: a robot facing +y has x = 0 on its left, x = 10 on its right.
+        let poses = [
+            (positions[0], core::f32::consts::FRAC_PI_2),
+            (positions[1], -core::f32::consts::FRAC_PI_2),
+        ];
+        assert_eq!(
+            assign_anticlockwise(&problem, &poses),
+            vec![Some(0), Some(1)]
+        );
+        // Hysteresis: a current target is kept by nearest while within the bonus.
+        let current = [Some(1), None];
+        let keep = AssignmentProblem {
+            current: &current,
+            ..problem
+        };
+        let far_keep = CoordinationConfig {
+            keep_bonus: 10.0,
+            ..config
+        };
+        assert_eq!(assign_nearest(&far_keep, &keep)[0], Some(1));
+        assert_eq!(assign_nearest(&config, &keep)[0], Some(0));
+    }
 
     #[test]
     fn burgard_spreads_robots_out() {
