@@ -4,4 +4,5 @@
 pub mod commands;
 pub mod plot;
 pub mod record;
+pub mod report;
 pub mod scene_arg;

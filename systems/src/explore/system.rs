@@ -402,6 +402,16 @@ pub fn measure_coverage(
             .is_some_and(|t| now - t >= settings.exhausted_for_secs)
     };
     if !explorers.is_empty() && explorers.iter().all(settled) {
+        if std::env::var_os("ROVE_DEBUG_EXHAUSTED").is_some() {
+            for e in &explorers {
+                for c in e.selector.candidates() {
+                    eprintln!(
+                        "DEBUG t={now} goal=({:.2},{:.2}) gain={:.2} cost={:?} blacklisted={}",
+                        c.goal_m.x, c.goal_m.y, c.gain, c.cost_m, c.blacklisted
+                    );
+                }
+            }
+        }
         outcome.0 = Some("explored: no reachable frontier left".to_string());
         return;
     }

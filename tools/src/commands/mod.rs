@@ -4,6 +4,7 @@ pub mod bench;
 pub mod map;
 pub mod plan_bench;
 pub mod replay;
+pub mod report;
 pub mod run;
 pub mod scene;
 pub mod slam;
@@ -16,8 +17,11 @@ use clap::Subcommand;
 pub enum Command {
     /// Run a scene headless and write its metrics and trajectories.
     Run(run::Args),
-    /// Run a scene over seeds x robot counts, several runs at a time, with a summary table.
+    /// Run scenes over strategies x robot counts x seeds, several runs at a time, with a
+    /// summary, statistics across seeds and coverage plots.
     Sweep(sweep::Args),
+    /// Redraw a finished sweep's summary, statistics and plots; print its Markdown tables.
+    Report(report::Args),
     /// Export maps: a scene's ground truth or a run's SLAM map, as a Nav2 map_server map.
     #[command(subcommand)]
     Map(map::MapCommand),
@@ -41,6 +45,7 @@ pub fn dispatch(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Run(args) => run::run(args),
         Command::Sweep(args) => sweep::run(args),
+        Command::Report(args) => report::run(args),
         Command::Map(cmd) => map::run(cmd),
         Command::Replay(args) => replay::run(args),
         Command::Scene(cmd) => scene::run(cmd),

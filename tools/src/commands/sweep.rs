@@ -513,6 +513,8 @@ pub struct SummaryRow {
     pub run: String,
     /// Scene name.
     pub scene: String,
+    /// Exploration strategy.
+    pub strategy: String,
     /// Seed.
     pub seed: u64,
     /// Robot count.
@@ -525,6 +527,16 @@ pub struct SummaryRow {
     pub coverage: Option<f64>,
     /// Distance driven by all robots, metres.
     pub distance_total_m: Option<f64>,
+    /// Overlap: the robots' own coverage summed, minus the union.
+    pub overlap: Option<f64>,
+    /// Standard deviation of the robots' own coverage.
+    pub coverage_std: Option<f64>,
+    /// Times a wall stopped a robot.
+    pub wall_contacts: Option<f64>,
+    /// Times a robot stopped another.
+    pub robot_contacts: Option<f64>,
+    /// Seconds robots spent wedged (with a goal, not moving).
+    pub wedged_secs: Option<f64>,
     /// RMSE of the SLAM position estimate against ground truth, metres.
     pub slam_translation_rmse_m: Option<f64>,
     /// RMSE of the SLAM heading estimate against ground truth, degrees.
@@ -539,6 +551,12 @@ impl SummaryRow {
     /// The row of a run folder's `metrics.json`.
     pub fn from_metrics(run: &str, m: &serde_json::Value) -> Self {
         let f = |key: &str| m.get(key).and_then(|v| v.as_f64());
+        let s = |key: &str| {
+            m.get(key)
+                .and_then(|v| v.as_str())
+                .unwrap_or("")
+                .to_string()
+        };
         let slam = |key: &str| {
             m.get("slam_error")
                 .and_then(|e| e.get(key))
@@ -546,68 +564,61 @@ impl SummaryRow {
         };
         Self {
             run: run.to_string(),
-            scene: m
-                .get("scene")
-                .and_then(|v| v.as_str())
-                .unwrap_or("")
-                .to_string(),
+            scene: s("scene"),
+            strategy: s("strategy"),
             seed: m.get("seed").and_then(|v| v.as_u64()).unwrap_or(0),
             robots: m.get("robots").and_then(|v| v.as_u64()).unwrap_or(0),
             t90_secs: f("t90_secs"),
             t99_secs: f("t99_secs"),
             coverage: f("coverage"),
             distance_total_m: f("distance_total_m"),
+            overlap: f("overlap"),
+            coverage_std: f("coverage_std"),
+            wall_contacts: f("wall_contacts"),
+            robot_contacts: f("robot_contacts"),
+            wedged_secs: m
+                .get("wedged_secs")
+                .and_then(|v| v.as_object())
+                .map(|o| o.values().filter_map(|v| v.as_f64()).sum()),
             slam_translation_rmse_m: slam("position_rmse_m"),
             slam_rotation_rmse_deg: slam("heading_rmse_deg"),
             wall_secs: f("wall_secs"),
-            outcome: m
-                .get("outcome")
-                .and_then(|v| v.as_str())
-                .unwrap_or("")
-                .to_string(),
+            outcome: s("outcome"),
         }
     }
 }
 
-/// The rows of every complete run folder directly inside `sweep_dir`, sorted by scene, robot
-/// count, seed and folder name.
+/// The rows of every complete run folder directly inside `sweep_dir`, sorted by scene,
+/// strategy, robot count, seed and folder name.
 pub fn collect_summary(sweep_dir: &Path) -> Result<Vec<SummaryRow>> {
-    let entries = std::fs::read_dir(sweep_dir)
-        .with_context(|| format!("{}: cannot list the sweep folder", sweep_dir.display()))?;
-    let mut rows = Vec::new();
-    for entry in entries {
-        let entry = entry.with_context(|| format!("{}: cannot list", sweep_dir.display()))?;
-        let path = entry.path();
-        if !path.is_dir() {
-            continue;
-        }
-        if let Some(m) = completed_metrics(&path) {
-            let name = entry.file_name().to_string_lossy().to_string();
-            rows.push(SummaryRow::from_metrics(&name, &m));
-        }
-    }
-    rows.sort_by(|a, b| {
-        (&a.scene, a.robots, a.seed, &a.run).cmp(&(&b.scene, b.robots, b.seed, &b.run))
-    });
-    Ok(rows)
+    Ok(crate::report::read_runs(sweep_dir)?
+        .iter()
+        .map(|r| SummaryRow::from_metrics(&r.run, &r.metrics))
+        .collect())
 }
 
 /// The summary as CSV, one header line then one line per row; empty cells for "never" / absent.
 pub fn summary_csv(rows: &[SummaryRow]) -> String {
     let mut out = String::from(
-        "run,scene,seed,robots,t90_secs,t99_secs,coverage,distance_total_m,slam_translation_rmse_m,slam_rotation_rmse_deg,wall_secs,outcome\n",
+        "run,scene,strategy,seed,robots,t90_secs,t99_secs,coverage,distance_total_m,overlap,coverage_std,wall_contacts,robot_contacts,wedged_secs,slam_translation_rmse_m,slam_rotation_rmse_deg,wall_secs,outcome\n",
     );
     let num = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
     for r in rows {
         let cells = [
             csv_field(&r.run),
             csv_field(&r.scene),
+            csv_field(&r.strategy),
             r.seed.to_string(),
             r.robots.to_string(),
             num(r.t90_secs),
             num(r.t99_secs),
             num(r.coverage),
             num(r.distance_total_m),
+            num(r.overlap),
+            num(r.coverage_std),
+            num(r.wall_contacts),
+            num(r.robot_contacts),
+            num(r.wedged_secs),
             num(r.slam_translation_rmse_m),
             num(r.slam_rotation_rmse_deg),
             num(r.wall_secs),
@@ -627,16 +638,36 @@ fn csv_field(text: &str) -> String {
     }
 }
 
-/// Writes `summary.csv` and `summary.json` (atomically) over every complete run in `sweep_dir`;
-/// returns the number of rows.
+/// Writes `summary.csv` and `summary.json`, `aggregate.csv` and `aggregate.json` (atomically)
+/// over every complete run in `sweep_dir`, and the coverage plots (a plot that cannot be drawn,
+/// for want of a font, is a warning); returns the number of runs.
 pub fn write_summary(sweep_dir: &Path) -> Result<usize> {
-    let rows = collect_summary(sweep_dir)?;
-    let csv_path = sweep_dir.join("summary.csv");
-    write_atomically(&csv_path, summary_csv(&rows).as_bytes())
-        .with_context(|| format!("{}: cannot write", csv_path.display()))?;
-    let json_path = sweep_dir.join("summary.json");
-    write_atomically(&json_path, serde_json::to_string_pretty(&rows)?.as_bytes())
-        .with_context(|| format!("{}: cannot write", json_path.display()))?;
+    let runs = crate::report::read_runs(sweep_dir)?;
+    let rows: Vec<SummaryRow> = runs
+        .iter()
+        .map(|r| SummaryRow::from_metrics(&r.run, &r.metrics))
+        .collect();
+    let write = |name: &str, bytes: &[u8]| -> Result<()> {
+        let path = sweep_dir.join(name);
+        write_atomically(&path, bytes).with_context(|| format!("{}: cannot write", path.display()))
+    };
+    write("summary.csv", summary_csv(&rows).as_bytes())?;
+    write(
+        "summary.json",
+        serde_json::to_string_pretty(&rows)?.as_bytes(),
+    )?;
+    let aggregate = crate::report::aggregate(&runs);
+    write(
+        "aggregate.csv",
+        crate::report::aggregate_csv(&aggregate).as_bytes(),
+    )?;
+    write(
+        "aggregate.json",
+        serde_json::to_string_pretty(&aggregate)?.as_bytes(),
+    )?;
+    if let Err(e) = crate::report::write_coverage_plots(sweep_dir, &runs) {
+        eprintln!("warning: no coverage plots: {e:#}");
+    }
     Ok(rows.len())
 }
 
