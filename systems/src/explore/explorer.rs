@@ -54,8 +54,9 @@ pub struct ExplorationSettings {
     /// The run ends when every robot has found nothing to explore for this long, seconds.
     /// Default 65 (longer than the goal blacklist lasts, so blacklisted goals get retried).
     pub exhausted_for_secs: f64,
-    /// A robot with a goal that stays within 0.5 m of one spot this long is wedged: counted in
-    /// its metrics, and the run ends when every exploring robot is, seconds. Default 60.
+    /// A robot with a goal that stays within 0.5 m of one spot this long is stalled (counted in
+    /// its metrics); stalled while its motion guard finds no safe motion at all, it is wedged,
+    /// and the run ends when every exploring robot is, seconds. Default 60.
     pub wedged_after_secs: f64,
 }
 
@@ -228,10 +229,11 @@ pub struct Explorer {
     /// Where and since when (sim seconds) the robot has stayed within
     /// [`WEDGED_RADIUS_M`] while it had a goal.
     pub(crate) still_since: Option<(Vec2, f64)>,
-    /// Seconds spent wedged: with a goal, yet not moving from one spot for longer than
-    /// [`ExplorationSettings::wedged_after_secs`] (counted from that point on).
-    pub wedged_secs: f64,
-    /// When the robot was first found wedged, sim seconds, and where.
+    /// Seconds spent stalled: with a goal, yet within [`WEDGED_RADIUS_M`] of one spot for
+    /// longer than [`ExplorationSettings::wedged_after_secs`] (counted from that point on).
+    pub stalled_secs: f64,
+    /// When and where the robot was first found wedged (stalled, and the motion guard finds no
+    /// safe motion at all), sim seconds.
     pub first_wedged: Option<(f64, Vec2)>,
     /// True while the robot is wedged.
     pub is_wedged: bool,
@@ -260,7 +262,7 @@ impl Explorer {
             commanded_goal: None,
             obstacles: Obstacles::default(),
             still_since: None,
-            wedged_secs: 0.0,
+            stalled_secs: 0.0,
             first_wedged: None,
             is_wedged: false,
         }
@@ -268,8 +270,16 @@ impl Explorer {
 
     /// Tracks whether the robot at `position` is getting anywhere at `now` (sim seconds, ticks
     /// of `dt_secs`): with a goal, moving less than [`WEDGED_RADIUS_M`] for longer than
-    /// `after_secs` makes it wedged, until it moves away.
-    pub fn track_progress(&mut self, now: f64, dt_secs: f64, position: Vec2, after_secs: f64) {
+    /// `after_secs` makes it stalled; stalled while its motion guard finds no safe motion at all
+    /// (`cannot_move`), wedged.
+    pub fn track_progress(
+        &mut self,
+        now: f64,
+        dt_secs: f64,
+        position: Vec2,
+        after_secs: f64,
+        cannot_move: bool,
+    ) {
         let busy = self.target.is_some() || self.commanded_goal.is_some() || !self.path.is_empty();
         let (anchor, since) = *self.still_since.get_or_insert((position, now));
         if !busy || (position - anchor).length() > WEDGED_RADIUS_M {
@@ -278,13 +288,14 @@ impl Explorer {
             return;
         }
         if now - since > after_secs {
-            if !self.is_wedged && self.first_wedged.is_none() {
+            self.stalled_secs += dt_secs;
+            self.is_wedged = cannot_move;
+            if self.is_wedged && self.first_wedged.is_none() {
                 self.first_wedged = Some((now, position));
             }
-            self.is_wedged = true;
-            self.wedged_secs += dt_secs;
         }
     }
+
     /// Drops the current goal and path and asks for a new plan (used when a scripted goal
     /// overrides exploration, so the robot replans from where it is when it resumes).
     pub fn interrupt(&mut self) {

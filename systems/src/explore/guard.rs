@@ -118,6 +118,37 @@ impl Obstacles {
     }
 
     /// Adds the centres of the occupied cells of `grid` (world frame) around `pose` (the
+    /// robot's estimated pose in that frame) that lie outside the LiDAR's field of view
+    /// (bearings beyond `±fov_half_rad`; the scan itself covers the rest), each moved
+    /// `extra_margin_m` nearer to the robot: the memory is only as good as the estimate.
+    pub fn add_memory(
+        &mut self,
+        grid: &OccupancyGrid,
+        pose: &Pose2,
+        fov_half_rad: Real,
+        extra_margin_m: Real,
+    ) {
+        let start = self.points.len();
+        self.add_map(grid, pose);
+        let mut kept = start;
+        for k in start..self.points.len() {
+            let p = self.points[k];
+            if p.y.atan2(p.x).abs() <= fov_half_rad {
+                continue;
+            }
+            let len = p.length();
+            let moved = if len > extra_margin_m {
+                p * ((len - extra_margin_m) / len)
+            } else {
+                p
+            };
+            self.points[kept] = moved;
+            kept += 1;
+        }
+        self.points.truncate(kept);
+    }
+
+    /// Adds the centres of the occupied cells of `grid` (world frame) around `pose` (the
     /// robot's estimated pose in that frame).
     pub fn add_map(&mut self, grid: &OccupancyGrid, pose: &Pose2) {
         let g = &grid.geometry;
@@ -481,6 +512,35 @@ mod tests {
             boxed.push(Vec2::new(-h.x, h.y * t));
         }
         assert_eq!(guard.escape(&boxed, &model, BodyVelocity::default()), None);
+    }
+
+    #[test]
+    fn the_map_memory_covers_the_blind_sector_only_and_with_a_margin() {
+        use rove_engine::grid::GridGeometry;
+        let model = husky();
+        let mut grid = OccupancyGrid::filled(
+            GridGeometry::new(Vec2::new(-3.0, -3.0), 0.05, 120, 120),
+            Occupancy::Free,
+        );
+        // A wall 1 m ahead and one 0.8 m behind the robot at the origin facing +x.
+        for y in 0..120 {
+            grid.set(80, y, Occupancy::Occupied);
+            grid.set(44, y, Occupancy::Occupied);
+        }
+        let mut o = Obstacles::default();
+        o.begin(&model, &GuardConfig::default());
+        o.add_memory(&grid, &Pose2::IDENTITY, 135f32.to_radians(), 0.1);
+        assert!(!o.is_empty());
+        assert!(
+            o.points().iter().all(|p| p.x < 0.0),
+            "only what lies behind"
+        );
+        let nearest = o
+            .points()
+            .iter()
+            .map(|p| p.length())
+            .fold(Real::INFINITY, Real::min);
+        assert!((nearest - (0.775 - 0.1)).abs() < 0.03, "{nearest}");
     }
 
     #[test]

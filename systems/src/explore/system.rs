@@ -275,13 +275,19 @@ pub struct FollowerRow {
 pub fn follow_paths(
     clock: Res<SimClock>,
     settings: Res<ExplorationSettings>,
-    team: Query<(&Robot, &EstimatedPose, &Body)>,
+    team: Query<(&Robot, &EstimatedPose, &Body, &BodyVelocity)>,
     mut robots: Query<FollowerRow>,
 ) {
     let now = clock.time_secs();
+    // Each teammate's footprint grown by what it may still travel before it stops (it brakes
+    // too, but it may not have seen this robot yet), plus its estimate's error.
     let mut teammates: Vec<(u32, rove_engine::math::Pose2, Vec2)> = team
         .iter()
-        .map(|(r, e, b)| (r.index, e.0, b.0.half_extents_m()))
+        .map(|(r, e, b, v)| {
+            let speed = v.v_mps.abs();
+            let reach = speed * speed / (2.0 * b.0.max_accel_mps2.max(0.1)) + 0.1 * speed + 0.1;
+            (r.index, e.0, b.0.half_extents_m() + Vec2::splat(reach))
+        })
         .collect();
     teammates.sort_by_key(|t| t.0);
     for row in &mut robots {
@@ -305,22 +311,25 @@ pub fn follow_paths(
             explorer.exhausted_since = None;
         }
         let explorer = &mut *explorer;
+        let cannot_move = explorer.follower.wedged();
         explorer.track_progress(
             now,
             clock.dt_secs,
             estimate.0.translation(),
             settings.wedged_after_secs,
+            cannot_move,
         );
         let obstacles = &mut explorer.obstacles;
         obstacles.begin(&body.0, &explorer.follower.config.guard);
         obstacles.add_scan(scan);
         if let Some(grid) = slam.and_then(|s| s.grid.as_ref()) {
-            obstacles.add_map(grid, &estimate.0);
+            // The blind sector behind, from the robot's own map, a little off the wall.
+            let fov_half = 0.5 * (scan.angle_increment_rad * scan.ranges_m.len() as Real);
+            obstacles.add_memory(grid, &estimate.0, fov_half - 0.1, 0.1);
         }
         for (index, pose, half) in &teammates {
             if *index != robot.index {
-                // Inflated by what a teammate can move before it stops.
-                obstacles.add_rectangle(&estimate.0, pose, *half + Vec2::splat(0.1), 0.05);
+                obstacles.add_rectangle(&estimate.0, pose, *half, 0.05);
             }
         }
         let out = explorer.follower.step_guarded(
@@ -402,16 +411,6 @@ pub fn measure_coverage(
             .is_some_and(|t| now - t >= settings.exhausted_for_secs)
     };
     if !explorers.is_empty() && explorers.iter().all(settled) {
-        if std::env::var_os("ROVE_DEBUG_EXHAUSTED").is_some() {
-            for e in &explorers {
-                for c in e.selector.candidates() {
-                    eprintln!(
-                        "DEBUG t={now} goal=({:.2},{:.2}) gain={:.2} cost={:?} blacklisted={}",
-                        c.goal_m.x, c.goal_m.y, c.gain, c.cost_m, c.blacklisted
-                    );
-                }
-            }
-        }
         outcome.0 = Some("explored: no reachable frontier left".to_string());
         return;
     }

@@ -534,7 +534,7 @@ fn exploration_metrics(
     goals.sort();
     let mut wedged: Vec<(u32, String, f64, Option<(f64, rove_engine::math::Vec2)>)> = q
         .iter(&run.sim.world)
-        .map(|(r, e)| (r.index, r.name.clone(), e.wedged_secs, e.first_wedged))
+        .map(|(r, e)| (r.index, r.name.clone(), e.stalled_secs, e.first_wedged))
         .collect();
     wedged.sort_by_key(|w| w.0);
     // Explore-Bench's spread of the work: the standard deviation of the robots' own coverage.
@@ -565,7 +565,7 @@ fn exploration_metrics(
         "coverage_std": coverage_std,
         "goals_chosen": goals.iter().map(|g| g.1).sum::<u32>(),
         "plan_failures": goals.iter().map(|g| g.2).sum::<u32>(),
-        "wedged_secs": wedged.iter().map(|w| (w.1.clone(), json!(w.2))).collect::<serde_json::Map<_, _>>(),
+        "stalled_secs": wedged.iter().map(|w| (w.1.clone(), json!(w.2))).collect::<serde_json::Map<_, _>>(),
         "first_wedged": wedged.iter().filter_map(|w| {
             let (t, p) = w.3?;
             Some(json!({"robot": w.1, "secs": t, "x_m": p.x, "y_m": p.y}))

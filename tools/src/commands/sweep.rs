@@ -535,8 +535,8 @@ pub struct SummaryRow {
     pub wall_contacts: Option<f64>,
     /// Times a robot stopped another.
     pub robot_contacts: Option<f64>,
-    /// Seconds robots spent wedged (with a goal, not moving).
-    pub wedged_secs: Option<f64>,
+    /// Seconds robots spent stalled (with a goal, not getting away from one spot).
+    pub stalled_secs: Option<f64>,
     /// RMSE of the SLAM position estimate against ground truth, metres.
     pub slam_translation_rmse_m: Option<f64>,
     /// RMSE of the SLAM heading estimate against ground truth, degrees.
@@ -576,8 +576,8 @@ impl SummaryRow {
             coverage_std: f("coverage_std"),
             wall_contacts: f("wall_contacts"),
             robot_contacts: f("robot_contacts"),
-            wedged_secs: m
-                .get("wedged_secs")
+            stalled_secs: m
+                .get("stalled_secs")
                 .and_then(|v| v.as_object())
                 .map(|o| o.values().filter_map(|v| v.as_f64()).sum()),
             slam_translation_rmse_m: slam("position_rmse_m"),
@@ -600,7 +600,7 @@ pub fn collect_summary(sweep_dir: &Path) -> Result<Vec<SummaryRow>> {
 /// The summary as CSV, one header line then one line per row; empty cells for "never" / absent.
 pub fn summary_csv(rows: &[SummaryRow]) -> String {
     let mut out = String::from(
-        "run,scene,strategy,seed,robots,t90_secs,t99_secs,coverage,distance_total_m,overlap,coverage_std,wall_contacts,robot_contacts,wedged_secs,slam_translation_rmse_m,slam_rotation_rmse_deg,wall_secs,outcome\n",
+        "run,scene,strategy,seed,robots,t90_secs,t99_secs,coverage,distance_total_m,overlap,coverage_std,wall_contacts,robot_contacts,stalled_secs,slam_translation_rmse_m,slam_rotation_rmse_deg,wall_secs,outcome\n",
     );
     let num = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
     for r in rows {
@@ -618,7 +618,7 @@ pub fn summary_csv(rows: &[SummaryRow]) -> String {
             num(r.coverage_std),
             num(r.wall_contacts),
             num(r.robot_contacts),
-            num(r.wedged_secs),
+            num(r.stalled_secs),
             num(r.slam_translation_rmse_m),
             num(r.slam_rotation_rmse_deg),
             num(r.wall_secs),
