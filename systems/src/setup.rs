@@ -256,6 +256,88 @@ mod tests {
         assert_eq!(scan.ranges_m.len(), 1081);
     }
 
+    /// An 8 x 6 m room with two inner walls (a door between them) and a box, explored by two
+    /// robots with a 3.5 m LiDAR, 60 s, with `strategy`.
+    fn explore_rooms(strategy: Option<rove_engine::scene::Strategy>) -> (f64, u32, u32) {
+        const ROOMS: &str = r#"Scene(
+            name: "rooms",
+            seed: 2,
+            duration_secs: 60.0,
+            world: Geometry(walls: [
+                Polyline(points: [(-4, -3), (4, -3), (4, 3), (-4, 3)], closed: true),
+                Segment((0, -3), (0, -0.6)), Segment((0, 0.6), (0, 3)),
+                Box(center: (2, 1.5), size: (0.5, 0.5)),
+            ]),
+            robots: [Robot(name: "a", start: (x: -2, y: 0), lidar: (range_max_m: 3.5, beams: 541))],
+        )"#;
+        let loaded =
+            LoadedScene::from_text(Path::new("rooms.ron"), ROOMS.into()).expect("scene parses");
+        let mut run = build_simulation(
+            &loaded,
+            &RunOptions {
+                robots: Some(2),
+                strategy,
+                ..Default::default()
+            },
+        )
+        .expect("builds");
+        run.run_to_end(|_| {});
+        let coverage = run
+            .sim
+            .world
+            .resource::<crate::explore::system::CoverageState>()
+            .tracker
+            .latest();
+        let mut q = run.sim.world.query::<&MotionStatus>();
+        let (walls, robots) = q.iter(&run.sim.world).fold((0, 0), |(w, r), s| {
+            (w + s.wall_contacts, r + s.robot_contacts)
+        });
+        (coverage, walls, robots)
+    }
+
+    #[test]
+    fn every_strategy_explores_two_rooms_without_touching_a_wall() {
+        for strategy in rove_engine::scene::Strategy::ALL {
+            let (coverage, walls, robots) = explore_rooms(Some(strategy));
+            println!(
+                "{}: coverage {coverage:.3}, wall contacts {walls}, robot contacts {robots}",
+                strategy.name()
+            );
+            assert!(coverage > 0.9, "{}: coverage {coverage}", strategy.name());
+            assert_eq!(walls, 0, "{}: wall contacts", strategy.name());
+        }
+    }
+
+    #[test]
+    fn an_unknown_strategy_or_exploration_field_names_its_line() {
+        let scene = |exploration: &str| {
+            format!(
+                "Scene(\n    name: \"room\",\n    world: Geometry(walls: []),\n    robots: [Robot(name: \"a\", start: (x: 0, y: 0))],\n    exploration: {exploration},\n)"
+            )
+        };
+        let ok = LoadedScene::from_text(Path::new("s.ron"), scene("(strategy: mmpf, gain: disc)"))
+            .expect("a known strategy parses");
+        assert_eq!(
+            ok.scene.exploration.strategy,
+            rove_engine::scene::Strategy::Mmpf
+        );
+        for bad in [
+            "(strategy: spiral)",
+            "(gain_radius: 3.0)",
+            "(rrt_step_m: -1.0)",
+        ] {
+            let err = LoadedScene::from_text(Path::new("s.ron"), scene(bad))
+                .expect_err(bad)
+                .to_string();
+            assert!(err.contains("s.ron:5"), "{bad}: {err}");
+        }
+        assert!(
+            rove_engine::scene::Strategy::from_name("spiral")
+                .unwrap_err()
+                .contains("nearest, greedy, hungarian, anticlockwise, mmpf, rrt")
+        );
+    }
+
     #[test]
     fn extra_robots_are_placed_clear_of_everything() {
         let loaded =

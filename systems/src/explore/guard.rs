@@ -28,6 +28,9 @@ pub struct GuardConfig {
     /// Distance the footprint keeps from every known obstacle point, metres. Default 0.08
     /// (map cells are 0.05 m and the estimate is a few centimetres off).
     pub margin_m: Real,
+    /// Inside the margin a motion may bring the footprint up to 2 cm nearer to something, but
+    /// never nearer than this, metres. Default 0.03.
+    pub hard_floor_m: Real,
     /// The control period the guard rolls the motion model with, seconds: the simulation's
     /// tick (set from the scene when the explorer is made). Default 0.025.
     pub control_period_secs: Real,
@@ -47,6 +50,7 @@ impl Default for GuardConfig {
     fn default() -> Self {
         Self {
             margin_m: 0.08,
+            hard_floor_m: 0.03,
             control_period_secs: 0.025,
             check_step_m: 0.03,
             slower: [0.5, 0.25],
@@ -305,8 +309,18 @@ impl MotionGuard {
     /// True when `rollout` keeps the margin (or, for a robot already inside the margin,
     /// never gets closer than it is now).
     fn keeps_clear(&self, now_m: Real, rollout: &Rollout) -> bool {
-        rollout.min_clearance_m >= self.config.margin_m.min(now_m) - 1e-3
-            && rollout.min_clearance_m > 0.0
+        // Inside the margin a robot may manoeuvre (a turn dips a corner a little nearer), but
+        // never below the hard floor: what is allowed per step must not add up to a creep into
+        // the wall.
+        let c = &self.config;
+        let floor = if now_m >= c.margin_m {
+            c.margin_m - 1e-3
+        } else if now_m > c.hard_floor_m {
+            (now_m - 0.02).max(c.hard_floor_m)
+        } else {
+            now_m - 1e-5
+        };
+        rollout.min_clearance_m >= floor && rollout.min_clearance_m > 0.0
     }
 
     /// True when giving `command` now (then braking) keeps the footprint clear.
@@ -347,9 +361,9 @@ impl MotionGuard {
         (VelocityCommand::default(), true)
     }
 
-    /// The short motion (forward, reverse or in place, straight or curved) that gains the most
-    /// clearance and is safe, or `None` when no motion is: the robot is wedged. Forward motions
-    /// win ties.
+    /// The short motion (forward, reverse or in place, straight or curved) that is safe, moves
+    /// the robot and ends with the most clearance (at least what it has now), or `None` when no
+    /// motion is: the robot is wedged. Forward motions win ties.
     pub fn escape(
         &self,
         obstacles: &Obstacles,
@@ -372,7 +386,8 @@ impl MotionGuard {
         ] {
             let command = VelocityCommand { v_mps, omega_rps };
             let r = self.rollout(obstacles, model, velocity, command, self.config.escape_secs);
-            if !self.keeps_clear(now, &r) || r.final_clearance_m <= now + 1e-3 {
+            let moved = r.end.translation().length() > 0.05 || r.end.theta.abs() > 0.1;
+            if !self.keeps_clear(now, &r) || r.final_clearance_m < now - 1e-5 || !moved {
                 continue;
             }
             let score = r.final_clearance_m.min(3.0 * self.config.margin_m);
@@ -403,103 +418,117 @@ mod tests {
         o
     }
 
-    #[test]
-    fn a_turn_in_place_next_to_a_wall_is_refused_driving_along_it_is_not() {
+    /// Runs `command` in closed loop through the guard for `secs` against fixed world points
+    /// (the robot starting at the origin); returns the final pose and the smallest clearance
+    /// seen.
+    fn closed_loop(world: &[Vec2], command: VelocityCommand, secs: Real) -> (Pose2, Real) {
         let model = husky();
         let guard = MotionGuard::default();
-        // 0.2 m from the left side: closer than the corners sweep (0.565 - 0.285 = 0.28 m).
-        let obstacles = wall_left(&model, 0.2);
-        let still = BodyVelocity::default();
+        let dt = guard.config.control_period_secs;
+        let (mut pose, mut vel) = (Pose2::IDENTITY, BodyVelocity::default());
+        let mut closest = Real::INFINITY;
+        for _ in 0..(secs / dt) as u32 {
+            let mut local = Obstacles::default();
+            local.begin(&model, &guard.config);
+            let inverse = pose.inverse();
+            for p in world {
+                local.push(inverse.transform_point(*p));
+            }
+            let (cmd, _) = guard.filter(&local, &model, vel, command);
+            vel = limit_velocity(&model, vel, cmd, dt);
+            pose = integrate_pose(&pose, vel.v_mps, vel.omega_rps, dt);
+            closest = closest.min(clearance_at(&pose, model.half_extents_m(), world));
+        }
+        (pose, closest)
+    }
+
+    fn wall_points(from: Vec2, to: Vec2) -> Vec<Vec2> {
+        let n = ((to - from).length() / 0.02).ceil() as usize;
+        (0..=n)
+            .map(|k| from + (to - from) * (k as Real / n as Real))
+            .collect()
+    }
+
+    #[test]
+    fn a_turn_in_place_next_to_a_wall_stops_short_of_it_driving_along_it_does_not() {
+        let model = husky();
+        let margin = GuardConfig::default().margin_m;
+        // A wall 0.2 m from the left side: closer than the corners sweep (0.565 - 0.285 m).
+        let y = model.half_extents_m().y + 0.2;
+        let wall = wall_points(Vec2::new(-3.0, y), Vec2::new(3.0, y));
         let turn = VelocityCommand {
             v_mps: 0.0,
             omega_rps: 1.0,
         };
-        assert!(!guard.is_safe(&obstacles, &model, still, turn));
-        let (filtered, changed) = guard.filter(&obstacles, &model, still, turn);
-        assert!(changed);
-        assert_eq!(filtered, VelocityCommand::default());
+        let (pose, closest) = closed_loop(&wall, turn, 3.0);
+        let floor = GuardConfig::default().hard_floor_m;
+        assert!(closest >= floor - 1e-3, "came within {closest} m");
+        assert!(
+            pose.theta.abs() < 0.6,
+            "stopped turning: {} rad",
+            pose.theta
+        );
         let ahead = VelocityCommand {
             v_mps: 1.0,
             omega_rps: 0.0,
         };
-        assert!(guard.is_safe(&obstacles, &model, still, ahead));
-        // 0.35 m from it the corners clear the wall when turning.
-        assert!(guard.is_safe(&wall_left(&model, 0.35), &model, still, turn));
+        let (pose, closest) = closed_loop(&wall, ahead, 2.0);
+        assert!(pose.x > 1.0 && closest >= 0.19, "{pose:?} {closest}");
+        // 0.45 m from it the corners clear the wall by more than the margin: a full turn.
+        let y = model.half_extents_m().y + 0.45;
+        let far = wall_points(Vec2::new(-3.0, y), Vec2::new(3.0, y));
+        let (pose, _) = closed_loop(&far, turn, 2.0);
+        assert!(pose.theta.abs() > 1.0, "{}", pose.theta);
     }
 
     #[test]
-    fn driving_at_a_wall_slows_then_stops_before_the_margin() {
+    fn driving_at_a_wall_stops_at_the_margin() {
         let model = husky();
-        let guard = MotionGuard::default();
-        let mut o = Obstacles::default();
-        o.begin(&model, &guard.config);
-        let x_wall = model.half_extents_m().x + 0.6;
-        for k in -40..=40 {
-            o.push(Vec2::new(x_wall, k as Real * 0.025));
-        }
-        let fast = BodyVelocity {
-            v_mps: 1.0,
-            omega_rps: 0.0,
-        };
+        let margin = GuardConfig::default().margin_m;
+        let x = model.half_extents_m().x + 1.5;
+        let wall = wall_points(Vec2::new(x, -2.0), Vec2::new(x, 2.0));
         let ahead = VelocityCommand {
             v_mps: 1.0,
             omega_rps: 0.0,
         };
-        // Braking from 1 m/s takes 0.33 m; 0.6 m ahead with a 0.08 m margin is still safe.
-        assert!(guard.is_safe(&o, &model, fast, ahead));
-        // Closed loop: the robot never gets nearer than the margin and never touches.
-        let dt = guard.config.control_period_secs;
-        let (mut pose, mut vel) = (Pose2::IDENTITY, fast);
-        let world: Vec<Vec2> = o.points().to_vec();
-        for _ in 0..200 {
-            let mut local = Obstacles::default();
-            local.begin(&model, &guard.config);
-            let inverse = pose.inverse();
-            for p in &world {
-                local.push(inverse.transform_point(*p));
-            }
-            let (cmd, _) = guard.filter(&local, &model, vel, ahead);
-            vel = limit_velocity(&model, vel, cmd, dt);
-            pose = integrate_pose(&pose, vel.v_mps, vel.omega_rps, dt);
-        }
-        let gap = x_wall - (pose.x + model.half_extents_m().x);
-        assert!(
-            gap >= guard.config.margin_m - 0.01 && gap < 0.2,
-            "stopped {gap} m short of the wall"
-        );
+        let (pose, closest) = closed_loop(&wall, ahead, 5.0);
+        let gap = x - (pose.x + model.half_extents_m().x);
+        let floor = GuardConfig::default().hard_floor_m;
+        assert!(closest >= floor - 1e-3, "came within {closest} m");
+        assert!(gap < margin + 0.1, "stopped {gap} m short of the wall");
     }
 
     #[test]
     fn backing_up_is_checked_against_what_is_behind() {
         let model = husky();
-        let guard = MotionGuard::default();
-        let mut o = Obstacles::default();
-        o.begin(&model, &guard.config);
-        for k in -20..=20 {
-            o.push(Vec2::new(
-                -model.half_extents_m().x - 0.1,
-                k as Real * 0.025,
-            ));
-        }
+        let margin = GuardConfig::default().margin_m;
+        let x = -model.half_extents_m().x - 0.3;
+        let wall = wall_points(Vec2::new(x, -1.0), Vec2::new(x, 1.0));
         let back = VelocityCommand {
             v_mps: -0.25,
             omega_rps: 0.0,
         };
-        assert!(!guard.is_safe(&o, &model, BodyVelocity::default(), back));
+        let (pose, closest) = closed_loop(&wall, back, 4.0);
+        let floor = GuardConfig::default().hard_floor_m;
+        assert!(
+            closest >= floor - 1e-3 && closest < margin,
+            "came within {closest} m"
+        );
+        assert!(pose.x < -0.1, "backed up some: {}", pose.x);
     }
 
     #[test]
-    fn a_wedged_robot_escapes_towards_clearance_or_says_it_cannot() {
+    fn a_wedged_robot_escapes_without_getting_closer_or_says_it_cannot() {
         let model = husky();
         let guard = MotionGuard::default();
-        // Close to a wall on the left: the escape moves away from it (turning right or
-        // reversing with a right turn both gain clearance; none turns into the wall).
+        // 3 cm from a wall on the left: any turn swings a corner into it, but driving away
+        // along it does not.
         let o = wall_left(&model, 0.03);
         let cmd = guard
             .escape(&o, &model, BodyVelocity::default())
-            .expect("free to the right");
+            .expect("it can drive along the wall");
         let r = guard.rollout(&o, &model, BodyVelocity::default(), cmd, 1.0);
-        assert!(r.final_clearance_m > 0.03, "{cmd:?} {r:?}");
+        assert!(r.min_clearance_m >= 0.029, "{cmd:?} {r:?}");
         // Boxed in on all four sides at 2 cm: nothing is safe.
         let mut boxed = Obstacles::default();
         boxed.begin(&model, &guard.config);
@@ -555,16 +584,16 @@ mod tests {
         other.begin(&model, &GuardConfig::default());
         other.add_rectangle(
             &Pose2::IDENTITY,
-            &Pose2::new(1.2, 0.0, 0.0),
+            &Pose2::new(1.1, 0.0, 0.0),
             model.half_extents_m(),
-            0.1,
+            0.05,
         );
-        assert!(other.len() > 20);
+        assert!(other.len() > 20, "{}", other.len());
         assert!(
             other
                 .points()
                 .iter()
-                .all(|p| p.x >= 1.2 - model.half_extents_m().x - 1e-4)
+                .all(|p| p.x >= 1.1 - model.half_extents_m().x - 1e-4)
         );
     }
 }

@@ -323,9 +323,9 @@ pub fn follow_paths(
         obstacles.begin(&body.0, &explorer.follower.config.guard);
         obstacles.add_scan(scan);
         if let Some(grid) = slam.and_then(|s| s.grid.as_ref()) {
-            // The blind sector behind, from the robot's own map, a little off the wall.
+            // The blind sector behind, from the robot's own map (3 cm nearer: its cells are 5 cm).
             let fov_half = 0.5 * (scan.angle_increment_rad * scan.ranges_m.len() as Real);
-            obstacles.add_memory(grid, &estimate.0, fov_half - 0.1, 0.1);
+            obstacles.add_memory(grid, &estimate.0, fov_half - 0.1, 0.03);
         }
         for (index, pose, half) in &teammates {
             if *index != robot.index {

@@ -705,6 +705,28 @@ mod tests {
     }
 
     #[test]
+    fn folders_name_the_scene_and_strategy_only_when_they_vary() {
+        let strategies = parse_strategies("mmpf,nearest,mmpf").unwrap();
+        assert_eq!(strategies, vec![Strategy::Mmpf, Strategy::Nearest]);
+        assert_eq!(parse_strategies("all").unwrap(), Strategy::ALL.to_vec());
+        let err = parse_strategies("nearest,spiral").unwrap_err().to_string();
+        assert!(
+            err.starts_with("--strategies nearest,spiral: unknown strategy `spiral`"),
+            "{err}"
+        );
+        let axis: Vec<Option<Strategy>> = strategies.into_iter().map(Some).collect();
+        let runs = plan_runs(&[vec![1], vec![2, 4]], &axis, &[3]);
+        assert_eq!(runs.len(), 6);
+        // In the order given: scene, then strategy as listed (mmpf before nearest), robots, seed.
+        assert_eq!(runs[0].folder(Some("a")), "a-mmpf-r1-s3");
+        assert_eq!(runs[1].folder(Some("a")), "a-nearest-r1-s3");
+        assert_eq!(runs[2].folder(None), "mmpf-r2-s3");
+        let plain = plan_runs(&[vec![1]], &[None], &[7]);
+        assert_eq!(plain[0].folder(None), "r1-s7");
+        assert_eq!(plain[0].strategy(), None);
+    }
+
+    #[test]
     fn csv_quotes_what_needs_it() {
         assert_eq!(csv_field("time limit"), "time limit");
         assert_eq!(csv_field("a, \"b\""), "\"a, \"\"b\"\"\"");
