@@ -50,8 +50,11 @@ fn one_robot_maps_ninety_percent_of_the_office_on_every_seed() {
     for (seed, (t90, latest, contacts)) in &results {
         println!("seed {seed}: T_90 {t90:?}, final coverage {latest:.3}, contacts {contacts}");
     }
-    // Measured with this build (seeds 1..5): T_90 86-152.5 s, mean 104 s. The bound is that
-    // worst seed with a margin: a regression that slows exploration by a third fails it.
+    // Measured with the build before selectable strategies and the motion guard (seeds 1..5):
+    // T_90 86-152.5 s, mean 104 s; with them (`rove sweep scenes/office_team.ron --robots 1
+    // --seeds 1..5`): 105.5-146 s, mean 116.7 s (the gain now looks as far as the 30 m LiDAR
+    // sees, and no command may bring the body within 8 cm of a wall). The bounds are the worst
+    // seed with a margin and the mean with 8%: a regression that slows exploration fails.
     for (seed, (t90, latest, _)) in &results {
         assert!(
             t90.is_some_and(|t| t <= 160.0),
@@ -59,5 +62,5 @@ fn one_robot_maps_ninety_percent_of_the_office_on_every_seed() {
         );
     }
     let mean = results.iter().filter_map(|r| r.1.0).sum::<f64>() / results.len() as f64;
-    assert!(mean <= 115.0, "mean T_90 {mean:.1} s over seeds 1..5");
+    assert!(mean <= 126.0, "mean T_90 {mean:.1} s over seeds 1..5");
 }

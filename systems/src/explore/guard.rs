@@ -452,7 +452,6 @@ mod tests {
     #[test]
     fn a_turn_in_place_next_to_a_wall_stops_short_of_it_driving_along_it_does_not() {
         let model = husky();
-        let margin = GuardConfig::default().margin_m;
         // A wall 0.2 m from the left side: closer than the corners sweep (0.565 - 0.285 m).
         let y = model.half_extents_m().y + 0.2;
         let wall = wall_points(Vec2::new(-3.0, y), Vec2::new(3.0, y));

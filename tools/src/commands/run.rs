@@ -532,7 +532,9 @@ fn exploration_metrics(
         .map(|(r, e)| (r.index, e.goals_chosen, e.plan_failures))
         .collect();
     goals.sort();
-    let mut wedged: Vec<(u32, String, f64, Option<(f64, rove_engine::math::Vec2)>)> = q
+    /// Per robot: index, name, seconds stalled, when and where first wedged.
+    type Stalls = Vec<(u32, String, f64, Option<(f64, rove_engine::math::Vec2)>)>;
+    let mut wedged: Stalls = q
         .iter(&run.sim.world)
         .map(|(r, e)| (r.index, r.name.clone(), e.stalled_secs, e.first_wedged))
         .collect();
