@@ -97,11 +97,24 @@ fn tiny_sweep_writes_every_run_then_skips_them_and_jobs_do_not_matter() {
     }
     let rows = summary_rows(&two);
     assert_eq!(rows.len(), 4, "{rows:?}");
+    // run, scene, strategy (the scene's own), seed, robots.
     assert!(
-        rows[0].starts_with("r1-s1,office,1,1,"),
+        rows[0].starts_with("r1-s1,office,hungarian,1,1,"),
         "sorted by robots then seed: {rows:?}"
     );
-    assert!(rows[3].starts_with("r2-s2,office,2,2,"), "{rows:?}");
+    assert!(
+        rows[3].starts_with("r2-s2,office,hungarian,2,2,"),
+        "{rows:?}"
+    );
+    // The statistics across seeds: one row per robot count, over its two seeds.
+    let aggregate = std::fs::read_to_string(two.join("aggregate.csv")).expect("aggregate.csv");
+    let lines: Vec<&str> = aggregate.lines().collect();
+    assert_eq!(lines.len(), 3, "{aggregate}");
+    assert!(
+        lines[1].starts_with("office,hungarian,1,2,")
+            && lines[2].starts_with("office,hungarian,2,2,"),
+        "{aggregate}"
+    );
     let json: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(two.join("summary.json")).expect("summary.json"),
     )
@@ -109,6 +122,10 @@ fn tiny_sweep_writes_every_run_then_skips_them_and_jobs_do_not_matter() {
     let first = &json.as_array().expect("an array of rows")[0];
     for key in [
         "scene",
+        "strategy",
+        "wall_contacts",
+        "robot_contacts",
+        "overlap",
         "seed",
         "robots",
         "t90_secs",
