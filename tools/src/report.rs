@@ -123,13 +123,11 @@ impl Stats {
         if values.is_empty() {
             return Self::default();
         }
-        let n = values.len() as f64;
-        let mean = values.iter().sum::<f64>() / n;
-        let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+        let spread = rove_systems::slam::relations::Stats::of(values);
         Self {
             n: values.len(),
-            mean: Some(mean),
-            std: Some(var.sqrt()),
+            mean: Some(spread.mean),
+            std: Some(spread.std),
             min: values.iter().copied().reduce(f64::min),
             max: values.iter().copied().reduce(f64::max),
         }

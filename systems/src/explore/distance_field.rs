@@ -127,14 +127,7 @@ impl DistanceField {
         let g = grid.geometry;
         self.geometry = Some(g);
         self.update_traversable(grid);
-        self.distance.clear();
-        self.distance.resize(g.len(), UNREACHED);
-        self.collect_seeds(&g, start_m);
-        if self.seeds.is_empty() {
-            return false;
-        }
-        self.run_dial(&g);
-        true
+        self.search_from(&g, start_m)
     }
 
     /// [`Self::compute`] over the map `prepared` was last computed on (`grid`), taking its
@@ -157,13 +150,19 @@ impl DistanceField {
         self.geometry = Some(g);
         self.traversable.clear();
         self.traversable.extend_from_slice(&prepared.traversable);
+        self.search_from(&g, start_m)
+    }
+
+    /// The search over the traversable cells already marked: distances from `start_m`; false
+    /// when no traversable cell is near enough to start from.
+    fn search_from(&mut self, g: &GridGeometry, start_m: Vec2) -> bool {
         self.distance.clear();
         self.distance.resize(g.len(), UNREACHED);
-        self.collect_seeds(&g, start_m);
+        self.collect_seeds(g, start_m);
         if self.seeds.is_empty() {
             return false;
         }
-        self.run_dial(&g);
+        self.run_dial(g);
         true
     }
 

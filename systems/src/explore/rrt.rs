@@ -49,11 +49,6 @@ impl RrtFrontiers {
         &self.points
     }
 
-    /// Nodes of the tree.
-    pub fn nodes(&self) -> &[Vec2] {
-        &self.nodes
-    }
-
     /// Grows the tree `iterations` steps of `step_m` over `grid` (roots: the robots' positions
     /// `roots`, added when the tree is empty or restarted), then drops the points whose
     /// surroundings are now known.

@@ -588,15 +588,6 @@ impl SummaryRow {
     }
 }
 
-/// The rows of every complete run folder directly inside `sweep_dir`, sorted by scene,
-/// strategy, robot count, seed and folder name.
-pub fn collect_summary(sweep_dir: &Path) -> Result<Vec<SummaryRow>> {
-    Ok(crate::report::read_runs(sweep_dir)?
-        .iter()
-        .map(|r| SummaryRow::from_metrics(&r.run, &r.metrics))
-        .collect())
-}
-
 /// The summary as CSV, one header line then one line per row; empty cells for "never" / absent.
 pub fn summary_csv(rows: &[SummaryRow]) -> String {
     let mut out = String::from(

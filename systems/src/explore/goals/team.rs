@@ -393,16 +393,21 @@ mod tests {
     use crate::explore::goals::test_support::{corridor, field, frontiers_of};
     use rove_engine::rng::RngStream;
 
+    /// The row-major `robots x targets` costs of straight lines.
+    fn straight_line_costs(robots: &[Vec2], targets: &[Vec2]) -> Vec<Option<Real>> {
+        robots
+            .iter()
+            .flat_map(|r| targets.iter().map(move |t| Some((*t - *r).length())))
+            .collect()
+    }
+
     #[test]
     fn uncoordinated_strategies_pick_per_robot_and_the_field_spreads_the_team() {
         // Two robots at x = 1 and 2, targets at x = 0 and x = 10 (costs are distances).
         let targets = [Vec2::new(0.0, 0.0), Vec2::new(10.0, 0.0)];
         let gains = [5.0, 5.0];
         let positions = [Vec2::new(1.0, 0.0), Vec2::new(2.0, 0.0)];
-        let costs: Vec<Option<Real>> = positions
-            .iter()
-            .flat_map(|p| targets.iter().map(move |t| Some((*t - *p).length())))
-            .collect();
+        let costs = straight_line_costs(&positions, &targets);
         let problem = AssignmentProblem {
             targets_m: &targets,
             gains: &gains,
@@ -449,10 +454,7 @@ mod tests {
         ];
         let gains = [10.0, 10.0, 10.0];
         let robots = [Vec2::new(5.0, 0.0), Vec2::new(5.0, 1.0)];
-        let costs: Vec<Option<Real>> = robots
-            .iter()
-            .flat_map(|r| targets.iter().map(move |t| Some((*t - *r).length())))
-            .collect();
+        let costs = straight_line_costs(&robots, &targets);
         let problem = AssignmentProblem {
             targets_m: &targets,
             gains: &gains,
