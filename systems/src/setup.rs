@@ -36,6 +36,8 @@ pub struct RunOptions {
     pub core_only: bool,
     /// Replace the scene's exploration strategy.
     pub strategy: Option<rove_engine::scene::Strategy>,
+    /// Turns loop closure off whatever the scene says (`--no-loop-closure`).
+    pub no_loop_closure: bool,
 }
 
 /// A simulation ready to step, with what the runner needs to know about it.
@@ -177,7 +179,11 @@ pub fn build_simulation(loaded: &LoadedScene, options: &RunOptions) -> Result<Si
         .add_plugin(LidarPlugin)
         .add_plugin(TrajectoryPlugin { every_ticks });
     if !options.core_only {
-        sim.add_plugin(SlamPlugin::default());
+        let loop_closure = scene.slam.loop_closure && !options.no_loop_closure;
+        sim.add_plugin(SlamPlugin {
+            loop_closure: loop_closure.then(Default::default),
+            ..SlamPlugin::default()
+        });
         if scene.behaviour == Behaviour::Explore {
             let mut spec = scene.exploration;
             if let Some(strategy) = options.strategy {

@@ -30,6 +30,14 @@ impl RunRecord {
         self.metrics.get(key).and_then(|v| v.as_f64())
     }
 
+    /// A figure of the run's `slam_error` section.
+    fn slam(&self, key: &str) -> Option<f64> {
+        self.metrics
+            .get("slam_error")
+            .and_then(|e| e.get(key))
+            .and_then(|v| v.as_f64())
+    }
+
     /// Simulated seconds the run lasted.
     pub fn sim_secs(&self) -> f64 {
         self.f("sim_secs").unwrap_or(0.0)
@@ -169,6 +177,12 @@ pub struct AggregateRow {
     pub robot_contacts: Stats,
     /// SLAM position RMSE, metres.
     pub slam_rmse_m: Stats,
+    /// Absolute trajectory error (aligned RMSE), metres.
+    pub ate_m: Stats,
+    /// The run's map: share of occupied cells within 0.10 m of a true wall.
+    pub map_precision: Stats,
+    /// The run's map: share of the visible true walls it has within 0.10 m.
+    pub map_recall: Stats,
     /// Contacts (walls and robots) per robot-minute over all these runs.
     pub contacts_per_robot_minute: f64,
 }
@@ -212,12 +226,10 @@ pub fn aggregate(runs: &[RunRecord]) -> Vec<AggregateRow> {
                 coverage_std: Stats::of(&vals(&|r| r.f("coverage_std"))),
                 wall_contacts: Stats::of(&vals(&|r| r.f("wall_contacts"))),
                 robot_contacts: Stats::of(&vals(&|r| r.f("robot_contacts"))),
-                slam_rmse_m: Stats::of(&vals(&|r| {
-                    r.metrics
-                        .get("slam_error")
-                        .and_then(|e| e.get("position_rmse_m"))
-                        .and_then(|v| v.as_f64())
-                })),
+                slam_rmse_m: Stats::of(&vals(&|r| r.slam("position_rmse_m"))),
+                ate_m: Stats::of(&vals(&|r| r.slam("ate_m"))),
+                map_precision: Stats::of(&vals(&|r| r.slam("map_precision"))),
+                map_recall: Stats::of(&vals(&|r| r.slam("map_recall"))),
                 contacts_per_robot_minute: contacts / robot_minutes.max(1e-9),
             }
         })
@@ -236,6 +248,9 @@ pub fn aggregate_csv(rows: &[AggregateRow]) -> String {
         "wall_contacts",
         "robot_contacts",
         "slam_rmse_m",
+        "ate_m",
+        "map_precision",
+        "map_recall",
     ];
     let mut out = String::from(
         "scene,strategy,robots,runs,reached_90,reached_98,reached_99,contacts_per_robot_minute",
@@ -269,6 +284,9 @@ pub fn aggregate_csv(rows: &[AggregateRow]) -> String {
             &r.wall_contacts,
             &r.robot_contacts,
             &r.slam_rmse_m,
+            &r.ate_m,
+            &r.map_precision,
+            &r.map_recall,
         ] {
             for v in [s.mean, s.std, s.min, s.max] {
                 out.push(',');

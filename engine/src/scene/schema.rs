@@ -38,6 +38,10 @@ pub struct Scene {
     /// `Exploration()` (every field at its default).
     #[serde(default)]
     pub exploration: ExplorationSpec,
+    /// The robots' SLAM: `slam: (loop_closure: false)` runs Hector alone. Default
+    /// `Slam()` (loop closure on).
+    #[serde(default)]
+    pub slam: SlamSpec,
     /// Named doors: walls that events open and close. Default none.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub doors: Vec<DoorSpec>,
@@ -135,6 +139,20 @@ pub enum GainKind {
     Disc,
     /// The frontier's length.
     FrontierLength,
+}
+
+/// The scene's `slam` section.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SlamSpec {
+    /// The pose-graph back end over Hector SLAM (loop closure). Default true.
+    pub loop_closure: bool,
+}
+
+impl Default for SlamSpec {
+    fn default() -> Self {
+        Self { loop_closure: true }
+    }
 }
 
 /// The scene's `exploration` section: the strategy and its parameters.

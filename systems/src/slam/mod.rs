@@ -21,7 +21,10 @@
 //! [`relations`] holds the Kümmerle et al. (2009) relations metric and [`offline`] the runner
 //! over CARMEN logs.
 
+pub mod accuracy;
+pub mod backend;
 pub mod config;
+pub mod graph_slam;
 pub mod log_odds;
 pub mod matcher;
 pub mod offline;
@@ -30,7 +33,9 @@ pub mod relations;
 pub mod synthetic;
 pub mod system;
 
+pub use backend::{LoopClosure, LoopClosureConfig};
 pub use config::{ConfigError, HectorConfig};
+pub use graph_slam::GraphSlam;
 pub use log_odds::LogOddsGrid;
 pub use matcher::{HectorMatcher, ScanMatch};
 pub use pyramid::MapPyramid;
@@ -212,6 +217,26 @@ impl HectorSlam {
         self.pyramid
             .as_ref()
             .map(|p| p.finest().to_occupancy_grid(occupied_above, free_below))
+    }
+
+    /// The end points (sensor frame) of the last scan given to [`HectorSlam::match_scan`]:
+    /// returns and no-return clearing points, as integrated into the map.
+    pub fn last_scan_points(&self) -> (&[Vec2], &[Vec2]) {
+        (&self.hits_in_sensor, &self.clears_in_sensor)
+    }
+
+    /// Moves the estimate to `pose` (a back end's correction of the scan just integrated) and,
+    /// when given, replaces the map by `map` (re-rendered at the corrected poses). Later scans
+    /// are predicted from `pose`; the next map update is due from `pose` on.
+    pub fn reanchor(&mut self, pose: Pose2, map: Option<MapPyramid>) {
+        if !Self::valid_pose(&pose) {
+            return;
+        }
+        self.pose = pose;
+        self.last_map_update_pose = Some(pose);
+        if let Some(map) = map {
+            self.pyramid = Some(map);
+        }
     }
 
     fn valid_pose(pose: &Pose2) -> bool {

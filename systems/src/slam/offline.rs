@@ -1,8 +1,9 @@
 //! The offline runner: Hector SLAM over a CARMEN log, in file order, with the relations metric,
 //! and the writers of its outputs (Nav2 map, trajectory CSV). Used by `rove slam` and the tests.
 
+use super::backend::{BackendStats, LoopClosureConfig, LoopConstraint};
 use super::relations::{self, RelationsError, RelationsMetric};
-use super::{ConfigError, HectorConfig, HectorSlam, MatchQuality, MatchStatus};
+use super::{ConfigError, GraphSlam, HectorConfig, MatchQuality, MatchStatus};
 use rove_engine::formats::carmen::{self, CarmenError, CarmenOptions, CarmenRecord};
 use rove_engine::formats::nav2;
 use rove_engine::grid::{Occupancy, OccupancyGrid};
@@ -24,6 +25,9 @@ pub struct OfflineOptions {
     /// Largest distance between a relation stamp and a scan stamp to match them, seconds.
     /// Default 0.001.
     pub stamp_tolerance_secs: f64,
+    /// The pose-graph back end's settings; `None` (`--no-loop-closure`) runs Hector alone.
+    /// Default on.
+    pub loop_closure: Option<LoopClosureConfig>,
 }
 
 impl Default for OfflineOptions {
@@ -34,6 +38,7 @@ impl Default for OfflineOptions {
             skip_bad_lines: false,
             relations: None,
             stamp_tolerance_secs: 1e-3,
+            loop_closure: Some(LoopClosureConfig::default()),
         }
     }
 }
@@ -65,8 +70,12 @@ pub enum OfflineError {
 pub struct TrajectoryPoint {
     /// The scan's (IPC) timestamp, seconds.
     pub stamp_secs: f64,
-    /// The SLAM estimate of the sensor pose.
+    /// The SLAM estimate of the sensor pose: after the whole log, with loop closure, the
+    /// optimised trajectory (what the map is drawn from).
     pub pose: Pose2,
+    /// The estimate when the scan was processed (the front end's, corrected by the loop
+    /// closures found up to then).
+    pub online_pose: Pose2,
     /// The logged odometry pose of the sensor.
     pub odom_pose: Pose2,
     /// What SLAM made of the scan.
@@ -79,7 +88,11 @@ pub struct TrajectoryPoint {
 #[derive(Debug)]
 pub struct Report {
     /// The SLAM state after the last scan (map and pose).
-    pub slam: HectorSlam,
+    pub slam: GraphSlam,
+    /// The accepted loop closures.
+    pub closures: Vec<LoopConstraint>,
+    /// The back end's counters (zero without loop closure).
+    pub backend: BackendStats,
     /// One entry per scan, in file order.
     pub trajectory: Vec<TrajectoryPoint>,
     /// Malformed lines skipped (with `skip_bad_lines`).
@@ -128,8 +141,9 @@ pub fn run_log(
         Some(relations_path) => Some(relations::read_relations(relations_path)?),
         None => None,
     };
-    let mut slam = HectorSlam::new(options.config.clone())?;
+    let mut slam = GraphSlam::new(options.config.clone(), options.loop_closure.clone())?;
     let total = log.lasers().count();
+    let mut keyframe_of_scan: Vec<Option<usize>> = Vec::with_capacity(total);
     let mut trajectory = Vec::with_capacity(total);
     let (mut map_updates, mut rejected, mut degenerate) = (0, 0, 0);
     let mut slam_secs = 0.0;
@@ -147,15 +161,29 @@ pub fn run_log(
         iterations += update.quality.iterations;
         rejected += (update.status == MatchStatus::Rejected) as usize;
         degenerate += (update.status == MatchStatus::Degenerate) as usize;
+        keyframe_of_scan.push(slam.latest_keyframe());
         trajectory.push(TrajectoryPoint {
             stamp_secs: laser.ipc_stamp_secs,
             pose: update.pose,
+            online_pose: update.pose,
             odom_pose: laser.odom_from_laser,
             status: update.status,
             quality: update.quality,
         });
         progress(trajectory.len(), total);
     }
+    // The final trajectory: each scan relative to its keyframe's optimised pose.
+    let started = std::time::Instant::now();
+    for (point, keyframe) in trajectory.iter_mut().zip(&keyframe_of_scan) {
+        point.pose = slam.optimized_pose(point.online_pose, *keyframe);
+    }
+    // And the map drawn from it, when the graph moved since the last rendering.
+    slam.finish();
+    slam_secs += started.elapsed().as_secs_f64();
+    let (closures, backend) = slam
+        .back_end()
+        .map(|b| (b.closures().to_vec(), b.stats()))
+        .unwrap_or_default();
     let (slam_metric, odom_metric) = match relations {
         Some(relations) => {
             let stamps: Vec<f64> = trajectory.iter().map(|p| p.stamp_secs).collect();
@@ -171,6 +199,8 @@ pub fn run_log(
     };
     Ok(Report {
         slam,
+        closures,
+        backend,
         trajectory,
         skipped_lines: log.skipped_lines,
         map_updates,

@@ -5,7 +5,7 @@
 //! scan, so that the estimate, the odometry and the ground truth recorded for a tick are of
 //! one instant.
 
-use super::{HectorConfig, HectorSlam, MatchStatus, SlamUpdate};
+use super::{GraphSlam, HectorConfig, LoopClosureConfig, MatchStatus, SlamUpdate};
 use crate::body::BodySystems;
 use crate::robots::HasPoseEstimator;
 use bevy_ecs::prelude::*;
@@ -20,8 +20,8 @@ use rove_engine::sim::{SimPlugin, SimSystems, Simulation};
 /// whenever the map changes) for planning, exploration and recording.
 #[derive(Component)]
 pub struct SlamState {
-    /// The algorithm.
-    pub slam: HectorSlam,
+    /// The algorithm: Hector SLAM, with the pose-graph back end when loop closure is on.
+    pub slam: GraphSlam,
     /// The result of the last matched scan.
     pub last_update: Option<SlamUpdate>,
     /// Odometry pose at the last matched scan.
@@ -39,7 +39,11 @@ pub struct SlamState {
 impl SlamState {
     /// SLAM for a robot with `lidar`, using `config` with the range limits set from the LiDAR and
     /// tuned for a simulated LiDAR at its scan rate with odometry that never stalls (see below).
-    pub fn new(mut config: HectorConfig, lidar: &Lidar) -> Self {
+    pub fn new(
+        mut config: HectorConfig,
+        loop_closure: Option<LoopClosureConfig>,
+        lidar: &Lidar,
+    ) -> Self {
         config.range_max_m = config.range_max_m.min(lidar.spec.range_max_m);
         config.range_min_m = config.range_min_m.max(lidar.spec.range_min_m);
         // A short-range LiDAR (3.5 m) would match only hits within 2.5 m with the default 1 m
@@ -65,7 +69,12 @@ impl SlamState {
             config.prior_translation_weight = 1.0;
             config.prior_rotation_weight = 5.0;
         }
-        let slam = HectorSlam::new(config)
+        // Loop-closure candidates: submaps within the LiDAR's reach (at most 10 m).
+        let loop_closure = loop_closure.map(|mut c| {
+            c.candidate_distance_m = c.candidate_distance_m.min(config.range_max_m.max(3.0));
+            c
+        });
+        let slam = GraphSlam::new(config, loop_closure)
             .expect("HectorConfig::default with LiDAR ranges from a validated scene is valid");
         Self {
             slam,
@@ -229,7 +238,12 @@ pub fn update_maps(mut robots: Query<(&Robot, &mut SlamState)>) {
 /// The SLAM configuration every robot's [`SlamState`] starts from (its LiDAR then sets the
 /// range limits, see [`SlamState::new`]).
 #[derive(Resource, Clone, Debug)]
-pub struct SlamSettings(pub HectorConfig);
+pub struct SlamSettings {
+    /// The front end's.
+    pub config: HectorConfig,
+    /// The back end's; `None` runs Hector alone.
+    pub loop_closure: Option<LoopClosureConfig>,
+}
 
 /// The systems of the SLAM plugin, for other plugins to order against.
 #[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -251,23 +265,42 @@ fn attach_slam(
 ) {
     let entity = add.event().entity;
     if let Ok(lidar) = lidars.get(entity) {
-        commands
-            .entity(entity)
-            .insert((SlamState::new(settings.0.clone(), lidar), HasPoseEstimator));
+        commands.entity(entity).insert((
+            SlamState::new(
+                settings.config.clone(),
+                settings.loop_closure.clone(),
+                lidar,
+            ),
+            HasPoseEstimator,
+        ));
     }
 }
 
-/// Hector SLAM for every robot: its estimate comes from scan matching instead of dead
-/// reckoning.
-#[derive(Clone, Debug, Default)]
+/// Hector SLAM for every robot, with loop closure unless turned off: its estimate comes from
+/// scan matching instead of dead reckoning.
+#[derive(Clone, Debug)]
 pub struct SlamPlugin {
     /// The configuration every robot starts from.
     pub config: HectorConfig,
+    /// The back end's configuration; `None` runs Hector alone.
+    pub loop_closure: Option<LoopClosureConfig>,
+}
+
+impl Default for SlamPlugin {
+    fn default() -> Self {
+        Self {
+            config: HectorConfig::default(),
+            loop_closure: Some(LoopClosureConfig::default()),
+        }
+    }
 }
 
 impl SimPlugin for SlamPlugin {
     fn build(self, sim: &mut Simulation) {
-        sim.world.insert_resource(SlamSettings(self.config));
+        sim.world.insert_resource(SlamSettings {
+            config: self.config,
+            loop_closure: self.loop_closure,
+        });
         sim.world.add_observer(attach_slam);
         sim.add_systems((
             match_scans

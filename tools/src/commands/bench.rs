@@ -224,6 +224,7 @@ fn tiled_office(robots: usize, lidar: LidarSpec) -> Result<LoadedScene> {
         behaviour: Behaviour::Idle,
         stop_at_coverage: None,
         exploration: Default::default(),
+        slam: Default::default(),
         doors: Vec::new(),
         obstacles: Vec::new(),
         events: Vec::new(),

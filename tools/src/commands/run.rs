@@ -53,6 +53,9 @@ pub struct Args {
     /// anticlockwise, mmpf or rrt.
     #[arg(long, value_parser = parse_strategy)]
     pub strategy: Option<Strategy>,
+    /// Hector SLAM alone: no pose-graph back end (no loop closure), whatever the scene says.
+    #[arg(long)]
+    pub no_loop_closure: bool,
 }
 
 /// Parses a strategy name for clap.
@@ -70,6 +73,7 @@ pub fn run(args: Args) -> Result<()> {
         trajectory_every_ticks: 0,
         core_only: false,
         strategy: args.strategy,
+        no_loop_closure: args.no_loop_closure,
     };
     let out = args.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!(
@@ -350,9 +354,15 @@ pub fn finish_run(
         .world
         .get_resource::<rove_systems::explore::system::ExplorationSettings>()
         .map(|s| s.strategy.name());
+    let loop_closure = run
+        .sim
+        .world
+        .get_resource::<rove_systems::slam::system::SlamSettings>()
+        .map(|s| s.loop_closure.is_some());
     let metrics = json!({
         "scene": scene_name,
         "strategy": strategy,
+        "loop_closure": loop_closure,
         "seed": run.seed,
         "robots": robots.len(),
         "ticks": ticks,
@@ -461,14 +471,20 @@ pub fn finish_run(
                 .join(", ")
         ));
     }
+    let slam_f64 = |key: &str| {
+        slam_error
+            .get(key)
+            .and_then(|v| v.as_f64())
+            .unwrap_or(f64::NAN)
+    };
     if let Some(rmse) = slam_error.get("position_rmse_m").and_then(|v| v.as_f64()) {
         s.push_str(&format!(
-            "  SLAM estimate vs ground truth: position RMSE {:.3} m, heading RMSE {:.2} deg\n",
+            "  SLAM estimate vs ground truth: position RMSE {:.3} m, heading RMSE {:.2} deg, ATE {:.3} m; map precision {:.3}, recall {:.3}\n",
             rmse,
-            slam_error
-                .get("heading_rmse_deg")
-                .and_then(|v| v.as_f64())
-                .unwrap_or(f64::NAN)
+            slam_f64("heading_rmse_deg"),
+            slam_f64("ate_m"),
+            slam_f64("map_precision"),
+            slam_f64("map_recall"),
         ));
     }
     s.push_str(&format!(
@@ -578,7 +594,7 @@ fn exploration_metrics(
 }
 
 /// RMSE of the robots' estimates against ground truth over the recorded trajectory.
-fn slam_error_metrics(run: &SimRun) -> serde_json::Value {
+fn slam_error_metrics(run: &mut SimRun) -> serde_json::Value {
     let log = run.sim.world.resource::<TrajectoryLog>();
     if log.rows.is_empty() {
         return serde_json::Value::Null;
@@ -602,11 +618,26 @@ fn slam_error_metrics(run: &SimRun) -> serde_json::Value {
         .map(|r| (r.odometry.translation() - r.truth.translation()).length_squared() as f64)
         .sum::<f64>()
         / n;
-    json!({
+    let mut error = json!({
         "position_rmse_m": pos.sqrt(),
         "heading_rmse_deg": head.sqrt().to_degrees(),
         "odometry_position_rmse_m": odom.sqrt(),
-    })
+    });
+    if let (Some(map), Some(accuracy)) = (
+        error.as_object_mut(),
+        rove_systems::metrics::slam_accuracy(run),
+    ) {
+        map.insert("ate_m".into(), json!(accuracy.ate_m));
+        map.insert("ate_max_m".into(), json!(accuracy.ate_max_m));
+        map.insert(
+            "map_precision".into(),
+            json!(accuracy.map.map(|m| m.precision)),
+        );
+        map.insert("map_recall".into(), json!(accuracy.map.map(|m| m.recall)));
+        map.insert("map".into(), json!(accuracy.map));
+        map.insert("per_robot".into(), json!(accuracy.per_robot));
+    }
+    error
 }
 
 #[cfg(test)]

@@ -24,6 +24,9 @@ pub struct Args {
     /// Ignore the logged odometry (pure scan matching, as hector_mapping without odometry).
     #[arg(long)]
     pub no_odom: bool,
+    /// Hector SLAM alone: no pose-graph back end (no loop closure).
+    #[arg(long)]
+    pub no_loop_closure: bool,
 }
 
 fn metric_lines(name: &str, m: &RelationsMetric) -> [String; 2] {
@@ -50,6 +53,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         use_odometry: !args.no_odom,
         skip_bad_lines: args.skip_bad_lines,
         relations: args.relations.clone(),
+        loop_closure: (!args.no_loop_closure).then(Default::default),
         ..OfflineOptions::default()
     };
     let bar = indicatif::ProgressBar::new(0);
@@ -103,6 +107,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             String::new()
         }
     );
+    if !args.no_loop_closure {
+        let b = report.backend;
+        println!(
+            "loop closure: {} keyframes, {} searches, {} closures accepted ({} rejected at verification), {} optimisations, {} map re-renderings",
+            report.slam.back_end().map_or(0, |b| b.keyframes().len()),
+            b.searches,
+            b.closures,
+            b.rejected,
+            b.optimizations,
+            b.rerenders
+        );
+    }
     println!(
         "map: {}\ntrajectory: {}",
         yaml.display(),

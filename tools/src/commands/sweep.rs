@@ -45,6 +45,9 @@ pub struct Args {
     /// Simulated duration limit of every run, seconds (default: the scene's).
     #[arg(long)]
     pub duration: Option<f64>,
+    /// Hector SLAM alone in every run (no loop closure), whatever the scenes say.
+    #[arg(long)]
+    pub no_loop_closure: bool,
     /// Runs at the same time (default: the available cores); each run uses one thread.
     #[arg(long)]
     pub jobs: Option<usize>,
@@ -341,6 +344,7 @@ pub fn run(args: Args) -> Result<()> {
         scenes: &scenes,
         out: &args.out,
         duration_secs: args.duration,
+        no_loop_closure: args.no_loop_closure,
         config: &config,
         folder: &folder,
     };
@@ -431,6 +435,7 @@ struct Jobs<'a> {
     scenes: &'a [LoadedScene],
     out: &'a Path,
     duration_secs: Option<f64>,
+    no_loop_closure: bool,
     config: &'a RunConfig,
     folder: &'a (dyn Fn(&RunKey) -> String + Sync),
 }
@@ -471,6 +476,7 @@ fn run_all(
                         trajectory_every_ticks: 0,
                         core_only: false,
                         strategy: key.strategy(),
+                        no_loop_closure: shared.no_loop_closure,
                     };
                     let name = (shared.folder)(key);
                     let dir = shared.out.join(&name);
@@ -541,6 +547,12 @@ pub struct SummaryRow {
     pub slam_translation_rmse_m: Option<f64>,
     /// RMSE of the SLAM heading estimate against ground truth, degrees.
     pub slam_rotation_rmse_deg: Option<f64>,
+    /// Absolute trajectory error (aligned RMSE), metres.
+    pub ate_m: Option<f64>,
+    /// Share of the run's map's occupied cells within 0.10 m of a true wall.
+    pub map_precision: Option<f64>,
+    /// Share of the visible true walls within 0.10 m of an occupied cell of the run's map.
+    pub map_recall: Option<f64>,
     /// Wall-clock time of the run, seconds.
     pub wall_secs: Option<f64>,
     /// Why the run ended.
@@ -582,6 +594,9 @@ impl SummaryRow {
                 .map(|o| o.values().filter_map(|v| v.as_f64()).sum()),
             slam_translation_rmse_m: slam("position_rmse_m"),
             slam_rotation_rmse_deg: slam("heading_rmse_deg"),
+            ate_m: slam("ate_m"),
+            map_precision: slam("map_precision"),
+            map_recall: slam("map_recall"),
             wall_secs: f("wall_secs"),
             outcome: s("outcome"),
         }
@@ -591,7 +606,7 @@ impl SummaryRow {
 /// The summary as CSV, one header line then one line per row; empty cells for "never" / absent.
 pub fn summary_csv(rows: &[SummaryRow]) -> String {
     let mut out = String::from(
-        "run,scene,strategy,seed,robots,t90_secs,t99_secs,coverage,distance_total_m,overlap,coverage_std,wall_contacts,robot_contacts,stalled_secs,slam_translation_rmse_m,slam_rotation_rmse_deg,wall_secs,outcome\n",
+        "run,scene,strategy,seed,robots,t90_secs,t99_secs,coverage,distance_total_m,overlap,coverage_std,wall_contacts,robot_contacts,stalled_secs,slam_translation_rmse_m,slam_rotation_rmse_deg,ate_m,map_precision,map_recall,wall_secs,outcome\n",
     );
     let num = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
     for r in rows {
@@ -612,6 +627,9 @@ pub fn summary_csv(rows: &[SummaryRow]) -> String {
             num(r.stalled_secs),
             num(r.slam_translation_rmse_m),
             num(r.slam_rotation_rmse_deg),
+            num(r.ate_m),
+            num(r.map_precision),
+            num(r.map_recall),
             num(r.wall_secs),
             csv_field(&r.outcome),
         ];

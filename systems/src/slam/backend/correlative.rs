@@ -1,0 +1,315 @@
+//! The loop-closure matcher: correlative scan matching over a search window by branch and bound
+//! over a pyramid of max-pooled grids (Olson 2009, "Real-time correlative scan matching";
+//! Hess et al. 2016, "Real-time loop closure in 2D LIDAR SLAM", section V).
+//!
+//! The score of a pose is the mean, over the scan's points, of the submap's occupancy
+//! probability at the cell each point falls in. Level `h` of the pyramid holds, at each cell,
+//! the largest probability of the `2^h x 2^h` cells starting there, so the score of a pose
+//! evaluated on level `h` bounds the score of every pose whose offset lies in that square: a
+//! branch whose bound is below the best score found so far is cut.
+
+use rove_engine::math::{Real, Vec2};
+
+/// A probability grid with its max-pooled levels.
+#[derive(Clone, Debug)]
+pub struct MatchGrid {
+    /// Lower corner of cell (0, 0), metres (submap frame).
+    origin_m: Vec2,
+    cell_m: Real,
+    width: usize,
+    height: usize,
+    /// `levels[h][y * width + x]`: the max over `[x, x + 2^h) x [y, y + 2^h)` of level 0,
+    /// probabilities scaled to 0..=255.
+    levels: Vec<Vec<u8>>,
+}
+
+/// A match found by [`MatchGrid::search`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CorrelativeMatch {
+    /// The pose of the scan in the grid's frame: `(x, y, theta)`.
+    pub x: Real,
+    /// y, metres.
+    pub y: Real,
+    /// Heading, radians.
+    pub theta: Real,
+    /// Mean probability of the points at that pose, 0..1.
+    pub score: Real,
+}
+
+/// The search window around the initial guess.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SearchWindow {
+    /// Half width of the translation window, metres.
+    pub linear_m: Real,
+    /// Half width of the rotation window, radians.
+    pub angular_rad: Real,
+}
+
+impl MatchGrid {
+    /// From probabilities (0..1, row-major, `width x height` cells of `cell_m` from
+    /// `origin_m`) with `depth` levels (1 = no pyramid).
+    pub fn new(
+        origin_m: Vec2,
+        cell_m: Real,
+        width: usize,
+        height: usize,
+        probabilities: &[Real],
+        depth: usize,
+    ) -> Self {
+        assert_eq!(probabilities.len(), width * height);
+        let base: Vec<u8> = probabilities
+            .iter()
+            .map(|p| (p.clamp(0.0, 1.0) * 255.0).round() as u8)
+            .collect();
+        let mut levels = vec![base];
+        for h in 1..depth.max(1) {
+            let prev = &levels[h - 1];
+            let half = 1usize << (h - 1);
+            // max over [x, x + 2^h) = max(prev[x], prev[x + 2^(h-1)]) in each direction.
+            let mut rows = vec![0u8; width * height];
+            for y in 0..height {
+                for x in 0..width {
+                    let a = prev[y * width + x];
+                    let b = if x + half < width {
+                        prev[y * width + x + half]
+                    } else {
+                        0
+                    };
+                    rows[y * width + x] = a.max(b);
+                }
+            }
+            let mut next = vec![0u8; width * height];
+            for y in 0..height {
+                for x in 0..width {
+                    let a = rows[y * width + x];
+                    let b = if y + half < height {
+                        rows[(y + half) * width + x]
+                    } else {
+                        0
+                    };
+                    next[y * width + x] = a.max(b);
+                }
+            }
+            levels.push(next);
+        }
+        Self {
+            origin_m,
+            cell_m,
+            width,
+            height,
+            levels,
+        }
+    }
+
+    /// Number of pyramid levels.
+    pub fn depth(&self) -> usize {
+        self.levels.len()
+    }
+
+    fn score_at(&self, level: usize, cells: &[(i32, i32)], dx: i32, dy: i32) -> u32 {
+        let grid = &self.levels[level];
+        let (w, h) = (self.width as i32, self.height as i32);
+        let mut sum = 0u32;
+        for &(cx, cy) in cells {
+            let (x, y) = (cx + dx, cy + dy);
+            // Cells left of or below the grid may still reach into it on coarse levels (the
+            // pooled square starts at the cell), so only the far sides are hard limits.
+            if x >= 0 && y >= 0 && x < w && y < h {
+                sum += grid[(y * w + x) as usize] as u32;
+            }
+        }
+        sum
+    }
+
+    /// The best pose of `points_in_sensor` within `window` around `(x, y, theta)` (grid frame)
+    /// whose score is at least `min_score`; `None` when there is none. Exhaustive over the
+    /// window at the grid's resolution and an angular step of one cell at the farthest point.
+    pub fn search(
+        &self,
+        points_in_sensor: &[Vec2],
+        guess: (Real, Real, Real),
+        window: SearchWindow,
+        min_score: Real,
+    ) -> Option<CorrelativeMatch> {
+        if points_in_sensor.is_empty() {
+            return None;
+        }
+        let max_range = points_in_sensor
+            .iter()
+            .map(|p| p.length())
+            .fold(0.0, Real::max)
+            .max(self.cell_m);
+        // The angle that moves the farthest point by one cell (Hess et al., eq. 7).
+        let step = (1.0 - self.cell_m * self.cell_m / (2.0 * max_range * max_range))
+            .clamp(-1.0, 1.0)
+            .acos()
+            .max(1e-4);
+        let n_angles = (window.angular_rad / step).ceil() as i32;
+        let wx = (window.linear_m / self.cell_m).ceil() as i32;
+        let n = points_in_sensor.len() as u32;
+        let need = (min_score.clamp(0.0, 1.0) * 255.0 * n as Real).ceil() as u32;
+        // Each rotation's points, as cells at the guess's translation.
+        let rotations: Vec<(Real, Vec<(i32, i32)>)> = (-n_angles..=n_angles)
+            .map(|k| {
+                let theta = guess.2 + k as Real * step;
+                let (s, c) = theta.sin_cos();
+                let cells = points_in_sensor
+                    .iter()
+                    .map(|p| {
+                        let wxp = guess.0 + c * p.x - s * p.y;
+                        let wyp = guess.1 + s * p.x + c * p.y;
+                        (
+                            ((wxp - self.origin_m.x) / self.cell_m).floor() as i32,
+                            ((wyp - self.origin_m.y) / self.cell_m).floor() as i32,
+                        )
+                    })
+                    .collect();
+                (theta, cells)
+            })
+            .collect();
+        let top = self.depth() - 1;
+        let size = 1i32 << top;
+        // The top-level candidates: offsets stepping by 2^top over the window.
+        let mut candidates: Vec<(u32, usize, i32, i32)> = Vec::new();
+        for (r, (_, cells)) in rotations.iter().enumerate() {
+            let mut dy = -wx;
+            while dy <= wx {
+                let mut dx = -wx;
+                while dx <= wx {
+                    let s = self.score_at(top, cells, dx, dy);
+                    if s >= need {
+                        candidates.push((s, r, dx, dy));
+                    }
+                    dx += size;
+                }
+                dy += size;
+            }
+        }
+        let mut best: Option<(u32, usize, i32, i32)> = None;
+        self.branch(&rotations, top, candidates, wx, need, &mut best);
+        best.map(|(s, r, dx, dy)| CorrelativeMatch {
+            x: guess.0 + dx as Real * self.cell_m,
+            y: guess.1 + dy as Real * self.cell_m,
+            theta: rotations[r].0,
+            score: s as Real / (255.0 * n as Real),
+        })
+    }
+
+    /// Depth-first branch and bound below `level` (candidates best first; ties by rotation
+    /// and offset, so the result never depends on anything but the input).
+    fn branch(
+        &self,
+        rotations: &[(Real, Vec<(i32, i32)>)],
+        level: usize,
+        mut candidates: Vec<(u32, usize, i32, i32)>,
+        window: i32,
+        need: u32,
+        best: &mut Option<(u32, usize, i32, i32)>,
+    ) {
+        candidates.sort_by(|a, b| {
+            b.0.cmp(&a.0)
+                .then(a.1.cmp(&b.1))
+                .then(a.2.cmp(&b.2))
+                .then(a.3.cmp(&b.3))
+        });
+        for c in candidates {
+            let bar = best.map_or(need, |b| b.0 + 1);
+            if c.0 < bar {
+                // Sorted: nothing further down can beat the best either.
+                return;
+            }
+            if level == 0 {
+                *best = Some(c);
+                continue;
+            }
+            let half = 1i32 << (level - 1);
+            let mut children = Vec::with_capacity(4);
+            for (ox, oy) in [(0, 0), (half, 0), (0, half), (half, half)] {
+                let (dx, dy) = (c.2 + ox, c.3 + oy);
+                if dx > window || dy > window {
+                    continue;
+                }
+                let s = self.score_at(level - 1, &rotations[c.1].1, dx, dy);
+                if s >= bar {
+                    children.push((s, c.1, dx, dy));
+                }
+            }
+            self.branch(rotations, level - 1, children, window, need, best);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An L-shaped room corner drawn into a 10 x 10 m grid at 5 cm.
+    fn corner_grid(depth: usize) -> MatchGrid {
+        let (w, h, cell) = (200usize, 200usize, 0.05);
+        let mut p = vec![0.1; w * h];
+        for i in 20..180 {
+            p[20 * w + i] = 0.95; // y = 1 m wall
+            p[i * w + 20] = 0.95; // x = 1 m wall
+            p[i * w + 150] = 0.95; // x = 7.5 m wall
+        }
+        MatchGrid::new(Vec2::ZERO, cell, w, h, &p, depth)
+    }
+
+    /// The scan a sensor at `(x, y, theta)` would see of those walls (sensor frame).
+    fn scan_of(x: Real, y: Real, theta: Real) -> Vec<Vec2> {
+        let mut world = Vec::new();
+        for i in 20..180 {
+            let t = i as Real * 0.05 + 0.025;
+            world.push(Vec2::new(t, 1.025));
+            world.push(Vec2::new(1.025, t));
+            world.push(Vec2::new(7.525, t));
+        }
+        let (s, c) = theta.sin_cos();
+        world
+            .into_iter()
+            .step_by(3)
+            .map(|q| {
+                let d = q - Vec2::new(x, y);
+                Vec2::new(c * d.x + s * d.y, -s * d.x + c * d.y)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn branch_and_bound_finds_the_pose_the_exhaustive_search_finds() {
+        let truth = (4.0, 5.0, 0.1);
+        let points = scan_of(truth.0, truth.1, truth.2);
+        let window = SearchWindow {
+            linear_m: 1.0,
+            angular_rad: 0.3,
+        };
+        let guess = (4.6, 4.4, -0.05);
+        let exhaustive = corner_grid(1)
+            .search(&points, guess, window, 0.5)
+            .expect("a match");
+        let fast = corner_grid(6)
+            .search(&points, guess, window, 0.5)
+            .expect("a match");
+        // The bound never cuts the best pose (ties may pick another pose of the same score).
+        assert_eq!(exhaustive.score, fast.score);
+        assert!(
+            (fast.x - truth.0).abs() < 0.06
+                && (fast.y - truth.1).abs() < 0.06
+                && (fast.theta - truth.2).abs() < 0.02
+                && fast.score > 0.9,
+            "{fast:?}"
+        );
+        // Out of the window (2 m off) nothing good enough is found.
+        let far = (6.0, 7.0, 0.1);
+        let none = corner_grid(6).search(
+            &points,
+            far,
+            SearchWindow {
+                linear_m: 0.5,
+                ..window
+            },
+            0.8,
+        );
+        assert!(none.is_none(), "{none:?}");
+    }
+}
