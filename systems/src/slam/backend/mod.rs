@@ -52,8 +52,12 @@ pub struct LoopClosureConfig {
     pub min_eigen_ratio: f64,
     /// The refined match may move from the correlative one by at most this, metres. Default 0.15.
     pub max_refinement_m: Real,
-    /// Points of a keyframe used for the search (evenly subsampled). Default 250.
+    /// Points of a keyframe used for the search (evenly subsampled). Default 200.
     pub search_points: usize,
+    /// Only points this near the sensor take part in the search, metres. Default 12.
+    pub search_range_m: Real,
+    /// Submaps searched per keyframe at most (the nearest). Default 3.
+    pub max_candidates: usize,
     /// Levels of the branch-and-bound pyramid. Default 7.
     pub depth: usize,
     /// Standard deviations `(x, y, theta)` of the front end's motion between keyframes.
@@ -62,8 +66,11 @@ pub struct LoopClosureConfig {
     /// Standard deviations of a loop closure. Default 0.03 m, 0.03 m, 0.015 rad.
     pub loop_sigma: [f64; 3],
     /// Re-render the map when an optimisation moves any keyframe by more than this, metres.
-    /// Default 0.02.
+    /// Default 0.03.
     pub rerender_m: f64,
+    /// Optimise at most every this many keyframes (loop closures found in between wait).
+    /// Default 10.
+    pub optimize_every: usize,
     /// The optimiser's settings.
     pub optimize: OptimizeSettings,
 }
@@ -81,11 +88,14 @@ impl Default for LoopClosureConfig {
             min_points_in_map: 0.6,
             min_eigen_ratio: 0.05,
             max_refinement_m: 0.15,
-            search_points: 250,
+            search_points: 200,
+            search_range_m: 12.0,
+            max_candidates: 3,
             depth: 7,
             odometry_sigma: [0.02, 0.02, 0.008],
             loop_sigma: [0.03, 0.03, 0.015],
-            rerender_m: 0.02,
+            rerender_m: 0.03,
+            optimize_every: 10,
             optimize: OptimizeSettings::default(),
         }
     }
@@ -172,6 +182,10 @@ pub struct LoopClosure {
     stats: BackendStats,
     /// Poses of the keyframes when the map was last rendered.
     rendered: Vec<Pose>,
+    /// Loop closures added since the last optimisation.
+    pending_closures: usize,
+    /// The keyframe of the last optimisation.
+    last_optimized: usize,
 }
 
 fn to_pose(p: &Pose2) -> Pose {
@@ -187,8 +201,10 @@ impl LoopClosure {
     /// levels).
     pub fn new(config: LoopClosureConfig, hector: &HectorConfig) -> Self {
         let mut hector = hector.clone();
-        // Submaps are small: start them at the LiDAR's reach, they grow as needed.
-        hector.initial_map_size_m = (2.0 * hector.range_max_m).clamp(4.0, 40.0);
+        // Submaps are small and matched only at the finest level (the correlative search has
+        // already found the pose to a cell): one level, starting small, growing as needed.
+        hector.initial_map_size_m = hector.range_max_m.clamp(4.0, 20.0);
+        hector.levels = 1;
         Self {
             matcher: HectorMatcher::new(&hector),
             hector,
@@ -199,6 +215,8 @@ impl LoopClosure {
             closures: Vec::new(),
             stats: BackendStats::default(),
             rendered: Vec::new(),
+            pending_closures: 0,
+            last_optimized: 0,
         }
     }
 
@@ -287,13 +305,15 @@ impl LoopClosure {
             clears: clears.to_vec(),
             submap: s,
         });
-        if k % self.config.search_every.max(1) != 0 {
+        if k % self.config.search_every.max(1) == 0 {
+            self.pending_closures += self.search_loop_closures(k, hits);
+        }
+        let due = k >= self.last_optimized + self.config.optimize_every.max(1);
+        if self.pending_closures == 0 || !due {
             return None;
         }
-        let found = self.search_loop_closures(k, hits);
-        if found == 0 {
-            return None;
-        }
+        self.pending_closures = 0;
+        self.last_optimized = k;
         let before = self.graph.nodes.clone();
         self.graph.optimize(&self.config.optimize);
         self.stats.optimizations += 1;
@@ -323,25 +343,39 @@ impl LoopClosure {
     /// the graph and returns how many.
     fn search_loop_closures(&mut self, k: usize, hits: &[Vec2]) -> usize {
         let here = self.graph.nodes[k];
-        let stride = hits.len().div_ceil(self.config.search_points.max(1)).max(1);
-        let points: Vec<Vec2> = hits.iter().step_by(stride).copied().collect();
+        // Far points set the angular step (one cell at the farthest point): leave out those
+        // beyond the search range.
+        let near: Vec<Vec2> = hits
+            .iter()
+            .filter(|p| p.length() <= self.config.search_range_m)
+            .copied()
+            .collect();
+        let stride = near.len().div_ceil(self.config.search_points.max(1)).max(1);
+        let points: Vec<Vec2> = near.iter().step_by(stride).copied().collect();
         if points.len() < 20 {
             return 0;
         }
         let current = self.keyframes[k].submap;
         let last_searchable = current.saturating_sub(self.config.recent_submaps_skipped);
+        // The nearest frozen submaps within reach, nearest first (ties to the older).
+        let mut candidates: Vec<(Real, usize)> = (0..last_searchable)
+            .filter(|&s| self.submaps[s].grid.is_some())
+            .filter_map(|s| {
+                let submap = &self.submaps[s];
+                let guess = self.graph.nodes[submap.anchor].between(&here);
+                let d = (Vec2::new(guess.x as Real, guess.y as Real) - submap.centre).length();
+                (d <= self.config.candidate_distance_m).then_some((d, s))
+            })
+            .collect();
+        candidates.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        candidates.truncate(self.config.max_candidates);
         let mut accepted = 0;
-        for s in 0..last_searchable {
+        for (_, s) in candidates {
             let submap = &self.submaps[s];
             let Some(grid) = &submap.grid else {
                 continue;
             };
-            let anchor = self.graph.nodes[submap.anchor];
-            let guess = anchor.between(&here);
-            let d = (Vec2::new(guess.x as Real, guess.y as Real) - submap.centre).length();
-            if d > self.config.candidate_distance_m {
-                continue;
-            }
+            let guess = self.graph.nodes[submap.anchor].between(&here);
             self.stats.searches += 1;
             let window = SearchWindow {
                 linear_m: self.config.window_linear_m,
@@ -400,6 +434,15 @@ impl LoopClosure {
             return None;
         }
         let mut map = MapPyramid::new(config, self.keyframe_pose(0).translation());
+        // Sized once for every keyframe's reach (growing scan by scan copies the map each time).
+        let reach = config.range_max_m;
+        let (mut lo, mut hi) = (Vec2::splat(Real::INFINITY), Vec2::splat(Real::NEG_INFINITY));
+        for k in 0..self.keyframes.len() {
+            let t = self.keyframe_pose(k).translation();
+            lo = lo.min(t - Vec2::splat(reach));
+            hi = hi.max(t + Vec2::splat(reach));
+        }
+        map.grow_to_include(lo, hi);
         for (k, keyframe) in self.keyframes.iter().enumerate() {
             map.integrate_scan(&self.keyframe_pose(k), &keyframe.hits, &keyframe.clears);
         }
@@ -415,26 +458,138 @@ impl LoopClosure {
 fn match_grid(map: &MapPyramid, depth: usize) -> MatchGrid {
     let finest = map.finest();
     let g = *finest.geometry();
-    let pad = 1usize << depth.saturating_sub(1);
-    let (w, h) = (g.width as usize + 2 * pad, g.height as usize + 2 * pad);
-    let mut p = vec![0.0 as Real; w * h];
+    let log_odds = finest.log_odds();
+    // The known cells' bounding box.
+    let (mut x0, mut y0, mut x1, mut y1) = (u32::MAX, u32::MAX, 0u32, 0u32);
     for y in 0..g.height {
         for x in 0..g.width {
+            if log_odds[g.index(x, y)] != 0.0 {
+                (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
+            }
+        }
+    }
+    if x0 > x1 {
+        (x0, y0, x1, y1) = (0, 0, 0, 0);
+    }
+    let pad = 1usize << depth.saturating_sub(1);
+    let (kw, kh) = ((x1 - x0 + 1) as usize, (y1 - y0 + 1) as usize);
+    let (w, h) = (kw + 2 * pad, kh + 2 * pad);
+    let mut p = vec![0.0 as Real; w * h];
+    for y in y0..=y1 {
+        for x in x0..=x1 {
             let i = g.index(x, y);
-            let value = if finest.log_odds()[i] == 0.0 {
+            let value = if log_odds[i] == 0.0 {
                 0.1
             } else {
                 finest.centred_probabilities()[i] + 0.5
             };
-            p[(y as usize + pad) * w + x as usize + pad] = value;
+            p[((y - y0) as usize + pad) * w + (x - x0) as usize + pad] = value;
         }
     }
     MatchGrid::new(
-        g.origin_m - Vec2::splat(pad as Real * g.cell_m),
+        g.origin_m + Vec2::new(x0 as Real, y0 as Real) * g.cell_m
+            - Vec2::splat(pad as Real * g.cell_m),
         g.cell_m,
         w,
         h,
         &p,
         depth,
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::slam::synthetic::SegmentWorld;
+
+    /// A lap of 22 m through the synthetic indoor world, a pose every 0.2 m.
+    fn lap() -> Vec<Pose2> {
+        let corners = [
+            Vec2::new(-8.0, -4.5),
+            Vec2::new(0.0, -4.5),
+            Vec2::new(0.0, -1.5),
+            Vec2::new(-8.0, -1.5),
+            Vec2::new(-8.0, -4.5),
+        ];
+        let mut poses = Vec::new();
+        for w in corners.windows(2) {
+            let d = w[1] - w[0];
+            let heading = d.y.atan2(d.x);
+            let steps = (d.length() / 0.2).round() as usize;
+            for i in 0..steps {
+                let p = w[0] + d * (i as Real / steps as Real);
+                poses.push(Pose2::new(p.x, p.y, heading));
+            }
+        }
+        poses.push(Pose2::new(-8.0, -4.5, 0.0));
+        poses
+    }
+
+    #[test]
+    fn a_drifting_lap_closes_its_loop_and_the_graph_pulls_the_end_back() {
+        let world = SegmentWorld::indoor();
+        let truth = lap();
+        let hector = HectorConfig {
+            range_max_m: 12.0,
+            ..HectorConfig::default()
+        };
+        let mut back = LoopClosure::new(
+            LoopClosureConfig {
+                keyframes_per_submap: 15,
+                ..LoopClosureConfig::default()
+            },
+            &hector,
+        );
+        // The front end's poses drift: 0.09 degrees of heading per step, compounding.
+        let mut frontend = truth[0];
+        let mut corrected = Vec::new();
+        for (i, t) in truth.iter().enumerate() {
+            if i > 0 {
+                let step = truth[i - 1].between(t);
+                frontend = frontend.compose(&Pose2::new(step.x, step.y, step.theta + 0.0015));
+            }
+            let scan = world.scan(t, 541, -2.356, 4.712, 12.0);
+            let hits: Vec<Vec2> = (0..scan.ranges_m.len())
+                .filter(|&b| scan.ranges_m[b].is_finite())
+                .map(|b| {
+                    let (s, c) = scan.beam_angle_rad(b).sin_cos();
+                    Vec2::new(c, s) * scan.ranges_m[b]
+                })
+                .collect();
+            if let Some(c) = back.add_keyframe(frontend, &hits, &[]) {
+                // The front end continues from the corrected pose.
+                frontend = c.pose;
+                corrected.push(i);
+            }
+        }
+        let last = truth.len() - 1;
+        let drift = (frontend.translation() - truth[last].translation()).length();
+        let open_loop = {
+            let mut p = truth[0];
+            for i in 1..truth.len() {
+                let step = truth[i - 1].between(&truth[i]);
+                p = p.compose(&Pose2::new(step.x, step.y, step.theta + 0.0015));
+            }
+            (p.translation() - truth[last].translation()).length()
+        };
+        assert!(open_loop > 0.5, "the drift alone ends {open_loop} m off");
+        assert!(!back.closures().is_empty(), "the revisit closes the loop");
+        assert!(!corrected.is_empty());
+        let end = (back.keyframe_pose(last).translation() - truth[last].translation()).length();
+        assert!(
+            end < 0.2 * open_loop && drift < 0.2 * open_loop,
+            "end error {end} m (front end {drift} m) against {open_loop} m open loop"
+        );
+        // Every closure measures the true relative pose, up to the distortion of the submap it
+        // matched (drawn from drifting poses itself).
+        for c in back.closures() {
+            let want = truth[c.from_keyframe].between(&truth[c.to_keyframe]);
+            let err = (c.measured.translation() - want.translation()).length();
+            let err_rad = rove_engine::math::wrap_angle(c.measured.theta - want.theta).abs();
+            assert!(
+                err < 0.15 && err_rad < 0.03,
+                "closure {c:?} is {err} m, {err_rad} rad off the truth {want:?}"
+            );
+        }
+    }
 }
