@@ -111,6 +111,8 @@ pub struct Report {
     pub slam_metric: Option<RelationsMetric>,
     /// The metric of the raw odometry, with relations (the baseline).
     pub odom_metric: Option<RelationsMetric>,
+    /// With loop closure, the metric of the online estimates (before the final optimisation).
+    pub online_metric: Option<RelationsMetric>,
 }
 
 impl Report {
@@ -184,18 +186,21 @@ pub fn run_log(
         .back_end()
         .map(|b| (b.closures().to_vec(), b.stats()))
         .unwrap_or_default();
-    let (slam_metric, odom_metric) = match relations {
+    let (slam_metric, odom_metric, online_metric) = match relations {
         Some(relations) => {
             let stamps: Vec<f64> = trajectory.iter().map(|p| p.stamp_secs).collect();
             let poses: Vec<Pose2> = trajectory.iter().map(|p| p.pose).collect();
             let odom: Vec<Pose2> = trajectory.iter().map(|p| p.odom_pose).collect();
             let tol = options.stamp_tolerance_secs;
+            let online: Vec<Pose2> = trajectory.iter().map(|p| p.online_pose).collect();
             (
                 Some(relations::evaluate(&relations, &stamps, &poses, tol)),
                 Some(relations::evaluate(&relations, &stamps, &odom, tol)),
+                (!closures.is_empty())
+                    .then(|| relations::evaluate(&relations, &stamps, &online, tol)),
             )
         }
-        None => (None, None),
+        None => (None, None, None),
     };
     Ok(Report {
         slam,
@@ -210,6 +215,7 @@ pub fn run_log(
         slam_secs,
         slam_metric,
         odom_metric,
+        online_metric,
     })
 }
 

@@ -125,8 +125,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         csv_path.display()
     );
     if let (Some(slam), Some(odom)) = (&report.slam_metric, &report.odom_metric) {
+        let online = report
+            .online_metric
+            .as_ref()
+            .map(|m| metric_lines("SLAM online (before the final optimisation)", m));
         for line in metric_lines("SLAM", slam)
             .iter()
+            .chain(online.iter().flatten())
             .chain(&metric_lines("odometry (baseline)", odom))
         {
             println!("{line}");
