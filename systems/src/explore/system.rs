@@ -501,6 +501,7 @@ impl SimPlugin for ExplorePlugin {
                 .in_set(RecordSystems::Gather)
                 .in_set(SimSystems::Record)
                 .after(ExploreSystems::MeasureCoverage)
+                .after(SlamSystems::Record)
                 .run_if(resource_exists::<RecordFrame>),
         ));
     }

@@ -103,6 +103,18 @@ pub struct RobotFrame {
     pub map: Option<Arc<MapSnapshot>>,
     /// The robot's current frontier targets in the map frame (set every tick it has any).
     pub frontiers: Option<Vec<Vec2>>,
+    /// The SLAM back end's pose graph, on the ticks it was optimised (shared, as `map`).
+    pub slam_graph: Option<Arc<SlamGraphSnapshot>>,
+}
+
+/// The SLAM back end's graph as recorded: the optimised keyframe poses and the accepted loop
+/// closures, each as the optimised poses of its two keyframes.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SlamGraphSnapshot {
+    /// The keyframes' optimised poses (sensor in the map frame), in order.
+    pub trajectory: Vec<Pose2>,
+    /// Every accepted loop closure: the submap's anchor keyframe and the matched keyframe.
+    pub loop_closures: Vec<(Pose2, Pose2)>,
 }
 
 /// Everything recorded at one tick; a resource rebuilt in the `Record` phase.
@@ -301,6 +313,7 @@ pub fn gather_core_streams(
         slot.plan = None;
         slot.map = None;
         slot.frontiers = None;
+        slot.slam_graph = None;
     }
 }
 

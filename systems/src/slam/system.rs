@@ -7,6 +7,7 @@
 
 use super::{GraphSlam, HectorConfig, LoopClosureConfig, MatchStatus, SlamUpdate};
 use crate::body::BodySystems;
+use crate::record::{RecordFrame, RecordSystems, SlamGraphSnapshot};
 use crate::robots::HasPoseEstimator;
 use bevy_ecs::prelude::*;
 use rayon::prelude::*;
@@ -235,6 +236,43 @@ pub fn update_maps(mut robots: Query<(&Robot, &mut SlamState)>) {
     });
 }
 
+/// Puts every robot's pose graph into the recording frame on the ticks its back end optimised
+/// it (the `Record` phase, gather set).
+pub fn gather_slam_streams(
+    mut frame: ResMut<RecordFrame>,
+    robots: Query<(&Robot, &SlamState)>,
+    mut recorded: Local<std::collections::BTreeMap<u32, usize>>,
+) {
+    for (robot, state) in &robots {
+        let Some(back) = state.slam.back_end() else {
+            continue;
+        };
+        let optimizations = back.stats().optimizations;
+        if recorded.get(&robot.index).copied().unwrap_or(0) == optimizations {
+            continue;
+        }
+        let Some(r) = frame.robot_mut(robot.index) else {
+            continue;
+        };
+        recorded.insert(robot.index, optimizations);
+        r.slam_graph = Some(std::sync::Arc::new(SlamGraphSnapshot {
+            trajectory: (0..back.keyframes().len())
+                .map(|k| back.keyframe_pose(k))
+                .collect(),
+            loop_closures: back
+                .closures()
+                .iter()
+                .map(|c| {
+                    (
+                        back.keyframe_pose(c.from_keyframe),
+                        back.keyframe_pose(c.to_keyframe),
+                    )
+                })
+                .collect(),
+        }));
+    }
+}
+
 /// The SLAM configuration every robot's [`SlamState`] starts from (its LiDAR then sets the
 /// range limits, see [`SlamState::new`]).
 #[derive(Resource, Clone, Debug)]
@@ -254,6 +292,8 @@ pub enum SlamSystems {
     UpdateMaps,
     /// `propagate_estimates` (`Integrate`, after the odometry).
     Propagate,
+    /// `gather_slam_streams` (`Record`, gather set).
+    Record,
 }
 
 /// Gives a robot its SLAM as it appears (scene robots and scripted spawns alike).
@@ -313,6 +353,11 @@ impl SimPlugin for SlamPlugin {
                 .in_set(SlamSystems::Propagate)
                 .in_set(SimSystems::Integrate)
                 .after(BodySystems::Odometry),
+            gather_slam_streams
+                .in_set(SlamSystems::Record)
+                .in_set(RecordSystems::Gather)
+                .in_set(SimSystems::Record)
+                .run_if(resource_exists::<RecordFrame>),
         ));
     }
 }

@@ -220,6 +220,8 @@ struct RobotTopics {
     map: String,
     plan: String,
     frontiers: String,
+    slam_trajectory: String,
+    loop_closures: String,
     ground_truth: String,
     estimate_error: String,
     odom_frame: String,
@@ -235,6 +237,8 @@ impl RobotTopics {
             map: format!("/{name}/map"),
             plan: format!("/{name}/plan"),
             frontiers: format!("/{name}/frontiers"),
+            slam_trajectory: format!("/{name}/slam/trajectory"),
+            loop_closures: format!("/{name}/slam/loop_closures"),
             ground_truth: format!("/{name}/ground_truth"),
             estimate_error: format!("/{name}/estimate_error"),
             odom_frame: format!("{name}/odom"),
@@ -251,7 +255,10 @@ pub const MAP_FRAME: &str = "map";
 /// `/clock`, `/tf` (map -> <robot>/odom -> <robot>/base_link, and map -> <robot>/base_link_gt),
 /// `/<robot>/scan`, `/<robot>/odom`, `/<robot>/ground_truth`, `/<robot>/estimate_error`,
 /// `/<robot>/plan` and `/<robot>/frontiers` (on change), `/<robot>/map` and `/map` (when given,
-/// rate limited by the frame), `/coverage` (on change).
+/// rate limited by the frame), `/coverage` (on change), and with loop closure, whenever the
+/// back end optimised its graph, `/<robot>/slam/trajectory` (`nav_msgs/Path`: the optimised
+/// keyframe poses) and `/<robot>/slam/loop_closures` (`geometry_msgs/PoseArray`: the two ends
+/// of every accepted closure, one pair after the other).
 pub struct McapRecorder {
     writer: McapWriter,
     topics: Vec<RobotTopics>,
@@ -455,6 +462,38 @@ impl McapRecorder {
             if let Some(map) = &r.map {
                 self.writer
                     .publish(&t.map, stamp, &Self::map_msg(map, stamp))?;
+            }
+            if let Some(graph) = &r.slam_graph {
+                let header = Header::new(stamp, MAP_FRAME);
+                let poses = graph
+                    .trajectory
+                    .iter()
+                    .map(|p| PoseStamped {
+                        header: header.clone(),
+                        pose: Pose::from_pose2(p),
+                    })
+                    .collect();
+                self.writer.publish(
+                    &t.slam_trajectory,
+                    stamp,
+                    &PathMsg {
+                        header: header.clone(),
+                        poses,
+                    },
+                )?;
+                let ends = graph
+                    .loop_closures
+                    .iter()
+                    .flat_map(|(a, b)| [Pose::from_pose2(a), Pose::from_pose2(b)])
+                    .collect();
+                self.writer.publish(
+                    &t.loop_closures,
+                    stamp,
+                    &PoseArray {
+                        header,
+                        poses: ends,
+                    },
+                )?;
             }
         }
         if let Some(c) = frame.coverage_fraction

@@ -207,6 +207,8 @@ pub fn replay(
     }
     let mut dt_secs = 0.025;
     let mut half_extents: HashMap<String, Vec2> = HashMap::new();
+    // The last `/<robot>/slam/trajectory`, drawn with the loop closures that follow it.
+    let mut slam_trajectory: Vec<Vec2> = Vec::new();
     let mut recording_id = format!(
         "replay-{}",
         mcap_path
@@ -373,6 +375,28 @@ pub fn replay(
                         MapTarget::Robot(&robot_name)
                     };
                     rec.log_map(target, &snapshot).map_err(&mut rec_err)?;
+                }
+                s if s == PathMsg::SCHEMA_NAME && topic.ends_with("/slam/trajectory") => {
+                    let msg = PathMsg::from_cdr(data).map_err(bad)?;
+                    slam_trajectory = msg
+                        .poses
+                        .iter()
+                        .map(|p| p.pose.to_pose2().translation())
+                        .collect();
+                }
+                s if s == PoseArray::SCHEMA_NAME && topic.ends_with("/slam/loop_closures") => {
+                    // Published right after the trajectory of the same graph.
+                    let msg = PoseArray::from_cdr(data).map_err(bad)?;
+                    let ends: Vec<Vec2> = msg
+                        .poses
+                        .iter()
+                        .map(|p| p.to_pose2().translation())
+                        .collect();
+                    let pairs: Vec<(Vec2, Vec2)> =
+                        ends.chunks_exact(2).map(|c| (c[0], c[1])).collect();
+                    let i = rec.robot(&robot_name, half_extents.get(&robot_name).copied());
+                    rec.log_slam_graph(i, &slam_trajectory, &pairs)
+                        .map_err(&mut rec_err)?;
                 }
                 s if s == PathMsg::SCHEMA_NAME => {
                     let msg = PathMsg::from_cdr(data).map_err(bad)?;

@@ -372,6 +372,39 @@ impl RerunRecorder {
             .map_err(|e| self.error(e))
     }
 
+    /// Logs a robot's SLAM graph: the optimised keyframe trajectory and one line per loop
+    /// closure between the poses it joins.
+    pub fn log_slam_graph(
+        &mut self,
+        robot: usize,
+        trajectory: &[Vec2],
+        loop_closures: &[(Vec2, Vec2)],
+    ) -> Result<(), RecordError> {
+        let name = &self.robots[robot].name;
+        let base = format!("world/robots/{name}/slam");
+        let strip: Vec<[f32; 3]> = trajectory.iter().map(|p| p3(*p)).collect();
+        self.rec
+            .log(
+                format!("{base}/trajectory"),
+                &rerun::LineStrips3D::new([strip])
+                    .with_colors([[120, 120, 255]])
+                    .with_radii([0.02]),
+            )
+            .map_err(|e| self.error(e))?;
+        let lines: Vec<[[f32; 3]; 2]> = loop_closures
+            .iter()
+            .map(|(a, b)| [p3(*a), p3(*b)])
+            .collect();
+        self.rec
+            .log(
+                format!("{base}/loop_closures"),
+                &rerun::LineStrips3D::new(lines)
+                    .with_colors([[255, 0, 200]])
+                    .with_radii([0.03]),
+            )
+            .map_err(|e| self.error(e))
+    }
+
     /// Logs a map.
     pub fn log_map(&mut self, target: MapTarget, map: &MapSnapshot) -> Result<(), RecordError> {
         let g = map.geometry;
@@ -493,6 +526,16 @@ impl FrameSink for RerunRecorder {
             self.log_frontiers(i, r.frontiers.as_deref())?;
             if let Some(map) = &r.map {
                 self.log_map(MapTarget::Robot(&r.name), map)?;
+            }
+            if let Some(graph) = &r.slam_graph {
+                let trajectory: Vec<Vec2> =
+                    graph.trajectory.iter().map(Pose2::translation).collect();
+                let closures: Vec<(Vec2, Vec2)> = graph
+                    .loop_closures
+                    .iter()
+                    .map(|(a, b)| (a.translation(), b.translation()))
+                    .collect();
+                self.log_slam_graph(i, &trajectory, &closures)?;
             }
         }
         if let Some(c) = frame.coverage_fraction {
