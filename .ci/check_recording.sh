@@ -46,6 +46,8 @@ step "rove replay" "$ROVE" replay "$WORK/t1/run.mcap" --rrd "$WORK/t1/replay.rrd
 step "rerun rrd verify (replay)" "$RERUN" rrd verify "$WORK/t1/replay.rrd"
 step "MCAP byte-identical with RAYON_NUM_THREADS=1 and 2" cmp "$WORK/t1/run.mcap" "$WORK/t2/run.mcap"
 step "rerun rrd compare --unordered (1 vs 2 threads)" "$RERUN" rrd compare --unordered "$WORK/t1/run.rrd" "$WORK/t2/run.rrd"
+step "maps lie where the scans hit (run.rrd as drawn, run.mcap with row 0 at the origin)" \
+    "$PY" tools/tests/record_clients.py map-alignment "$WORK/t1"
 
 # Fault tolerance: SIGKILL a long run after a few seconds.
 "$ROVE" run scenes/office_team.ron --duration 3600 --quiet --out "$WORK/killed" &

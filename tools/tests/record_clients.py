@@ -5,6 +5,10 @@
                                                   check it against record_stats.json and traj.csv
     record_clients.py partial FILE.mcap           a killed run's MCAP: streamable up to its last
                                                   complete chunk, every message there decodes
+    record_clients.py map-alignment RUN_DIR       the maps lie where the scans hit: in run.rrd
+                                                  (decoded as rerun 0.36 draws a GridMap) and in
+                                                  run.mcap (nav_msgs/OccupancyGrid, row 0 at the
+                                                  origin)
 
 Exits non-zero with one line per problem.
 """
@@ -135,6 +139,125 @@ def check_run(run_dir: Path, beams: int) -> None:
           f"{matched} poses match traj.csv; counts match record_stats.json")
 
 
+def occupied_near(cell_value, col, row, width, height):
+    """Whether a cell within one cell of (col, row) is occupied (>= 65)."""
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            c, r = col + dc, row + dr
+            if 0 <= c < width and 0 <= r < height:
+                v = cell_value(c, r)
+                if 65 <= v <= 100:
+                    return True
+    return False
+
+
+def hits_on_walls(points, cell_value, origin, cell_m, width, height, top_row_first):
+    """The fraction of `points` (world x, y) lying within one cell of an occupied cell of a grid
+    whose lower-left corner is `origin`; `top_row_first`: the grid's row 0 is its top row (an
+    image, as a GridMap is drawn), otherwise its bottom row (ROS)."""
+    on = 0
+    for x, y in points:
+        col = math.floor((x - origin[0]) / cell_m)
+        row_up = math.floor((y - origin[1]) / cell_m)
+        row = height - 1 - row_up if top_row_first else row_up
+        if occupied_near(cell_value, col, row, width, height):
+            on += 1
+    return on / max(len(points), 1)
+
+
+def rrd_column(batch, name):
+    i = batch.schema.get_field_index(name)
+    return batch.column(i) if i >= 0 else None
+
+
+def check_map_alignment(run_dir: Path) -> None:
+    from rerun.experimental import RrdReader
+
+    # The .rrd: the merged map as logged (`/world/map`), and the scan hits drawn in the world.
+    maps = []  # (tick, image bytes, width, height, cell_m, (x, y))
+    scans = []  # (tick, [(x, y)])
+    for chunk in RrdReader(run_dir / "run.rrd").stream():
+        path = chunk.entity_path
+        if chunk.is_static or not (path == "/world/map" or (path.startswith("/world/robots/") and path.endswith("/scan"))):
+            continue
+        batch = chunk.to_record_batch()
+        ticks = rrd_column(batch, "tick").to_pylist()
+        if path == "/world/map":
+            data = rrd_column(batch, "GridMap:data")
+            formats = rrd_column(batch, "GridMap:format").to_pylist()
+            cells = rrd_column(batch, "GridMap:cell_size").to_pylist()
+            translations = rrd_column(batch, "GridMap:translation").to_pylist()
+            for i, tick in enumerate(ticks):
+                if data[i].as_py() is None:
+                    continue
+                image = bytes(data[i].as_py()[0])
+                fmt = formats[i][0]
+                maps.append((tick, image, fmt["width"], fmt["height"], cells[i][0], translations[i][0][:2]))
+        else:
+            for tick, positions in zip(ticks, rrd_column(batch, "Points3D:positions").to_pylist()):
+                if positions:
+                    scans.append((tick, [(p[0], p[1]) for p in positions]))
+    if not expect(maps and scans, f"{run_dir}/run.rrd: no /world/map ({len(maps)}) or no scans ({len(scans)})"):
+        return
+    tick, image, width, height, cell_m, origin = max(maps, key=lambda m: m[0])
+    recent = [p for t, points in scans if tick - 40 <= t <= tick for p in points]
+    expect(len(image) == width * height, f"run.rrd: map of {len(image)} bytes for {width} x {height}")
+    value = lambda c, r: image[r * width + c]  # noqa: E731
+    drawn = hits_on_walls(recent, value, origin, cell_m, width, height, top_row_first=True)
+    upside_down = hits_on_walls(recent, value, origin, cell_m, width, height, top_row_first=False)
+    expect(drawn >= 0.8, f"run.rrd: only {drawn:.0%} of {len(recent)} scan hits lie on a wall of the map as drawn "
+                         f"(upside down: {upside_down:.0%})")
+    print(f"{run_dir}/run.rrd: {drawn:.1%} of {len(recent)} scan hits near tick {tick} on walls of the drawn map "
+          f"(read upside down: {upside_down:.1%})")
+
+    # The MCAP: /map and each /<robot>/scan placed with /tf (map -> odom -> base_link) at its stamp.
+    last_map = None
+    tf = {}  # (parent, child) -> {stamp: (x, y, yaw)}
+    scan_msgs = []
+    with open(run_dir / "run.mcap", "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
+            if channel.topic == "/map":
+                last_map = (message.log_time, decoded)
+            elif schema.name == "tf2_msgs/msg/TFMessage":
+                for t in decoded.transforms:
+                    q, p = t.transform.rotation, t.transform.translation
+                    tf.setdefault((t.header.frame_id, t.child_frame_id), {})[stamp_ns(t.header.stamp)] = (p.x, p.y, yaw(q))
+            elif schema.name == "sensor_msgs/msg/LaserScan":
+                scan_msgs.append(decoded)
+    if not expect(last_map is not None and scan_msgs, f"{run_dir}/run.mcap: no /map or no scans"):
+        return
+    map_time, grid = last_map
+    points = []
+    for scan in scan_msgs:
+        stamp = stamp_ns(scan.header.stamp)
+        if not (map_time - 1_000_000_000 <= stamp <= map_time):
+            continue
+        base = scan.header.frame_id
+        odom = base.rsplit("/", 1)[0] + "/odom"
+        a, b = tf.get(("map", odom), {}).get(stamp), tf.get((odom, base), {}).get(stamp)
+        if a is None or b is None:
+            continue
+        x = a[0] + math.cos(a[2]) * b[0] - math.sin(a[2]) * b[1]
+        y = a[1] + math.sin(a[2]) * b[0] + math.cos(a[2]) * b[1]
+        th = a[2] + b[2]
+        for i, r in enumerate(scan.ranges):
+            if math.isfinite(r) and scan.range_min <= r < scan.range_max:
+                angle = th + scan.angle_min + i * scan.angle_increment
+                points.append((x + r * math.cos(angle), y + r * math.sin(angle)))
+    info = grid.info
+    w, h = info.width, info.height
+    cells = grid.data
+    value = lambda c, r: cells[r * w + c]  # noqa: E731
+    origin = (info.origin.position.x, info.origin.position.y)
+    ros = hits_on_walls(points, value, origin, info.resolution, w, h, top_row_first=False)
+    flipped = hits_on_walls(points, value, origin, info.resolution, w, h, top_row_first=True)
+    expect(points and ros >= 0.8, f"run.mcap: only {ros:.0%} of {len(points)} scan hits lie on a wall of /map read "
+                                  f"with row 0 at the origin (row 0 at the top: {flipped:.0%})")
+    print(f"{run_dir}/run.mcap: {ros:.1%} of {len(points)} scan hits on walls of /map with row 0 at origin y "
+          f"(row 0 at the top: {flipped:.1%})")
+
+
 def check_partial(path: Path) -> None:
     # Count the messages inside every complete chunk (raw records, no decoding)...
     chunk_messages = 0
@@ -168,9 +291,13 @@ def main() -> int:
     c.add_argument("--beams", type=int, default=1081)
     p = sub.add_parser("partial")
     p.add_argument("mcap", type=Path)
+    m = sub.add_parser("map-alignment")
+    m.add_argument("run_dir", type=Path)
     args = parser.parse_args()
     if args.command == "check":
         check_run(args.run_dir, args.beams)
+    elif args.command == "map-alignment":
+        check_map_alignment(args.run_dir)
     else:
         check_partial(args.mcap)
     for problem in problems:

@@ -375,8 +375,7 @@ impl RerunRecorder {
     /// Logs a map.
     pub fn log_map(&mut self, target: MapTarget, map: &MapSnapshot) -> Result<(), RecordError> {
         let g = map.geometry;
-        // ROS cell values as bytes: -1 (unknown) becomes 255, which the rviz colormap expects.
-        let data: Vec<u8> = map.occupancy_percent.iter().map(|v| *v as u8).collect();
+        let data = grid_map_image(map);
         let format = rerun::components::ImageFormat::from_color_model(
             [g.width, g.height],
             rerun::ColorModel::L,
@@ -461,6 +460,24 @@ impl RerunRecorder {
     }
 }
 
+/// The bytes of `map` as `rerun::GridMap` draws them. The viewer puts the image's lower-left
+/// corner (its last row, as image rows go down) at the translation and image row 0 at the top,
+/// `height * cell_size` above it (`re_view_spatial`'s grid map visualizer, 0.36), while a
+/// `MapSnapshot` has row 0 at the bottom, at the origin: so the rows are written in reverse,
+/// top row first. Cell values are ROS's as bytes: -1 (unknown) becomes 255, as the rviz
+/// colormap expects.
+pub fn grid_map_image(map: &MapSnapshot) -> Vec<u8> {
+    let width = map.geometry.width as usize;
+    if width == 0 {
+        return Vec::new();
+    }
+    map.occupancy_percent
+        .rchunks_exact(width)
+        .flatten()
+        .map(|v| *v as u8)
+        .collect()
+}
+
 /// Why nothing more can be written next to `path`, if so: the disk is full (a probe file
 /// beside it cannot take a few kilobytes).
 fn no_space_left(path: &Path) -> Option<String> {
@@ -499,5 +516,92 @@ impl FrameSink for RerunRecorder {
             self.log_coverage(c)?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rove_engine::grid::Occupancy;
+
+    /// The cell value the viewer draws at `point_in_world` for a grid map logged as
+    /// `log_map` logs it: lower-left corner at `origin_m`, image row 0 at the top,
+    /// `height * cell_m` above the corner (the placement of rerun 0.36's grid map visualizer).
+    fn drawn_at(map: &MapSnapshot, image: &[u8], point_in_world: Vec2) -> Option<u8> {
+        let g = map.geometry;
+        let u = ((point_in_world.x - g.origin_m.x) / g.cell_m).floor();
+        let top_m = g.origin_m.y + g.height as f32 * g.cell_m;
+        let v = ((top_m - point_in_world.y) / g.cell_m).floor();
+        if u < 0.0 || v < 0.0 || u >= g.width as f32 || v >= g.height as f32 {
+            return None;
+        }
+        image
+            .get(v as usize * g.width as usize + u as usize)
+            .copied()
+    }
+
+    /// Whether the viewer draws an occupied cell within one cell of `point_in_world` (a point
+    /// on a wall may lie on a cell border).
+    fn drawn_occupied_near(map: &MapSnapshot, image: &[u8], point_in_world: Vec2) -> bool {
+        let c = map.geometry.cell_m;
+        (-1..=1).any(|dy| {
+            (-1..=1).any(|dx| {
+                let p = point_in_world + Vec2::new(dx as f32 * c, dy as f32 * c);
+                drawn_at(map, image, p) == Some(100)
+            })
+        })
+    }
+
+    #[test]
+    fn map_image_draws_the_office_walls_at_their_world_position() {
+        let loaded = crate::scene_arg::load_scene(None).expect("the embedded office parses");
+        let built = loaded.build_world().expect("the embedded office builds");
+        let grid = built.world.rasterize(0.05, 1.0);
+        let map = MapSnapshot::from_grid(&grid);
+        let image = grid_map_image(&map);
+        assert_eq!(image.len(), map.occupancy_percent.len());
+        // Every ground-truth wall, sampled every 10 cm, is drawn occupied where it is.
+        let mut samples = 0;
+        for s in &built.static_segments {
+            let steps = ((s.b - s.a).length() / 0.1).ceil().max(1.0) as usize;
+            for k in 0..=steps {
+                let p = s.a + (s.b - s.a) * (k as f32 / steps as f32);
+                assert!(
+                    drawn_occupied_near(&map, &image, p),
+                    "the wall point ({:.2}, {:.2}) is not drawn occupied",
+                    p.x,
+                    p.y
+                );
+                samples += 1;
+            }
+        }
+        assert!(samples > 500, "only {samples} wall samples");
+        // The north-east partition (y = 11.5, x 5.5..10) has no mirror image across the map's
+        // middle row (y = 5): an upside-down map would draw a wall at (7.5, -1.5), where the
+        // east room is free.
+        assert!(drawn_occupied_near(&map, &image, Vec2::new(7.5, 11.5)));
+        for p in [
+            Vec2::new(7.5, -1.5),
+            Vec2::new(0.0, 0.0),
+            Vec2::new(-6.5, -4.0),
+        ] {
+            assert_eq!(grid.at_world(p), Occupancy::Free, "test point {p} is free");
+            assert_eq!(
+                drawn_at(&map, &image, p),
+                Some(0),
+                "the free point {p} is not drawn free"
+            );
+        }
+    }
+
+    #[test]
+    fn map_image_reverses_rows_and_keeps_unknown_as_255() {
+        let geometry = rove_engine::grid::GridGeometry::new(Vec2::ZERO, 1.0, 2, 3);
+        let map = MapSnapshot {
+            geometry,
+            // Row 0 (bottom): unknown, free; row 1: free, occupied; row 2 (top): occupied, free.
+            occupancy_percent: vec![-1, 0, 0, 100, 100, 0],
+        };
+        assert_eq!(grid_map_image(&map), vec![100, 0, 0, 100, 255, 0]);
     }
 }
