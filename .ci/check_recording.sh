@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Checks rove's recordings with the real clients: the Python `mcap` + `mcap-ros2-support`
 # readers decode every message, `rerun rrd verify` / `rerun mcap info` read the files, two runs
-# with 1 and 2 threads give identical recordings, and a killed run leaves a readable MCAP.
+# with 1 and 2 threads give identical recordings, the maps lie where the scans hit (in the .rrd
+# as the viewer draws it and in the MCAP), the .rrd names itself, and a killed run leaves a
+# readable MCAP.
 # Needs the `rove` binary built (ROVE=path overrides) and Python 3 with venv.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -48,6 +50,8 @@ step "MCAP byte-identical with RAYON_NUM_THREADS=1 and 2" cmp "$WORK/t1/run.mcap
 step "rerun rrd compare --unordered (1 vs 2 threads)" "$RERUN" rrd compare --unordered "$WORK/t1/run.rrd" "$WORK/t2/run.rrd"
 step "maps lie where the scans hit (run.rrd as drawn, run.mcap with row 0 at the origin)" \
     "$PY" tools/tests/record_clients.py map-alignment "$WORK/t1"
+step "run.rrd: recording name, run properties, plot names with units, blueprint" \
+    "$PY" tools/tests/record_clients.py describe "$WORK/t1" --scene office_team
 
 # Fault tolerance: SIGKILL a long run after a few seconds.
 "$ROVE" run scenes/office_team.ron --duration 3600 --quiet --out "$WORK/killed" &

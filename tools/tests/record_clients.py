@@ -5,6 +5,9 @@
                                                   check it against record_stats.json and traj.csv
     record_clients.py partial FILE.mcap           a killed run's MCAP: streamable up to its last
                                                   complete chunk, every message there decodes
+    record_clients.py describe RUN_DIR --scene S  run.rrd names itself: recording name, the run's
+                                                  properties, plot names with units, a blueprint
+                                                  with separate plots, walls, an event log
     record_clients.py map-alignment RUN_DIR       the maps lie where the scans hit: in run.rrd
                                                   (decoded as rerun 0.36 draws a GridMap) and in
                                                   run.mcap (nav_msgs/OccupancyGrid, row 0 at the
@@ -258,6 +261,56 @@ def check_map_alignment(run_dir: Path) -> None:
           f"(row 0 at the top: {flipped:.1%})")
 
 
+def check_describe(run_dir: Path, scene: str) -> None:
+    from rerun.experimental import RrdReader
+
+    rrd = run_dir / "run.rrd"
+    reader = RrdReader(rrd)
+    static = {}  # entity -> {column: first value}
+    entities = set()
+    for chunk in reader.stream():
+        entities.add(chunk.entity_path)
+        batch = chunk.to_record_batch()
+        if chunk.is_static:
+            row = static.setdefault(chunk.entity_path, {})
+            for name in batch.schema.names:
+                if not name.startswith("rerun.controls."):
+                    row[name] = batch.column(batch.schema.get_field_index(name)).to_pylist()[-1]
+    info = static.get("/__properties", {})
+    name = (info.get("RecordingInfo:name") or [None])[0]
+    expect(name is not None and name.startswith(f"rove: {scene} "), f"{rrd}: recording name {name!r}")
+    run = static.get("/__properties/run", {})
+    for key in ("scene", "seed", "strategy", "robots"):
+        expect(any(c.split(":")[-1] == key for c in run), f"{rrd}: no run property {key!r} (has {sorted(run)})")
+    scene_value = next((v for c, v in run.items() if c.split(":")[-1] == "scene"), None)
+    expect(scene_value == [scene], f"{rrd}: scene property {scene_value!r}")
+    coverage = static.get("/metrics/coverage", {})
+    expect(coverage.get("SeriesLines:names") == ["coverage (fraction)"], f"{rrd}: coverage series {coverage}")
+    errors = {e: v for e, v in static.items() if e.startswith("/metrics/estimate_error_m/")}
+    expect(errors, f"{rrd}: no position error series")
+    colors = {tuple(coverage.get("SeriesLines:colors") or [])}
+    for entity, row in errors.items():
+        names = row.get("SeriesLines:names") or [""]
+        expect(names[0].startswith("position error (m)"), f"{entity}: series name {names}")
+        colors.add(tuple(row.get("SeriesLines:colors") or []))
+    expect(len(colors) == len(errors) + 1, f"{rrd}: series colours repeat: {colors}")
+    expect("/world/walls" in entities, f"{rrd}: no /world/walls")
+    expect(any(e.startswith("/events/") for e in entities), f"{rrd}: no event log under /events")
+    # The blueprint: separate time series views for coverage and the errors.
+    views = []
+    for store in reader.blueprints():
+        for chunk in reader.stream(store=store):
+            batch = chunk.to_record_batch()
+            row = {n: batch.column(batch.schema.get_field_index(n)).to_pylist()[-1] for n in batch.schema.names if ":" in n}
+            if any(n.endswith("class_identifier") for n in row):
+                views.append(row)
+    origins = sorted(str(v) for row in views for n, v in row.items() if n.endswith("space_origin"))
+    expect(any("metrics/coverage" in o for o in origins) and any("metrics/estimate_error_m" in o for o in origins),
+           f"{rrd}: blueprint view origins {origins}")
+    print(f"{rrd}: named {name!r}; properties {sorted(c.split(':')[-1] for c in run)}; "
+          f"{len(errors)} error series; views at {origins}")
+
+
 def check_partial(path: Path) -> None:
     # Count the messages inside every complete chunk (raw records, no decoding)...
     chunk_messages = 0
@@ -291,11 +344,16 @@ def main() -> int:
     c.add_argument("--beams", type=int, default=1081)
     p = sub.add_parser("partial")
     p.add_argument("mcap", type=Path)
+    d = sub.add_parser("describe")
+    d.add_argument("run_dir", type=Path)
+    d.add_argument("--scene", required=True)
     m = sub.add_parser("map-alignment")
     m.add_argument("run_dir", type=Path)
     args = parser.parse_args()
     if args.command == "check":
         check_run(args.run_dir, args.beams)
+    elif args.command == "describe":
+        check_describe(args.run_dir, args.scene)
     elif args.command == "map-alignment":
         check_map_alignment(args.run_dir)
     else:

@@ -3,7 +3,7 @@
 //! planner, path follower), no ECS in them.
 
 use super::distance_field::{DistanceField, DistanceFieldConfig};
-use super::follow::{FollowConfig, PathFollower};
+use super::follow::{FollowConfig, FollowStatus, PathFollower};
 use super::frontier::FrontierConfig;
 use super::goals::{CoordinationConfig, GainModel, GoalConfig, GoalFeedback, GoalSelector};
 use super::guard::Obstacles;
@@ -237,6 +237,8 @@ pub struct Explorer {
     pub first_wedged: Option<(f64, Vec2)>,
     /// True while the robot is wedged.
     pub is_wedged: bool,
+    /// What the path follower did at its last step (`Idle` before the first).
+    pub follow_status: FollowStatus,
 }
 
 /// A robot that stays within this distance of one spot while it has a goal is not getting
@@ -265,6 +267,7 @@ impl Explorer {
             stalled_secs: 0.0,
             first_wedged: None,
             is_wedged: false,
+            follow_status: FollowStatus::Idle,
         }
     }
 

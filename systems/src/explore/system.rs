@@ -16,7 +16,9 @@ use super::team_goals::{GoalRounds, TeamMap, TeamMember};
 use crate::body::BodySystems;
 use crate::control::WaypointTour;
 use crate::planning::CostGrid;
-use crate::record::{MapSnapshot, MergedMapFeed, RecordFrame, RecordSystems};
+use crate::record::{
+    EventLevel, MapSnapshot, MergedMapFeed, RecordEvent, RecordFrame, RecordSystems,
+};
 use crate::slam::system::{SlamState, SlamSystems};
 use bevy_ecs::prelude::*;
 use rove_engine::components::{
@@ -341,6 +343,7 @@ pub fn follow_paths(
             &body.0,
         );
         *command = out.command;
+        explorer.follow_status = out.status;
         match out.status {
             FollowStatus::Reached if explorer.commanded_goal.is_some() => {
                 // The commanded goal is reached: explore again.
@@ -444,6 +447,9 @@ pub enum ExploreSystems {
     /// `measure_coverage`: coverage against the ground truth and the run's end (`Record`,
     /// before the recording gathers its streams).
     MeasureCoverage,
+    /// `gather_exploration_streams`: plans, maps, frontiers, coverage and the followers' state
+    /// changes into the recording frame (`Record`, in `RecordSystems::Gather`).
+    GatherStreams,
 }
 
 /// Gives a robot its explorer as it appears (scene robots and scripted spawns alike).
@@ -498,6 +504,7 @@ impl SimPlugin for ExplorePlugin {
                 .in_set(ExploreSystems::MeasureCoverage)
                 .in_set(SimSystems::Record),
             gather_exploration_streams
+                .in_set(ExploreSystems::GatherStreams)
                 .in_set(RecordSystems::Gather)
                 .in_set(SimSystems::Record)
                 .after(ExploreSystems::MeasureCoverage)
@@ -506,15 +513,81 @@ impl SimPlugin for ExplorePlugin {
     }
 }
 
+/// A line of the event log for a follower that changed from `before` to `now`, with its level.
+fn follow_change(before: FollowStatus, now: FollowStatus) -> (EventLevel, String) {
+    let level = match now {
+        FollowStatus::Blocked | FollowStatus::Recovering(_) | FollowStatus::NeedsReplan => {
+            EventLevel::Warn
+        }
+        _ => EventLevel::Info,
+    };
+    (level, format!("follower: {before:?} -> {now:?}"))
+}
+
+/// The last follower state and wedged flag `gather_exploration_streams` logged, by robot index.
+#[derive(Default)]
+pub struct LoggedFollowStates(Vec<(u32, FollowStatus, bool)>);
+
 /// Puts the exploration streams into the recording frame: each robot's plan, SLAM map and the
-/// frontiers it may choose from, the merged map and the coverage (the `Record` phase, gather set).
+/// frontiers it may choose from, the merged map and the coverage, and the event log's lines
+/// for every change of a path follower's state and of a robot being wedged (the `Record`
+/// phase, gather set).
 pub fn gather_exploration_streams(
     mut frame: ResMut<RecordFrame>,
     shared: Option<Res<SharedMap>>,
     coverage: Option<Res<CoverageState>>,
     robots: Query<(&Robot, &SlamState, Option<&Explorer>)>,
+    mut logged: Local<LoggedFollowStates>,
 ) {
     let frame = &mut *frame;
+    let mut rows: Vec<(u32, &str, FollowStatus, bool)> = robots
+        .iter()
+        .filter_map(|(robot, _, e)| {
+            e.map(|e| {
+                (
+                    robot.index,
+                    robot.name.as_str(),
+                    e.follow_status,
+                    e.is_wedged,
+                )
+            })
+        })
+        .collect();
+    rows.sort_by_key(|r| r.0);
+    for (index, name, status, wedged) in rows {
+        let slot = match logged.0.binary_search_by_key(&index, |l| l.0) {
+            Ok(k) => k,
+            Err(k) => {
+                logged.0.insert(k, (index, FollowStatus::Idle, false));
+                k
+            }
+        };
+        let (_, last_status, last_wedged) = logged.0[slot];
+        if status != last_status {
+            let (level, text) = follow_change(last_status, status);
+            frame.events.push(RecordEvent {
+                source: name.to_string(),
+                level,
+                text,
+            });
+        }
+        if wedged != last_wedged {
+            frame.events.push(RecordEvent {
+                source: name.to_string(),
+                level: if wedged {
+                    EventLevel::Warn
+                } else {
+                    EventLevel::Info
+                },
+                text: if wedged {
+                    "wedged: no safe motion left".to_string()
+                } else {
+                    "no longer wedged".to_string()
+                },
+            });
+        }
+        logged.0[slot] = (index, status, wedged);
+    }
     let frontier_points: Option<Vec<Vec2>> = shared
         .as_ref()
         .and_then(|s| s.frontiers.as_ref())

@@ -4,12 +4,13 @@
 use bevy_ecs::prelude::*;
 use rove_engine::components::{
     Body, BodyVelocity, EstimatedPose, GroundTruthMap, GroundTruthPose, Lidar, Odometry, Robot,
-    SimClock,
+    SimClock, WorldGeometry,
 };
 use rove_engine::grid::{GridGeometry, Occupancy, OccupancyGrid};
 use rove_engine::math::{Pose2, Vec2};
 use rove_engine::scan::LaserScan;
 use rove_engine::sim::{SimPlugin, SimSystems, Simulation};
+use rove_engine::world::Segment;
 use std::sync::Arc;
 
 /// A map as the recorders store it: ROS `nav_msgs/OccupancyGrid` cell values (`-1` unknown,
@@ -70,6 +71,29 @@ impl MapSnapshot {
     }
 }
 
+/// How much a [`RecordEvent`] matters.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum EventLevel {
+    /// Something happened as planned (an event fired, a path was reached).
+    #[default]
+    Info,
+    /// Something went wrong and is being handled (a robot blocked, a recovery).
+    Warn,
+    /// Something ended the run or a part of it (a script error).
+    Error,
+}
+
+/// A line of the run's event log: what happened at this tick, and who says so.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RecordEvent {
+    /// `script`, or the name of the robot the line is about.
+    pub source: String,
+    /// How much it matters.
+    pub level: EventLevel,
+    /// What happened, one line.
+    pub text: String,
+}
+
 /// One robot's streams this tick.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct RobotFrame {
@@ -125,6 +149,11 @@ pub struct RecordFrame {
     pub coverage_fraction: Option<f64>,
     /// True when map producers should put their maps into the frame this tick (rate limit).
     pub maps_due: bool,
+    /// The walls of the world (static walls, closed doors and obstacles where they stand), at
+    /// the first frame and whenever they changed (shared, as the maps).
+    pub walls: Option<Arc<Vec<Segment>>>,
+    /// This tick's lines of the event log, in the order their producers run.
+    pub events: Vec<RecordEvent>,
 }
 
 impl RecordFrame {
@@ -203,8 +232,8 @@ pub enum RecordSystems {
     /// `note_scan_poses`: the estimates at the instant of this tick's scans (`Plan`, after the
     /// estimate and before motion).
     NoteScanPoses,
-    /// `gather_core_streams`: the frame's clock and every robot's core streams; then, without
-    /// a [`MergedMapFeed`], `gather_ground_truth_map`.
+    /// `gather_core_streams`: the frame's clock and every robot's core streams; then
+    /// `gather_world_walls` and, without a [`MergedMapFeed`], `gather_ground_truth_map`.
     Core,
     /// Systems of other plugins that put their streams into the `RecordFrame` (plans, maps,
     /// coverage): after `Core`.
@@ -275,6 +304,8 @@ pub fn gather_core_streams(
     }
     frame.merged_map = None;
     frame.coverage_fraction = None;
+    frame.walls = None;
+    frame.events.clear();
     let mut rows = crate::rows::gather(robots.iter());
     rows.sort_by_key(|r| r.0.index);
     frame.robots.resize_with(rows.len(), RobotFrame::default);
@@ -313,6 +344,21 @@ pub fn gather_ground_truth_map(
 ) {
     if frame.maps_due && (!*sent || truth.is_changed()) {
         frame.merged_map = Some(Arc::new(MapSnapshot::from_grid(&truth.grid)));
+        *sent = true;
+    }
+}
+
+/// The world's walls, at the first frame and whenever a script changed them (a door, an
+/// obstacle).
+pub fn gather_world_walls(
+    geometry: Option<Res<WorldGeometry>>,
+    mut frame: ResMut<RecordFrame>,
+    mut sent: Local<bool>,
+) {
+    if let Some(geometry) = geometry
+        && (!*sent || geometry.is_changed())
+    {
+        frame.walls = Some(Arc::new(geometry.0.segments().to_vec()));
         *sent = true;
     }
 }
@@ -371,6 +417,7 @@ impl SimPlugin for RecordPlugin {
                 .in_set(SimSystems::Plan),
             (
                 gather_core_streams,
+                gather_world_walls,
                 gather_ground_truth_map.run_if(not(resource_exists::<MergedMapFeed>)),
             )
                 .chain()
@@ -452,6 +499,61 @@ mod tests {
         assert_eq!(
             last.robots[0].ground_truth, truth,
             "the frame holds the world's pose"
+        );
+    }
+
+    const DOOR_ROOM: &str = r#"Scene(
+        name: "door_room", seed: 3, duration_secs: 3.0,
+        world: Geometry(walls: [Polyline(points: [(-4, -3), (4, -3), (4, 3), (-4, 3)], closed: true)]),
+        doors: [Door(name: "d", walls: [Segment((0, -3), (0, -1))], open: false)],
+        robots: [Robot(name: "a", start: (x: -2, y: 0))],
+        events: [Event(name: "open_d", when: At(0.5), then: [OpenDoor("d")])],
+    )"#;
+
+    #[test]
+    fn walls_are_recorded_when_they_change_and_events_reach_the_log() {
+        let loaded = LoadedScene::from_text(Path::new("door_room.ron"), DOOR_ROOM.into())
+            .expect("scene parses");
+        let mut run = build_simulation(&loaded, &RunOptions::default()).expect("builds");
+        let frames = Arc::new(Mutex::new(Vec::new()));
+        run.sim
+            .add_plugin(RecordPlugin::new(vec![Box::new(Capture(frames.clone()))]));
+        run.sim.check_ambiguities().expect("no ambiguous systems");
+        for _ in 0..60 {
+            run.sim.step();
+        }
+        let frames = frames.lock().expect("test mutex");
+        let walls: Vec<(u64, usize)> = frames
+            .iter()
+            .filter_map(|f| f.walls.as_ref().map(|w| (f.tick, w.len())))
+            .collect();
+        // The room's 4 walls and the closed door at the first frame; 4 once the door opened
+        // (the event fires in the tick that starts at 0.5 s: tick 20, the frame of tick 21).
+        assert_eq!(
+            walls,
+            vec![(1, 5), (21, 4)],
+            "walls at the start and when the door opens"
+        );
+        let script: Vec<(u64, &str)> = frames
+            .iter()
+            .flat_map(|f| f.events.iter().map(move |e| (f.tick, e)))
+            .filter(|(_, e)| e.source == "script")
+            .map(|(tick, e)| (tick, e.text.as_str()))
+            .collect();
+        assert_eq!(script.len(), 1, "one script line: {script:?}");
+        assert_eq!(script[0].0, 21);
+        assert!(
+            script[0].1.contains("\"open_d\" fired") && script[0].1.contains("OpenDoor"),
+            "{script:?}"
+        );
+        let follower: Vec<&RecordEvent> = frames
+            .iter()
+            .flat_map(|f| f.events.iter())
+            .filter(|e| e.source == "a")
+            .collect();
+        assert!(
+            follower.iter().any(|e| e.text.contains("-> Following")),
+            "the explorer's follower starts following a path: {follower:?}"
         );
     }
 

@@ -19,7 +19,10 @@ use super::host::{RobotView, ScriptError, WorldView};
 use super::timeline::{Timeline, all_robot_specs};
 use crate::control::WaypointTour;
 use crate::explore::distance_field::DistanceField;
-use crate::explore::system::{CoverageState, ExplorationSettings, Explorer, SharedMap};
+use crate::explore::system::{
+    CoverageState, ExplorationSettings, ExploreSystems, Explorer, SharedMap,
+};
+use crate::record::{EventLevel, RecordEvent, RecordFrame, RecordSystems};
 use crate::robots::{RobotRoster, spawn_robot};
 use bevy_ecs::prelude::*;
 use rove_engine::components::{
@@ -56,6 +59,10 @@ pub struct ScriptState {
     pub fired: Vec<(f64, String)>,
     /// Actions that had to wait for the way to clear, counted once each.
     pub delayed_actions: u32,
+    /// What the timeline did, one line each, in order: events fired (with their actions),
+    /// actions that wait for the way to clear and that were done after waiting. The recording's
+    /// event log.
+    pub journal: Vec<(EventLevel, String)>,
 }
 
 enum Applied {
@@ -68,6 +75,9 @@ enum Applied {
 pub enum ScriptSystems {
     /// `run_timeline` (`Script`).
     RunTimeline,
+    /// `gather_script_events`: the timeline's journal into the recording's event log
+    /// (`Record`, in `RecordSystems::Gather`).
+    GatherEvents,
 }
 
 /// A scene's timeline: its events, scripts, doors and obstacles, compiled.
@@ -93,11 +103,45 @@ impl ScriptPlugin {
 impl SimPlugin for ScriptPlugin {
     fn build(self, sim: &mut Simulation) {
         sim.world.insert_resource(self.state);
-        sim.add_systems(
+        sim.add_systems((
             run_timeline
                 .in_set(ScriptSystems::RunTimeline)
                 .in_set(SimSystems::Script),
-        );
+            gather_script_events
+                .in_set(ScriptSystems::GatherEvents)
+                .in_set(RecordSystems::Gather)
+                .in_set(SimSystems::Record)
+                .before(ExploreSystems::GatherStreams)
+                .run_if(resource_exists::<RecordFrame>),
+        ));
+    }
+}
+
+/// Puts the timeline's new journal lines (and its error, once) into the recording frame's
+/// event log (the `Record` phase, gather set, before the exploration's lines).
+pub fn gather_script_events(
+    state: Res<ScriptState>,
+    mut frame: ResMut<RecordFrame>,
+    mut seen: Local<(usize, bool)>,
+) {
+    let (lines, error_sent) = &mut *seen;
+    for (level, text) in &state.journal[(*lines).min(state.journal.len())..] {
+        frame.events.push(RecordEvent {
+            source: "script".to_string(),
+            level: *level,
+            text: text.clone(),
+        });
+    }
+    *lines = state.journal.len();
+    if let Some(err) = &state.error
+        && !*error_sent
+    {
+        frame.events.push(RecordEvent {
+            source: "script".to_string(),
+            level: EventLevel::Error,
+            text: format!("script error: {err}"),
+        });
+        *error_sent = true;
     }
 }
 
@@ -142,6 +186,7 @@ fn compile_timeline(
         error: None,
         fired: Vec::new(),
         delayed_actions: 0,
+        journal: Vec::new(),
     })
 }
 
@@ -232,6 +277,10 @@ impl ScriptState {
                 Applied::Done { geometry, truth } => {
                     geometry_changed |= geometry;
                     truth_changed |= truth;
+                    self.journal.push((
+                        EventLevel::Info,
+                        format!("event \"{}\": {:?} done after waiting", p.event, p.action),
+                    ));
                 }
                 Applied::Wait => still_pending.push(p),
             }
@@ -244,6 +293,19 @@ impl ScriptState {
             let fired = self.timeline.step(&view)?;
             for event in fired {
                 self.fired.push((view.time_secs, event.name.clone()));
+                let actions: Vec<String> = event.actions.iter().map(|a| format!("{a:?}")).collect();
+                let actions = if actions.is_empty() {
+                    "no actions".to_string()
+                } else {
+                    actions.join(", ")
+                };
+                self.journal.push((
+                    EventLevel::Info,
+                    format!(
+                        "event \"{}\" fired (line {}): {actions}",
+                        event.name, event.line
+                    ),
+                ));
                 for action in event.actions {
                     match self.apply(world, &event.name, event.line, &action)? {
                         Applied::Done { geometry, truth } => {
@@ -252,6 +314,13 @@ impl ScriptState {
                         }
                         Applied::Wait => {
                             self.delayed_actions += 1;
+                            self.journal.push((
+                                EventLevel::Warn,
+                                format!(
+                                    "event \"{}\": {action:?} waits for the way to clear",
+                                    event.name
+                                ),
+                            ));
                             self.pending.push(Pending {
                                 event: event.name.clone(),
                                 line: event.line,

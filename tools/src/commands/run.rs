@@ -3,7 +3,9 @@
 //! run folder, and records the run into `run.mcap` (ROS 2 messages) and `run.rrd` (Rerun)
 //! unless `--no-record`.
 
-use crate::record::{McapConfig, McapRecorder, McapStats, RerunConfig, RerunRecorder};
+use crate::record::{
+    McapConfig, McapRecorder, McapStats, RecordingLabel, RerunConfig, RerunRecorder,
+};
 use crate::scene_arg::load_scene;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -201,7 +203,14 @@ pub fn prepare_run(
     std::fs::create_dir_all(out)
         .with_context(|| format!("{}: cannot create the output folder", out.display()))?;
     if record {
-        start_recording(&mut run, &loaded.scene.name, out)?;
+        let strategy = match loaded.scene.behaviour {
+            rove_engine::scene::Behaviour::Explore => options
+                .strategy
+                .unwrap_or(loaded.scene.exploration.strategy)
+                .name(),
+            _ => "none",
+        };
+        start_recording(&mut run, &loaded.scene.name, strategy, out)?;
     }
     Ok(run)
 }
@@ -220,13 +229,45 @@ pub fn recording_id(scene_name: &str, robots: usize, seed: u64) -> String {
 /// robot, and its maps (1 Hz) are shared by both queues, not copied.
 pub const RECORD_QUEUE_FRAMES: usize = 64;
 
+/// The name and properties of a run's Rerun recording: `rove: <scene> (seed S, <strategy>)`
+/// (and the robot count when more than one), and scene, seed, strategy and robots.
+pub fn recording_label(
+    scene_name: &str,
+    strategy: &str,
+    robots: usize,
+    seed: u64,
+) -> RecordingLabel {
+    let team = if robots == 1 {
+        String::new()
+    } else {
+        format!(", {robots} robots")
+    };
+    RecordingLabel {
+        name: format!("rove: {scene_name} (seed {seed}, {strategy}{team})"),
+        properties: vec![
+            ("scene", scene_name.to_string()),
+            ("seed", seed.to_string()),
+            ("strategy", strategy.to_string()),
+            ("robots", robots.to_string()),
+        ],
+    }
+}
+
 /// Adds the MCAP and Rerun recorders (`run.mcap`, `run.rrd` in `out`) to a run, each on a thread
-/// of its own (a [`ThreadedSink`]), so that writing overlaps the simulation.
-pub fn start_recording(run: &mut SimRun, scene_name: &str, out: &Path) -> Result<()> {
+/// of its own (a [`ThreadedSink`]), so that writing overlaps the simulation. `strategy` is the
+/// exploration strategy's name (`none` without exploration), for the recordings' properties.
+pub fn start_recording(
+    run: &mut SimRun,
+    scene_name: &str,
+    strategy: &str,
+    out: &Path,
+) -> Result<()> {
     let id = recording_id(scene_name, run.robots.len(), run.seed);
+    let label = recording_label(scene_name, strategy, run.robots.len(), run.seed);
     let mut metadata = BTreeMap::from([
         ("scene".to_string(), scene_name.to_string()),
         ("seed".to_string(), run.seed.to_string()),
+        ("strategy".to_string(), strategy.to_string()),
         ("dt_secs".to_string(), run.sim.clock().dt_secs.to_string()),
         ("recording_id".to_string(), id.clone()),
     ]);
@@ -239,7 +280,7 @@ pub fn start_recording(run: &mut SimRun, scene_name: &str, out: &Path) -> Result
     }
     let (mcap_path, rrd_path) = (out.join("run.mcap"), out.join("run.rrd"));
     let mcap = McapRecorder::create(&mcap_path, McapConfig::default(), metadata)?;
-    let rerun = RerunRecorder::create(&rrd_path, &id, RerunConfig::default())?;
+    let rerun = RerunRecorder::create(&rrd_path, &id, &label, RerunConfig::default())?;
     let threaded = |path: &Path, sink: Box<dyn FrameSink>| {
         ThreadedSink::spawn(path.display().to_string(), RECORD_QUEUE_FRAMES, sink)
             .map(|s| Box::new(s) as Box<dyn FrameSink>)

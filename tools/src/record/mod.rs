@@ -8,4 +8,4 @@ pub mod rerun_writer;
 
 pub use mcap_writer::{McapConfig, McapRecorder, McapStats, McapWriter};
 pub use replay::{ReplayError, ReplayStats, replay};
-pub use rerun_writer::{MapTarget, RerunConfig, RerunRecorder};
+pub use rerun_writer::{MapTarget, RecordingLabel, RerunConfig, RerunRecorder};

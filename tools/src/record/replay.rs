@@ -9,7 +9,7 @@
 //! `map -> <robot>/odom -> <robot>/base_link` is the estimate, `map -> <robot>/base_link_gt`
 //! or `/<robot>/ground_truth` the truth.
 
-use crate::record::rerun_writer::{MapTarget, RerunConfig, RerunRecorder};
+use crate::record::rerun_writer::{MapTarget, RecordingLabel, RerunConfig, RerunRecorder};
 use rove_engine::grid::GridGeometry;
 use rove_engine::math::{Pose2, Vec2};
 use rove_engine::scan::LaserScan;
@@ -214,9 +214,27 @@ pub fn replay(
             .and_then(|s| s.to_str())
             .unwrap_or("run")
     );
+    let file_name = mcap_path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let mut label = RecordingLabel {
+        name: format!("rove replay: {file_name}"),
+        properties: vec![("source", mcap_path.display().to_string())],
+    };
     if let Ok(Some(summary)) = mcap::Summary::read(&bytes) {
         for index in summary.metadata_indexes.iter().filter(|i| i.name == "rove") {
             if let Ok(meta) = mcap::read::metadata(&bytes, index) {
+                let get = |key: &str| meta.metadata.get(key).cloned();
+                if let (Some(scene), Some(seed)) = (get("scene"), get("seed")) {
+                    let strategy = get("strategy").unwrap_or_else(|| "unknown".to_string());
+                    label.name = format!("rove replay: {scene} (seed {seed}, {strategy})");
+                    label.properties.extend([
+                        ("scene", scene),
+                        ("seed", seed),
+                        ("strategy", strategy),
+                    ]);
+                }
                 if let Some(dt) = meta.metadata.get("dt_secs").and_then(|v| v.parse().ok()) {
                     dt_secs = dt;
                 }
@@ -247,7 +265,7 @@ pub fn replay(
         message: e.to_string(),
     };
     let result = (|| {
-        let mut rec = RerunRecorder::create(&tmp, &recording_id, RerunConfig::default())
+        let mut rec = RerunRecorder::create(&tmp, &recording_id, &label, RerunConfig::default())
             .map_err(|e| write_err(&e))?;
         let mut tfs: HashMap<String, RobotTf> = HashMap::new();
         let mut stats = ReplayStats::default();

@@ -9,10 +9,17 @@
 //! - `world/robots/<name>/path/estimate/<k>` and `path/ground_truth/<k>`: the trajectories, as
 //!   segments of at most 200 points so a long run stays linear in size;
 //! - `world/robots/<name>/plan` and `frontiers`;
-//! - `metrics/coverage` and `metrics/estimate_error_m/<name>`: scalars.
+//! - `world/walls`: the walls, closed doors and obstacles, whenever they change;
+//! - `events/script` and `events/<name>`: the event log (`TextLog`): script events, the path
+//!   followers' state changes and recoveries;
+//! - `metrics/coverage` and `metrics/estimate_error_m/<name>`: scalars, in two plots, with
+//!   series names that carry their units ([`COVERAGE_SERIES`], [`POSITION_ERROR_SERIES`]).
+//!
+//! The recording is named (`RecordingLabel::name`, what the viewer's recordings list shows)
+//! and carries the run's scene, seed and strategy as properties (`__properties/run`).
 //!
 //! Everything is 3D at z = 0 (`Points3D`, `LineStrips3D`) because `GridMap` is placed in 3D
-//! space; the default blueprint shows a 3D view of `world` beside the time series of `metrics`.
+//! space; the default blueprint shows a 3D view of `world` beside the two plots of `metrics`.
 //! Rerun keeps the current time per thread. The recorder logs on the thread that calls it (in
 //! `rove run`, the worker of a `ThreadedSink`), and `finish`, which may run on another thread,
 //! first sets the time of the last frame again.
@@ -20,7 +27,10 @@
 use rerun::RecordingStream;
 use rove_engine::math::{Pose2, Vec2};
 use rove_engine::scan::LaserScan;
-use rove_systems::record::{FrameSink, MapSnapshot, RecordError, RecordFrame};
+use rove_engine::world::Segment;
+use rove_systems::record::{
+    EventLevel, FrameSink, MapSnapshot, RecordError, RecordEvent, RecordFrame,
+};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -91,6 +101,8 @@ struct RobotViz {
     ground_truth: Trail,
     last_plan: Option<Vec<Vec2>>,
     last_frontiers: Option<Vec<Vec2>>,
+    /// Whether the error series' name and colour were logged.
+    error_series_named: bool,
 }
 
 /// Logs a run into a Rerun recording.
@@ -106,16 +118,55 @@ pub struct RerunRecorder {
     time: Option<(u64, f64)>,
 }
 
-/// The default blueprint: the world in a 3D view, the metrics as time series beside it.
+/// The series name of the coverage plot (the legend of `metrics/coverage`).
+pub const COVERAGE_SERIES: &str = "coverage (fraction)";
+/// The series name of a robot's position error (`metrics/estimate_error_m/<robot>`), followed
+/// by the robot's name.
+pub const POSITION_ERROR_SERIES: &str = "position error (m)";
+/// The colour of the coverage line (green; the errors use [`ERROR_COLORS`]).
+const COVERAGE_COLOR: [u8; 3] = [40, 170, 60];
+/// Position error colours, by robot in order of appearance (none of them green).
+const ERROR_COLORS: [[u8; 3]; 6] = [
+    [220, 50, 40],
+    [40, 100, 230],
+    [160, 60, 200],
+    [230, 140, 20],
+    [20, 170, 190],
+    [120, 80, 40],
+];
+
+/// The default blueprint: the world in a 3D view; beside it, coverage and the position errors
+/// in two plots of their own (a fraction of 0..1 and a few centimetres share no axis).
 pub fn default_blueprint() -> rerun::blueprint::Blueprint {
-    use rerun::blueprint::{Blueprint, Horizontal, Spatial3DView, TimeSeriesView};
+    use rerun::blueprint::{
+        Blueprint, Horizontal, Spatial3DView, TextLogView, TimeSeriesView, Vertical,
+    };
     Blueprint::new(
         Horizontal::new([
             Spatial3DView::new("world").with_origin("world").into(),
-            TimeSeriesView::new("metrics").with_origin("metrics").into(),
+            Vertical::new([
+                TimeSeriesView::new(COVERAGE_SERIES)
+                    .with_origin("metrics/coverage")
+                    .into(),
+                TimeSeriesView::new(POSITION_ERROR_SERIES)
+                    .with_origin("metrics/estimate_error_m")
+                    .into(),
+                TextLogView::new("events").with_origin("events").into(),
+            ])
+            .into(),
         ])
         .with_column_shares([3.0, 1.0]),
     )
+}
+
+/// What a recording says about itself in the viewer: the name its recordings list shows and
+/// the properties of the run (under the recording's `__properties/run`).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct RecordingLabel {
+    /// The name the viewer lists, e.g. `rove: office (seed 1, nearest)`.
+    pub name: String,
+    /// Text properties, in order: scene, seed, strategy, robots.
+    pub properties: Vec<(&'static str, String)>,
 }
 
 impl RerunRecorder {
@@ -124,6 +175,7 @@ impl RerunRecorder {
     pub fn create(
         path: &Path,
         recording_id: &str,
+        label: &RecordingLabel,
         config: RerunConfig,
     ) -> Result<Self, RecordError> {
         let err = |e: &dyn std::fmt::Display| RecordError {
@@ -144,6 +196,25 @@ impl RerunRecorder {
             .map_err(|e| err(&e))?;
         rec.set_log_time_enabled(false);
         rec.set_log_tick_enabled(false);
+        let describe = || {
+            rec.send_recording_name(label.name.clone())?;
+            if !label.properties.is_empty() {
+                let values = label.properties.iter().fold(
+                    rerun::AnyValues::default(),
+                    |values, (key, value)| {
+                        values.with_component::<rerun::components::Text>(*key, [value.clone()])
+                    },
+                );
+                rec.send_property("run", &values)?;
+            }
+            rec.log_static(
+                "metrics/coverage",
+                &rerun::SeriesLines::new()
+                    .with_names([COVERAGE_SERIES])
+                    .with_colors([COVERAGE_COLOR]),
+            )
+        };
+        describe().map_err(|e| err(&e))?;
         Ok(Self {
             path: path.to_path_buf(),
             rec,
@@ -188,6 +259,7 @@ impl RerunRecorder {
             ground_truth: Trail::new(format!("{base}/path/ground_truth")),
             last_plan: None,
             last_frontiers: None,
+            error_series_named: false,
         });
         self.by_name.insert(name.to_string(), self.robots.len() - 1);
         self.robots.len() - 1
@@ -292,6 +364,16 @@ impl RerunRecorder {
                     [120, 120, 120],
                 )?;
                 let error_m = (estimate.translation() - t.translation()).length() as f64;
+                if !r.error_series_named {
+                    // The legend names the unit and the robot, once (static).
+                    self.rec.log_static(
+                        format!("metrics/estimate_error_m/{}", r.name),
+                        &rerun::SeriesLines::new()
+                            .with_names([format!("{POSITION_ERROR_SERIES} {}", r.name)])
+                            .with_colors([ERROR_COLORS[robot % ERROR_COLORS.len()]]),
+                    )?;
+                    r.error_series_named = true;
+                }
                 self.rec.log(
                     format!("metrics/estimate_error_m/{}", r.name),
                     &rerun::Scalars::single(error_m),
@@ -401,6 +483,34 @@ impl RerunRecorder {
         self.rec.flush_async().map_err(|e| self.error(e))
     }
 
+    /// Logs the world's walls (the whole set, each time it changed).
+    pub fn log_walls(&mut self, walls: &[Segment]) -> Result<(), RecordError> {
+        let strips = walls.iter().map(|w| [p3(w.a), p3(w.b)]);
+        self.rec
+            .log(
+                "world/walls",
+                &rerun::LineStrips3D::new(strips)
+                    .with_colors([[30, 30, 30]])
+                    .with_radii([0.025]),
+            )
+            .map_err(|e| self.error(e))
+    }
+
+    /// Logs a line of the event log at `events/<source>`.
+    pub fn log_event(&mut self, event: &RecordEvent) -> Result<(), RecordError> {
+        let level = match event.level {
+            EventLevel::Info => rerun::TextLogLevel::INFO,
+            EventLevel::Warn => rerun::TextLogLevel::WARN,
+            EventLevel::Error => rerun::TextLogLevel::ERROR,
+        };
+        self.rec
+            .log(
+                format!("events/{}", event.source),
+                &rerun::TextLog::new(event.text.as_str()).with_level(level),
+            )
+            .map_err(|e| self.error(e))
+    }
+
     /// Logs the coverage fraction when it changed.
     pub fn log_coverage(&mut self, fraction: f64) -> Result<(), RecordError> {
         if self.last_coverage == Some(fraction) {
@@ -497,6 +607,12 @@ fn no_space_left(path: &Path) -> Option<String> {
 impl FrameSink for RerunRecorder {
     fn record(&mut self, frame: &RecordFrame) -> Result<(), RecordError> {
         self.set_time(frame.tick, frame.time_secs);
+        if let Some(walls) = &frame.walls {
+            self.log_walls(walls)?;
+        }
+        for event in &frame.events {
+            self.log_event(event)?;
+        }
         if let Some(map) = &frame.merged_map {
             self.log_map(MapTarget::Merged, map)?;
         }
