@@ -2,8 +2,8 @@
 # Checks rove's recordings with the real clients: the Python `mcap` + `mcap-ros2-support`
 # readers decode every message, `rerun rrd verify` / `rerun mcap info` read the files, two runs
 # with 1 and 2 threads give identical recordings, the maps lie where the scans hit (in the .rrd
-# as the viewer draws it and in the MCAP), the .rrd names itself, and a killed run leaves a
-# readable MCAP.
+# as the viewer draws it and in the MCAP), the .rrd names itself, `rove replay` converts a bag
+# of an independent writer (and its truncated copy), and a killed run leaves a readable MCAP.
 # Needs the `rove` binary built (ROVE=path overrides) and Python 3 with venv.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -11,7 +11,7 @@ export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/rove-target}"
 VENV="${ROVE_VENV:-$HOME/.cache/rove-venv}"
 if [ ! -x "$VENV/bin/rerun" ] || ! "$VENV/bin/python" -c "import mcap, mcap_ros2" 2>/dev/null; then
     python3 -m venv "$VENV"
-    "$VENV/bin/pip" install --quiet "rerun-sdk==0.36.3" mcap mcap-ros2-support
+    "$VENV/bin/pip" install --quiet "rerun-sdk==0.36.3" mcap mcap-ros2-support lz4
 fi
 PY="$VENV/bin/python"
 RERUN="$VENV/bin/rerun"
@@ -52,6 +52,17 @@ step "maps lie where the scans hit (run.rrd as drawn, run.mcap with row 0 at the
     "$PY" tools/tests/record_clients.py map-alignment "$WORK/t1"
 step "run.rrd: recording name, run properties, plot names with units, blueprint" \
     "$PY" tools/tests/record_clients.py describe "$WORK/t1" --scene office_team
+
+# A single-robot ROS 2 bag from an independent writer: lz4, /rosout, /tf_static, frames without
+# a namespace, a message that does not decode, and a truncated copy.
+step "mcap-ros2-support writes a single-robot bag" "$PY" tools/tests/ros2_bag.py write "$WORK/bag"
+step "rove replay: the bag (unknown /rosout listed, the bad message counted)" bash -c \
+    "'$ROVE' replay '$WORK/bag/bag.mcap' --rrd '$WORK/bag/bag.rrd' 2> '$WORK/bag/err.txt' && grep -q '/rosout' '$WORK/bag/err.txt' && grep -q 'do not decode' '$WORK/bag/err.txt'"
+step "rove replay: the truncated bag, with a warning" bash -c \
+    "'$ROVE' replay '$WORK/bag/bag_cut.mcap' --rrd '$WORK/bag/bag_cut.rrd' 2> '$WORK/bag/cut.txt' && grep -q 'warning' '$WORK/bag/cut.txt'"
+step "replayed bag: scans on the walls through /tf_static, map aligned, the cut bag in part" \
+    "$PY" tools/tests/ros2_bag.py check "$WORK/bag"
+step "rerun rrd verify (replayed bag)" "$RERUN" rrd verify "$WORK/bag/bag.rrd"
 
 # Fault tolerance: SIGKILL a long run after a few seconds.
 "$ROVE" run scenes/office_team.ron --duration 3600 --quiet --out "$WORK/killed" &

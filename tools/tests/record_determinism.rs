@@ -45,7 +45,7 @@ fn recordings_are_identical_with_one_and_two_threads_and_change_nothing() {
 }
 
 #[test]
-fn replay_rejects_bad_input_with_one_line_and_writes_nothing() {
+fn replay_rejects_bad_input_with_one_line_and_replays_a_truncated_file_in_part() {
     let dir = tempfile::tempdir().expect("temp dir");
     let bad = dir.path().join("bad.mcap");
     std::fs::write(&bad, b"this is not an mcap file").expect("writes");
@@ -69,10 +69,29 @@ fn replay_rejects_bad_input_with_one_line_and_writes_nothing() {
         "nothing written next to the input"
     );
 
-    // A real recording, truncated: damaged, named, nothing written.
+    // Cut inside its header: damaged before any message, named, nothing written.
     let run_dir = dir.path().join("run");
     run("1", &run_dir, &[]);
     let bytes = std::fs::read(run_dir.join("run.mcap")).expect("run.mcap");
+    let stub = dir.path().join("stub.mcap");
+    std::fs::write(&stub, &bytes[..12]).expect("writes");
+    let output = Command::new(env!("CARGO_BIN_EXE_rove"))
+        .args(["replay"])
+        .arg(&stub)
+        .arg("--rrd")
+        .arg(&out)
+        .output()
+        .expect("runs");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        !output.status.success() && stderr.contains("stub.mcap") && stderr.contains("truncated"),
+        "{stderr}"
+    );
+    assert!(!out.exists(), "no half-written output");
+    std::fs::remove_file(&stub).expect("removes");
+
+    // A real recording, truncated (a killed run): replayed up to its last complete chunk, with
+    // a warning naming the file.
     let cut = dir.path().join("cut.mcap");
     std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).expect("writes");
     let output = Command::new(env!("CARGO_BIN_EXE_rove"))
@@ -84,10 +103,14 @@ fn replay_rejects_bad_input_with_one_line_and_writes_nothing() {
         .expect("runs");
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(
-        !output.status.success() && stderr.contains("cut.mcap") && stderr.contains("truncated"),
+        output.status.success()
+            && stderr.contains("cut.mcap")
+            && stderr.contains("warning")
+            && stderr.contains("truncated"),
         "{stderr}"
     );
-    assert!(!out.exists(), "no half-written output");
+    assert!(out.metadata().expect("written").len() > 10_000);
+    std::fs::remove_file(&out).expect("removes");
 
     // The whole recording converts.
     let output = Command::new(env!("CARGO_BIN_EXE_rove"))

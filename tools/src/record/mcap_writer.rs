@@ -15,6 +15,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
+use std::sync::{Mutex, PoisonError};
 
 /// Settings of the MCAP writer.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -55,10 +56,18 @@ pub fn offered_qos_profiles(transient_local: bool) -> String {
     )
 }
 
+/// The value of a mutex that is never locked (see `McapWriter::writer`): no lock, no poison.
+fn unlocked<T>(m: &mut Mutex<T>) -> &mut T {
+    m.get_mut().unwrap_or_else(PoisonError::into_inner)
+}
+
 /// Writes ROS 2 messages into an MCAP file.
 pub struct McapWriter {
     path: PathBuf,
-    writer: Option<mcap::Writer<BufWriter<File>>>,
+    /// In a mutex only to be `Sync` (a sink is a resource): with the `lz4` feature of `mcap`
+    /// (for `rove replay`) the writer holds an lz4 encoder, which is `Send` but not `Sync`. It is
+    /// never locked: every access goes through `get_mut`.
+    writer: Option<Mutex<mcap::Writer<BufWriter<File>>>>,
     config: McapConfig,
     schemas: HashMap<&'static str, u16>,
     channels: HashMap<String, (u16, u32)>,
@@ -95,7 +104,7 @@ impl McapWriter {
             .map_err(|e| err(&e))?;
         Ok(Self {
             path: path.to_path_buf(),
-            writer: Some(writer),
+            writer: Some(Mutex::new(writer)),
             config,
             schemas: HashMap::new(),
             channels: HashMap::new(),
@@ -121,7 +130,7 @@ impl McapWriter {
     ) -> Result<(), RecordError> {
         self.cdr.reset();
         message.encode(&mut self.cdr);
-        let Some(writer) = self.writer.as_mut() else {
+        let Some(writer) = self.writer.as_mut().map(unlocked) else {
             return Err(self.error("the MCAP file is already finished"));
         };
         let (channel_id, sequence) = match self.channels.get_mut(topic) {
@@ -184,7 +193,7 @@ impl McapWriter {
         if self.bytes_since_flush == 0 {
             return Ok(());
         }
-        if let Some(w) = self.writer.as_mut() {
+        if let Some(w) = self.writer.as_mut().map(unlocked) {
             w.flush().map_err(|e| mcap_error(&self.path, &e))?;
         }
         self.bytes_since_flush = 0;
@@ -195,7 +204,8 @@ impl McapWriter {
     /// Writes the last chunk, the summary and the footer; returns what was recorded.
     pub fn finish(&mut self) -> Result<McapStats, RecordError> {
         self.flush()?;
-        if let Some(mut w) = self.writer.take() {
+        if let Some(w) = self.writer.take() {
+            let mut w = w.into_inner().unwrap_or_else(PoisonError::into_inner);
             w.finish().map_err(|e| mcap_error(&self.path, &e))?;
             let mut inner = w.into_inner();
             std::io::Write::flush(&mut inner).map_err(|e| self.error(e))?;

@@ -1,25 +1,39 @@
-//! `rove replay`: an MCAP of ROS 2 messages (rove's, or one recorded from ROS 2) into a Rerun
-//! recording with the entities of a live run. Messages are decoded by schema name:
-//! `tf2_msgs/msg/TFMessage`, `sensor_msgs/msg/LaserScan`, `nav_msgs/msg/{Odometry, OccupancyGrid,
-//! Path}`, `geometry_msgs/msg/{PoseStamped, PoseArray}`, `std_msgs/msg/Float64`,
-//! `rosgraph_msgs/msg/Clock`.
+//! `rove replay`: an MCAP of ROS 2 messages (rove's, or a bag recorded from ROS 2) into a
+//! Rerun recording with the entities of a live run. Messages are decoded by schema name:
+//! `tf2_msgs/msg/TFMessage` (on `/tf` and `/tf_static`), `sensor_msgs/msg/LaserScan`,
+//! `nav_msgs/msg/{Odometry, OccupancyGrid, Path}`, `geometry_msgs/msg/{PoseStamped, PoseArray}`,
+//! `std_msgs/msg/Float64`, `rosgraph_msgs/msg/Clock`.
 //!
-//! Robots are named by their topic namespace (`/<robot>/scan`); topics without one belong to
-//! the robot `robot`, except `/map` (the merged map) and `/coverage`. Poses come from `/tf`:
-//! `map -> <robot>/odom -> <robot>/base_link` is the estimate, `map -> <robot>/base_link_gt`
-//! or `/<robot>/ground_truth` the truth.
+//! The file is streamed (one chunk in memory at a time), zstd, lz4 and uncompressed chunks
+//! alike. What cannot be used is counted, not fatal: topics of other types are listed in
+//! [`ReplayStats::skipped_topics`], a message that does not decode is counted in
+//! [`ReplayStats::bad_messages`], and a file that ends early (a killed recording) is replayed
+//! up to its last complete chunk, with [`ReplayStats::truncated`] saying why it stopped.
+//!
+//! Poses come from the TF tree (`/tf` and `/tf_static`, the latest transform of each frame):
+//! a robot is a frame named `base_link` or `base_footprint`, alone (a single-robot bag: the
+//! robot `robot`) or under a namespace (`<robot>/base_link`); its estimate is that frame in the
+//! root of its tree (`map`, or `odom` when a bag has no map frame), its truth
+//! `<robot>/base_link_gt` or `/<robot>/ground_truth`. A scan is placed with its own frame
+//! (`laser`, mounted on `base_link` by `/tf_static`), and belongs to the robot of its frame's
+//! namespace, else of its topic's, else `robot`. Without a TF tree, odometry messages give
+//! the pose. Topics without a namespace belong to the robot `robot`, except `/map` (the merged
+//! map) and `/coverage`.
 
 use crate::record::rerun_writer::{MapTarget, RecordingLabel, RerunConfig, RerunRecorder};
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use rove_engine::grid::GridGeometry;
 use rove_engine::math::{Pose2, Vec2};
 use rove_engine::scan::LaserScan;
 use rove_systems::record::MapSnapshot;
 use rove_systems::record::ros2::*;
 use std::collections::{BTreeMap, HashMap};
+use std::io::Read;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
-/// Why a replay failed; every message names the input file.
+/// Why a replay failed; every message names the input file. Anything less (an unknown topic,
+/// a bad message, a truncated end) is counted in [`ReplayStats`] instead.
 #[derive(Debug, Error)]
 pub enum ReplayError {
     /// The file could not be read.
@@ -36,43 +50,11 @@ pub enum ReplayError {
         /// Input.
         path: PathBuf,
     },
-    /// Truncated or damaged.
-    #[error("{path}: damaged or truncated MCAP after {messages} messages: {message}")]
+    /// Damaged or truncated before its first message: nothing to replay.
+    #[error("{path}: damaged or truncated MCAP, no message readable: {message}")]
     Damaged {
         /// Input.
         path: PathBuf,
-        /// Messages read before the damage.
-        messages: u64,
-        /// Cause.
-        message: String,
-    },
-    /// A channel whose schema is not one of the supported ROS 2 types.
-    #[error(
-        "{path}: topic {topic} has unsupported schema \"{schema}\" (encoding {encoding}); supported: {supported}; pass --skip-unknown to ignore it"
-    )]
-    UnknownSchema {
-        /// Input.
-        path: PathBuf,
-        /// Topic.
-        topic: String,
-        /// Schema name.
-        schema: String,
-        /// Message encoding.
-        encoding: String,
-        /// The supported schema names.
-        supported: String,
-    },
-    /// A message that does not decode as its schema says.
-    #[error("{path}: message {index} on {topic} ({schema}) does not decode: {message}")]
-    BadMessage {
-        /// Input.
-        path: PathBuf,
-        /// Topic.
-        topic: String,
-        /// Schema name.
-        schema: String,
-        /// Index of the message in the file.
-        index: u64,
         /// Cause.
         message: String,
     },
@@ -86,18 +68,49 @@ pub enum ReplayError {
     },
 }
 
-/// What a replay converted.
+/// A topic `rove replay` does not convert.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct SkippedTopic {
+    /// Its schema name (empty without a schema).
+    pub schema: String,
+    /// Its message encoding.
+    pub encoding: String,
+    /// Messages skipped.
+    pub messages: u64,
+}
+
+/// What a replay converted, and what it could not.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ReplayStats {
-    /// Messages read per topic.
+    /// Messages converted per topic.
     pub messages_per_topic: BTreeMap<String, u64>,
-    /// Messages skipped (unknown schema with `skip_unknown`).
-    pub skipped: u64,
+    /// Topics of unsupported types, skipped.
+    pub skipped_topics: BTreeMap<String, SkippedTopic>,
+    /// Messages of supported types that did not decode, skipped.
+    pub bad_messages: u64,
+    /// The first few of them: `message N on TOPIC (SCHEMA): why`.
+    pub bad_examples: Vec<String>,
+    /// Scans placed at the origin because no transform reached their frame.
+    pub scans_without_pose: u64,
+    /// Why the file ended before its end (truncated or damaged), when it did.
+    pub truncated: Option<String>,
     /// Robots found.
     pub robots: Vec<String>,
 }
 
-const SUPPORTED: [&str; 9] = [
+impl ReplayStats {
+    /// Messages skipped in all (unknown topics and bad messages).
+    pub fn skipped(&self) -> u64 {
+        self.skipped_topics
+            .values()
+            .map(|t| t.messages)
+            .sum::<u64>()
+            + self.bad_messages
+    }
+}
+
+/// The schemas `rove replay` converts.
+pub const SUPPORTED: [&str; 9] = [
     Clock::SCHEMA_NAME,
     TfMessage::SCHEMA_NAME,
     LaserScanMsg::SCHEMA_NAME,
@@ -108,6 +121,9 @@ const SUPPORTED: [&str; 9] = [
     PoseArray::SCHEMA_NAME,
     Float64::SCHEMA_NAME,
 ];
+
+/// Bad messages quoted in [`ReplayStats::bad_examples`].
+const BAD_EXAMPLES: usize = 5;
 
 /// Schema names are written `pkg/msg/Name` by rosbag2 and sometimes `pkg/Name`.
 fn canonical_schema(name: &str) -> String {
@@ -130,90 +146,342 @@ fn namespace_of(name: &str) -> Option<&str> {
     }
 }
 
-#[derive(Default)]
-struct RobotTf {
-    map_from_odom: Option<Pose2>,
-    odom_from_base: Option<Pose2>,
+/// The last path element of a frame name (`r0/base_link` -> `base_link`).
+fn leaf_of(frame: &str) -> &str {
+    frame.rsplit('/').next().unwrap_or(frame)
+}
+
+/// The robot a frame or topic without a namespace belongs to.
+const DEFAULT_ROBOT: &str = "robot";
+
+/// The TF tree: the latest transform of every frame to its parent, from `/tf` and `/tf_static`
+/// (frame names without a leading `/`).
+#[derive(Debug, Default)]
+struct TfTree {
+    parent_from_child: HashMap<String, (String, Pose2)>,
+}
+
+impl TfTree {
+    /// The longest chain followed to a root (a loop in a broken tree ends there).
+    const MAX_DEPTH: usize = 64;
+
+    fn set(&mut self, parent: &str, child: &str, parent_from_child: Pose2) {
+        let parent = parent.trim_start_matches('/');
+        let child = child.trim_start_matches('/');
+        if parent == child {
+            return;
+        }
+        match self.parent_from_child.get_mut(child) {
+            Some(entry) => {
+                if entry.0 != parent {
+                    entry.0 = parent.to_string();
+                }
+                entry.1 = parent_from_child;
+            }
+            None => {
+                self.parent_from_child
+                    .insert(child.to_string(), (parent.to_string(), parent_from_child));
+            }
+        }
+    }
+
+    /// `root_from_frame`, when `frame` has a parent (`None` for a frame the tree does not
+    /// know, or a root itself).
+    fn in_root(&self, frame: &str) -> Option<Pose2> {
+        let mut frame = frame.trim_start_matches('/');
+        let mut root_from_frame = Pose2::IDENTITY;
+        let mut depth = 0;
+        while let Some((parent, parent_from_frame)) = self.parent_from_child.get(frame) {
+            root_from_frame = *parent_from_frame * root_from_frame;
+            frame = parent;
+            depth += 1;
+            if depth > Self::MAX_DEPTH {
+                return None;
+            }
+        }
+        (depth > 0).then_some(root_from_frame)
+    }
+}
+
+/// A robot found in the bag.
+#[derive(Debug, Default)]
+struct RobotFrames {
+    /// Its body frame in the TF tree (`base_link`, `r0/base_link`), once seen.
+    base: Option<String>,
+    /// Its ground-truth frame in the TF tree (`r0/base_link_gt`), once seen.
+    truth_frame: Option<String>,
+    /// The latest truth from a `ground_truth` topic.
     truth: Option<Pose2>,
 }
 
-impl RobotTf {
-    fn estimate(&self) -> Option<Pose2> {
-        match (self.map_from_odom, self.odom_from_base) {
-            (Some(a), Some(b)) => Some(a * b),
-            (None, Some(b)) => Some(b),
-            _ => None,
+fn map_snapshot(m: &OccupancyGridMsg) -> Option<MapSnapshot> {
+    let origin = m.origin.to_pose2();
+    let geometry = GridGeometry::new(
+        Vec2::new(origin.x, origin.y),
+        m.resolution,
+        m.width,
+        m.height,
+    );
+    (m.data.len() == geometry.len()).then(|| MapSnapshot {
+        geometry,
+        occupancy_percent: m.data.clone(),
+    })
+}
+
+/// What rove's own recordings say about themselves (the `rove` metadata record).
+#[derive(Debug, Default)]
+struct RoveMetadata {
+    values: BTreeMap<String, String>,
+}
+
+/// Reads the metadata records before the first chunk or message (where rove writes its own):
+/// a few kilobytes of the file at most.
+fn leading_metadata(path: &Path) -> RoveMetadata {
+    let mut found = RoveMetadata::default();
+    let Ok(mut file) = std::fs::File::open(path) else {
+        return found;
+    };
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_emit_chunks(true)
+            .with_skip_end_magic(true),
+    );
+    while let Some(event) = reader.next_event() {
+        match event {
+            Ok(LinearReadEvent::ReadRequest(need)) => {
+                // Best effort: a read error ends the metadata like the end of the file.
+                let read = file.read(reader.insert(need)).unwrap_or(0);
+                reader.notify_read(read);
+            }
+            Ok(LinearReadEvent::Record { opcode, data }) => match opcode {
+                mcap::records::op::METADATA => {
+                    if let Ok(mcap::records::Record::Metadata(m)) = mcap::parse_record(opcode, data)
+                        && m.name == "rove"
+                    {
+                        found.values.extend(m.metadata);
+                    }
+                }
+                mcap::records::op::CHUNK
+                | mcap::records::op::MESSAGE
+                | mcap::records::op::DATA_END => break,
+                _ => {}
+            },
+            Err(_) => break,
         }
     }
+    found
 }
 
-fn map_snapshot(m: &OccupancyGridMsg) -> MapSnapshot {
-    let origin = m.origin.to_pose2();
-    MapSnapshot {
-        geometry: GridGeometry::new(
-            Vec2::new(origin.x, origin.y),
-            m.resolution,
-            m.width,
-            m.height,
-        ),
-        occupancy_percent: m.data.clone(),
+/// The replay's state: the recorder, the TF tree and the robots.
+struct Replayer {
+    rec: RerunRecorder,
+    tf: TfTree,
+    robots: BTreeMap<String, RobotFrames>,
+    half_extents: HashMap<String, Vec2>,
+    dt_secs: f64,
+    stats: ReplayStats,
+}
+
+/// A message that does not decode.
+struct Bad(String);
+
+impl From<rove_systems::record::cdr::CdrError> for Bad {
+    fn from(e: rove_systems::record::cdr::CdrError) -> Self {
+        Bad(e.to_string())
     }
 }
 
-/// Converts `mcap_path` into a Rerun recording at `rrd_path`, written to a temporary file and
-/// renamed at the end, so a failure leaves nothing behind.
-pub fn replay(
-    mcap_path: &Path,
-    rrd_path: &Path,
-    skip_unknown: bool,
-) -> Result<ReplayStats, ReplayError> {
+/// A failure of one message: a bad message (counted) or a failed write (fatal).
+enum MessageError {
+    Bad(Bad),
+    Write(rove_systems::record::RecordError),
+}
+
+impl From<rove_systems::record::cdr::CdrError> for MessageError {
+    fn from(e: rove_systems::record::cdr::CdrError) -> Self {
+        MessageError::Bad(e.into())
+    }
+}
+
+impl From<rove_systems::record::RecordError> for MessageError {
+    fn from(e: rove_systems::record::RecordError) -> Self {
+        MessageError::Write(e)
+    }
+}
+
+impl Replayer {
+    fn robot_index(&mut self, name: &str) -> usize {
+        self.robots.entry(name.to_string()).or_default();
+        self.rec.robot(name, self.half_extents.get(name).copied())
+    }
+
+    /// The robot's estimate and truth from the TF tree (and its truth topic).
+    fn poses_of(&self, frames: &RobotFrames) -> (Option<Pose2>, Option<Pose2>) {
+        let estimate = frames.base.as_deref().and_then(|b| self.tf.in_root(b));
+        let truth = frames
+            .truth_frame
+            .as_deref()
+            .and_then(|f| self.tf.in_root(f))
+            .or(frames.truth);
+        (estimate, truth)
+    }
+
+    fn on_tf(&mut self, data: &[u8], time_secs: f64) -> Result<(), MessageError> {
+        let tf = TfMessage::from_cdr(data)?;
+        for t in &tf.transforms {
+            let child = t.child_frame_id.trim_start_matches('/');
+            self.tf
+                .set(&t.header.frame_id, child, t.transform.to_pose2());
+            let robot = namespace_of(child).unwrap_or(DEFAULT_ROBOT).to_string();
+            match leaf_of(child) {
+                "base_link" | "base_footprint" => {
+                    let frames = self.robots.entry(robot).or_default();
+                    // base_link wins over base_footprint when a bag has both.
+                    if frames.base.is_none() || leaf_of(child) == "base_link" {
+                        frames.base = Some(child.to_string());
+                    }
+                }
+                "base_link_gt" => {
+                    self.robots.entry(robot).or_default().truth_frame = Some(child.to_string());
+                }
+                _ => {}
+            }
+        }
+        let names: Vec<String> = self.robots.keys().cloned().collect();
+        for name in names {
+            let (estimate, truth) = self.poses_of(&self.robots[&name]);
+            if let Some(estimate) = estimate {
+                let i = self.robot_index(&name);
+                self.rec.log_pose(i, time_secs, estimate, truth)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn on_message(
+        &mut self,
+        topic: &str,
+        schema: &str,
+        data: &[u8],
+        time_secs: f64,
+    ) -> Result<(), MessageError> {
+        let topic_robot = namespace_of(topic).unwrap_or(DEFAULT_ROBOT).to_string();
+        match schema {
+            s if s == TfMessage::SCHEMA_NAME => self.on_tf(data, time_secs)?,
+            s if s == LaserScanMsg::SCHEMA_NAME => {
+                let msg = LaserScanMsg::from_cdr(data)?;
+                let frame = msg.header.frame_id.trim_start_matches('/').to_string();
+                let name = namespace_of(&frame)
+                    .map(str::to_string)
+                    .unwrap_or(topic_robot);
+                let at = self.tf.in_root(&frame).unwrap_or_else(|| {
+                    self.stats.scans_without_pose += 1;
+                    Pose2::IDENTITY
+                });
+                let scan = LaserScan {
+                    angle_min_rad: msg.angle_min,
+                    angle_increment_rad: msg.angle_increment,
+                    range_min_m: msg.range_min,
+                    range_max_m: msg.range_max,
+                    ranges_m: msg.ranges,
+                    stamp_secs: msg.header.stamp.as_nanos() as f64 * 1e-9,
+                    stamp_tick: None,
+                };
+                let i = self.robot_index(&name);
+                self.rec.log_scan(i, time_secs, &scan, at)?;
+            }
+            s if s == OdometryMsg::SCHEMA_NAME => {
+                // Odometry poses reach the recording through /tf; without a tf tree, use them.
+                let msg = OdometryMsg::from_cdr(data)?;
+                let name = namespace_of(&msg.child_frame_id)
+                    .map(str::to_string)
+                    .unwrap_or(topic_robot);
+                let frames = self.robots.entry(name.clone()).or_default();
+                let tracked = frames
+                    .base
+                    .as_deref()
+                    .is_some_and(|b| self.tf.in_root(b).is_some());
+                if !tracked {
+                    let truth = frames.truth;
+                    let i = self.robot_index(&name);
+                    self.rec
+                        .log_pose(i, time_secs, msg.pose.to_pose2(), truth)?;
+                }
+            }
+            s if s == PoseStamped::SCHEMA_NAME => {
+                let msg = PoseStamped::from_cdr(data)?;
+                if topic.ends_with("/ground_truth") {
+                    self.robots.entry(topic_robot).or_default().truth = Some(msg.pose.to_pose2());
+                }
+            }
+            s if s == OccupancyGridMsg::SCHEMA_NAME => {
+                let msg = OccupancyGridMsg::from_cdr(data)?;
+                let snapshot = map_snapshot(&msg).ok_or_else(|| {
+                    MessageError::Bad(Bad(format!(
+                        "{} cells for {} x {}",
+                        msg.data.len(),
+                        msg.width,
+                        msg.height
+                    )))
+                })?;
+                let target = if namespace_of(topic).is_none() {
+                    MapTarget::Merged
+                } else {
+                    MapTarget::Robot(&topic_robot)
+                };
+                self.rec.log_map(target, &snapshot)?;
+            }
+            s if s == PathMsg::SCHEMA_NAME => {
+                let msg = PathMsg::from_cdr(data)?;
+                let points: Vec<Vec2> = msg
+                    .poses
+                    .iter()
+                    .map(|p| p.pose.to_pose2().translation())
+                    .collect();
+                let i = self.robot_index(&topic_robot);
+                self.rec
+                    .log_plan(i, (!points.is_empty()).then_some(&points[..]))?;
+            }
+            s if s == PoseArray::SCHEMA_NAME => {
+                let msg = PoseArray::from_cdr(data)?;
+                let points: Vec<Vec2> = msg
+                    .poses
+                    .iter()
+                    .map(|p| p.to_pose2().translation())
+                    .collect();
+                let i = self.robot_index(&topic_robot);
+                self.rec
+                    .log_frontiers(i, (!points.is_empty()).then_some(&points[..]))?;
+            }
+            s if s == Float64::SCHEMA_NAME => {
+                let msg = Float64::from_cdr(data)?;
+                if topic == "/coverage" {
+                    self.rec.log_coverage(msg.data)?;
+                }
+                // Per-robot estimate errors are recomputed from the poses by `log_pose`.
+            }
+            _ => {} // Clock: the log time already is the simulation time.
+        }
+        Ok(())
+    }
+}
+
+/// Converts `mcap_path` into a Rerun recording at `rrd_path`, streaming the file, written to a
+/// temporary file and renamed at the end, so a failure leaves nothing behind.
+pub fn replay(mcap_path: &Path, rrd_path: &Path) -> Result<ReplayStats, ReplayError> {
     let path = mcap_path.to_path_buf();
-    let bytes = std::fs::read(mcap_path).map_err(|e| ReplayError::Read {
+    let read_err = |e: &dyn std::fmt::Display| ReplayError::Read {
         path: path.clone(),
         message: e.to_string(),
-    })?;
-    if !bytes.starts_with(mcap::MAGIC) {
+    };
+    let mut file = std::fs::File::open(mcap_path).map_err(|e| read_err(&e))?;
+    let mut magic = [0u8; 8];
+    let got = file.read(&mut magic).map_err(|e| read_err(&e))?;
+    if got < mcap::MAGIC.len() || magic[..] != mcap::MAGIC[..] {
         return Err(ReplayError::NotMcap { path });
     }
-    // Check the whole file before writing anything: schemas known, stream complete.
-    let stream = mcap::MessageStream::new(&bytes).map_err(|e| ReplayError::Damaged {
-        path: path.clone(),
-        messages: 0,
-        message: e.to_string(),
-    })?;
-    for (messages, m) in (0u64..).zip(stream) {
-        let m = m.map_err(|e| ReplayError::Damaged {
-            path: path.clone(),
-            messages,
-            message: e.to_string(),
-        })?;
-        let schema = m
-            .channel
-            .schema
-            .as_ref()
-            .map(|s| s.name.as_str())
-            .unwrap_or("");
-        let supported = m.channel.message_encoding == "cdr"
-            && SUPPORTED.contains(&canonical_schema(schema).as_str());
-        if !supported && !skip_unknown {
-            return Err(ReplayError::UnknownSchema {
-                path,
-                topic: m.channel.topic.clone(),
-                schema: schema.to_string(),
-                encoding: m.channel.message_encoding.clone(),
-                supported: SUPPORTED.join(", "),
-            });
-        }
-    }
-    let mut dt_secs = 0.025;
-    let mut half_extents: HashMap<String, Vec2> = HashMap::new();
-    let mut recording_id = format!(
-        "replay-{}",
-        mcap_path
-            .file_stem()
-            .and_then(|s| s.to_str())
-            .unwrap_or("run")
-    );
+    drop(file);
+    let meta = leading_metadata(mcap_path);
     let file_name = mcap_path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
@@ -222,42 +490,43 @@ pub fn replay(
         name: format!("rove replay: {file_name}"),
         properties: vec![("source", mcap_path.display().to_string())],
     };
-    if let Ok(Some(summary)) = mcap::Summary::read(&bytes) {
-        for index in summary.metadata_indexes.iter().filter(|i| i.name == "rove") {
-            if let Ok(meta) = mcap::read::metadata(&bytes, index) {
-                let get = |key: &str| meta.metadata.get(key).cloned();
-                if let (Some(scene), Some(seed)) = (get("scene"), get("seed")) {
-                    let strategy = get("strategy").unwrap_or_else(|| "unknown".to_string());
-                    label.name = format!("rove replay: {scene} (seed {seed}, {strategy})");
-                    label.properties.extend([
-                        ("scene", scene),
-                        ("seed", seed),
-                        ("strategy", strategy),
-                    ]);
-                }
-                if let Some(dt) = meta.metadata.get("dt_secs").and_then(|v| v.parse().ok()) {
-                    dt_secs = dt;
-                }
-                if let Some(id) = meta.metadata.get("recording_id") {
-                    recording_id = format!("{id}-replay");
-                }
-                for (key, value) in &meta.metadata {
-                    if let Some(name) = key
-                        .strip_prefix("robot.")
-                        .and_then(|k| k.strip_suffix(".half_extents_m"))
-                    {
-                        let v: Vec<f32> = value
-                            .split(',')
-                            .filter_map(|s| s.trim().parse().ok())
-                            .collect();
-                        if v.len() == 2 {
-                            half_extents.insert(name.to_string(), Vec2::new(v[0], v[1]));
-                        }
-                    }
-                }
+    let get = |key: &str| meta.values.get(key).cloned();
+    if let (Some(scene), Some(seed)) = (get("scene"), get("seed")) {
+        let strategy = get("strategy").unwrap_or_else(|| "unknown".to_string());
+        label.name = format!("rove replay: {scene} (seed {seed}, {strategy})");
+        label
+            .properties
+            .extend([("scene", scene), ("seed", seed), ("strategy", strategy)]);
+    }
+    let recording_id = match get("recording_id") {
+        Some(id) => format!("{id}-replay"),
+        None => format!(
+            "replay-{}",
+            mcap_path
+                .file_stem()
+                .and_then(|s| s.to_str())
+                .unwrap_or("run")
+        ),
+    };
+    let mut half_extents: HashMap<String, Vec2> = HashMap::new();
+    for (key, value) in &meta.values {
+        if let Some(name) = key
+            .strip_prefix("robot.")
+            .and_then(|k| k.strip_suffix(".half_extents_m"))
+        {
+            let v: Vec<f32> = value
+                .split(',')
+                .filter_map(|s| s.trim().parse().ok())
+                .collect();
+            if v.len() == 2 {
+                half_extents.insert(name.to_string(), Vec2::new(v[0], v[1]));
             }
         }
     }
+    let dt_secs = get("dt_secs")
+        .and_then(|v| v.parse::<f64>().ok())
+        .filter(|dt| *dt > 0.0)
+        .unwrap_or(0.025);
 
     let tmp = rrd_path.with_extension(format!("rrd.tmp-{}", std::process::id()));
     let write_err = |e: &dyn std::fmt::Display| ReplayError::Write {
@@ -265,188 +534,98 @@ pub fn replay(
         message: e.to_string(),
     };
     let result = (|| {
-        let mut rec = RerunRecorder::create(&tmp, &recording_id, &label, RerunConfig::default())
+        let rec = RerunRecorder::create(&tmp, &recording_id, &label, RerunConfig::default())
             .map_err(|e| write_err(&e))?;
-        let mut tfs: HashMap<String, RobotTf> = HashMap::new();
-        let mut stats = ReplayStats::default();
-        let stream = mcap::MessageStream::new(&bytes).map_err(|e| ReplayError::Damaged {
-            path: path.clone(),
-            messages: 0,
-            message: e.to_string(),
-        })?;
-        for (index, m) in (0u64..).zip(stream) {
-            let m = m.map_err(|e| ReplayError::Damaged {
-                path: path.clone(),
-                messages: index,
-                message: e.to_string(),
-            })?;
-            let schema = canonical_schema(
-                m.channel
-                    .schema
-                    .as_ref()
-                    .map(|s| s.name.as_str())
-                    .unwrap_or(""),
-            );
+        let mut replayer = Replayer {
+            rec,
+            tf: TfTree::default(),
+            robots: BTreeMap::new(),
+            half_extents,
+            dt_secs,
+            stats: ReplayStats::default(),
+        };
+        let file = std::fs::File::open(mcap_path).map_err(|e| read_err(&e))?;
+        // A chunk's messages are handed out only once the whole chunk is in and its CRC checks
+        // out, so a truncated file ends at its last complete chunk.
+        let options = LinearReaderOptions::default().with_prevalidate_chunk_crcs(true);
+        let messages =
+            mcap::io::MessageReader::new_with_options(std::io::BufReader::new(file), options);
+        // `index` counts the messages read before this one (the stream stops at an error).
+        for (index, m) in (0u64..).zip(messages) {
+            let m = match m {
+                Ok(m) => m,
+                Err(e) => {
+                    if index == 0 {
+                        return Err(ReplayError::Damaged {
+                            path: path.clone(),
+                            message: e.to_string(),
+                        });
+                    }
+                    replayer.stats.truncated = Some(format!("{e} (after {index} messages)"));
+                    break;
+                }
+            };
+            let raw_schema = m
+                .channel
+                .schema
+                .as_ref()
+                .map(|s| s.name.as_str())
+                .unwrap_or("");
+            let schema = canonical_schema(raw_schema);
+            let topic = m.channel.topic.as_str();
             if m.channel.message_encoding != "cdr" || !SUPPORTED.contains(&schema.as_str()) {
-                stats.skipped += 1;
+                let entry = replayer
+                    .stats
+                    .skipped_topics
+                    .entry(topic.to_string())
+                    .or_insert_with(|| SkippedTopic {
+                        schema: raw_schema.to_string(),
+                        encoding: m.channel.message_encoding.clone(),
+                        messages: 0,
+                    });
+                entry.messages += 1;
                 continue;
             }
-            let topic = m.channel.topic.as_str();
-            *stats
-                .messages_per_topic
-                .entry(topic.to_string())
-                .or_insert(0) += 1;
             let time_secs = m.log_time as f64 * 1e-9;
-            let tick = (time_secs / dt_secs).round() as u64;
-            rec.set_time(tick, time_secs);
-            let robot_name = namespace_of(topic).unwrap_or("robot").to_string();
-            let bad = |e: rove_systems::record::cdr::CdrError| ReplayError::BadMessage {
-                path: path.clone(),
-                topic: topic.to_string(),
-                schema: schema.clone(),
-                index,
-                message: e.to_string(),
-            };
-            let data = &m.data[..];
-            let mut rec_err = |e: rove_systems::record::RecordError| write_err(&e);
-            match schema.as_str() {
-                s if s == TfMessage::SCHEMA_NAME => {
-                    let tf = TfMessage::from_cdr(data).map_err(bad)?;
-                    let mut touched: Vec<String> = Vec::new();
-                    for t in &tf.transforms {
-                        let child = t.child_frame_id.trim_start_matches('/');
-                        let parent = t.header.frame_id.trim_start_matches('/');
-                        let Some(name) = namespace_of(child).map(str::to_string) else {
-                            continue;
-                        };
-                        let pose = t.transform.to_pose2();
-                        let entry = tfs.entry(name.clone()).or_default();
-                        if child.ends_with("/base_link_gt") {
-                            entry.truth = Some(pose);
-                        } else if child.ends_with("/base_link")
-                            || child.ends_with("/base_footprint")
-                        {
-                            entry.odom_from_base = Some(pose);
-                        } else if child.ends_with("/odom") && namespace_of(parent).is_none() {
-                            entry.map_from_odom = Some(pose);
-                        }
-                        if !touched.contains(&name) {
-                            touched.push(name);
-                        }
-                    }
-                    for name in touched {
-                        let state = &tfs[&name];
-                        if let Some(est) = state.estimate() {
-                            let i = rec.robot(&name, half_extents.get(&name).copied());
-                            rec.log_pose(i, time_secs, est, state.truth)
-                                .map_err(&mut rec_err)?;
-                        }
+            let tick = (time_secs / replayer.dt_secs).round() as u64;
+            replayer.rec.set_time(tick, time_secs);
+            match replayer.on_message(topic, &schema, &m.data, time_secs) {
+                Ok(()) => {
+                    *replayer
+                        .stats
+                        .messages_per_topic
+                        .entry(topic.to_string())
+                        .or_insert(0) += 1;
+                }
+                Err(MessageError::Bad(Bad(why))) => {
+                    replayer.stats.bad_messages += 1;
+                    if replayer.stats.bad_examples.len() < BAD_EXAMPLES {
+                        replayer
+                            .stats
+                            .bad_examples
+                            .push(format!("message {index} on {topic} ({schema}): {why}"));
                     }
                 }
-                s if s == LaserScanMsg::SCHEMA_NAME => {
-                    let msg = LaserScanMsg::from_cdr(data).map_err(bad)?;
-                    let name = namespace_of(&msg.header.frame_id)
-                        .unwrap_or(&robot_name)
-                        .to_string();
-                    let scan = LaserScan {
-                        angle_min_rad: msg.angle_min,
-                        angle_increment_rad: msg.angle_increment,
-                        range_min_m: msg.range_min,
-                        range_max_m: msg.range_max,
-                        ranges_m: msg.ranges,
-                        stamp_secs: msg.header.stamp.as_nanos() as f64 * 1e-9,
-                        stamp_tick: None,
-                    };
-                    let at = tfs
-                        .get(&name)
-                        .and_then(RobotTf::estimate)
-                        .unwrap_or(Pose2::IDENTITY);
-                    let i = rec.robot(&name, half_extents.get(&name).copied());
-                    rec.log_scan(i, time_secs, &scan, at)
-                        .map_err(&mut rec_err)?;
-                }
-                s if s == OdometryMsg::SCHEMA_NAME => {
-                    // Odometry poses reach the recording through /tf; without a tf tree, use them.
-                    let msg = OdometryMsg::from_cdr(data).map_err(bad)?;
-                    let entry = tfs.entry(robot_name.clone()).or_default();
-                    if entry.odom_from_base.is_none() {
-                        let i = rec.robot(&robot_name, half_extents.get(&robot_name).copied());
-                        rec.log_pose(i, time_secs, msg.pose.to_pose2(), entry.truth)
-                            .map_err(&mut rec_err)?;
-                    }
-                }
-                s if s == PoseStamped::SCHEMA_NAME => {
-                    let msg = PoseStamped::from_cdr(data).map_err(bad)?;
-                    if topic.ends_with("/ground_truth") {
-                        tfs.entry(robot_name.clone()).or_default().truth =
-                            Some(msg.pose.to_pose2());
-                    }
-                }
-                s if s == OccupancyGridMsg::SCHEMA_NAME => {
-                    let msg = OccupancyGridMsg::from_cdr(data).map_err(bad)?;
-                    let snapshot = map_snapshot(&msg);
-                    let target = if namespace_of(topic).is_none() {
-                        MapTarget::Merged
-                    } else {
-                        MapTarget::Robot(&robot_name)
-                    };
-                    rec.log_map(target, &snapshot).map_err(&mut rec_err)?;
-                }
-                s if s == PathMsg::SCHEMA_NAME => {
-                    let msg = PathMsg::from_cdr(data).map_err(bad)?;
-                    let points: Vec<Vec2> = msg
-                        .poses
-                        .iter()
-                        .map(|p| p.pose.to_pose2().translation())
-                        .collect();
-                    let i = rec.robot(&robot_name, half_extents.get(&robot_name).copied());
-                    rec.log_plan(
-                        i,
-                        if points.is_empty() {
-                            None
-                        } else {
-                            Some(&points)
-                        },
-                    )
-                    .map_err(&mut rec_err)?;
-                }
-                s if s == PoseArray::SCHEMA_NAME => {
-                    let msg = PoseArray::from_cdr(data).map_err(bad)?;
-                    let points: Vec<Vec2> = msg
-                        .poses
-                        .iter()
-                        .map(|p| p.to_pose2().translation())
-                        .collect();
-                    let i = rec.robot(&robot_name, half_extents.get(&robot_name).copied());
-                    rec.log_frontiers(
-                        i,
-                        if points.is_empty() {
-                            None
-                        } else {
-                            Some(&points)
-                        },
-                    )
-                    .map_err(&mut rec_err)?;
-                }
-                s if s == Float64::SCHEMA_NAME => {
-                    let msg = Float64::from_cdr(data).map_err(bad)?;
-                    if topic == "/coverage" {
-                        rec.log_coverage(msg.data).map_err(&mut rec_err)?;
-                    }
-                    // Per-robot estimate errors are recomputed from the poses by `log_pose`.
-                }
-                _ => {} // Clock: the log time already is the simulation time.
+                Err(MessageError::Write(e)) => return Err(write_err(&e)),
             }
         }
-        rec.finish().map_err(|e| write_err(&e))?;
-        let mut names: Vec<String> = tfs.keys().cloned().collect();
-        names.sort();
-        stats.robots = names;
+        replayer.rec.finish().map_err(|e| write_err(&e))?;
+        let mut stats = replayer.stats;
+        stats.robots = replayer
+            .robots
+            .iter()
+            .filter(|(_, f)| f.base.is_some() || f.truth.is_some())
+            .map(|(name, _)| name.clone())
+            .collect();
+        if stats.robots.is_empty() {
+            stats.robots = replayer.robots.keys().cloned().collect();
+        }
         std::fs::rename(&tmp, rrd_path).map_err(|e| write_err(&e))?;
         Ok(stats)
     })();
     if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
+        // Best effort: the temporary file may not exist yet.
+        std::fs::remove_file(&tmp).ok();
     }
     result
 }
@@ -463,5 +642,38 @@ mod tests {
         assert_eq!(namespace_of("base_link"), None);
         assert_eq!(canonical_schema("nav_msgs/Path"), "nav_msgs/msg/Path");
         assert_eq!(canonical_schema("nav_msgs/msg/Path"), "nav_msgs/msg/Path");
+        assert_eq!(leaf_of("r0/base_link"), "base_link");
+        assert_eq!(leaf_of("base_link"), "base_link");
+    }
+
+    #[test]
+    fn a_single_robot_tf_tree_places_the_laser_through_the_static_mount() {
+        let mut tf = TfTree::default();
+        // /tf_static: the laser 0.3 m ahead of the body; /tf: map -> odom -> base_link.
+        tf.set("base_link", "laser", Pose2::new(0.3, 0.0, 0.0));
+        tf.set("map", "odom", Pose2::new(1.0, 0.0, 0.0));
+        tf.set(
+            "/odom",
+            "base_link",
+            Pose2::new(0.0, 2.0, std::f32::consts::FRAC_PI_2),
+        );
+        let laser = tf.in_root("laser").expect("the laser reaches map");
+        assert!(
+            (laser.x - 1.0).abs() < 1e-5 && (laser.y - 2.3).abs() < 1e-5,
+            "{laser:?}"
+        );
+        let body = tf.in_root("base_link").expect("the body reaches map");
+        assert!(
+            (body.x - 1.0).abs() < 1e-5 && (body.y - 2.0).abs() < 1e-5,
+            "{body:?}"
+        );
+        assert_eq!(tf.in_root("map"), None, "a root has no parent");
+        assert_eq!(tf.in_root("camera"), None, "an unknown frame");
+        // A newer transform replaces the old one; a loop ends.
+        tf.set("map", "odom", Pose2::new(0.0, 0.0, 0.0));
+        let body = tf.in_root("base_link").expect("the body reaches map");
+        assert!(body.x.abs() < 1e-5, "{body:?}");
+        tf.set("base_link", "map", Pose2::IDENTITY);
+        assert_eq!(tf.in_root("laser"), None, "a loop in the tree");
     }
 }
