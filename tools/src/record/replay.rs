@@ -548,8 +548,10 @@ pub fn replay(mcap_path: &Path, rrd_path: &Path) -> Result<ReplayStats, ReplayEr
         // A chunk's messages are handed out only once the whole chunk is in and its CRC checks
         // out, so a truncated file ends at its last complete chunk.
         let options = LinearReaderOptions::default().with_prevalidate_chunk_crcs(true);
-        let messages =
-            mcap::io::MessageReader::new_with_options(std::io::BufReader::new(file), options);
+        let messages = mcap::io::MessageReader::new_with_options(
+            std::io::BufReader::with_capacity(1 << 20, file),
+            options,
+        );
         // `index` counts the messages read before this one (the stream stops at an error).
         for (index, m) in (0u64..).zip(messages) {
             let m = match m {
