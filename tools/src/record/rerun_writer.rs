@@ -9,9 +9,10 @@
 //! - `world/robots/<name>/path/estimate/<k>` and `path/ground_truth/<k>`: the trajectories, as
 //!   segments of at most 200 points so a long run stays linear in size;
 //! - `world/robots/<name>/plan` and `frontiers`;
-//! - `world/walls`: the walls, closed doors and obstacles, whenever they change;
+//! - `world/walls`: the walls, closed doors and obstacles, whenever they change (live runs only:
+//!   the MCAP has no such topic);
 //! - `events/script` and `events/<name>`: the event log (`TextLog`): script events, the path
-//!   followers' state changes and recoveries;
+//!   followers' state changes and recoveries (live runs only, as the walls);
 //! - `metrics/coverage` and `metrics/estimate_error_m/<name>`: scalars, in two plots, with
 //!   series names that carry their units ([`COVERAGE_SERIES`], [`POSITION_ERROR_SERIES`]).
 //!
@@ -19,7 +20,8 @@
 //! and carries the run's scene, seed and strategy as properties (`__properties/run`).
 //!
 //! Everything is 3D at z = 0 (`Points3D`, `LineStrips3D`) because `GridMap` is placed in 3D
-//! space; the default blueprint shows a 3D view of `world` beside the two plots of `metrics`.
+//! space; the default blueprint shows a 3D view of `world` beside the two plots of `metrics` and the
+//! event log.
 //! Rerun keeps the current time per thread. The recorder logs on the thread that calls it (in
 //! `rove run`, the worker of a `ThreadedSink`), and `finish`, which may run on another thread,
 //! first sets the time of the last frame again.
