@@ -53,14 +53,15 @@ step "maps lie where the scans hit (run.rrd as drawn, run.mcap with row 0 at the
 step "run.rrd: recording name, run properties, plot names with units, blueprint" \
     "$PY" tools/tests/record_clients.py describe "$WORK/t1" --scene office_team
 
-# A single-robot ROS 2 bag from an independent writer: lz4, /rosout, /tf_static, frames without
-# a namespace, a message that does not decode, and a truncated copy.
+# A single-robot ROS 2 bag from an independent writer: lz4, /rosout, a topic of a type rove does
+# not know (/chatter), /tf_static, frames without a namespace, a message that does not decode,
+# and a truncated copy.
 step "mcap-ros2-support writes a single-robot bag" "$PY" tools/tests/ros2_bag.py write "$WORK/bag"
-step "rove replay: the bag (unknown /rosout listed, the bad message counted)" bash -c \
-    "'$ROVE' replay '$WORK/bag/bag.mcap' --rrd '$WORK/bag/bag.rrd' 2> '$WORK/bag/err.txt' && grep -q '/rosout' '$WORK/bag/err.txt' && grep -q 'do not decode' '$WORK/bag/err.txt'"
+step "rove replay: the bag (unknown /chatter listed, the bad message counted)" bash -c \
+    "'$ROVE' replay '$WORK/bag/bag.mcap' --rrd '$WORK/bag/bag.rrd' 2> '$WORK/bag/err.txt' && grep -q 'skipped topic /chatter' '$WORK/bag/err.txt' && grep -q 'do not decode' '$WORK/bag/err.txt'"
 step "rove replay: the truncated bag, with a warning" bash -c \
     "'$ROVE' replay '$WORK/bag/bag_cut.mcap' --rrd '$WORK/bag/bag_cut.rrd' 2> '$WORK/bag/cut.txt' && grep -q 'warning' '$WORK/bag/cut.txt'"
-step "replayed bag: scans on the walls through /tf_static, map aligned, the cut bag in part" \
+step "replayed bag: scans on the walls through /tf_static, map aligned, /rosout logged, the cut bag in part" \
     "$PY" tools/tests/ros2_bag.py check "$WORK/bag"
 step "rerun rrd verify (replayed bag)" "$RERUN" rrd verify "$WORK/bag/bag.rrd"
 

@@ -35,6 +35,7 @@ EXPECTED_SCHEMAS = {
     "/tf": "tf2_msgs/msg/TFMessage",
     "/map": "nav_msgs/msg/OccupancyGrid",
     "/coverage": "std_msgs/msg/Float64",
+    "/rosout": "rcl_interfaces/msg/Log",
 }
 PER_ROBOT_SCHEMAS = {
     "scan": "sensor_msgs/msg/LaserScan",

@@ -2,15 +2,15 @@
 """A single-robot ROS 2 bag written by an independent writer (`mcap-ros2-support`), for testing
 `rove replay` on input rove did not write.
 
-    ros2_bag.py write DIR          DIR/bag.mcap: lz4 chunks; /rosout (a type rove does not know),
-                                   /tf_static (base_link -> laser, 0.3 m ahead), /tf (map -> odom
+    ros2_bag.py write DIR          DIR/bag.mcap: lz4 chunks; /chatter (a type rove does not know),
+                                   /rosout, /tf_static (base_link -> laser, 0.3 m ahead), /tf (map -> odom
                                    -> base_link, no robot namespace), /odom, /scan (frame `laser`,
                                    one message that does not decode), /map; and DIR/bag_cut.mcap,
                                    its first 60 %
     ros2_bag.py check DIR          after `rove replay` of both into DIR/bag.rrd and DIR/bag_cut.rrd:
                                    every scan hit drawn lies on a wall of the room, the map lies
-                                   where the scans hit, the robot is `robot`, and the cut bag
-                                   replayed a part of the scans
+                                   where the scans hit, the robot is `robot`, /rosout is in the
+                                   event log, and the cut bag replayed a part of the scans
 
 The room: walls x = -5 and 5, y = -3 and 5; the map covers x -6..6, y -4..8 (unequal margins,
 so a map drawn upside down would not meet the walls). Exits non-zero with one line per problem.
@@ -70,8 +70,10 @@ TOP = {
     "nav_msgs/msg/OccupancyGrid": ("std_msgs/Header header\nnav_msgs/MapMetaData info\nint8[] data\n",
                                    ["std_msgs/Header", TIME, "nav_msgs/MapMetaData", "geometry_msgs/Pose",
                                     "geometry_msgs/Point", "geometry_msgs/Quaternion"]),
-    "rcl_interfaces/msg/Log": ("builtin_interfaces/Time stamp\nuint8 level\nstring name\nstring msg\n"
+    "rcl_interfaces/msg/Log": ("byte DEBUG=10\nbyte INFO=20\nbyte WARN=30\nbyte ERROR=40\nbyte FATAL=50\n"
+                               "builtin_interfaces/Time stamp\nuint8 level\nstring name\nstring msg\n"
                                "string file\nstring function\nuint32 line\n", [TIME]),
+    "std_msgs/msg/String": ("string data\n", []),
 }
 
 
@@ -183,6 +185,8 @@ def write(out_dir: Path) -> None:
                 # A message that does not decode as its schema says (raw bytes on /scan's channel).
                 writer._writer.add_message(channel_id=writer._channel_ids["/scan"], log_time=ns, publish_time=ns,
                                            sequence=0, data=b"\x00\x01\x00\x00garbage")
+            if k % 10 == 0:
+                writer.write_message("/chatter", schemas["std_msgs/msg/String"], {"data": f"hello {k}"}, log_time=ns)
             if k % 20 == 0:
                 writer.write_message("/rosout", schemas["rcl_interfaces/msg/Log"],
                                      {"stamp": stamp(ns), "level": 20, "name": "bag_writer", "msg": f"scan {k}",
@@ -198,6 +202,7 @@ def scans_in(rrd: Path):
 
     scans = {}  # entity -> [[(x, y)]]
     maps = []
+    logs = []  # (entity, text)
     for chunk in RrdReader(rrd).stream():
         path = chunk.entity_path
         if chunk.is_static:
@@ -207,6 +212,8 @@ def scans_in(rrd: Path):
             for positions in rrd_column(batch, "Points3D:positions").to_pylist():
                 if positions:
                     scans.setdefault(path, []).append([(p[0], p[1]) for p in positions])
+        elif path.startswith("/events/"):
+            logs.extend((path, t[0]) for t in rrd_column(batch, "TextLog:text").to_pylist() if t)
         elif path == "/world/map":
             data = rrd_column(batch, "GridMap:data")
             formats = rrd_column(batch, "GridMap:format").to_pylist()
@@ -217,11 +224,12 @@ def scans_in(rrd: Path):
                     fmt = formats[i][0]
                     maps.append((bytes(data[i].as_py()[0]), fmt["width"], fmt["height"], cells[i][0],
                                  translations[i][0][:2]))
-    return scans, maps
+    return scans, maps, logs
 
 
 def check(out_dir: Path) -> None:
-    scans, maps = scans_in(out_dir / "bag.rrd")
+    scans, maps, logs = scans_in(out_dir / "bag.rrd")
+    expect(("/events/bag_writer", "scan 20") in logs, f"bag.rrd: /rosout not in the event log: {logs[:5]}")
     expect(list(scans) == ["/world/robots/robot/scan"], f"bag.rrd: scan entities {sorted(scans)}, expected the robot `robot`")
     points = [p for frames in scans.values() for frame in frames for p in frame]
     on = sum(1 for x, y in points if on_wall(x, y, 0.06))
@@ -237,7 +245,7 @@ def check(out_dir: Path) -> None:
         flipped = hits_on_walls(points, value, origin, cell, w, h, top_row_first=False)
         expect(drawn >= 0.99, f"bag.rrd: {drawn:.0%} of the scan hits on the drawn map's walls (upside down: {flipped:.0%})")
         print(f"bag.rrd: map drawn: {drawn:.1%} of scan hits on its walls (read upside down: {flipped:.1%})")
-    cut, _ = scans_in(out_dir / "bag_cut.rrd")
+    cut, _, _ = scans_in(out_dir / "bag_cut.rrd")
     n_cut = sum(len(v) for v in cut.values())
     expect(0 < n_cut < n_scans, f"bag_cut.rrd: {n_cut} scans, expected some but fewer than the whole bag's {n_scans}")
     print(f"bag.rrd: {n_scans} scans, {len(points)} hits, all on the walls; bag_cut.rrd: {n_cut} scans")

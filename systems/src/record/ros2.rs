@@ -228,6 +228,71 @@ impl Ros2Message for Clock {
     }
 }
 
+/// `rcl_interfaces/msg/Log`: a line of a node's log, as ROS 2 publishes it on `/rosout`.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LogMsg {
+    /// When it was logged.
+    pub stamp: Time,
+    /// Severity: [`LogMsg::DEBUG`], [`LogMsg::INFO`], [`LogMsg::WARN`], [`LogMsg::ERROR`] or
+    /// [`LogMsg::FATAL`].
+    pub level: u8,
+    /// The logger's name (rove: `script` or the robot's name).
+    pub name: String,
+    /// The text.
+    pub msg: String,
+    /// Source file (empty in rove).
+    pub file: String,
+    /// Function (empty in rove).
+    pub function: String,
+    /// Source line (0 in rove).
+    pub line: u32,
+}
+
+impl LogMsg {
+    /// Severity of pedantic information.
+    pub const DEBUG: u8 = 10;
+    /// Severity of what happened as planned.
+    pub const INFO: u8 = 20;
+    /// Severity of what went wrong and is being handled.
+    pub const WARN: u8 = 30;
+    /// Severity of a failure.
+    pub const ERROR: u8 = 40;
+    /// Severity of a failure that ends everything.
+    pub const FATAL: u8 = 50;
+}
+
+impl Ros2Message for LogMsg {
+    const SCHEMA_NAME: &'static str = "rcl_interfaces/msg/Log";
+    fn definition() -> String {
+        definition(
+            "byte DEBUG=10\nbyte INFO=20\nbyte WARN=30\nbyte ERROR=40\nbyte FATAL=50\n\
+             builtin_interfaces/Time stamp\nuint8 level\nstring name\nstring msg\nstring file\n\
+             string function\nuint32 line\n",
+            &[TIME],
+        )
+    }
+    fn encode(&self, w: &mut CdrWriter) {
+        self.stamp.encode(w);
+        w.u8(self.level);
+        w.string(&self.name);
+        w.string(&self.msg);
+        w.string(&self.file);
+        w.string(&self.function);
+        w.u32(self.line);
+    }
+    fn decode(r: &mut CdrReader) -> Result<Self, CdrError> {
+        Ok(Self {
+            stamp: Time::decode(r)?,
+            level: r.u8()?,
+            name: r.string()?,
+            msg: r.string()?,
+            file: r.string()?,
+            function: r.string()?,
+            line: r.u32()?,
+        })
+    }
+}
+
 /// `std_msgs/msg/Float64`.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Float64 {
@@ -644,6 +709,13 @@ mod tests {
             clock: Time::from_nanos(2_000_000_001),
         });
         round_trip(Float64 { data: 0.25 });
+        round_trip(LogMsg {
+            stamp: Time::from_nanos(3_000_000_000),
+            level: LogMsg::WARN,
+            name: "husky".into(),
+            msg: "follower: Following -> Blocked".into(),
+            ..Default::default()
+        });
         round_trip(TfMessage {
             transforms: vec![TransformStamped {
                 header: h.clone(),

@@ -10,7 +10,7 @@
 use rove_engine::math::{Pose2, Vec2};
 use rove_systems::record::cdr::CdrWriter;
 use rove_systems::record::ros2::*;
-use rove_systems::record::{FrameSink, MapSnapshot, RecordError, RecordFrame};
+use rove_systems::record::{EventLevel, FrameSink, MapSnapshot, RecordError, RecordFrame};
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::BufWriter;
@@ -261,7 +261,8 @@ pub const MAP_FRAME: &str = "map";
 /// `/clock`, `/tf` (map -> <robot>/odom -> <robot>/base_link, and map -> <robot>/base_link_gt),
 /// `/<robot>/scan`, `/<robot>/odom`, `/<robot>/ground_truth`, `/<robot>/estimate_error`,
 /// `/<robot>/plan` and `/<robot>/frontiers` (on change), `/<robot>/map` and `/map` (when given,
-/// rate limited by the frame), `/coverage` (on change).
+/// rate limited by the frame), `/coverage` (on change), `/rosout` (the frame's event log: the
+/// logger is `script` or the robot's name).
 pub struct McapRecorder {
     writer: McapWriter,
     topics: Vec<RobotTopics>,
@@ -395,6 +396,21 @@ impl McapRecorder {
         if let Some(map) = &frame.merged_map {
             self.writer
                 .publish("/map", stamp, &Self::map_msg(map, stamp))?;
+        }
+        for event in &frame.events {
+            let level = match event.level {
+                EventLevel::Info => LogMsg::INFO,
+                EventLevel::Warn => LogMsg::WARN,
+                EventLevel::Error => LogMsg::ERROR,
+            };
+            let log = LogMsg {
+                stamp: Time::from_nanos(stamp),
+                level,
+                name: event.source.clone(),
+                msg: event.text.clone(),
+                ..LogMsg::default()
+            };
+            self.writer.publish("/rosout", stamp, &log)?;
         }
         let mut tf = TfMessage::default();
         for r in &frame.robots {

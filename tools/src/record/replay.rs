@@ -2,7 +2,8 @@
 //! Rerun recording with the entities of a live run. Messages are decoded by schema name:
 //! `tf2_msgs/msg/TFMessage` (on `/tf` and `/tf_static`), `sensor_msgs/msg/LaserScan`,
 //! `nav_msgs/msg/{Odometry, OccupancyGrid, Path}`, `geometry_msgs/msg/{PoseStamped, PoseArray}`,
-//! `std_msgs/msg/Float64`, `rosgraph_msgs/msg/Clock`.
+//! `std_msgs/msg/Float64`, `rosgraph_msgs/msg/Clock`, and `rcl_interfaces/msg/Log` (`/rosout`,
+//! into the event log `events/<logger>`).
 //!
 //! The file is streamed (one chunk in memory at a time), zstd, lz4 and uncompressed chunks
 //! alike. What cannot be used is counted, not fatal: topics of other types are listed in
@@ -25,8 +26,8 @@ use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use rove_engine::grid::GridGeometry;
 use rove_engine::math::{Pose2, Vec2};
 use rove_engine::scan::LaserScan;
-use rove_systems::record::MapSnapshot;
 use rove_systems::record::ros2::*;
+use rove_systems::record::{EventLevel, MapSnapshot, RecordEvent};
 use std::collections::{BTreeMap, HashMap};
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -110,8 +111,9 @@ impl ReplayStats {
 }
 
 /// The schemas `rove replay` converts.
-pub const SUPPORTED: [&str; 9] = [
+pub const SUPPORTED: [&str; 10] = [
     Clock::SCHEMA_NAME,
+    LogMsg::SCHEMA_NAME,
     TfMessage::SCHEMA_NAME,
     LaserScanMsg::SCHEMA_NAME,
     OdometryMsg::SCHEMA_NAME,
@@ -452,6 +454,25 @@ impl Replayer {
                 let i = self.robot_index(&topic_robot);
                 self.rec
                     .log_frontiers(i, (!points.is_empty()).then_some(&points[..]))?;
+            }
+            s if s == LogMsg::SCHEMA_NAME => {
+                let msg = LogMsg::from_cdr(data)?;
+                let level = match msg.level {
+                    l if l >= LogMsg::ERROR => EventLevel::Error,
+                    l if l >= LogMsg::WARN => EventLevel::Warn,
+                    _ => EventLevel::Info,
+                };
+                // A logger name becomes one entity under `events/` (ROS names are dotted).
+                let source = msg.name.trim_matches('/').replace('/', ".");
+                self.rec.log_event(&RecordEvent {
+                    source: if source.is_empty() {
+                        "rosout".to_string()
+                    } else {
+                        source
+                    },
+                    level,
+                    text: msg.msg,
+                })?;
             }
             s if s == Float64::SCHEMA_NAME => {
                 let msg = Float64::from_cdr(data)?;

@@ -12,7 +12,7 @@
 //! - `world/walls`: the walls, closed doors and obstacles, whenever they change (live runs only:
 //!   the MCAP has no such topic);
 //! - `events/script` and `events/<name>`: the event log (`TextLog`): script events, the path
-//!   followers' state changes and recoveries (live runs only, as the walls);
+//!   followers' state changes and recoveries (in the MCAP: `/rosout`, replayed from there);
 //! - `metrics/coverage` and `metrics/estimate_error_m/<name>`: scalars, in two plots, with
 //!   series names that carry their units ([`COVERAGE_SERIES`], [`POSITION_ERROR_SERIES`]).
 //!
