@@ -9,10 +9,19 @@
 //! - `world/robots/<name>/path/estimate/<k>` and `path/ground_truth/<k>`: the trajectories, as
 //!   segments of at most 200 points so a long run stays linear in size;
 //! - `world/robots/<name>/plan` and `frontiers`;
-//! - `metrics/coverage` and `metrics/estimate_error_m/<name>`: scalars.
+//! - `world/walls`: the walls, closed doors and obstacles, whenever they change (live runs only:
+//!   the MCAP has no such topic);
+//! - `events/script` and `events/<name>`: the event log (`TextLog`): script events, the path
+//!   followers' state changes and recoveries (in the MCAP: `/rosout`, replayed from there);
+//! - `metrics/coverage` and `metrics/estimate_error_m/<name>`: scalars, in two plots, with
+//!   series names that carry their units ([`COVERAGE_SERIES`], [`POSITION_ERROR_SERIES`]).
+//!
+//! The recording is named (`RecordingLabel::name`, what the viewer's recordings list shows)
+//! and carries the run's scene, seed and strategy as properties (`__properties/run`).
 //!
 //! Everything is 3D at z = 0 (`Points3D`, `LineStrips3D`) because `GridMap` is placed in 3D
-//! space; the default blueprint shows a 3D view of `world` beside the time series of `metrics`.
+//! space; the default blueprint shows a 3D view of `world` beside the two plots of `metrics` and the
+//! event log.
 //! Rerun keeps the current time per thread. The recorder logs on the thread that calls it (in
 //! `rove run`, the worker of a `ThreadedSink`), and `finish`, which may run on another thread,
 //! first sets the time of the last frame again.
@@ -20,7 +29,10 @@
 use rerun::RecordingStream;
 use rove_engine::math::{Pose2, Vec2};
 use rove_engine::scan::LaserScan;
-use rove_systems::record::{FrameSink, MapSnapshot, RecordError, RecordFrame};
+use rove_engine::world::Segment;
+use rove_systems::record::{
+    EventLevel, FrameSink, MapSnapshot, RecordError, RecordEvent, RecordFrame,
+};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -91,6 +103,8 @@ struct RobotViz {
     ground_truth: Trail,
     last_plan: Option<Vec<Vec2>>,
     last_frontiers: Option<Vec<Vec2>>,
+    /// Whether the error series' name and colour were logged.
+    error_series_named: bool,
 }
 
 /// Logs a run into a Rerun recording.
@@ -106,16 +120,55 @@ pub struct RerunRecorder {
     time: Option<(u64, f64)>,
 }
 
-/// The default blueprint: the world in a 3D view, the metrics as time series beside it.
+/// The series name of the coverage plot (the legend of `metrics/coverage`).
+pub const COVERAGE_SERIES: &str = "coverage (fraction)";
+/// The series name of a robot's position error (`metrics/estimate_error_m/<robot>`), followed
+/// by the robot's name.
+pub const POSITION_ERROR_SERIES: &str = "position error (m)";
+/// The colour of the coverage line (green; the errors use [`ERROR_COLORS`]).
+const COVERAGE_COLOR: [u8; 3] = [40, 170, 60];
+/// Position error colours, by robot in order of appearance (none of them green).
+const ERROR_COLORS: [[u8; 3]; 6] = [
+    [220, 50, 40],
+    [40, 100, 230],
+    [160, 60, 200],
+    [230, 140, 20],
+    [20, 170, 190],
+    [120, 80, 40],
+];
+
+/// The default blueprint: the world in a 3D view; beside it, coverage and the position errors
+/// in two plots of their own (a fraction of 0..1 and a few centimetres share no axis).
 pub fn default_blueprint() -> rerun::blueprint::Blueprint {
-    use rerun::blueprint::{Blueprint, Horizontal, Spatial3DView, TimeSeriesView};
+    use rerun::blueprint::{
+        Blueprint, Horizontal, Spatial3DView, TextLogView, TimeSeriesView, Vertical,
+    };
     Blueprint::new(
         Horizontal::new([
             Spatial3DView::new("world").with_origin("world").into(),
-            TimeSeriesView::new("metrics").with_origin("metrics").into(),
+            Vertical::new([
+                TimeSeriesView::new(COVERAGE_SERIES)
+                    .with_origin("metrics/coverage")
+                    .into(),
+                TimeSeriesView::new(POSITION_ERROR_SERIES)
+                    .with_origin("metrics/estimate_error_m")
+                    .into(),
+                TextLogView::new("events").with_origin("events").into(),
+            ])
+            .into(),
         ])
         .with_column_shares([3.0, 1.0]),
     )
+}
+
+/// What a recording says about itself in the viewer: the name its recordings list shows and
+/// the properties of the run (under the recording's `__properties/run`).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct RecordingLabel {
+    /// The name the viewer lists, e.g. `rove: office (seed 1, nearest)`.
+    pub name: String,
+    /// Text properties, in order: scene, seed, strategy, robots.
+    pub properties: Vec<(&'static str, String)>,
 }
 
 impl RerunRecorder {
@@ -124,6 +177,7 @@ impl RerunRecorder {
     pub fn create(
         path: &Path,
         recording_id: &str,
+        label: &RecordingLabel,
         config: RerunConfig,
     ) -> Result<Self, RecordError> {
         let err = |e: &dyn std::fmt::Display| RecordError {
@@ -144,6 +198,25 @@ impl RerunRecorder {
             .map_err(|e| err(&e))?;
         rec.set_log_time_enabled(false);
         rec.set_log_tick_enabled(false);
+        let describe = || {
+            rec.send_recording_name(label.name.clone())?;
+            if !label.properties.is_empty() {
+                let values = label.properties.iter().fold(
+                    rerun::AnyValues::default(),
+                    |values, (key, value)| {
+                        values.with_component::<rerun::components::Text>(*key, [value.clone()])
+                    },
+                );
+                rec.send_property("run", &values)?;
+            }
+            rec.log_static(
+                "metrics/coverage",
+                &rerun::SeriesLines::new()
+                    .with_names([COVERAGE_SERIES])
+                    .with_colors([COVERAGE_COLOR]),
+            )
+        };
+        describe().map_err(|e| err(&e))?;
         Ok(Self {
             path: path.to_path_buf(),
             rec,
@@ -188,6 +261,7 @@ impl RerunRecorder {
             ground_truth: Trail::new(format!("{base}/path/ground_truth")),
             last_plan: None,
             last_frontiers: None,
+            error_series_named: false,
         });
         self.by_name.insert(name.to_string(), self.robots.len() - 1);
         self.robots.len() - 1
@@ -292,6 +366,16 @@ impl RerunRecorder {
                     [120, 120, 120],
                 )?;
                 let error_m = (estimate.translation() - t.translation()).length() as f64;
+                if !r.error_series_named {
+                    // The legend names the unit and the robot, once (static).
+                    self.rec.log_static(
+                        format!("metrics/estimate_error_m/{}", r.name),
+                        &rerun::SeriesLines::new()
+                            .with_names([format!("{POSITION_ERROR_SERIES} {}", r.name)])
+                            .with_colors([ERROR_COLORS[robot % ERROR_COLORS.len()]]),
+                    )?;
+                    r.error_series_named = true;
+                }
                 self.rec.log(
                     format!("metrics/estimate_error_m/{}", r.name),
                     &rerun::Scalars::single(error_m),
@@ -408,8 +492,7 @@ impl RerunRecorder {
     /// Logs a map.
     pub fn log_map(&mut self, target: MapTarget, map: &MapSnapshot) -> Result<(), RecordError> {
         let g = map.geometry;
-        // ROS cell values as bytes: -1 (unknown) becomes 255, which the rviz colormap expects.
-        let data: Vec<u8> = map.occupancy_percent.iter().map(|v| *v as u8).collect();
+        let data = grid_map_image(map);
         let format = rerun::components::ImageFormat::from_color_model(
             [g.width, g.height],
             rerun::ColorModel::L,
@@ -433,6 +516,34 @@ impl RerunRecorder {
         // ran out, which depends on timing. Flushing here makes the cut points part of the data.
         // The flush command travels in order with the rows, so it need not wait for the file.
         self.rec.flush_async().map_err(|e| self.error(e))
+    }
+
+    /// Logs the world's walls (the whole set, each time it changed).
+    pub fn log_walls(&mut self, walls: &[Segment]) -> Result<(), RecordError> {
+        let strips = walls.iter().map(|w| [p3(w.a), p3(w.b)]);
+        self.rec
+            .log(
+                "world/walls",
+                &rerun::LineStrips3D::new(strips)
+                    .with_colors([[30, 30, 30]])
+                    .with_radii([0.025]),
+            )
+            .map_err(|e| self.error(e))
+    }
+
+    /// Logs a line of the event log at `events/<source>`.
+    pub fn log_event(&mut self, event: &RecordEvent) -> Result<(), RecordError> {
+        let level = match event.level {
+            EventLevel::Info => rerun::TextLogLevel::INFO,
+            EventLevel::Warn => rerun::TextLogLevel::WARN,
+            EventLevel::Error => rerun::TextLogLevel::ERROR,
+        };
+        self.rec
+            .log(
+                format!("events/{}", event.source),
+                &rerun::TextLog::new(event.text.as_str()).with_level(level),
+            )
+            .map_err(|e| self.error(e))
     }
 
     /// Logs the coverage fraction when it changed.
@@ -494,6 +605,24 @@ impl RerunRecorder {
     }
 }
 
+/// The bytes of `map` as `rerun::GridMap` draws them. The viewer puts the image's lower-left
+/// corner (its last row, as image rows go down) at the translation and image row 0 at the top,
+/// `height * cell_size` above it (`re_view_spatial`'s grid map visualizer, 0.36), while a
+/// `MapSnapshot` has row 0 at the bottom, at the origin: so the rows are written in reverse,
+/// top row first. Cell values are ROS's as bytes: -1 (unknown) becomes 255, as the rviz
+/// colormap expects.
+pub fn grid_map_image(map: &MapSnapshot) -> Vec<u8> {
+    let width = map.geometry.width as usize;
+    if width == 0 {
+        return Vec::new();
+    }
+    map.occupancy_percent
+        .rchunks_exact(width)
+        .flatten()
+        .map(|v| *v as u8)
+        .collect()
+}
+
 /// Why nothing more can be written next to `path`, if so: the disk is full (a probe file
 /// beside it cannot take a few kilobytes).
 fn no_space_left(path: &Path) -> Option<String> {
@@ -513,6 +642,12 @@ fn no_space_left(path: &Path) -> Option<String> {
 impl FrameSink for RerunRecorder {
     fn record(&mut self, frame: &RecordFrame) -> Result<(), RecordError> {
         self.set_time(frame.tick, frame.time_secs);
+        if let Some(walls) = &frame.walls {
+            self.log_walls(walls)?;
+        }
+        for event in &frame.events {
+            self.log_event(event)?;
+        }
         if let Some(map) = &frame.merged_map {
             self.log_map(MapTarget::Merged, map)?;
         }
@@ -542,5 +677,92 @@ impl FrameSink for RerunRecorder {
             self.log_coverage(c)?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rove_engine::grid::Occupancy;
+
+    /// The cell value the viewer draws at `point_in_world` for a grid map logged as
+    /// `log_map` logs it: lower-left corner at `origin_m`, image row 0 at the top,
+    /// `height * cell_m` above the corner (the placement of rerun 0.36's grid map visualizer).
+    fn drawn_at(map: &MapSnapshot, image: &[u8], point_in_world: Vec2) -> Option<u8> {
+        let g = map.geometry;
+        let u = ((point_in_world.x - g.origin_m.x) / g.cell_m).floor();
+        let top_m = g.origin_m.y + g.height as f32 * g.cell_m;
+        let v = ((top_m - point_in_world.y) / g.cell_m).floor();
+        if u < 0.0 || v < 0.0 || u >= g.width as f32 || v >= g.height as f32 {
+            return None;
+        }
+        image
+            .get(v as usize * g.width as usize + u as usize)
+            .copied()
+    }
+
+    /// Whether the viewer draws an occupied cell within one cell of `point_in_world` (a point
+    /// on a wall may lie on a cell border).
+    fn drawn_occupied_near(map: &MapSnapshot, image: &[u8], point_in_world: Vec2) -> bool {
+        let c = map.geometry.cell_m;
+        (-1..=1).any(|dy| {
+            (-1..=1).any(|dx| {
+                let p = point_in_world + Vec2::new(dx as f32 * c, dy as f32 * c);
+                drawn_at(map, image, p) == Some(100)
+            })
+        })
+    }
+
+    #[test]
+    fn map_image_draws_the_office_walls_at_their_world_position() {
+        let loaded = crate::scene_arg::load_scene(None).expect("the embedded office parses");
+        let built = loaded.build_world().expect("the embedded office builds");
+        let grid = built.world.rasterize(0.05, 1.0);
+        let map = MapSnapshot::from_grid(&grid);
+        let image = grid_map_image(&map);
+        assert_eq!(image.len(), map.occupancy_percent.len());
+        // Every ground-truth wall, sampled every 10 cm, is drawn occupied where it is.
+        let mut samples = 0;
+        for s in &built.static_segments {
+            let steps = ((s.b - s.a).length() / 0.1).ceil().max(1.0) as usize;
+            for k in 0..=steps {
+                let p = s.a + (s.b - s.a) * (k as f32 / steps as f32);
+                assert!(
+                    drawn_occupied_near(&map, &image, p),
+                    "the wall point ({:.2}, {:.2}) is not drawn occupied",
+                    p.x,
+                    p.y
+                );
+                samples += 1;
+            }
+        }
+        assert!(samples > 500, "only {samples} wall samples");
+        // The north-east partition (y = 11.5, x 5.5..10) has no mirror image across the map's
+        // middle row (y = 5): an upside-down map would draw a wall at (7.5, -1.5), where the
+        // east room is free.
+        assert!(drawn_occupied_near(&map, &image, Vec2::new(7.5, 11.5)));
+        for p in [
+            Vec2::new(7.5, -1.5),
+            Vec2::new(0.0, 0.0),
+            Vec2::new(-6.5, -4.0),
+        ] {
+            assert_eq!(grid.at_world(p), Occupancy::Free, "test point {p} is free");
+            assert_eq!(
+                drawn_at(&map, &image, p),
+                Some(0),
+                "the free point {p} is not drawn free"
+            );
+        }
+    }
+
+    #[test]
+    fn map_image_reverses_rows_and_keeps_unknown_as_255() {
+        let geometry = rove_engine::grid::GridGeometry::new(Vec2::ZERO, 1.0, 2, 3);
+        let map = MapSnapshot {
+            geometry,
+            // Row 0 (bottom): unknown, free; row 1: free, occupied; row 2 (top): occupied, free.
+            occupancy_percent: vec![-1, 0, 0, 100, 100, 0],
+        };
+        assert_eq!(grid_map_image(&map), vec![100, 0, 0, 100, 255, 0]);
     }
 }
