@@ -113,6 +113,8 @@ pub struct Keyframe {
     pub clears: Vec<Vec2>,
     /// The submap it was inserted into.
     pub submap: usize,
+    /// The bounding box of its points and the sensor (sensor frame).
+    pub extent: (Vec2, Vec2),
 }
 
 /// A submap: consecutive keyframes' scans in the frame of its first keyframe.
@@ -299,11 +301,19 @@ impl LoopClosure {
             submap.centre = (submap.centre * n + in_submap.translation()) / (n + 1.0);
             submap.keyframes.push(k);
         }
+        let extent = hits
+            .iter()
+            .chain(clears)
+            .filter(|p| p.is_finite())
+            .fold((Vec2::ZERO, Vec2::ZERO), |(lo, hi), p| {
+                (lo.min(*p), hi.max(*p))
+            });
         self.keyframes.push(Keyframe {
             frontend_pose,
             hits: hits.to_vec(),
             clears: clears.to_vec(),
             submap: s,
+            extent,
         });
         if k % self.config.search_every.max(1) == 0 {
             self.pending_closures += self.search_loop_closures(k, hits);
@@ -434,15 +444,21 @@ impl LoopClosure {
             return None;
         }
         let mut map = MapPyramid::new(config, self.keyframe_pose(0).translation());
-        // Sized once for every keyframe's reach (growing scan by scan copies the map each time).
-        let reach = config.range_max_m;
+        // Sized once for every keyframe's points (growing scan by scan copies the map each
+        // time): the corners of each scan's bounding box, at its pose.
         let (mut lo, mut hi) = (Vec2::splat(Real::INFINITY), Vec2::splat(Real::NEG_INFINITY));
-        for k in 0..self.keyframes.len() {
-            let t = self.keyframe_pose(k).translation();
-            lo = lo.min(t - Vec2::splat(reach));
-            hi = hi.max(t + Vec2::splat(reach));
+        for (k, keyframe) in self.keyframes.iter().enumerate() {
+            let pose = self.keyframe_pose(k);
+            let (a, b) = keyframe.extent;
+            for corner in [a, b, Vec2::new(a.x, b.y), Vec2::new(b.x, a.y)] {
+                let q = pose.transform_point(corner);
+                lo = lo.min(q);
+                hi = hi.max(q);
+            }
         }
-        map.grow_to_include(lo, hi);
+        if lo.is_finite() && hi.is_finite() {
+            map.grow_to_include(lo, hi);
+        }
         for (k, keyframe) in self.keyframes.iter().enumerate() {
             map.integrate_scan(&self.keyframe_pose(k), &keyframe.hits, &keyframe.clears);
         }
