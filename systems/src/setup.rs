@@ -36,8 +36,9 @@ pub struct RunOptions {
     pub core_only: bool,
     /// Replace the scene's exploration strategy.
     pub strategy: Option<rove_engine::scene::Strategy>,
-    /// Turns loop closure off whatever the scene says (`--no-loop-closure`).
-    pub no_loop_closure: bool,
+    /// Turns loop closure on or off whatever the scene says (`--loop-closure`,
+    /// `--no-loop-closure`).
+    pub loop_closure: Option<bool>,
 }
 
 /// A simulation ready to step, with what the runner needs to know about it.
@@ -179,7 +180,7 @@ pub fn build_simulation(loaded: &LoadedScene, options: &RunOptions) -> Result<Si
         .add_plugin(LidarPlugin)
         .add_plugin(TrajectoryPlugin { every_ticks });
     if !options.core_only {
-        let loop_closure = scene.slam.loop_closure && !options.no_loop_closure;
+        let loop_closure = options.loop_closure.unwrap_or(scene.slam.loop_closure);
         sim.add_plugin(SlamPlugin {
             loop_closure: loop_closure.then(Default::default),
             ..SlamPlugin::default()

@@ -38,8 +38,8 @@ pub struct Scene {
     /// `Exploration()` (every field at its default).
     #[serde(default)]
     pub exploration: ExplorationSpec,
-    /// The robots' SLAM: `slam: (loop_closure: false)` runs Hector alone. Default
-    /// `Slam()` (loop closure on).
+    /// The robots' SLAM: `slam: (loop_closure: true)` adds the pose-graph back end. Default
+    /// `()` (Hector alone).
     #[serde(default)]
     pub slam: SlamSpec,
     /// Named doors: walls that events open and close. Default none.
@@ -142,17 +142,12 @@ pub enum GainKind {
 }
 
 /// The scene's `slam` section.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SlamSpec {
-    /// The pose-graph back end over Hector SLAM (loop closure). Default true.
+    /// The pose-graph back end over Hector SLAM (loop closure). Default false: in the
+    /// simulation its corrections still cost wall contacts (see the README).
     pub loop_closure: bool,
-}
-
-impl Default for SlamSpec {
-    fn default() -> Self {
-        Self { loop_closure: true }
-    }
 }
 
 /// The scene's `exploration` section: the strategy and its parameters.

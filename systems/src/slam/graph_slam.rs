@@ -1,6 +1,6 @@
 //! [`GraphSlam`]: the Hector front end with the optional pose-graph back end
-//! ([`super::backend::LoopClosure`]). Without the back end (`--no-loop-closure`, or
-//! `slam: (loop_closure: false)` in a scene) it is Hector SLAM alone, scan for scan.
+//! ([`super::backend::LoopClosure`]). Without the back end (the default; `--loop-closure` or
+//! `slam: (loop_closure: true)` in a scene adds it) it is Hector SLAM alone, scan for scan.
 
 use super::backend::{Correction, LoopClosure, LoopClosureConfig};
 use super::{ConfigError, HectorConfig, HectorSlam, MapPyramid, SlamUpdate};

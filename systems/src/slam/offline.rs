@@ -25,8 +25,8 @@ pub struct OfflineOptions {
     /// Largest distance between a relation stamp and a scan stamp to match them, seconds.
     /// Default 0.001.
     pub stamp_tolerance_secs: f64,
-    /// The pose-graph back end's settings; `None` (`--no-loop-closure`) runs Hector alone.
-    /// Default on.
+    /// The pose-graph back end's settings (`--loop-closure`); `None` runs Hector alone.
+    /// Default none (see the README for why).
     pub loop_closure: Option<LoopClosureConfig>,
 }
 
@@ -38,7 +38,7 @@ impl Default for OfflineOptions {
             skip_bad_lines: false,
             relations: None,
             stamp_tolerance_secs: 1e-3,
-            loop_closure: Some(LoopClosureConfig::default()),
+            loop_closure: None,
         }
     }
 }

@@ -316,8 +316,8 @@ fn attach_slam(
     }
 }
 
-/// Hector SLAM for every robot, with loop closure unless turned off: its estimate comes from
-/// scan matching instead of dead reckoning.
+/// Hector SLAM for every robot, with the pose-graph back end when `loop_closure` is given: its
+/// estimate comes from scan matching instead of dead reckoning.
 #[derive(Clone, Debug)]
 pub struct SlamPlugin {
     /// The configuration every robot starts from.
@@ -330,7 +330,7 @@ impl Default for SlamPlugin {
     fn default() -> Self {
         Self {
             config: HectorConfig::default(),
-            loop_closure: Some(LoopClosureConfig::default()),
+            loop_closure: None,
         }
     }
 }

@@ -55,9 +55,22 @@ pub struct Args {
     /// anticlockwise, mmpf or rrt.
     #[arg(long, value_parser = parse_strategy)]
     pub strategy: Option<Strategy>,
-    /// Hector SLAM alone: no pose-graph back end (no loop closure), whatever the scene says.
+    /// Add the pose-graph back end (loop closure) to every robot's SLAM, whatever the scene says.
+    #[arg(long, conflicts_with = "no_loop_closure")]
+    pub loop_closure: bool,
+    /// Hector SLAM alone (no loop closure), whatever the scene says.
     #[arg(long)]
     pub no_loop_closure: bool,
+}
+
+/// The run option of `--loop-closure` / `--no-loop-closure` (clap keeps them exclusive):
+/// `None` leaves the scene's choice.
+pub fn loop_closure_flag(on: bool, off: bool) -> Option<bool> {
+    match (on, off) {
+        (true, _) => Some(true),
+        (_, true) => Some(false),
+        _ => None,
+    }
 }
 
 /// Parses a strategy name for clap.
@@ -75,7 +88,7 @@ pub fn run(args: Args) -> Result<()> {
         trajectory_every_ticks: 0,
         core_only: false,
         strategy: args.strategy,
-        no_loop_closure: args.no_loop_closure,
+        loop_closure: loop_closure_flag(args.loop_closure, args.no_loop_closure),
     };
     let out = args.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!(

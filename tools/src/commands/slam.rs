@@ -24,7 +24,11 @@ pub struct Args {
     /// Ignore the logged odometry (pure scan matching, as hector_mapping without odometry).
     #[arg(long)]
     pub no_odom: bool,
-    /// Hector SLAM alone: no pose-graph back end (no loop closure).
+    /// Add the pose-graph back end (loop closure): the trajectory and map written are then
+    /// the optimised ones.
+    #[arg(long, conflicts_with = "no_loop_closure")]
+    pub loop_closure: bool,
+    /// Hector SLAM alone (the default).
     #[arg(long)]
     pub no_loop_closure: bool,
 }
@@ -53,7 +57,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         use_odometry: !args.no_odom,
         skip_bad_lines: args.skip_bad_lines,
         relations: args.relations.clone(),
-        loop_closure: (!args.no_loop_closure).then(Default::default),
+        loop_closure: (args.loop_closure && !args.no_loop_closure).then(Default::default),
         ..OfflineOptions::default()
     };
     let bar = indicatif::ProgressBar::new(0);
@@ -107,13 +111,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             String::new()
         }
     );
-    if !args.no_loop_closure {
+    if args.loop_closure {
         let b = report.backend;
         println!(
-            "loop closure: {} keyframes, {} searches, {} closures accepted ({} rejected at verification), {} optimisations, {} map re-renderings",
+            "loop closure: {} keyframes, {} searches, {} closures accepted ({} ambiguous, {} rejected at verification), {} optimisations, {} map re-renderings",
             report.slam.back_end().map_or(0, |b| b.keyframes().len()),
             b.searches,
             b.closures,
+            b.ambiguous,
             b.rejected,
             b.optimizations,
             b.rerenders

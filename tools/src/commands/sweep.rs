@@ -45,6 +45,9 @@ pub struct Args {
     /// Simulated duration limit of every run, seconds (default: the scene's).
     #[arg(long)]
     pub duration: Option<f64>,
+    /// Loop closure in every run, whatever the scenes say.
+    #[arg(long, conflicts_with = "no_loop_closure")]
+    pub loop_closure: bool,
     /// Hector SLAM alone in every run (no loop closure), whatever the scenes say.
     #[arg(long)]
     pub no_loop_closure: bool,
@@ -319,6 +322,21 @@ pub fn run(args: Args) -> Result<()> {
         match completed_metrics(&dir) {
             Some(m) => {
                 check_same_run(&dir, &m, &scenes[key.scene], key, args.duration)?;
+                let want = crate::commands::run::loop_closure_flag(
+                    args.loop_closure,
+                    args.no_loop_closure,
+                )
+                .unwrap_or(scenes[key.scene].scene.slam.loop_closure);
+                if let Some(found) = m.get("loop_closure").and_then(|v| v.as_bool())
+                    && found != want
+                {
+                    anyhow::bail!(
+                        "{}: holds a run {} loop closure, and this sweep asks for one {}; sweep into another --out",
+                        dir.display(),
+                        if found { "with" } else { "without" },
+                        if want { "with" } else { "without" }
+                    );
+                }
                 skipped += 1;
             }
             None => pending.push(*key),
@@ -344,7 +362,10 @@ pub fn run(args: Args) -> Result<()> {
         scenes: &scenes,
         out: &args.out,
         duration_secs: args.duration,
-        no_loop_closure: args.no_loop_closure,
+        loop_closure: crate::commands::run::loop_closure_flag(
+            args.loop_closure,
+            args.no_loop_closure,
+        ),
         config: &config,
         folder: &folder,
     };
@@ -435,7 +456,7 @@ struct Jobs<'a> {
     scenes: &'a [LoadedScene],
     out: &'a Path,
     duration_secs: Option<f64>,
-    no_loop_closure: bool,
+    loop_closure: Option<bool>,
     config: &'a RunConfig,
     folder: &'a (dyn Fn(&RunKey) -> String + Sync),
 }
@@ -476,7 +497,7 @@ fn run_all(
                         trajectory_every_ticks: 0,
                         core_only: false,
                         strategy: key.strategy(),
-                        no_loop_closure: shared.no_loop_closure,
+                        loop_closure: shared.loop_closure,
                     };
                     let name = (shared.folder)(key);
                     let dir = shared.out.join(&name);

@@ -34,6 +34,9 @@ pub struct CorrelativeMatch {
     pub theta: Real,
     /// Mean probability of the points at that pose, 0..1.
     pub score: Real,
+    /// True when the pose lies on the edge of the search window (the best pose may be
+    /// outside it).
+    pub on_edge: bool,
 }
 
 /// The search window around the initial guess.
@@ -131,6 +134,39 @@ impl MatchGrid {
         window: SearchWindow,
         min_score: Real,
     ) -> Option<CorrelativeMatch> {
+        self.search_excluding(points_in_sensor, guess, window, min_score, None)
+    }
+
+    /// As [`MatchGrid::search`], but leaving out the poses within `radius_m` and `radius_rad`
+    /// of `around`: the best *other* match, to tell a unique match from one that slides (along
+    /// a corridor, between alike rooms).
+    pub fn second_best(
+        &self,
+        points_in_sensor: &[Vec2],
+        guess: (Real, Real, Real),
+        window: SearchWindow,
+        min_score: Real,
+        around: &CorrelativeMatch,
+        radius_m: Real,
+        radius_rad: Real,
+    ) -> Option<CorrelativeMatch> {
+        self.search_excluding(
+            points_in_sensor,
+            guess,
+            window,
+            min_score,
+            Some((around, radius_m, radius_rad)),
+        )
+    }
+
+    fn search_excluding(
+        &self,
+        points_in_sensor: &[Vec2],
+        guess: (Real, Real, Real),
+        window: SearchWindow,
+        min_score: Real,
+        exclude: Option<(&CorrelativeMatch, Real, Real)>,
+    ) -> Option<CorrelativeMatch> {
         if points_in_sensor.is_empty() {
             return None;
         }
@@ -186,17 +222,30 @@ impl MatchGrid {
             }
         }
         let mut best: Option<(u32, usize, i32, i32)> = None;
-        self.branch(&rotations, top, candidates, wx, need, &mut best);
+        let excluded = |r: usize, dx: i32, dy: i32| {
+            exclude.is_some_and(|(m, radius_m, radius_rad)| {
+                let x = guess.0 + dx as Real * self.cell_m - m.x;
+                let y = guess.1 + dy as Real * self.cell_m - m.y;
+                let t = rove_engine::math::wrap_angle(rotations[r].0 - m.theta);
+                x.hypot(y) <= radius_m && t.abs() <= radius_rad
+            })
+        };
+        self.branch(&rotations, top, candidates, wx, need, &excluded, &mut best);
         best.map(|(s, r, dx, dy)| CorrelativeMatch {
             x: guess.0 + dx as Real * self.cell_m,
             y: guess.1 + dy as Real * self.cell_m,
             theta: rotations[r].0,
             score: s as Real / (255.0 * n as Real),
+            on_edge: dx.abs() >= wx || dy.abs() >= wx || r == 0 || r + 1 == rotations.len(),
         })
     }
 
     /// Depth-first branch and bound below `level` (candidates best first; ties by rotation
     /// and offset, so the result never depends on anything but the input).
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "the recursion carries the search's fixed inputs"
+    )]
     fn branch(
         &self,
         rotations: &[(Real, Vec<(i32, i32)>)],
@@ -204,6 +253,7 @@ impl MatchGrid {
         mut candidates: Vec<(u32, usize, i32, i32)>,
         window: i32,
         need: u32,
+        excluded: &dyn Fn(usize, i32, i32) -> bool,
         best: &mut Option<(u32, usize, i32, i32)>,
     ) {
         candidates.sort_by(|a, b| {
@@ -219,7 +269,9 @@ impl MatchGrid {
                 return;
             }
             if level == 0 {
-                *best = Some(c);
+                if !excluded(c.1, c.2, c.3) {
+                    *best = Some(c);
+                }
                 continue;
             }
             let half = 1i32 << (level - 1);
@@ -234,7 +286,7 @@ impl MatchGrid {
                     children.push((s, c.1, dx, dy));
                 }
             }
-            self.branch(rotations, level - 1, children, window, need, best);
+            self.branch(rotations, level - 1, children, window, need, excluded, best);
         }
     }
 }
@@ -267,7 +319,8 @@ mod tests {
         let (s, c) = theta.sin_cos();
         world
             .into_iter()
-            .step_by(3)
+            // Every other point: the three walls interleave, so all three are kept.
+            .step_by(2)
             .map(|q| {
                 let d = q - Vec2::new(x, y);
                 Vec2::new(c * d.x + s * d.y, -s * d.x + c * d.y)
@@ -299,6 +352,11 @@ mod tests {
                 && fast.score > 0.9,
             "{fast:?}"
         );
+        // The corner fixes the pose: nothing half a metre away scores nearly as well.
+        let second = corner_grid(6)
+            .second_best(&points, guess, window, 0.5, &fast, 0.3, 0.05)
+            .map_or(0.0, |m| m.score);
+        assert!(second < 0.8 * fast.score, "{second} against {}", fast.score);
         // Out of the window (2 m off) nothing good enough is found.
         let far = (6.0, 7.0, 0.1);
         let none = corner_grid(6).search(

@@ -50,6 +50,13 @@ pub struct LoopClosureConfig {
     /// The refined match's translational Hessian must have its eigenvalues within this ratio
     /// (a corridor constrains one direction only and closes no loop). Default 0.05.
     pub min_eigen_ratio: f64,
+    /// The best match farther than `unique_radius_m` / `unique_radius_rad` from the best must
+    /// score below this share of its score. Default 0.9.
+    pub max_rival_score: Real,
+    /// See `max_rival_score`, metres. Default 0.5.
+    pub unique_radius_m: Real,
+    /// See `max_rival_score`, radians. Default 0.1.
+    pub unique_radius_rad: Real,
     /// The refined match may move from the correlative one by at most this, metres. Default 0.15.
     pub max_refinement_m: Real,
     /// Points of a keyframe used for the search (evenly subsampled). Default 200.
@@ -63,7 +70,7 @@ pub struct LoopClosureConfig {
     /// Standard deviations `(x, y, theta)` of the front end's motion between keyframes.
     /// Default 0.02 m, 0.02 m, 0.008 rad.
     pub odometry_sigma: [f64; 3],
-    /// Standard deviations of a loop closure. Default 0.03 m, 0.03 m, 0.015 rad.
+    /// Standard deviations of a loop closure. Default 0.06 m, 0.06 m, 0.03 rad.
     pub loop_sigma: [f64; 3],
     /// Re-render the map when an optimisation moves any keyframe by more than this, metres.
     /// Default 0.03.
@@ -87,13 +94,16 @@ impl Default for LoopClosureConfig {
             min_score: 0.6,
             min_points_in_map: 0.6,
             min_eigen_ratio: 0.05,
+            max_rival_score: 0.9,
+            unique_radius_m: 0.5,
+            unique_radius_rad: 0.1,
             max_refinement_m: 0.15,
             search_points: 200,
             search_range_m: 12.0,
             max_candidates: 3,
             depth: 7,
             odometry_sigma: [0.02, 0.02, 0.008],
-            loop_sigma: [0.03, 0.03, 0.015],
+            loop_sigma: [0.06, 0.06, 0.03],
             rerender_m: 0.03,
             optimize_every: 10,
             optimize: OptimizeSettings::default(),
@@ -154,6 +164,9 @@ pub struct BackendStats {
     pub searches: usize,
     /// Of them, matches that passed the score but failed verification.
     pub rejected: usize,
+    /// Of them, matches rejected because another pose scored nearly as well, or because the
+    /// best lay on the edge of the search window.
+    pub ambiguous: usize,
     /// Loop closures accepted.
     pub closures: usize,
     /// Graph optimisations.
@@ -399,6 +412,25 @@ impl LoopClosure {
             ) else {
                 continue;
             };
+            if found.on_edge {
+                self.stats.ambiguous += 1;
+                continue;
+            }
+            // A match that slides (along a corridor, between alike places) closes no loop: the
+            // best pose farther than `unique_radius_m` must score clearly less.
+            let rival = grid.second_best(
+                &points,
+                (guess.x as Real, guess.y as Real, guess.theta as Real),
+                window,
+                found.score * self.config.max_rival_score,
+                &found,
+                self.config.unique_radius_m,
+                self.config.unique_radius_rad,
+            );
+            if rival.is_some() {
+                self.stats.ambiguous += 1;
+                continue;
+            }
             let coarse = Pose2::new(found.x, found.y, found.theta);
             let (refined, _) = self
                 .matcher
@@ -468,9 +500,15 @@ impl LoopClosure {
     }
 }
 
-/// The branch-and-bound grid of a submap: its finest level's probabilities (unknown cells low,
-/// so that matching into unexplored space earns nothing), padded so that coarse levels bound
-/// the poses near its edges too.
+/// What a never-observed cell of a submap scores in the correlative search: neutral. Scored
+/// low (Cartographer's 0.1), a scan that reaches beyond the submap scores better slid towards
+/// its middle, where more of its points land on known walls: in a corridor that slide passed
+/// for a loop closure 2 m off (the ring corridor scene).
+const UNKNOWN_PROBABILITY: Real = 0.5;
+
+/// The branch-and-bound grid of a submap: its finest level's probabilities (unknown cells
+/// neutral, see [`UNKNOWN_PROBABILITY`]), padded so that coarse levels bound the poses near its
+/// edges too.
 fn match_grid(map: &MapPyramid, depth: usize) -> MatchGrid {
     let finest = map.finest();
     let g = *finest.geometry();
@@ -495,7 +533,7 @@ fn match_grid(map: &MapPyramid, depth: usize) -> MatchGrid {
         for x in x0..=x1 {
             let i = g.index(x, y);
             let value = if log_odds[i] == 0.0 {
-                0.1
+                UNKNOWN_PROBABILITY
             } else {
                 finest.centred_probabilities()[i] + 0.5
             };
