@@ -318,21 +318,12 @@ fn attach_slam(
 
 /// Hector SLAM for every robot, with the pose-graph back end when `loop_closure` is given: its
 /// estimate comes from scan matching instead of dead reckoning.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct SlamPlugin {
     /// The configuration every robot starts from.
     pub config: HectorConfig,
     /// The back end's configuration; `None` runs Hector alone.
     pub loop_closure: Option<LoopClosureConfig>,
-}
-
-impl Default for SlamPlugin {
-    fn default() -> Self {
-        Self {
-            config: HectorConfig::default(),
-            loop_closure: None,
-        }
-    }
 }
 
 impl SimPlugin for SlamPlugin {

@@ -39,6 +39,18 @@ pub struct CorrelativeMatch {
     pub on_edge: bool,
 }
 
+/// The poses [`MatchGrid::second_best`] leaves out: within `radius_m` and `radius_rad` of
+/// `around`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Exclusion {
+    /// The match whose neighbourhood is left out.
+    pub around: CorrelativeMatch,
+    /// Translation radius, metres.
+    pub radius_m: Real,
+    /// Rotation radius, radians.
+    pub radius_rad: Real,
+}
+
 /// The search window around the initial guess.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SearchWindow {
@@ -137,26 +149,18 @@ impl MatchGrid {
         self.search_excluding(points_in_sensor, guess, window, min_score, None)
     }
 
-    /// As [`MatchGrid::search`], but leaving out the poses within `radius_m` and `radius_rad`
-    /// of `around`: the best *other* match, to tell a unique match from one that slides (along
-    /// a corridor, between alike rooms).
+    /// As [`MatchGrid::search`], but leaving out the poses near `exclude.around`: the best
+    /// *other* match, to tell a unique match from one that slides (along a corridor, between
+    /// alike rooms).
     pub fn second_best(
         &self,
         points_in_sensor: &[Vec2],
         guess: (Real, Real, Real),
         window: SearchWindow,
         min_score: Real,
-        around: &CorrelativeMatch,
-        radius_m: Real,
-        radius_rad: Real,
+        exclude: &Exclusion,
     ) -> Option<CorrelativeMatch> {
-        self.search_excluding(
-            points_in_sensor,
-            guess,
-            window,
-            min_score,
-            Some((around, radius_m, radius_rad)),
-        )
+        self.search_excluding(points_in_sensor, guess, window, min_score, Some(exclude))
     }
 
     fn search_excluding(
@@ -165,7 +169,7 @@ impl MatchGrid {
         guess: (Real, Real, Real),
         window: SearchWindow,
         min_score: Real,
-        exclude: Option<(&CorrelativeMatch, Real, Real)>,
+        exclude: Option<&Exclusion>,
     ) -> Option<CorrelativeMatch> {
         if points_in_sensor.is_empty() {
             return None;
@@ -223,11 +227,11 @@ impl MatchGrid {
         }
         let mut best: Option<(u32, usize, i32, i32)> = None;
         let excluded = |r: usize, dx: i32, dy: i32| {
-            exclude.is_some_and(|(m, radius_m, radius_rad)| {
-                let x = guess.0 + dx as Real * self.cell_m - m.x;
-                let y = guess.1 + dy as Real * self.cell_m - m.y;
-                let t = rove_engine::math::wrap_angle(rotations[r].0 - m.theta);
-                x.hypot(y) <= radius_m && t.abs() <= radius_rad
+            exclude.is_some_and(|e| {
+                let x = guess.0 + dx as Real * self.cell_m - e.around.x;
+                let y = guess.1 + dy as Real * self.cell_m - e.around.y;
+                let t = rove_engine::math::wrap_angle(rotations[r].0 - e.around.theta);
+                x.hypot(y) <= e.radius_m && t.abs() <= e.radius_rad
             })
         };
         self.branch(&rotations, top, candidates, wx, need, &excluded, &mut best);
@@ -354,7 +358,17 @@ mod tests {
         );
         // The corner fixes the pose: nothing half a metre away scores nearly as well.
         let second = corner_grid(6)
-            .second_best(&points, guess, window, 0.5, &fast, 0.3, 0.05)
+            .second_best(
+                &points,
+                guess,
+                window,
+                0.5,
+                &Exclusion {
+                    around: fast,
+                    radius_m: 0.3,
+                    radius_rad: 0.05,
+                },
+            )
             .map_or(0.0, |m| m.score);
         assert!(second < 0.8 * fast.score, "{second} against {}", fast.score);
         // Out of the window (2 m off) nothing good enough is found.

@@ -4,6 +4,11 @@
 //! normal equations solved by [`super::sparse::BlockSystem`]. The first node is held by a
 //! strong prior (the map frame stays where the first scan put it).
 
+#![allow(
+    clippy::needless_range_loop,
+    reason = "3 x 3 block arithmetic reads clearest with indices"
+)]
+
 use super::sparse::{Block, BlockSystem, ZERO};
 
 /// A pose in double precision: `(x, y, theta)`.

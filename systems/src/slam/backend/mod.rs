@@ -22,7 +22,7 @@ pub mod graph;
 pub mod sparse;
 
 use super::{HectorConfig, HectorMatcher, MapPyramid};
-use correlative::{MatchGrid, SearchWindow};
+use correlative::{Exclusion, MatchGrid, SearchWindow};
 use graph::{Edge, EdgeKind, OptimizeSettings, Pose, PoseGraph};
 use rove_engine::math::{Pose2, Real, Vec2};
 
@@ -328,7 +328,7 @@ impl LoopClosure {
             submap: s,
             extent,
         });
-        if k % self.config.search_every.max(1) == 0 {
+        if k.is_multiple_of(self.config.search_every.max(1)) {
             self.pending_closures += self.search_loop_closures(k, hits);
         }
         let due = k >= self.last_optimized + self.config.optimize_every.max(1);
@@ -423,9 +423,11 @@ impl LoopClosure {
                 (guess.x as Real, guess.y as Real, guess.theta as Real),
                 window,
                 found.score * self.config.max_rival_score,
-                &found,
-                self.config.unique_radius_m,
-                self.config.unique_radius_rad,
+                &Exclusion {
+                    around: found,
+                    radius_m: self.config.unique_radius_m,
+                    radius_rad: self.config.unique_radius_rad,
+                },
             );
             if rival.is_some() {
                 self.stats.ambiguous += 1;
@@ -528,7 +530,7 @@ fn match_grid(map: &MapPyramid, depth: usize) -> MatchGrid {
     let pad = 1usize << depth.saturating_sub(1);
     let (kw, kh) = ((x1 - x0 + 1) as usize, (y1 - y0 + 1) as usize);
     let (w, h) = (kw + 2 * pad, kh + 2 * pad);
-    let mut p = vec![0.0 as Real; w * h];
+    let mut p: Vec<Real> = vec![0.0; w * h];
     for y in y0..=y1 {
         for x in x0..=x1 {
             let i = g.index(x, y);

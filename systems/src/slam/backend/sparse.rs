@@ -8,6 +8,11 @@
 //! identical across machines) or are LGPL (sprs-ldl). Everything here is plain `f64` arithmetic
 //! in a fixed order: the same system gives the same bits on every machine and thread count.
 
+#![allow(
+    clippy::needless_range_loop,
+    reason = "3 x 3 block arithmetic reads clearest with indices"
+)]
+
 use std::collections::{BTreeMap, BTreeSet};
 
 /// A 3 x 3 block, row-major.
@@ -100,6 +105,10 @@ fn times_inverse_transpose(m: &Block, l: &Block) -> Block {
     out
 }
 
+/// One elimination step of the factor: the pivot, its diagonal factor `L_vv` and `L_uv` of its
+/// remaining neighbours `u`.
+type Step = (usize, Block, Vec<(usize, Block)>);
+
 /// A symmetric block matrix being assembled: diagonal blocks and the blocks above the diagonal.
 #[derive(Clone, Debug, Default)]
 pub struct BlockSystem {
@@ -173,7 +182,7 @@ impl BlockSystem {
         let mut by_degree: BTreeSet<(usize, usize)> =
             (0..n).map(|i| (blocks[i].len(), i)).collect();
         // The factor, step by step: the pivot, its diagonal factor and L_uv of its neighbours.
-        let mut steps: Vec<(usize, Block, Vec<(usize, Block)>)> = Vec::with_capacity(n);
+        let mut steps: Vec<Step> = Vec::with_capacity(n);
         while let Some((_, v)) = by_degree.pop_first() {
             let lvv = chol3(&diagonal[v]).ok_or(NotPositiveDefinite(v))?;
             let neighbours = std::mem::take(&mut blocks[v]);
