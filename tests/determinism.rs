@@ -40,3 +40,53 @@ fn trajectories_are_bitwise_identical_for_one_and_two_threads() {
     );
     assert!(one == two, "trajectories differ between 1 and 2 threads");
 }
+
+/// The office team exploring for 60 s with loop closure: the trajectories and the number of
+/// loop closures accepted.
+fn loop_closure_run(threads: usize) -> (String, usize) {
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/office_team.ron");
+    let loaded = LoadedScene::from_file(&scene).expect("the team scene loads");
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("a pool");
+    pool.install(|| {
+        let options = RunOptions {
+            duration_secs: Some(60.0),
+            loop_closure: Some(true),
+            ..Default::default()
+        };
+        let mut run = build_simulation(&loaded, &options).expect("builds");
+        run.run_to_end(|_| {});
+        let mut q = run
+            .sim
+            .world
+            .query::<&rove::systems::slam::system::SlamState>();
+        let closures = q
+            .iter(&run.sim.world)
+            .filter_map(|s| s.slam.back_end())
+            .map(|b| b.closures().len())
+            .sum();
+        let names = run.robot_names();
+        let csv = run
+            .sim
+            .world
+            .resource::<TrajectoryLog>()
+            .to_csv(loaded.scene.dt_secs, &names);
+        (csv, closures)
+    })
+}
+
+#[test]
+fn loop_closure_gives_the_same_run_on_one_two_and_three_threads() {
+    let (one, closures) = loop_closure_run(1);
+    assert!(closures > 0, "the team closes loops in a minute");
+    for threads in [2, 3] {
+        let (other, other_closures) = loop_closure_run(threads);
+        assert_eq!(closures, other_closures, "{threads} threads");
+        assert!(
+            one == other,
+            "trajectories differ between 1 and {threads} threads"
+        );
+    }
+}

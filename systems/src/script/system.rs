@@ -112,6 +112,7 @@ impl SimPlugin for ScriptPlugin {
                 .in_set(RecordSystems::Gather)
                 .in_set(SimSystems::Record)
                 .before(ExploreSystems::GatherStreams)
+                .after(crate::slam::system::SlamSystems::Record)
                 .run_if(resource_exists::<RecordFrame>),
         ));
     }
