@@ -62,6 +62,9 @@ pub enum BenchCommand {
         #[arg(long, value_delimiter = ',', default_values_t = [25u32, 100])]
         stage_tick_ms: Vec<u32>,
     },
+    /// SLAM speed: Hector alone against loop closure, offline on a CARMEN log and on the
+    /// office run.
+    Slam(super::bench_slam::Args),
 }
 
 /// The Stage laser's period, milliseconds (10 Hz).
@@ -81,6 +84,7 @@ struct SimRows {
 /// Runs a benchmark.
 pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
+        BenchCommand::Slam(args) => super::bench_slam::run(args),
         BenchCommand::Sim {
             max_robots,
             sim_secs,

@@ -1,6 +1,7 @@
 //! One module per subcommand.
 
 pub mod bench;
+pub mod bench_slam;
 pub mod map;
 pub mod plan_bench;
 pub mod replay;
