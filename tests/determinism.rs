@@ -6,21 +6,28 @@ use rove::systems::setup::{RunOptions, build_simulation};
 use rove::systems::trajectory::TrajectoryLog;
 use std::path::Path;
 
-fn trajectory_csv(threads: usize, robots: usize) -> String {
-    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/office_tour.ron");
-    let loaded = LoadedScene::from_file(&scene).expect("the tour scene loads");
-    let pool = rayon::ThreadPoolBuilder::new()
+/// `f` on a rayon pool of `threads` threads, with the shipped scene `name` loaded.
+fn on_threads<T: Send>(threads: usize, name: &str, f: impl FnOnce(&LoadedScene) -> T + Send) -> T {
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenes")
+        .join(name);
+    let loaded = LoadedScene::from_file(&scene).expect("the shipped scene loads");
+    rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
-        .expect("a pool");
-    pool.install(|| {
+        .expect("a pool")
+        .install(|| f(&loaded))
+}
+
+fn trajectory_csv(threads: usize, robots: usize) -> String {
+    on_threads(threads, "office_tour.ron", |loaded| {
         let options = RunOptions {
             robots: Some(robots),
             duration_secs: Some(6.0),
             trajectory_every_ticks: 1,
             ..Default::default()
         };
-        let mut run = build_simulation(&loaded, &options).expect("builds");
+        let mut run = build_simulation(loaded, &options).expect("builds");
         run.run_to_end(|_| {});
         let names = run.robot_names();
         run.sim
@@ -44,19 +51,13 @@ fn trajectories_are_bitwise_identical_for_one_and_two_threads() {
 /// The office team exploring for 60 s with loop closure: the trajectories and the number of
 /// loop closures accepted.
 fn loop_closure_run(threads: usize) -> (String, usize) {
-    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/office_team.ron");
-    let loaded = LoadedScene::from_file(&scene).expect("the team scene loads");
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .expect("a pool");
-    pool.install(|| {
+    on_threads(threads, "office_team.ron", |loaded| {
         let options = RunOptions {
             duration_secs: Some(60.0),
             loop_closure: Some(true),
             ..Default::default()
         };
-        let mut run = build_simulation(&loaded, &options).expect("builds");
+        let mut run = build_simulation(loaded, &options).expect("builds");
         run.run_to_end(|_| {});
         let mut q = run
             .sim
