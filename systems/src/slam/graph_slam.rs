@@ -99,13 +99,14 @@ impl GraphSlam {
 
     /// Integrates the last matched scan (see [`HectorSlam::update_map`]); when it was
     /// integrated it becomes a keyframe of the back end, which may close a loop, optimise the
-    /// graph, re-render the map and correct the pose. Returns whether the map changed.
+    /// graph, re-render the map and correct the pose. Returns whether the map changed (a
+    /// re-rendering only follows an integrated scan).
     pub fn update_map(&mut self) -> bool {
         let updated = self.front.update_map();
         if updated {
             self.add_keyframe();
         }
-        updated || self.last_correction.is_some_and(|c| c.rerender)
+        updated
     }
 
     fn add_keyframe(&mut self) {

@@ -1,7 +1,7 @@
 //! The offline runner: Hector SLAM over a CARMEN log, in file order, with the relations metric,
 //! and the writers of its outputs (Nav2 map, trajectory CSV). Used by `rove slam` and the tests.
 
-use super::backend::{BackendStats, LoopClosureConfig, LoopConstraint};
+use super::backend::LoopClosureConfig;
 use super::relations::{self, RelationsError, RelationsMetric};
 use super::{ConfigError, GraphSlam, HectorConfig, MatchQuality, MatchStatus};
 use rove_engine::formats::carmen::{self, CarmenError, CarmenOptions, CarmenRecord};
@@ -87,12 +87,9 @@ pub struct TrajectoryPoint {
 /// The outcome of [`run_log`].
 #[derive(Debug)]
 pub struct Report {
-    /// The SLAM state after the last scan (map and pose).
+    /// The SLAM state after the last scan (map and pose; with loop closure, the back end's
+    /// keyframes, closures and counters).
     pub slam: GraphSlam,
-    /// The accepted loop closures.
-    pub closures: Vec<LoopConstraint>,
-    /// The back end's counters (zero without loop closure).
-    pub backend: BackendStats,
     /// One entry per scan, in file order.
     pub trajectory: Vec<TrajectoryPoint>,
     /// Malformed lines skipped (with `skip_bad_lines`).
@@ -182,10 +179,7 @@ pub fn run_log(
     // And the map drawn from it, when the graph moved since the last rendering.
     slam.finish();
     slam_secs += started.elapsed().as_secs_f64();
-    let (closures, backend) = slam
-        .back_end()
-        .map(|b| (b.closures().to_vec(), b.stats()))
-        .unwrap_or_default();
+    let closed_loops = slam.back_end().is_some_and(|b| !b.closures().is_empty());
     let (slam_metric, odom_metric, online_metric) = match relations {
         Some(relations) => {
             let stamps: Vec<f64> = trajectory.iter().map(|p| p.stamp_secs).collect();
@@ -196,16 +190,13 @@ pub fn run_log(
             (
                 Some(relations::evaluate(&relations, &stamps, &poses, tol)),
                 Some(relations::evaluate(&relations, &stamps, &odom, tol)),
-                (!closures.is_empty())
-                    .then(|| relations::evaluate(&relations, &stamps, &online, tol)),
+                closed_loops.then(|| relations::evaluate(&relations, &stamps, &online, tol)),
             )
         }
         None => (None, None, None),
     };
     Ok(Report {
         slam,
-        closures,
-        backend,
         trajectory,
         skipped_lines: log.skipped_lines,
         map_updates,

@@ -5,6 +5,7 @@
 //! `--repeats` runs.
 
 use anyhow::{Context, Result};
+use rove_systems::planning::bench::{data_dir, median};
 use rove_systems::setup::{RunOptions, build_simulation};
 use rove_systems::slam::LoopClosureConfig;
 use rove_systems::slam::offline::{OfflineOptions, run_log};
@@ -29,22 +30,7 @@ pub struct Args {
 }
 
 fn default_log() -> PathBuf {
-    std::env::var_os("ROVE_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data"))
-        .join("carmen/mit-csail.clf")
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n == 0 {
-        f64::NAN
-    } else if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
+    data_dir(&Path::new(env!("CARGO_MANIFEST_DIR")).join("..")).join("carmen/mit-csail.clf")
 }
 
 /// One offline row: median seconds of the whole run, ms per scan, the log's duration and the
@@ -74,7 +60,7 @@ fn offline_row(
         }
         metric = report.slam_metric.map(|m| m.translation_m.mean);
     }
-    Ok((median(secs), median(ms), duration, metric))
+    Ok((median(&mut secs), median(&mut ms), duration, metric))
 }
 
 /// One office row: median wall seconds of the default scene's run, and its simulated seconds.
@@ -93,7 +79,7 @@ fn office_row(loop_closure: bool, repeats: usize) -> Result<(f64, f64)> {
         secs.push(started.elapsed().as_secs_f64());
         sim_secs = run.sim.clock().tick as f64 * loaded.scene.dt_secs;
     }
-    Ok((median(secs), sim_secs))
+    Ok((median(&mut secs), sim_secs))
 }
 
 /// Runs `rove bench slam`.

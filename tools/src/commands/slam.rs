@@ -111,13 +111,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             String::new()
         }
     );
-    if args.loop_closure {
-        let b = report.backend;
+    if let Some(back) = report.slam.back_end() {
+        let b = back.stats();
         println!(
             "loop closure: {} keyframes, {} searches, {} closures accepted ({} ambiguous, {} rejected at verification), {} optimisations, {} map re-renderings",
-            report.slam.back_end().map_or(0, |b| b.keyframes().len()),
+            back.keyframes().len(),
             b.searches,
-            b.closures,
+            back.closures().len(),
             b.ambiguous,
             b.rejected,
             b.optimizations,

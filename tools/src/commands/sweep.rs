@@ -315,28 +315,16 @@ pub fn run(args: Args) -> Result<()> {
     let prefix = |key: &RunKey| (scenes.len() > 1).then(|| scenes[key.scene].scene.name.clone());
     let folder = |key: &RunKey| key.folder(prefix(key).as_deref());
 
+    let loop_closure =
+        crate::commands::run::loop_closure_flag(args.loop_closure, args.no_loop_closure);
     let mut pending = Vec::new();
     let mut skipped = 0usize;
     for key in &mine {
         let dir = args.out.join(folder(key));
         match completed_metrics(&dir) {
             Some(m) => {
-                check_same_run(&dir, &m, &scenes[key.scene], key, args.duration)?;
-                let want = crate::commands::run::loop_closure_flag(
-                    args.loop_closure,
-                    args.no_loop_closure,
-                )
-                .unwrap_or(scenes[key.scene].scene.slam.loop_closure);
-                if let Some(found) = m.get("loop_closure").and_then(|v| v.as_bool())
-                    && found != want
-                {
-                    anyhow::bail!(
-                        "{}: holds a run {} loop closure, and this sweep asks for one {}; sweep into another --out",
-                        dir.display(),
-                        if found { "with" } else { "without" },
-                        if want { "with" } else { "without" }
-                    );
-                }
+                let loaded = &scenes[key.scene];
+                check_same_run(&dir, &m, loaded, key, args.duration, loop_closure)?;
                 skipped += 1;
             }
             None => pending.push(*key),
@@ -362,10 +350,7 @@ pub fn run(args: Args) -> Result<()> {
         scenes: &scenes,
         out: &args.out,
         duration_secs: args.duration,
-        loop_closure: crate::commands::run::loop_closure_flag(
-            args.loop_closure,
-            args.no_loop_closure,
-        ),
+        loop_closure,
         config: &config,
         folder: &folder,
     };
@@ -403,14 +388,16 @@ pub fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
-/// A complete folder must hold the run its name says, of this scene, strategy and duration
-/// limit (not an older sweep's).
+/// A complete folder must hold the run its name says, of this scene, strategy, duration limit
+/// and loop-closure setting (`loop_closure`: the sweep's override of the scene's; not an older
+/// sweep's).
 fn check_same_run(
     dir: &Path,
     metrics: &serde_json::Value,
     loaded: &LoadedScene,
     key: &RunKey,
     duration_secs: Option<f64>,
+    loop_closure: Option<bool>,
 ) -> Result<()> {
     let scene = loaded.scene.name.as_str();
     let dt_secs = loaded.scene.dt_secs;
@@ -446,6 +433,17 @@ fn check_same_run(
             key.strategy()
                 .map(|s| format!(" and strategy {}", s.name()))
                 .unwrap_or_default()
+        );
+    }
+    let want = loop_closure.unwrap_or(loaded.scene.slam.loop_closure);
+    if let Some(found) = metrics.get("loop_closure").and_then(|v| v.as_bool())
+        && found != want
+    {
+        anyhow::bail!(
+            "{}: holds a run {} loop closure, and this sweep asks for one {}; sweep into another --out",
+            dir.display(),
+            if found { "with" } else { "without" },
+            if want { "with" } else { "without" }
         );
     }
     Ok(())

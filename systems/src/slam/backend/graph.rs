@@ -125,8 +125,8 @@ pub struct PoseGraph {
     pub edges: Vec<Edge>,
 }
 
-/// Whitened error, Jacobians (of the whitened error) with respect to both nodes.
-fn linearize(nodes: &[Pose], e: &Edge) -> ([f64; 3], Block, Block) {
+/// The whitened error of an edge (its error over its standard deviations).
+fn whitened_error(nodes: &[Pose], e: &Edge) -> [f64; 3] {
     let xi = nodes[e.from];
     let xj = nodes[e.to];
     let (si, ci) = xi.theta.sin_cos();
@@ -141,6 +141,20 @@ fn linearize(nodes: &[Pose], e: &Edge) -> ([f64; 3], Block, Block) {
         -sz * ux + cz * uy,
         wrap(xj.theta - xi.theta - e.measured.theta),
     ];
+    let mut we = err;
+    for r in 0..3 {
+        we[r] *= 1.0 / e.sigma[r];
+    }
+    we
+}
+
+/// Whitened error, Jacobians (of the whitened error) with respect to both nodes.
+fn linearize(nodes: &[Pose], e: &Edge) -> ([f64; 3], Block, Block) {
+    let xi = nodes[e.from];
+    let xj = nodes[e.to];
+    let (si, ci) = xi.theta.sin_cos();
+    let (sz, cz) = e.measured.theta.sin_cos();
+    let (dx, dy) = (xj.x - xi.x, xj.y - xi.y);
     // d(R_i^T d)/d theta_i = [[-s, c], [-c, -s]] d
     let (gx, gy) = (-si * dx + ci * dy, -ci * dx - si * dy);
     let rz_t = [[cz, sz], [-sz, cz]];
@@ -157,16 +171,14 @@ fn linearize(nodes: &[Pose], e: &Edge) -> ([f64; 3], Block, Block) {
     }
     a[2][2] = -1.0;
     b[2][2] = 1.0;
-    let w = [1.0 / e.sigma[0], 1.0 / e.sigma[1], 1.0 / e.sigma[2]];
-    let mut we = err;
     for r in 0..3 {
-        we[r] *= w[r];
+        let w = 1.0 / e.sigma[r];
         for c in 0..3 {
-            a[r][c] *= w[r];
-            b[r][c] *= w[r];
+            a[r][c] *= w;
+            b[r][c] *= w;
         }
     }
-    (we, a, b)
+    (whitened_error(nodes, e), a, b)
 }
 
 /// The Huber weight and cost of a whitened squared error `s2`.
@@ -204,8 +216,7 @@ impl PoseGraph {
         edges
             .iter()
             .map(|e| {
-                let (err, _, _) = linearize(nodes, e);
-                let s2 = err.iter().map(|v| v * v).sum::<f64>();
+                let s2 = whitened_error(nodes, e).iter().map(|v| v * v).sum::<f64>();
                 robust(e.kind, s2, settings.huber_sigmas).1
             })
             .sum()
@@ -232,7 +243,6 @@ impl PoseGraph {
                 let (err, a, b) = linearize(&self.nodes, e);
                 let s2 = err.iter().map(|v| v * v).sum::<f64>();
                 let (w, _) = robust(e.kind, s2, settings.huber_sigmas);
-                let at = |m: &Block, r: usize, c: usize| m[r][c];
                 let mut haa = ZERO;
                 let mut hab = ZERO;
                 let mut hbb = ZERO;
@@ -240,9 +250,9 @@ impl PoseGraph {
                     for c in 0..3 {
                         let (mut s_aa, mut s_ab, mut s_bb) = (0.0, 0.0, 0.0);
                         for k in 0..3 {
-                            s_aa += at(&a, k, r) * at(&a, k, c);
-                            s_ab += at(&a, k, r) * at(&b, k, c);
-                            s_bb += at(&b, k, r) * at(&b, k, c);
+                            s_aa += a[k][r] * a[k][c];
+                            s_ab += a[k][r] * b[k][c];
+                            s_bb += b[k][r] * b[k][c];
                         }
                         haa[r][c] = w * s_aa;
                         hab[r][c] = w * s_ab;
@@ -250,8 +260,8 @@ impl PoseGraph {
                     }
                     let (mut ga, mut gb) = (0.0, 0.0);
                     for k in 0..3 {
-                        ga += at(&a, k, r) * err[k];
-                        gb += at(&b, k, r) * err[k];
+                        ga += a[k][r] * err[k];
+                        gb += b[k][r] * err[k];
                     }
                     rhs[e.from][r] -= w * ga;
                     rhs[e.to][r] -= w * gb;

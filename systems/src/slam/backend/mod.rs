@@ -132,8 +132,8 @@ pub struct Keyframe {
 pub struct Submap {
     /// The first keyframe (the graph node whose pose is the submap's).
     pub anchor: usize,
-    /// Keyframes inserted.
-    pub keyframes: Vec<usize>,
+    /// Keyframes inserted: `anchor..anchor + keyframes`.
+    pub keyframes: usize,
     /// The map, in the anchor's frame.
     map: MapPyramid,
     /// The branch-and-bound grid, once frozen.
@@ -157,7 +157,7 @@ pub struct LoopConstraint {
     pub measured: Pose2,
 }
 
-/// Counters of the back end's work.
+/// Counters of the back end's work (the closures accepted are [`LoopClosure::closures`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct BackendStats {
     /// Correlative searches run.
@@ -167,8 +167,6 @@ pub struct BackendStats {
     /// Of them, matches rejected because another pose scored nearly as well, or because the
     /// best lay on the edge of the search window.
     pub ambiguous: usize,
-    /// Loop closures accepted.
-    pub closures: usize,
     /// Graph optimisations.
     pub optimizations: usize,
     /// Map re-renderings.
@@ -292,14 +290,14 @@ impl LoopClosure {
         let start_new = self
             .submaps
             .last()
-            .is_none_or(|s| s.keyframes.len() >= self.config.keyframes_per_submap);
+            .is_none_or(|s| s.keyframes >= self.config.keyframes_per_submap);
         if start_new {
             if let Some(full) = self.submaps.last_mut() {
                 full.grid = Some(match_grid(&full.map, self.config.depth));
             }
             self.submaps.push(Submap {
                 anchor: k,
-                keyframes: Vec::new(),
+                keyframes: 0,
                 map: MapPyramid::new(&self.hector, Vec2::ZERO),
                 grid: None,
                 centre: Vec2::ZERO,
@@ -310,9 +308,9 @@ impl LoopClosure {
             let submap = &mut self.submaps[s];
             let in_submap = to_pose2(&self.graph.nodes[submap.anchor].between(&estimate));
             submap.map.integrate_scan(&in_submap, hits, clears);
-            let n = submap.keyframes.len() as Real;
+            let n = submap.keyframes as Real;
             submap.centre = (submap.centre * n + in_submap.translation()) / (n + 1.0);
-            submap.keyframes.push(k);
+            submap.keyframes += 1;
         }
         let extent = hits
             .iter()
@@ -392,24 +390,20 @@ impl LoopClosure {
             .collect();
         candidates.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         candidates.truncate(self.config.max_candidates);
+        let window = SearchWindow {
+            linear_m: self.config.window_linear_m,
+            angular_rad: self.config.window_angular_rad,
+        };
         let mut accepted = 0;
         for (_, s) in candidates {
             let submap = &self.submaps[s];
             let Some(grid) = &submap.grid else {
                 continue;
             };
-            let guess = self.graph.nodes[submap.anchor].between(&here);
+            let g = self.graph.nodes[submap.anchor].between(&here);
+            let guess = (g.x as Real, g.y as Real, g.theta as Real);
             self.stats.searches += 1;
-            let window = SearchWindow {
-                linear_m: self.config.window_linear_m,
-                angular_rad: self.config.window_angular_rad,
-            };
-            let Some(found) = grid.search(
-                &points,
-                (guess.x as Real, guess.y as Real, guess.theta as Real),
-                window,
-                self.config.min_score,
-            ) else {
+            let Some(found) = grid.search(&points, guess, window, self.config.min_score) else {
                 continue;
             };
             if found.on_edge {
@@ -420,7 +414,7 @@ impl LoopClosure {
             // best pose farther than `unique_radius_m` must score clearly less.
             let rival = grid.second_best(
                 &points,
-                (guess.x as Real, guess.y as Real, guess.theta as Real),
+                guess,
                 window,
                 found.score * self.config.max_rival_score,
                 &Exclusion {
@@ -465,7 +459,6 @@ impl LoopClosure {
                 score: found.score,
                 measured,
             });
-            self.stats.closures += 1;
             accepted += 1;
         }
         accepted
