@@ -147,6 +147,29 @@ impl Wander {
     }
 }
 
+/// Robots without a tour wander (the scene's `behaviour: Wander`): every robot gets a
+/// [`Wander`] state as it appears, and [`wander`] drives it in the `Act` phase, after the
+/// waypoint tours.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct WanderPlugin;
+
+impl rove_engine::sim::SimPlugin for WanderPlugin {
+    fn build(self, sim: &mut rove_engine::sim::Simulation) {
+        sim.world.add_observer(
+            |add: On<Add<rove_engine::components::Robot>>, mut commands: Commands| {
+                commands
+                    .entity(add.event().entity)
+                    .insert(Wander::default());
+            },
+        );
+        sim.add_systems(
+            wander
+                .in_set(rove_engine::sim::SimSystems::Act)
+                .after(crate::body::BodySystems::FollowWaypoints),
+        );
+    }
+}
+
 /// The smallest of `ranges_m` (infinite when empty), in four lanes: a plain running minimum
 /// is a chain of dependent steps, which the compiler does not vectorise. Ranges are never NaN.
 fn nearest_m(ranges_m: &[Real]) -> Real {
@@ -174,15 +197,18 @@ pub fn wander(
         &mut rove_engine::components::RobotRngs,
         &mut Wander,
         &mut VelocityCommand,
+        Option<&rove_engine::components::WaypointTour>,
     )>,
 ) {
     // Each robot reads and writes only its own components and random stream: the same result
     // on any number of threads.
     let dt_secs = clock.dt_secs;
     let mut rows = crate::rows::gather(robots.iter_mut());
-    rows.par_iter_mut()
-        .with_min_len(64)
-        .for_each(|(body, scan, status, rngs, state, command)| {
+    rows.par_iter_mut().with_min_len(64).for_each(
+        |(body, scan, status, rngs, state, command, tour)| {
+            if tour.is_some_and(|t| !t.is_done()) {
+                return; // A scripted tour is driven first.
+            }
             // (No return is infinite, and so never closer than the threshold.)
             let front_clear = nearest_m(&scan.ranges_m[scan.beams_within_rad(0.5)])
                 >= 0.6 + body.0.length_m * 0.5;
@@ -193,7 +219,8 @@ pub fn wander(
                 dt_secs,
                 &mut rngs.behaviour,
             );
-        });
+        },
+    );
 }
 
 #[cfg(test)]

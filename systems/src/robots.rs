@@ -7,7 +7,7 @@
 use bevy_ecs::prelude::*;
 use rove_engine::components::*;
 use rove_engine::grid::{Occupancy, OccupancyGrid};
-use rove_engine::math::{Pose2, Vec2};
+use rove_engine::math::{Pose2, Real, Vec2};
 use rove_engine::rng::{RngStream, StreamPurpose};
 use rove_engine::scan::LaserScan;
 use rove_engine::scene::RobotSpec;
@@ -68,6 +68,81 @@ pub fn spawn_robot(world: &mut World, spec: &RobotSpec) -> Entity {
         entity.insert(tour);
     }
     entity.id()
+}
+
+/// Free start poses for `count` extra robots at uniformly random places of the reachable free
+/// space (cells of `free`) with uniformly random headings, drawn from the scene-level placement
+/// stream of `seed`: each clear of walls and of every robot already placed by a margin. The
+/// same seed gives the same poses. Stops short when `count` poses cannot be found in a bounded
+/// number of draws (about 200 per pose), so an overfull scene is an error, never a hang.
+pub fn random_start_poses(
+    world: &StaticWorld,
+    free: &OccupancyGrid,
+    placed: &[(Pose2, Vec2)],
+    seed: u64,
+    half_extents_m: Vec2,
+    count: usize,
+) -> Vec<Pose2> {
+    let g = free.geometry;
+    let cells: Vec<u32> = (0..g.len() as u32)
+        .filter(|&i| free.cells[i as usize] == Occupancy::Free)
+        .collect();
+    if cells.is_empty() {
+        return Vec::new();
+    }
+    let margin = Vec2::splat(0.05);
+    // Robots already placed, hashed by the cell of a grid as wide as the largest footprint's
+    // circumscribed circle (with margins), so each draw checks only the nine cells around it.
+    let reach = placed
+        .iter()
+        .map(|(_, h)| (*h + margin).length())
+        .fold((half_extents_m + margin).length(), Real::max);
+    let bucket_m = 2.0 * reach;
+    let key = |p: Vec2| {
+        (
+            (p.x / bucket_m).floor() as i64,
+            (p.y / bucket_m).floor() as i64,
+        )
+    };
+    let mut buckets: std::collections::HashMap<(i64, i64), Vec<(Pose2, Vec2)>> =
+        std::collections::HashMap::new();
+    for &(pose, half) in placed {
+        buckets
+            .entry(key(pose.translation()))
+            .or_default()
+            .push((pose, half));
+    }
+    let mut rng = RngStream::for_robot(seed, u32::MAX, StreamPurpose::Placement);
+    let mut out = Vec::with_capacity(count);
+    let mut draws_left = count.saturating_mul(200).max(1000);
+    while out.len() < count && draws_left > 0 {
+        draws_left -= 1;
+        let i = cells[(rng.uniform() * cells.len() as f64) as usize % cells.len()] as usize;
+        let (x, y) = g.coords(i);
+        // Anywhere in the cell, facing anywhere.
+        let corner = g.cell_center(x, y) - Vec2::splat(0.5 * g.cell_m);
+        let at = corner + Vec2::new(rng.uniform() as Real, rng.uniform() as Real) * g.cell_m;
+        let theta = (rng.uniform_range(-std::f64::consts::PI, std::f64::consts::PI)) as Real;
+        let pose = Pose2::new(at.x, at.y, theta);
+        if world.collides_rectangle(&pose, half_extents_m + margin) {
+            continue;
+        }
+        let (kx, ky) = key(at);
+        let clash = (kx - 1..=kx + 1)
+            .flat_map(|bx| (ky - 1..=ky + 1).map(move |by| (bx, by)))
+            .filter_map(|k| buckets.get(&k))
+            .flatten()
+            .any(|(q, h)| rectangles_overlap(&pose, half_extents_m + margin, q, *h + margin));
+        if clash {
+            continue;
+        }
+        buckets
+            .entry((kx, ky))
+            .or_default()
+            .push((pose, half_extents_m));
+        out.push(pose);
+    }
+    out
 }
 
 /// Free start poses for `count` extra robots near `anchor`: the clear cells of the reachable

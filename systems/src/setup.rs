@@ -5,13 +5,13 @@
 use crate::body::BodyPlugin;
 use crate::explore::system::{ExplorationSettings, ExplorePlugin};
 use crate::lidar::LidarPlugin;
-use crate::robots::{RobotRoster, extra_start_poses, spawn_robot};
+use crate::robots::{RobotRoster, extra_start_poses, random_start_poses, spawn_robot};
 use crate::script::system::ScriptPlugin;
 use crate::slam::system::SlamPlugin;
 use crate::trajectory::TrajectoryPlugin;
 use rove_engine::components::*;
 use rove_engine::math::{Pose2, Real, Vec2};
-use rove_engine::scene::{Behaviour, LoadedScene, RobotSpec, SceneError};
+use rove_engine::scene::{Behaviour, LoadedScene, Placement, RobotSpec, SceneError};
 use rove_engine::sim::Simulation;
 use rove_engine::world::reachable_free;
 
@@ -95,7 +95,9 @@ fn run_robots(
             message: "the scene has no robots; add at least one to `robots: [...]`".into(),
         });
     }
-    if let Some(n) = options.robots
+    let crowd = loaded.scene.crowd;
+    let wanted = options.robots.or(crowd.map(|c| c.robots));
+    if let Some(n) = wanted
         && n > robots.len()
     {
         let template = robots[0].clone();
@@ -103,14 +105,24 @@ fn run_robots(
             .iter()
             .map(|r| (r.start.to_pose(), r.model.half_extents_m()))
             .collect();
-        let poses = extra_start_poses(
-            world,
-            free,
-            &placed,
-            template.start.to_pose(),
-            template.model.half_extents_m(),
-            n - robots.len(),
-        );
+        let poses = match crowd.map(|c| c.placement).unwrap_or_default() {
+            Placement::Near => extra_start_poses(
+                world,
+                free,
+                &placed,
+                template.start.to_pose(),
+                template.model.half_extents_m(),
+                n - robots.len(),
+            ),
+            Placement::Random => random_start_poses(
+                world,
+                free,
+                &placed,
+                options.seed.unwrap_or(loaded.scene.seed),
+                template.model.half_extents_m(),
+                n - robots.len(),
+            ),
+        };
         if poses.len() < n - robots.len() {
             return Err(SceneError::Invalid {
                 path: loaded.path.clone(),
@@ -137,7 +149,7 @@ fn run_robots(
             spec.waypoints.clear();
             robots.push(spec);
         }
-    } else if let Some(n) = options.robots {
+    } else if let Some(n) = wanted {
         robots.truncate(n.max(1));
     }
     Ok(robots)
@@ -179,7 +191,7 @@ pub fn build_simulation(loaded: &LoadedScene, options: &RunOptions) -> Result<Si
     sim.add_plugin(BodyPlugin)
         .add_plugin(LidarPlugin)
         .add_plugin(TrajectoryPlugin { every_ticks });
-    if !options.core_only {
+    if !options.core_only && scene.slam.enabled {
         let loop_closure = options.loop_closure.unwrap_or(scene.slam.loop_closure);
         sim.add_plugin(SlamPlugin {
             loop_closure: loop_closure.then(Default::default),
@@ -198,6 +210,9 @@ pub fn build_simulation(loaded: &LoadedScene, options: &RunOptions) -> Result<Si
                 },
             });
         }
+    }
+    if scene.behaviour == Behaviour::Wander {
+        sim.add_plugin(crate::control::WanderPlugin);
     }
     if !scene.events.is_empty() || !scene.doors.is_empty() || !scene.obstacles.is_empty() {
         let script = ScriptPlugin::compile(loaded, built.static_segments, &sim.world)?;
@@ -370,5 +385,122 @@ mod tests {
                 assert!(!rectangles_overlap(&a.0, a.1, &b.0, b.1), "robots overlap");
             }
         }
+    }
+
+    /// A crowd of small robots at random poses in the room, wandering with SLAM off.
+    fn crowd_scene(seed: u64, robots: usize) -> LoadedScene {
+        LoadedScene::from_text(Path::new("crowd.ron"), crowd_text(seed, robots))
+            .expect("scene parses")
+    }
+
+    fn crowd_text(seed: u64, robots: usize) -> String {
+        format!(
+            r#"Scene(
+                name: "crowd",
+                seed: {seed},
+                duration_secs: 5.0,
+                behaviour: Wander,
+                slam: (enabled: false),
+                crowd: Some(Crowd(robots: {robots}, placement: Random)),
+                world: Geometry(walls: [Polyline(points: [(-4, -3), (4, -3), (4, 3), (-4, 3)], closed: true), Box(center: (2, 0), size: (0.5, 0.5))]),
+                robots: [Robot(name: "a", start: (x: -2, y: 0), model: (length_m: 0.44, width_m: 0.38, max_speed_mps: 0.5))],
+            )"#
+        )
+    }
+
+    fn start_poses(run: &mut SimRun) -> Vec<(u32, Pose2, Vec2)> {
+        let mut q = run.sim.world.query::<(&Robot, &GroundTruthPose, &Body)>();
+        let mut poses: Vec<(u32, Pose2, Vec2)> = q
+            .iter(&run.sim.world)
+            .map(|(r, p, b)| (r.index, p.0, b.0.half_extents_m()))
+            .collect();
+        poses.sort_by_key(|p| p.0);
+        poses
+    }
+
+    #[test]
+    fn a_crowd_starts_at_random_free_poses_that_the_seed_fixes() {
+        let build = |seed| {
+            build_simulation(&crowd_scene(seed, 30), &RunOptions::default()).expect("builds")
+        };
+        let mut run = build(1);
+        let poses = start_poses(&mut run);
+        assert_eq!(poses.len(), 30, "the crowd's count");
+        let world = &run.sim.world.resource::<WorldGeometry>().0;
+        for (i, a) in poses.iter().enumerate() {
+            assert!(!world.collides_rectangle(&a.1, a.2), "robot {i} in a wall");
+            for b in &poses[..i] {
+                assert!(
+                    !rectangles_overlap(&a.1, a.2, &b.1, b.2),
+                    "robots {i} and {} overlap",
+                    b.0
+                );
+            }
+        }
+        // Spread over the room and facing every way, not packed around the first robot.
+        let xs: Vec<Real> = poses.iter().map(|p| p.1.x).collect();
+        let spread = xs.iter().copied().fold(Real::MIN, Real::max)
+            - xs.iter().copied().fold(Real::MAX, Real::min);
+        assert!(spread > 5.0, "x spread {spread}");
+        assert!(poses.iter().any(|p| p.1.theta < -1.0) && poses.iter().any(|p| p.1.theta > 1.0));
+        assert_eq!(
+            start_poses(&mut build(1)),
+            poses,
+            "the same seed, the same poses"
+        );
+        assert_ne!(
+            start_poses(&mut build(2)),
+            poses,
+            "another seed, other poses"
+        );
+        // --robots overrides the crowd's count.
+        let mut fewer = build_simulation(
+            &crowd_scene(1, 30),
+            &RunOptions {
+                robots: Some(5),
+                ..Default::default()
+            },
+        )
+        .expect("builds");
+        assert_eq!(start_poses(&mut fewer), poses[..5]);
+        // Wanderers move, without SLAM.
+        for _ in 0..run.max_ticks {
+            run.sim.step();
+        }
+        assert!(
+            !run.sim
+                .world
+                .contains_resource::<crate::slam::system::SlamSettings>()
+        );
+        let moved = run
+            .sim
+            .world
+            .query::<&MotionStatus>()
+            .iter(&run.sim.world)
+            .filter(|s| s.distance_m > 0.3)
+            .count();
+        assert!(moved >= 20, "{moved} of 30 wanderers moved");
+    }
+
+    #[test]
+    fn a_crowd_too_large_for_its_world_is_refused() {
+        let err = build_simulation(&crowd_scene(1, 400), &RunOptions::default())
+            .err()
+            .expect("400 robots do not fit in a 8 x 6 m room");
+        assert!(err.to_string().contains("free start poses"), "{err}");
+        let text = crowd_text(1, 0);
+        let err = LoadedScene::from_text(Path::new("crowd.ron"), text)
+            .err()
+            .expect("a crowd of none is refused");
+        let message = err.to_string();
+        assert!(
+            message.contains("crowd.ron:7") && message.contains("crowd.robots"),
+            "{message}"
+        );
+        let text = crowd_text(1, 3).replace("behaviour: Wander,", "");
+        let err = LoadedScene::from_text(Path::new("crowd.ron"), text)
+            .err()
+            .expect("exploring without SLAM is refused");
+        assert!(err.to_string().contains("exploration needs SLAM"), "{err}");
     }
 }

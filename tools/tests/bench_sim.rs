@@ -8,6 +8,8 @@ fn bench_sim_prints_a_row_with_tick_times() {
         .args([
             "bench",
             "sim",
+            "--world",
+            "office",
             "--robots",
             "16",
             "--threads",
@@ -32,15 +34,17 @@ fn bench_sim_prints_a_row_with_tick_times() {
     );
     let rows: Vec<Vec<&str>> = stdout
         .lines()
-        .filter(|l| l.starts_with("Stage 180 beams"))
+        .filter(|l| l.starts_with("office Stage 180 beams"))
         .map(|l| l.split_whitespace().collect())
         .collect();
     assert_eq!(rows.len(), 2, "a Stage row per tick in:\n{stdout}");
     for (fields, tick_ms) in rows.iter().zip(["25", "100"]) {
         let row = fields.join(" ");
         // ... tick ms, robots, threads, M rays/s, robot-ticks/s, x real time, cpu %, m/s,
-        // contacts/min, items, segments, scan us, tick us (scan/other).
-        let n = fields.len();
+        // contacts/min, items, segments, scan us, tick us (scan/other), peak MiB.
+        let peak_mib: f64 = fields[fields.len() - 1].parse().expect("a peak memory");
+        assert!(peak_mib > 1.0, "{row}");
+        let n = fields.len() - 1;
         assert_eq!(fields[n - 13..n - 10], [tick_ms, "16", "2"], "{row}");
         let real_time: f64 = fields[n - 8].parse().expect("a real-time factor");
         assert!(real_time > 0.0, "{row}");
@@ -107,4 +111,109 @@ fn a_stage_tick_that_does_not_divide_the_laser_period_is_refused() {
         "{stderr}"
     );
     assert!(out.stdout.is_empty(), "nothing measured before the refusal");
+}
+
+/// Stage's cave benchmark: the shipped scene's row, and its JSON (skipped, with the reason,
+/// when the bitmap in ../shared/data is absent).
+#[test]
+fn the_cave_rows_run_stages_benchmark_and_write_json() {
+    let bitmap = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/data/stage/cave_filled.png");
+    if !bitmap.exists() {
+        println!("skipped: {} is absent", bitmap.display());
+        return;
+    }
+    let dir = tempfile::tempdir().expect("a temporary folder");
+    let json = dir.path().join("rows.json");
+    let out = Command::new(env!("CARGO_BIN_EXE_rove"))
+        .args([
+            "bench",
+            "sim",
+            "--world",
+            "cave",
+            "--cave-robots",
+            "100,400",
+            "--threads",
+            "1,2",
+            "--sim-secs",
+            "1",
+            "--min-wall-secs",
+            "0",
+            "--repeats",
+            "3",
+            "--json",
+        ])
+        .arg(&json)
+        .output()
+        .expect("rove runs");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "bench failed: {stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rows: Vec<Vec<&str>> = stdout
+        .lines()
+        .filter(|l| l.starts_with("cave "))
+        .map(|l| l.split_whitespace().collect())
+        .collect();
+    assert_eq!(
+        rows.len(),
+        4,
+        "a cave row per count and thread count in:\n{stdout}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).expect("the JSON is written"))
+            .expect("valid JSON");
+    let runs = json.as_array().expect("an array of runs");
+    assert_eq!(
+        runs.len(),
+        12,
+        "3 repeats x 2 counts x 2 thread counts: {json}"
+    );
+    let configs = [(100u64, 1u64), (100, 2), (400, 1), (400, 2)];
+    for ((robots, threads), fields) in configs.into_iter().zip(&rows) {
+        let row = fields.join(" ");
+        let mine: Vec<&serde_json::Value> = runs
+            .iter()
+            .filter(|r| r["threads"] == threads && r["robots"] == robots)
+            .collect();
+        assert_eq!(mine.len(), 3, "{json}");
+        for r in &mine {
+            assert_eq!(r["world"], "cave");
+            assert_eq!(r["tick_ms"], 100, "Stage's step");
+            // Rays per second = robots x 180 beams x 10 scans per simulated second x speed.
+            let (rtf, rays) = (
+                r["real_time_factor"].as_f64().unwrap(),
+                r["rays_per_sec"].as_f64().unwrap(),
+            );
+            assert!(
+                (rays - robots as f64 * 1800.0 * rtf).abs() <= 1e-6 * rays,
+                "{r}"
+            );
+            assert!(r["peak_rss_mb"].as_f64().unwrap() > 1.0, "{r}");
+            // The Pioneers move (Stage's wanderers: at most 0.5 m/s).
+            let speed = r["mean_speed_mps"].as_f64().unwrap();
+            assert!(speed > 0.05 && speed <= 0.5, "{r}");
+        }
+        // The table shows the median run of the three.
+        let shown: Vec<&&serde_json::Value> = mine.iter().filter(|r| r["shown"] == true).collect();
+        assert_eq!(shown.len(), 1, "{json}");
+        let mut factors: Vec<f64> = mine
+            .iter()
+            .map(|r| r["real_time_factor"].as_f64().unwrap())
+            .collect();
+        factors.sort_by(f64::total_cmp);
+        assert_eq!(
+            shown[0]["real_time_factor"].as_f64(),
+            Some(factors[1]),
+            "{json}"
+        );
+        let n = fields.len();
+        assert_eq!(
+            fields[n - 13..n - 11],
+            [robots.to_string(), threads.to_string()],
+            "{row}"
+        );
+    }
 }

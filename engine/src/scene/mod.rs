@@ -9,8 +9,8 @@ mod validate;
 
 pub use build::{BuiltWorld, DEFAULT_SCENE_NAME, LoadedScene, wall_segments};
 pub use schema::{
-    ActionSpec, Behaviour, DoorSpec, EventSpec, ExplorationSpec, GainKind, LidarSpec, ObstacleSpec,
-    OdometryNoise, PoseSpec, RobotModel, RobotSpec, Scene, ShapeSpec, SlamSpec, Strategy,
-    TriggerSpec, WallSpec, WorldSpec,
+    ActionSpec, Behaviour, CrowdSpec, DoorSpec, EventSpec, ExplorationSpec, GainKind, LidarSpec,
+    ObstacleSpec, OdometryNoise, Placement, PoseSpec, RobotModel, RobotSpec, Scene, ShapeSpec,
+    SlamSpec, Strategy, TriggerSpec, WallSpec, WorldSpec,
 };
 pub use validate::{SceneError, extra_robot_name, line_of, line_of_nth};

@@ -31,6 +31,9 @@ pub struct Scene {
     /// What the robots do when they have no waypoints. Default `Explore`.
     #[serde(default)]
     pub behaviour: Behaviour,
+    /// Optional: the number of robots to run with and where the extra ones start.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub crowd: Option<CrowdSpec>,
     /// Ends the run once this fraction (0..1) of the reachable free area is mapped. Default none.
     #[serde(default)]
     pub stop_at_coverage: Option<f64>,
@@ -142,12 +145,24 @@ pub enum GainKind {
 }
 
 /// The scene's `slam` section.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SlamSpec {
+    /// Each robot runs SLAM (default true). Off, robots dead-reckon from odometry; exploration
+    /// needs it on. Off suits crowds that only wander (Stage's benchmark).
+    pub enabled: bool,
     /// The pose-graph back end over Hector SLAM (loop closure). Default false: in the
     /// simulation its corrections still cost wall contacts (see the README).
     pub loop_closure: bool,
+}
+
+impl Default for SlamSpec {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            loop_closure: false,
+        }
+    }
 }
 
 /// The scene's `exploration` section: the strategy and its parameters.
@@ -200,6 +215,31 @@ pub enum Behaviour {
     Explore,
     /// Stand still.
     Idle,
+    /// Wander as Stage's benchmark robots do: drive ahead, turn away for a random while when
+    /// something is close ahead or the robot is blocked (no planning, no exploration).
+    Wander,
+}
+
+/// How many robots a scene runs with by default and where the copies of its first robot start.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename = "Crowd", deny_unknown_fields)]
+pub struct CrowdSpec {
+    /// Robots in the run (the scene's own, then copies of the first); `--robots N` overrides it.
+    pub robots: usize,
+    /// Where the copies start. Default `Near`.
+    #[serde(default)]
+    pub placement: Placement,
+}
+
+/// Where the copies of the first robot start (for `crowd` and `--robots N`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Placement {
+    /// On the free cells nearest the first robot, in order of distance (deterministic).
+    #[default]
+    Near,
+    /// At uniformly random free poses (position and heading) of the area reachable from the
+    /// first robot, drawn from the scene seed's placement stream, clear of walls and robots.
+    Random,
 }
 
 /// Where the world geometry comes from.

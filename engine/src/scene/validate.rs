@@ -2,8 +2,13 @@
 //! (found by [`line_of`]) with what to fix.
 
 use super::build::{LoadedScene, wall_segments};
-use super::schema::{ActionSpec, EventSpec, RobotSpec, ShapeSpec, TriggerSpec, WorldSpec};
+use super::schema::{
+    ActionSpec, Behaviour, EventSpec, RobotSpec, ShapeSpec, TriggerSpec, WorldSpec,
+};
 use std::path::PathBuf;
+
+/// The most robots a scene's `crowd` may ask for.
+pub const MAX_CROWD: usize = 100_000;
 
 /// Why a scene could not be loaded.
 #[derive(Debug, thiserror::Error)]
@@ -126,6 +131,24 @@ impl LoadedScene {
             return Err(self.invalid(
                 Some("stop_at_coverage"),
                 format!("stop_at_coverage is a fraction in (0, 1], found {c}"),
+            ));
+        }
+        if s.behaviour == Behaviour::Explore && !s.slam.enabled {
+            return Err(self.invalid(
+                Some("enabled"),
+                "exploration needs SLAM: set `slam: (enabled: true)` or another behaviour (Idle, Wander)"
+                    .to_string(),
+            ));
+        }
+        if let Some(c) = &s.crowd
+            && !(1..=MAX_CROWD).contains(&c.robots)
+        {
+            return Err(self.invalid(
+                Some("Crowd("),
+                format!(
+                    "crowd.robots must be between 1 and {MAX_CROWD}, found {}",
+                    c.robots
+                ),
             ));
         }
         let e = &s.exploration;

@@ -5,7 +5,7 @@
 //! 8 m, 10 Hz; at rove's 25 ms tick and at Stage's own 100 ms step). It first measures the
 //! exact angular sweep against parry2d's BVH ray cast, the reference, on the same poses.
 
-use crate::scene_arg::EMBEDDED_OFFICE;
+use crate::scene_arg::{EMBEDDED_OFFICE, load_scene};
 use anyhow::Result;
 use bevy_ecs::prelude::*;
 use clap::Subcommand;
@@ -18,12 +18,9 @@ use rove_engine::rng::RngStream;
 use rove_engine::scene::{
     Behaviour, LidarSpec, LoadedScene, PoseSpec, RobotSpec, Scene, WallSpec, WorldSpec,
 };
-use rove_engine::sim::SimSystems;
 use rove_engine::world::{
     BeamPattern, Occluders, ScanHint, ScanScratch, ScanStats, cast_scan, cast_scan_hinted,
 };
-use rove_systems::body::BodySystems;
-use rove_systems::control::{Wander, wander};
 use rove_systems::lidar::robot_footprints;
 use rove_systems::setup::{RunOptions, build_simulation};
 use std::path::Path;
@@ -61,6 +58,23 @@ pub enum BenchCommand {
         /// benchmark). Each must divide the laser's 100 ms period.
         #[arg(long, value_delimiter = ',', default_values_t = [25u32, 100])]
         stage_tick_ms: Vec<u32>,
+        /// Which worlds: `office` (the tiled office, Husky bodies, both LiDARs), `cave`
+        /// (Stage's benchmark: the cave bitmap with wandering Pioneers at Stage's density, its
+        /// laser, its 100 ms step; 100, 1000 and 10,000 robots unless `--robots` says), or
+        /// `all` (default; the cave rows are skipped, with the reason, when its bitmap in
+        /// ../shared/data is absent).
+        #[arg(long, default_value = "all")]
+        world: String,
+        /// Robot counts of the cave rows (comma separated); default 100,1000,10000 (the
+        /// shipped 16, 51 and 161 m scenes; other counts scale the 16 m cave to Stage's density).
+        #[arg(long, value_delimiter = ',', default_values_t = CAVE_ROBOTS)]
+        cave_robots: Vec<usize>,
+        /// Runs per row; the row shows the median real-time factor's run. Default 1.
+        #[arg(long, default_value_t = 1)]
+        repeats: usize,
+        /// Also write every row (and every repeat) as JSON to this file.
+        #[arg(long)]
+        json: Option<std::path::PathBuf>,
     },
     /// SLAM speed: Hector alone against loop closure, offline on a CARMEN log and on the
     /// office run.
@@ -72,7 +86,12 @@ const STAGE_PERIOD_MS: u32 = 100;
 
 /// Which rows of the simulation table to run.
 struct SimRows {
+    /// Office robot counts.
     robots: Vec<usize>,
+    /// Cave robot counts (empty: no cave rows).
+    cave_robots: Vec<usize>,
+    repeats: usize,
+    json: Option<std::path::PathBuf>,
     threads: Vec<usize>,
     full: bool,
     stage: bool,
@@ -94,8 +113,35 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             lidar,
             no_raycast,
             stage_tick_ms,
+            world,
+            cave_robots,
+            repeats,
+            json,
         } => {
-            let robots = if robots.is_empty() {
+            let (office, cave) = match world.as_str() {
+                "all" => (true, true),
+                "office" => (true, false),
+                "cave" => (false, true),
+                other => anyhow::bail!("--world {other}: expected office, cave or all"),
+            };
+            if repeats == 0 {
+                anyhow::bail!("--repeats 0: a row needs at least one run");
+            }
+            let cave_robots = if cave { cave_robots } else { Vec::new() };
+            let cave_robots = if cave && world == "all" {
+                match cave_bitmap_missing() {
+                    Some(reason) => {
+                        println!("cave rows skipped: {reason}");
+                        Vec::new()
+                    }
+                    None => cave_robots,
+                }
+            } else {
+                cave_robots
+            };
+            let robots = if !office {
+                Vec::new()
+            } else if robots.is_empty() {
                 [1usize, 16, 256, 1024]
                     .into_iter()
                     .filter(|n| *n <= max_robots)
@@ -117,7 +163,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
                     "--stage-tick-ms {bad}: the Stage laser fires every {STAGE_PERIOD_MS} ms, so a tick must divide {STAGE_PERIOD_MS} (for example 25 or 100)"
                 );
             }
-            if !no_raycast {
+            if !no_raycast && office {
                 let office = LoadedScene::from_text(
                     Path::new("<embedded>/office.ron"),
                     EMBEDDED_OFFICE.to_string(),
@@ -127,6 +173,9 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             }
             bench_sim(&SimRows {
                 robots,
+                cave_robots,
+                repeats,
+                json,
                 threads,
                 full,
                 stage,
@@ -225,10 +274,14 @@ fn tiled_office(robots: usize, lidar: LidarSpec) -> Result<LoadedScene> {
         dt_secs: 0.025,
         world: WorldSpec::Geometry { walls: all_walls },
         robots: specs,
-        behaviour: Behaviour::Idle,
+        behaviour: Behaviour::Wander,
+        crowd: None,
         stop_at_coverage: None,
         exploration: Default::default(),
-        slam: Default::default(),
+        slam: rove_engine::scene::SlamSpec {
+            enabled: false,
+            loop_closure: false,
+        },
         doors: Vec::new(),
         obstacles: Vec::new(),
         events: Vec::new(),
@@ -243,6 +296,8 @@ fn tiled_office(robots: usize, lidar: LidarSpec) -> Result<LoadedScene> {
 }
 
 struct SimMeasurement {
+    /// Robots in the run.
+    robots: usize,
     rays_per_sec: f64,
     robot_ticks_per_sec: f64,
     real_time_factor: f64,
@@ -261,6 +316,8 @@ struct SimMeasurement {
     speed_mps: f64,
     /// Times a robot was stopped by a wall or another robot, per robot and simulated minute.
     contacts_per_min: f64,
+    /// Peak resident memory of the process while the row was built and run, MiB.
+    peak_rss_mb: Option<f64>,
 }
 
 /// Total distance travelled and contacts of all robots so far.
@@ -301,41 +358,29 @@ fn cpu_secs_between(start: &[(u64, f64)], end: &[(u64, f64)]) -> f64 {
         .sum()
 }
 
+/// Runs `loaded` (robots wandering, core plugins only) on a pool of `threads` and measures it
+/// over at least `sim_secs` simulated and `min_wall_secs` wall time, after 10 warm-up ticks.
 fn measure_sim(
-    robots: usize,
-    lidar: LidarSpec,
-    dt_secs: f64,
+    loaded: &LoadedScene,
     threads: usize,
     sim_secs: f64,
     min_wall_secs: f64,
 ) -> Result<SimMeasurement> {
-    let mut loaded = tiled_office(robots, lidar)?;
-    loaded.scene.dt_secs = dt_secs;
+    let dt_secs = loaded.scene.dt_secs;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()?;
+    reset_peak_rss();
     pool.install(|| {
         let mut run = build_simulation(
-            &loaded,
+            loaded,
             &RunOptions {
                 core_only: true,
                 ..Default::default()
             },
         )?;
-        let entities: Vec<Entity> = run
-            .sim
-            .world
-            .query_filtered::<Entity, With<Robot>>()
-            .iter(&run.sim.world)
-            .collect();
-        for e in entities {
-            run.sim.world.entity_mut(e).insert(Wander::default());
-        }
-        run.sim.schedule.add_systems(
-            wander
-                .in_set(SimSystems::Act)
-                .after(BodySystems::FollowWaypoints),
-        );
+        let robots = run.robots.len();
+        let lidar = run.robots[0].lidar;
         let period = Lidar::new(lidar, dt_secs).period_ticks as u64;
         for _ in 0..10 {
             run.sim.step();
@@ -365,12 +410,14 @@ fn measure_sim(
             .map(|(a, b)| cpu_secs_between(&a, &b) / wall * 100.0);
         let motion_after = motion_totals(&mut run.sim.world);
         let robot_secs = robots as f64 * ticks as f64 * dt_secs;
+        let peak_rss_mb = peak_rss_mb();
         let (scan_stats, cast_secs) = scan_stats(&mut run.sim.world);
         let firing_ticks = (start_tick..start_tick + ticks)
             .filter(|t| t % period == 0)
             .count() as f64;
         let rays = firing_ticks * robots as f64 * lidar.beams as f64;
         Ok(SimMeasurement {
+            robots,
             rays_per_sec: rays / wall,
             robot_ticks_per_sec: (ticks as f64 * robots as f64) / wall,
             real_time_factor: ticks as f64 * dt_secs / wall,
@@ -380,8 +427,80 @@ fn measure_sim(
             tick_secs,
             speed_mps: (motion_after.0 - motion_before.0) / robot_secs,
             contacts_per_min: (motion_after.1 - motion_before.1) as f64 / robot_secs * 60.0,
+            peak_rss_mb,
         })
     })
+}
+
+/// Resets the process's peak resident set size (Linux: `/proc/self/clear_refs`), so that the
+/// next [`peak_rss_mb`] is the peak of what runs in between. Elsewhere a no-op.
+fn reset_peak_rss() {
+    // Best effort: without it the peak is the process's so far, which rows in increasing size
+    // still report right.
+    let _ = std::fs::write("/proc/self/clear_refs", "5");
+}
+
+/// Peak resident set size since the last [`reset_peak_rss`], MiB (`VmHWM`; `None` where
+/// `/proc/self/status` is not available).
+fn peak_rss_mb() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
+}
+
+/// The cave rows' default robot counts: Stage's benchmark (100 in 16 m) and the same density
+/// at 10 and 100 times the area.
+const CAVE_ROBOTS: [usize; 3] = [100, 1000, 10_000];
+
+/// The shipped cave scenes by robot count (16, 51 and 161 m: 100 robots per 256 m^2).
+const CAVE_SCENES: [(usize, &str); 3] = [
+    (100, "stage_cave"),
+    (1000, "stage_cave_51m"),
+    (10_000, "stage_cave_161m"),
+];
+
+/// Why the cave rows cannot run (its bitmap is read from ../shared/data by path), if so.
+fn cave_bitmap_missing() -> Option<String> {
+    let loaded = match load_scene(Some(Path::new("stage_cave"))) {
+        Ok(loaded) => loaded,
+        Err(e) => return Some(format!("{e:#}")),
+    };
+    match &loaded.scene.world {
+        WorldSpec::FloorPlan { image, .. } => {
+            let path = loaded.resolve(image);
+            (!path.exists()).then(|| format!("{}: no such file", path.display()))
+        }
+        _ => Some("scenes/stage_cave.ron is not a floor plan".into()),
+    }
+}
+
+/// The cave with `robots` robots at Stage's density: the shipped scene for 100, 1000 and
+/// 10,000 robots, else the 16 m cave scaled by sqrt(robots / 100).
+pub fn cave_scene(robots: usize) -> Result<LoadedScene> {
+    if let Some((_, name)) = CAVE_SCENES.iter().find(|(n, _)| *n == robots) {
+        return load_scene(Some(Path::new(name)));
+    }
+    let mut loaded = load_scene(Some(Path::new("stage_cave")))?;
+    let scale = (robots as Real / 100.0).sqrt();
+    if let WorldSpec::FloorPlan {
+        resolution_m,
+        origin,
+        ..
+    } = &mut loaded.scene.world
+    {
+        *resolution_m *= scale;
+        *origin = (origin.0 * scale, origin.1 * scale);
+    }
+    for robot in &mut loaded.scene.robots {
+        robot.start.x *= scale;
+        robot.start.y *= scale;
+    }
+    loaded.scene.name = format!("stage_cave_x{robots}");
+    if let Some(crowd) = &mut loaded.scene.crowd {
+        crowd.robots = robots;
+    }
+    Ok(loaded)
 }
 
 /// Passes of [`scan_stats`]; it keeps the fastest.
@@ -520,6 +639,34 @@ fn bench_raycast(loaded: &LoadedScene) -> Result<()> {
     Ok(())
 }
 
+/// One row of `--json`: a run of one configuration.
+#[derive(serde::Serialize)]
+struct JsonRow {
+    world: &'static str,
+    lidar: &'static str,
+    tick_ms: u32,
+    robots: usize,
+    threads: usize,
+    /// Which of the row's repeats this run was (0-based), and whether the table shows it.
+    repeat: usize,
+    shown: bool,
+    real_time_factor: f64,
+    rays_per_sec: f64,
+    robot_ticks_per_sec: f64,
+    cpu_percent: Option<f64>,
+    mean_speed_mps: f64,
+    contacts_per_robot_min: f64,
+    peak_rss_mb: Option<f64>,
+}
+
+/// One configuration of the table: a world with a robot count and the scene to run.
+struct Config {
+    world: &'static str,
+    label: &'static str,
+    tick_ms: u32,
+    loaded: LoadedScene,
+}
+
 fn bench_sim(rows: &SimRows) -> Result<()> {
     if cfg!(debug_assertions) {
         println!("warning: this is a debug build; build with --release for meaningful numbers");
@@ -533,31 +680,9 @@ fn bench_sim(rows: &SimRows) -> Result<()> {
         rate_hz: (1000 / STAGE_PERIOD_MS) as f32,
         ..LidarSpec::default()
     };
-    println!();
-    println!(
-        "full simulation (LiDAR + motion + collisions + odometry), robots wandering, at least {} s simulated and {} s wall time per row:",
-        rows.sim_secs, rows.min_wall_secs
-    );
-    println!(
-        "(m/s is a robot's mean true speed over the row and contacts/min the times a robot was stopped by a wall or another robot, per robot and simulated minute; per scan from every robot's final pose: items are blocks and bins of walls, cells of robots and robots in range, and how many were not culled whole; segments are those in range and view, and how many were intersected with their beams; scan us is the time of one such scan alone, without noise, on one thread; tick us is the mean wall time of a tick in which the LiDARs fire / of one in which they do not)"
-    );
-    println!(
-        "{:<34} {:>7} {:>7} {:>8} {:>10} {:>14} {:>12} {:>6} {:>5} {:>12} {:>15} {:>15} {:>9} {:>17}",
-        "lidar",
-        "tick ms",
-        "robots",
-        "threads",
-        "M rays/s",
-        "robot-ticks/s",
-        "x real time",
-        "cpu %",
-        "m/s",
-        "contacts/min",
-        "items/visible",
-        "segments/swept",
-        "scan us",
-        "tick us scan/other"
-    );
+    // Every configuration first, so that a bad one (a missing bitmap) fails before anything
+    // is measured.
+    let mut configs = Vec::new();
     // The full LiDAR at a tick of its own period (25 ms at 40 Hz); the Stage laser at each
     // tick asked for.
     let mut lidars = Vec::new();
@@ -574,50 +699,141 @@ fn bench_sim(rows: &SimRows) -> Result<()> {
     }
     for (label, lidar, tick_ms) in lidars {
         for &robots in &rows.robots {
-            for &threads in &rows.threads {
-                let m = measure_sim(
-                    robots,
-                    lidar,
-                    f64::from(tick_ms) / 1000.0,
+            let mut loaded = tiled_office(robots, lidar)?;
+            loaded.scene.dt_secs = f64::from(tick_ms) / 1000.0;
+            configs.push(Config {
+                world: "office",
+                label,
+                tick_ms,
+                loaded,
+            });
+        }
+    }
+    for &robots in &rows.cave_robots {
+        let loaded = cave_scene(robots)?;
+        loaded.build_world()?;
+        let tick_ms = (loaded.scene.dt_secs * 1000.0).round() as u32;
+        configs.push(Config {
+            world: "cave",
+            label: "Stage 180 beams 8 m 10 Hz",
+            tick_ms,
+            loaded,
+        });
+    }
+    println!();
+    println!(
+        "full simulation (LiDAR + motion + collisions + odometry), robots wandering, at least {} s simulated and {} s wall time per row{}:",
+        rows.sim_secs,
+        rows.min_wall_secs,
+        if rows.repeats > 1 {
+            format!(", the median of {} runs", rows.repeats)
+        } else {
+            String::new()
+        }
+    );
+    println!(
+        "(office: the 20 x 20 m office tiled, 16 Huskies per tile; cave: Stage's benchmark bitmap with wandering Pioneers, 100 per 256 m^2, at free random poses. m/s is a robot's mean true speed over the row and contacts/min the times a robot was stopped by a wall or another robot, per robot and simulated minute; per scan from every robot's final pose: items are blocks and bins of walls, cells of robots and robots in range, and how many were not culled whole; segments are those in range and view, and how many were intersected with their beams; scan us is the time of one such scan alone, without noise, on one thread; tick us is the mean wall time of a tick in which the LiDARs fire / of one in which they do not; peak MiB is the process's peak resident memory while the row was built and run)"
+    );
+    println!(
+        "{:<6} {:<26} {:>7} {:>7} {:>8} {:>10} {:>14} {:>12} {:>6} {:>5} {:>12} {:>15} {:>15} {:>9} {:>17} {:>9}",
+        "world",
+        "lidar",
+        "tick ms",
+        "robots",
+        "threads",
+        "M rays/s",
+        "robot-ticks/s",
+        "x real time",
+        "cpu %",
+        "m/s",
+        "contacts/min",
+        "items/visible",
+        "segments/swept",
+        "scan us",
+        "tick us scan/other",
+        "peak MiB"
+    );
+    let mut json = Vec::new();
+    for config in &configs {
+        for &threads in &rows.threads {
+            let mut runs = Vec::with_capacity(rows.repeats);
+            for _ in 0..rows.repeats {
+                runs.push(measure_sim(
+                    &config.loaded,
                     threads,
                     rows.sim_secs,
                     rows.min_wall_secs,
-                )?;
-                let cpu = m
-                    .cpu_percent
-                    .map_or_else(|| "-".to_string(), |p| format!("{p:.0}"));
-                let st = m.scan_stats;
-                let per_scan = |x: u64| x as f64 / st.scans.max(1) as f64;
-                let [scan_tick, other_tick] = m
-                    .tick_secs
-                    .map(|t| t.map_or_else(|| "-".to_string(), |t| format!("{:.0}", t * 1e6)));
-                println!(
-                    "{:<34} {:>7} {:>7} {:>8} {:>10.1} {:>14.0} {:>12.1} {:>6} {:>5.2} {:>12.1} {:>15} {:>15} {:>9.2} {:>17}",
-                    label,
-                    tick_ms,
-                    robots,
+                )?);
+            }
+            // The run with the median real-time factor (the upper one of an even count).
+            let mut order: Vec<usize> = (0..runs.len()).collect();
+            order.sort_by(|&a, &b| {
+                runs[a]
+                    .real_time_factor
+                    .total_cmp(&runs[b].real_time_factor)
+            });
+            let shown = order[runs.len() / 2];
+            let m = &runs[shown];
+            let cpu = m
+                .cpu_percent
+                .map_or_else(|| "-".to_string(), |p| format!("{p:.0}"));
+            let st = m.scan_stats;
+            let per_scan = |x: u64| x as f64 / st.scans.max(1) as f64;
+            let [scan_tick, other_tick] = m
+                .tick_secs
+                .map(|t| t.map_or_else(|| "-".to_string(), |t| format!("{:.0}", t * 1e6)));
+            println!(
+                "{:<6} {:<26} {:>7} {:>7} {:>8} {:>10.1} {:>14.0} {:>12.1} {:>6} {:>5.2} {:>12.1} {:>15} {:>15} {:>9.2} {:>17} {:>9}",
+                config.world,
+                config.label,
+                config.tick_ms,
+                m.robots,
+                threads,
+                m.rays_per_sec / 1e6,
+                m.robot_ticks_per_sec,
+                m.real_time_factor,
+                cpu,
+                m.speed_mps,
+                m.contacts_per_min,
+                format!(
+                    "{:.0}/{:.0}",
+                    per_scan(st.items),
+                    per_scan(st.items_visible)
+                ),
+                format!(
+                    "{:.0}/{:.0}",
+                    per_scan(st.segments),
+                    per_scan(st.segments_swept)
+                ),
+                m.cast_secs * 1e6,
+                format!("{scan_tick}/{other_tick}"),
+                m.peak_rss_mb
+                    .map_or_else(|| "-".to_string(), |mb| format!("{mb:.0}")),
+            );
+            for (repeat, m) in runs.iter().enumerate() {
+                json.push(JsonRow {
+                    world: config.world,
+                    lidar: config.label,
+                    tick_ms: config.tick_ms,
+                    robots: m.robots,
                     threads,
-                    m.rays_per_sec / 1e6,
-                    m.robot_ticks_per_sec,
-                    m.real_time_factor,
-                    cpu,
-                    m.speed_mps,
-                    m.contacts_per_min,
-                    format!(
-                        "{:.0}/{:.0}",
-                        per_scan(st.items),
-                        per_scan(st.items_visible)
-                    ),
-                    format!(
-                        "{:.0}/{:.0}",
-                        per_scan(st.segments),
-                        per_scan(st.segments_swept)
-                    ),
-                    m.cast_secs * 1e6,
-                    format!("{scan_tick}/{other_tick}"),
-                );
+                    repeat,
+                    shown: repeat == shown,
+                    real_time_factor: m.real_time_factor,
+                    rays_per_sec: m.rays_per_sec,
+                    robot_ticks_per_sec: m.robot_ticks_per_sec,
+                    cpu_percent: m.cpu_percent,
+                    mean_speed_mps: m.speed_mps,
+                    contacts_per_robot_min: m.contacts_per_min,
+                    peak_rss_mb: m.peak_rss_mb,
+                });
             }
         }
+    }
+    if let Some(path) = &rows.json {
+        let text = serde_json::to_string_pretty(&json)?;
+        crate::write_atomically(path, text.as_bytes())?;
+        println!("rows written to {}", path.display());
     }
     Ok(())
 }

@@ -532,13 +532,29 @@ pub fn finish_run(
             .unwrap_or(f64::NAN)
     };
     if let Some(rmse) = slam_error.get("position_rmse_m").and_then(|v| v.as_f64()) {
+        let slam_on = run
+            .sim
+            .world
+            .contains_resource::<rove_systems::slam::system::SlamSettings>();
+        let map = if slam_f64("map_precision").is_nan() {
+            String::new()
+        } else {
+            format!(
+                "; map precision {:.3}, recall {:.3}",
+                slam_f64("map_precision"),
+                slam_f64("map_recall")
+            )
+        };
         s.push_str(&format!(
-            "  SLAM estimate vs ground truth: position RMSE {:.3} m, heading RMSE {:.2} deg, ATE {:.3} m; map precision {:.3}, recall {:.3}\n",
+            "  {} vs ground truth: position RMSE {:.3} m, heading RMSE {:.2} deg, ATE {:.3} m{map}\n",
+            if slam_on {
+                "SLAM estimate"
+            } else {
+                "dead-reckoned estimate (SLAM off)"
+            },
             rmse,
             slam_f64("heading_rmse_deg"),
             slam_f64("ate_m"),
-            slam_f64("map_precision"),
-            slam_f64("map_recall"),
         ));
     }
     s.push_str(&format!(
