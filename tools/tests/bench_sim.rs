@@ -217,3 +217,30 @@ fn the_cave_rows_run_stages_benchmark_and_write_json() {
         );
     }
 }
+
+/// `rove bench soak`: a short soak of the cave finds no penetration and reports memory.
+#[test]
+fn a_short_soak_finds_no_robot_in_a_wall_or_another_robot() {
+    let bitmap = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/data/stage/cave_filled.png");
+    if !bitmap.exists() {
+        println!("skipped: {} is absent", bitmap.display());
+        return;
+    }
+    let out = Command::new(env!("CARGO_BIN_EXE_rove"))
+        .args(["bench", "soak", "--robots", "200", "--minutes", "0.5"])
+        .output()
+        .expect("rove runs");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "soak failed: {stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // 300 ticks of 200 robots, each checked.
+    assert!(
+        stdout
+            .contains("60000 footprint checks: 0 overlapping a wall, 0 overlapping another robot"),
+        "{stdout}"
+    );
+}

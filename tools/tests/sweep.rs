@@ -269,3 +269,66 @@ fn bad_sweep_input_gets_one_line() {
     }
     assert!(!dir.path().join("out").exists(), "bad input writes nothing");
 }
+
+/// A sweep killed with SIGKILL at arbitrary moments, several times over, then run to the end:
+/// every run is complete and the results, summary (but its wall-clock column) and aggregate
+/// are those of a sweep never interrupted. The kill times are a fixed pseudo-random sequence
+/// (the same every test run), spread from just after start to most of a sweep's length.
+#[test]
+fn a_sweep_killed_at_random_moments_resumes_to_the_same_results() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let whole = dir.path().join("whole");
+    let killed = dir.path().join("killed");
+    let started = std::time::Instant::now();
+    sweep(&whole, &["--jobs", "2"]);
+    let sweep_secs = started.elapsed().as_secs_f64();
+    let mut state: u64 = 0x2545_f491_4f6c_dd1d;
+    let mut kills = 0;
+    for _ in 0..6 {
+        // xorshift64: a delay from 2% to 90% of the uninterrupted sweep's wall time.
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        let fraction = 0.02 + 0.88 * (state % 1000) as f64 / 1000.0;
+        let mut child = Command::new(env!("CARGO_BIN_EXE_rove"))
+            .args([
+                "sweep",
+                "--seeds",
+                "1..2",
+                "--robots",
+                "1,2",
+                "--duration",
+                "5",
+                "--jobs",
+                "2",
+                "--quiet",
+                "--out",
+            ])
+            .arg(&killed)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .expect("rove runs");
+        std::thread::sleep(std::time::Duration::from_secs_f64(fraction * sweep_secs));
+        if child.try_wait().expect("polls").is_none() {
+            child.kill().expect("SIGKILL");
+            kills += 1;
+        }
+        child.wait().expect("reaped");
+    }
+    assert!(
+        kills >= 3,
+        "only {kills} of 6 sweeps were still running when killed"
+    );
+    sweep(&killed, &["--jobs", "2"]);
+    assert_eq!(results(&killed), results(&whole), "the runs differ");
+    assert_eq!(
+        summary_rows(&killed),
+        summary_rows(&whole),
+        "summary.csv differs"
+    );
+    for file in ["aggregate.csv", "aggregate.json"] {
+        let read = |d: &Path| std::fs::read_to_string(d.join(file)).expect(file);
+        assert_eq!(read(&killed), read(&whole), "{file} differs");
+    }
+}

@@ -228,7 +228,7 @@ pub fn assign_goals(
         robots.iter_mut().filter(|r| exploring(r.tour)).collect();
     rows.sort_by_key(|r| r.robot.index);
     let urgent = rows.iter().any(|r| r.explorer.needs_plan);
-    if rows.is_empty() || !rounds.is_due(now, settings.replan_period_secs, urgent) {
+    if rows.is_empty() || !rounds.is_due(now, settings.replan_period_secs, urgent, rows.len()) {
         return;
     }
     let shared = &mut *shared;

@@ -63,13 +63,28 @@ pub struct GoalRounds {
 }
 
 impl GoalRounds {
-    /// True when a round is due at `now` (seconds): the period has passed since the last one,
-    /// or a member `urgent`ly needs a plan.
-    pub fn is_due(&self, now: f64, period_secs: f64, urgent: bool) -> bool {
-        urgent
-            || self
-                .last_round_secs
-                .is_none_or(|t| now - t >= period_secs - 1e-9)
+    /// True when a round is due at `now` (seconds) for a team of `members`: the period has
+    /// passed since the last one, or a member `urgent`ly needs a plan and the team's
+    /// [`urgent_gap_secs`](Self::urgent_gap_secs) has passed.
+    pub fn is_due(&self, now: f64, period_secs: f64, urgent: bool, members: usize) -> bool {
+        self.last_round_secs.is_none_or(|t| {
+            let since = now - t;
+            since >= period_secs - 1e-9
+                || (urgent && since >= Self::urgent_gap_secs(period_secs, members) - 1e-9)
+        })
+    }
+
+    /// Teams up to this size answer a robot that asks for a plan at once (in the same tick).
+    pub const PROMPT_TEAM: usize = 8;
+
+    /// The shortest time between two rounds that a robot's request starts early. A round costs
+    /// one distance field over the shared map per member, and in a large team some member
+    /// asks almost every tick, so rounds on request are spaced in proportion to the team
+    /// beyond [`PROMPT_TEAM`](Self::PROMPT_TEAM) members: none up to it, the whole period from
+    /// `PROMPT_TEAM + 64` members on (a swarm of 256 then runs a round a period, not a tick).
+    pub fn urgent_gap_secs(period_secs: f64, members: usize) -> f64 {
+        let beyond = members.saturating_sub(Self::PROMPT_TEAM).min(64);
+        period_secs * beyond as f64 / 64.0
     }
 
     /// Runs one round at `now` over `members` (in robot index order).
@@ -516,14 +531,30 @@ mod tests {
         let fixture = Fixture::new(corridor());
         let mut explorer = fixture.explorer();
         let mut rounds = GoalRounds::default();
-        assert!(rounds.is_due(0.0, 1.0, false), "the first round is due");
+        assert!(rounds.is_due(0.0, 1.0, false, 1), "the first round is due");
         fixture.round(
             &mut rounds,
             0.0,
             &mut [(Vec2::new(5.0, 3.0), &mut explorer)],
         );
-        assert!(!rounds.is_due(0.5, 1.0, false), "not before the period");
-        assert!(rounds.is_due(0.5, 1.0, true), "at once when a robot asks");
-        assert!(rounds.is_due(1.0, 1.0, false), "after the period");
+        assert!(!rounds.is_due(0.5, 1.0, false, 1), "not before the period");
+        assert!(
+            rounds.is_due(0.5, 1.0, true, 1),
+            "at once when a robot asks"
+        );
+        assert!(rounds.is_due(1.0, 1.0, false, 1), "after the period");
+        // A team of 8 still gets its round at once; larger teams wait in proportion, up to
+        // the period.
+        assert!(rounds.is_due(0.025, 1.0, true, 8));
+        assert!(
+            !rounds.is_due(0.2, 1.0, true, 40),
+            "a 40-robot team waits half a period"
+        );
+        assert!(rounds.is_due(0.5, 1.0, true, 40));
+        assert!(
+            !rounds.is_due(0.9, 1.0, true, 256),
+            "a swarm waits the period"
+        );
+        assert!(rounds.is_due(1.0, 1.0, false, 256));
     }
 }

@@ -79,6 +79,9 @@ pub enum BenchCommand {
     /// SLAM speed: Hector alone against loop closure, offline on a CARMEN log and on the
     /// office run.
     Slam(super::bench_slam::Args),
+    /// Many robots for a long simulated time, checked every tick by independent code: no
+    /// footprint overlaps a wall or another robot, and memory does not grow.
+    Soak(super::bench_soak::Args),
 }
 
 /// The Stage laser's period, milliseconds (10 Hz).
@@ -104,6 +107,7 @@ struct SimRows {
 pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
         BenchCommand::Slam(args) => super::bench_slam::run(args),
+        BenchCommand::Soak(args) => super::bench_soak::run(args),
         BenchCommand::Sim {
             max_robots,
             sim_secs,
@@ -442,7 +446,7 @@ fn reset_peak_rss() {
 
 /// Peak resident set size since the last [`reset_peak_rss`], MiB (`VmHWM`; `None` where
 /// `/proc/self/status` is not available).
-fn peak_rss_mb() -> Option<f64> {
+pub(crate) fn peak_rss_mb() -> Option<f64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
     let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
@@ -832,7 +836,8 @@ fn bench_sim(rows: &SimRows) -> Result<()> {
     }
     if let Some(path) = &rows.json {
         let text = serde_json::to_string_pretty(&json)?;
-        crate::write_atomically(path, text.as_bytes())?;
+        rove_engine::formats::nav2::write_atomically(path, text.as_bytes())
+            .map_err(|e| anyhow::anyhow!("{}: cannot write: {e}", path.display()))?;
         println!("rows written to {}", path.display());
     }
     Ok(())

@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod bench_slam;
+pub mod bench_soak;
 pub mod map;
 pub mod plan_bench;
 pub mod replay;

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 /// Scene subcommands.
 #[derive(Subcommand)]
 pub enum SceneCommand {
-    /// Parse a scene, build its world, check every robot's start (with as many robots as its events name) and compile its scripts; exit non-zero on the first problem.
+    /// Parse a scene, build its world, check every robot's start (with its crowd, or as many robots as its events name if more) and compile its scripts; exit non-zero on the first problem.
     Check {
         /// Scene files.
         #[arg(required = true)]
@@ -26,8 +26,12 @@ pub fn run(cmd: SceneCommand) -> Result<()> {
                 // With as many robots as the events name (a scene may name one that only
                 // `--robots N` adds), so that their start poses are checked too.
                 let needed = loaded.robots_events_need();
+                let default = loaded
+                    .scene
+                    .crowd
+                    .map_or(loaded.scene.robots.len(), |c| c.robots);
                 let options = RunOptions {
-                    robots: (needed > loaded.scene.robots.len()).then_some(needed),
+                    robots: (needed > default).then_some(needed),
                     ..Default::default()
                 };
                 let run = build_simulation(&loaded, &options)?;
