@@ -107,6 +107,7 @@ impl LoadedScene {
                 resolution_m,
                 origin,
                 dark_below,
+                simplify_px,
             } => {
                 use crate::formats::floor_plan::{FloorPlanOptions, read_floor_plan};
                 let options = FloorPlanOptions {
@@ -117,7 +118,11 @@ impl LoadedScene {
                 // Reported as `Invalid` with the line of `FloorPlan`, so the message points at what to fix.
                 let grid = read_floor_plan(&self.resolve(image), &options)
                     .map_err(|e| self.invalid(Some("FloorPlan"), format!("world map: {e}")))?;
-                (grid_boundary_segments(&grid), Some(grid))
+                let outline = crate::world::simplify_boundary(
+                    &grid_boundary_segments(&grid),
+                    simplify_px * resolution_m,
+                );
+                (outline, Some(grid))
             }
         };
         if segments.is_empty() {

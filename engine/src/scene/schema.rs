@@ -276,6 +276,11 @@ pub enum WorldSpec {
         /// Grey level (0-255) below which a pixel is solid. Default 128.
         #[serde(default = "default_dark_below")]
         dark_below: u8,
+        /// Simplify the walls' outline to within this many pixels (Douglas-Peucker): pixel
+        /// staircases along slanted walls become slanted walls, which costs the ray casting far
+        /// fewer segments. Default 0: the exact pixel outline.
+        #[serde(default)]
+        simplify_px: Real,
     },
 }
 

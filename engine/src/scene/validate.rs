@@ -194,6 +194,14 @@ impl LoadedScene {
                 format!("cell_m must be positive, found {cell_m}"),
             ));
         }
+        if let WorldSpec::FloorPlan { simplify_px, .. } = &s.world
+            && !(*simplify_px >= 0.0 && *simplify_px <= 10.0)
+        {
+            return Err(self.invalid(
+                Some("simplify_px"),
+                format!("simplify_px must be between 0 and 10 pixels, found {simplify_px}"),
+            ));
+        }
         if let WorldSpec::FloorPlan { resolution_m, .. } = &s.world
             && !(*resolution_m > 0.0 && resolution_m.is_finite())
         {

@@ -14,7 +14,7 @@ pub use atan::{fast_atan2, fast_atan2_pair};
 pub use geometry::{
     BoxObstacle, BoxSet, Segment, StaticWorld, rectangle_segments, rectangles_overlap,
 };
-pub use raster::{grid_boundary_segments, reachable_free};
+pub use raster::{grid_boundary_segments, reachable_free, simplify_boundary};
 pub use raycast::{BeamPattern, ScanHint, ScanScratch, ScanStats, cast_scan, cast_scan_hinted};
 pub use sweep::Occluders;
 

@@ -61,6 +61,114 @@ pub fn grid_boundary_segments(grid: &OccupancyGrid) -> Vec<Segment> {
     segments
 }
 
+/// Boundary segments joined into chains and simplified (Douglas-Peucker) so that no point of
+/// the simplified boundary is farther than `tolerance_m` from the original one: a pixel
+/// staircase along a slanted wall becomes a few slanted segments. Chains break where more or
+/// fewer than two segments meet (a pixel touching another at a corner), so those points and
+/// every closed loop's topology are kept; a tolerance of zero returns the segments unchanged.
+pub fn simplify_boundary(segments: &[Segment], tolerance_m: Real) -> Vec<Segment> {
+    if !(tolerance_m > 0.0) || segments.is_empty() {
+        return segments.to_vec();
+    }
+    let key = |p: Vec2| (p.x.to_bits(), p.y.to_bits());
+    let mut at: std::collections::HashMap<(u32, u32), Vec<usize>> =
+        std::collections::HashMap::new();
+    for (i, s) in segments.iter().enumerate() {
+        at.entry(key(s.a)).or_default().push(i);
+        at.entry(key(s.b)).or_default().push(i);
+    }
+    let mut used = vec![false; segments.len()];
+    let mut out = Vec::new();
+    // Walks the chain from `start` along segment `first`, marking what it uses.
+    let walk = |start: Vec2, first: usize, used: &mut Vec<bool>| -> Vec<Vec2> {
+        let mut points = vec![start];
+        let (mut here, mut seg) = (start, first);
+        loop {
+            used[seg] = true;
+            let s = &segments[seg];
+            let next = if key(s.a) == key(here) { s.b } else { s.a };
+            points.push(next);
+            let around = &at[&key(next)];
+            if around.len() != 2 || key(next) == key(start) {
+                break;
+            }
+            match around.iter().find(|&&j| !used[j]) {
+                Some(&j) => (here, seg) = (next, j),
+                None => break,
+            }
+        }
+        points
+    };
+    let mut chains = Vec::new();
+    // Open chains first, from their ends (vertices where other than two segments meet)...
+    let mut ends: Vec<&(u32, u32)> = at.keys().filter(|k| at[*k].len() != 2).collect();
+    ends.sort_unstable();
+    for end in ends {
+        for &i in &at[end] {
+            if !used[i] {
+                let s = &segments[i];
+                let start = if key(s.a) == *end { s.a } else { s.b };
+                chains.push(walk(start, i, &mut used));
+            }
+        }
+    }
+    // ...then closed loops, from their first segment.
+    for i in 0..segments.len() {
+        if !used[i] {
+            chains.push(walk(segments[i].a, i, &mut used));
+        }
+    }
+    for chain in chains {
+        let closed = chain.len() > 2 && key(chain[0]) == key(chain[chain.len() - 1]);
+        let kept = if closed {
+            // A loop: split at the point farthest from its start, simplify both halves.
+            let far = (1..chain.len() - 1)
+                .max_by(|&a, &b| {
+                    (chain[a] - chain[0])
+                        .length_squared()
+                        .total_cmp(&(chain[b] - chain[0]).length_squared())
+                })
+                .unwrap_or(1);
+            let mut first = douglas_peucker(&chain[..=far], tolerance_m);
+            let second = douglas_peucker(&chain[far..], tolerance_m);
+            first.extend_from_slice(&second[1..]);
+            first
+        } else {
+            douglas_peucker(&chain, tolerance_m)
+        };
+        out.extend(kept.windows(2).map(|w| Segment::new(w[0], w[1])));
+    }
+    out
+}
+
+/// The points of `points` that Douglas-Peucker keeps with `tolerance_m` (the ends always).
+fn douglas_peucker(points: &[Vec2], tolerance_m: Real) -> Vec<Vec2> {
+    let mut keep = vec![false; points.len()];
+    keep[0] = true;
+    keep[points.len() - 1] = true;
+    let mut stack = vec![(0, points.len() - 1)];
+    while let Some((lo, hi)) = stack.pop() {
+        if hi <= lo + 1 {
+            continue;
+        }
+        let chord = Segment::new(points[lo], points[hi]);
+        let (far, dist) = (lo + 1..hi)
+            .map(|i| (i, chord.distance_to(points[i])))
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .expect("a point between");
+        if dist > tolerance_m {
+            keep[far] = true;
+            stack.push((lo, far));
+            stack.push((far, hi));
+        }
+    }
+    points
+        .iter()
+        .zip(keep)
+        .filter_map(|(p, k)| k.then_some(*p))
+        .collect()
+}
+
 impl StaticWorld {
     /// Rasterises the walls into a grid of `cell_m` covering the bounds plus a margin: cells a
     /// wall passes through are occupied, the others free. (Reachability is the caller's business:
@@ -178,6 +286,64 @@ mod tests {
             free.at_world(Vec2::new(2.1, 0.0)),
             Occupancy::Occupied,
             "outside is not reachable"
+        );
+    }
+
+    #[test]
+    fn a_simplified_staircase_stays_within_tolerance_and_keeps_its_corners() {
+        // A free diagonal band (a staircase on both sides) plus a free cell touching another
+        // only at a corner, in 0.1 m cells.
+        let geometry = GridGeometry::new(Vec2::ZERO, 0.1, 40, 40);
+        let mut grid = OccupancyGrid::filled(geometry, Occupancy::Occupied);
+        for i in 2..38 {
+            for w in 0..4 {
+                grid.set(i, i + w - 2, Occupancy::Free);
+            }
+        }
+        grid.set(1, 38, Occupancy::Free);
+        grid.set(2, 37, Occupancy::Free);
+        let exact = grid_boundary_segments(&grid);
+        let simple = simplify_boundary(&exact, 0.08);
+        assert!(
+            simple.len() * 4 < exact.len(),
+            "{} -> {}",
+            exact.len(),
+            simple.len()
+        );
+        assert_eq!(
+            simplify_boundary(&exact, 0.0),
+            exact,
+            "zero tolerance changes nothing"
+        );
+        // Every original corner lies within the tolerance of the simplified outline, and every
+        // simplified end point is an original corner.
+        let near = |p: Vec2, set: &[Segment]| {
+            set.iter()
+                .map(|s| s.distance_to(p))
+                .fold(Real::MAX, Real::min)
+        };
+        for s in &exact {
+            assert!(near(s.a, &simple) <= 0.08 + 1e-5 && near(s.b, &simple) <= 0.08 + 1e-5);
+        }
+        for s in &simple {
+            assert!(exact.iter().any(|e| e.a == s.a || e.b == s.a), "{s:?}");
+        }
+        // The touching corner (where four segments meet) is kept as an end point.
+        let corner = Vec2::new(0.2, 3.8);
+        assert_eq!(
+            simple
+                .iter()
+                .filter(|s| s.a == corner || s.b == corner)
+                .count(),
+            4
+        );
+        // The outline still encloses the same free space.
+        let world = StaticWorld::new(simple);
+        let raster = world.rasterize(0.1, 0.2);
+        let (_, inside) = reachable_free(&raster, &[Vec2::new(2.05, 2.05)]);
+        assert!(
+            inside > 50 && inside < 200,
+            "{inside} cells inside the band"
         );
     }
 

@@ -236,6 +236,10 @@ struct RoveMetadata {
     values: BTreeMap<String, String>,
 }
 
+/// The longest record, or decompressed chunk, a replay accepts: 512 MiB (a 10,000 x 10,000
+/// map is 100 MB; rove's chunks are about a megabyte).
+pub const MAX_RECORD_BYTES: usize = 512 << 20;
+
 /// Reads the metadata records before the first chunk or message (where rove writes its own):
 /// a few kilobytes of the file at most.
 fn leading_metadata(path: &Path) -> RoveMetadata {
@@ -243,10 +247,13 @@ fn leading_metadata(path: &Path) -> RoveMetadata {
     let Ok(mut file) = std::fs::File::open(path) else {
         return found;
     };
+    // No record can be longer than the file: a damaged length is an error, not an allocation.
+    let file_len = file.metadata().map_or(0, |m| m.len());
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_emit_chunks(true)
-            .with_skip_end_magic(true),
+            .with_skip_end_magic(true)
+            .with_record_length_limit(usize::try_from(file_len).unwrap_or(usize::MAX)),
     );
     while let Some(event) = reader.next_event() {
         match event {
@@ -592,7 +599,11 @@ pub fn replay(mcap_path: &Path, rrd_path: &Path) -> Result<ReplayStats, ReplayEr
         let file = std::fs::File::open(mcap_path).map_err(|e| read_err(&e))?;
         // A chunk's messages are handed out only once the whole chunk is in and its CRC checks
         // out, so a truncated file ends at its last complete chunk.
-        let options = LinearReaderOptions::default().with_prevalidate_chunk_crcs(true);
+        // A record (or a chunk's decompressed content) claiming more than the limit is damage:
+        // refused before anything is allocated for it.
+        let options = LinearReaderOptions::default()
+            .with_prevalidate_chunk_crcs(true)
+            .with_record_length_limit(MAX_RECORD_BYTES);
         let messages = mcap::io::MessageReader::new_with_options(
             std::io::BufReader::with_capacity(1 << 20, file),
             options,
