@@ -9,9 +9,10 @@ use std::process::Command;
 
 const FOLDERS: [&str; 4] = ["r1-s1", "r1-s2", "r2-s1", "r2-s2"];
 
-/// Runs `rove sweep --seeds 1..2 --robots 1,2 --duration 5 --out OUT EXTRA...`; returns stdout.
-fn sweep(out: &Path, extra: &[&str]) -> String {
-    let output = Command::new(env!("CARGO_BIN_EXE_rove"))
+/// `rove sweep --seeds 1..2 --robots 1,2 --duration 5 --out OUT EXTRA...`.
+fn sweep_command(out: &Path, extra: &[&str]) -> Command {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_rove"));
+    command
         .args([
             "sweep",
             "--seeds",
@@ -23,9 +24,13 @@ fn sweep(out: &Path, extra: &[&str]) -> String {
             "--out",
         ])
         .arg(out)
-        .args(extra)
-        .output()
-        .expect("rove runs");
+        .args(extra);
+    command
+}
+
+/// Runs [`sweep_command`]; returns stdout.
+fn sweep(out: &Path, extra: &[&str]) -> String {
+    let output = sweep_command(out, extra).output().expect("rove runs");
     let stdout = String::from_utf8_lossy(&output.stdout).to_string();
     assert!(
         output.status.success(),
@@ -290,21 +295,7 @@ fn a_sweep_killed_at_random_moments_resumes_to_the_same_results() {
         state ^= state >> 7;
         state ^= state << 17;
         let fraction = 0.02 + 0.88 * (state % 1000) as f64 / 1000.0;
-        let mut child = Command::new(env!("CARGO_BIN_EXE_rove"))
-            .args([
-                "sweep",
-                "--seeds",
-                "1..2",
-                "--robots",
-                "1,2",
-                "--duration",
-                "5",
-                "--jobs",
-                "2",
-                "--quiet",
-                "--out",
-            ])
-            .arg(&killed)
+        let mut child = sweep_command(&killed, &["--jobs", "2", "--quiet"])
             .stdout(std::process::Stdio::null())
             .stderr(std::process::Stdio::null())
             .spawn()
