@@ -5,6 +5,7 @@
 pub mod body;
 pub mod control;
 pub mod explore;
+pub mod external;
 pub mod kinematics;
 pub mod lidar;
 pub mod metrics;
@@ -13,6 +14,7 @@ pub mod planning;
 pub mod record;
 pub mod robots;
 pub mod rows;
+pub mod run_metrics;
 pub mod script;
 pub mod setup;
 pub mod slam;

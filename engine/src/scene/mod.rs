@@ -4,10 +4,12 @@
 //! with a default may be left out. Paths inside a scene are relative to the scene file.
 
 mod build;
+mod find;
 mod schema;
 mod validate;
 
 pub use build::{BuiltWorld, DEFAULT_SCENE_NAME, LoadedScene, wall_segments};
+pub use find::{EMBEDDED_OFFICE, load_scene, shipped_scene_dirs};
 pub use schema::{
     ActionSpec, Behaviour, DoorSpec, EventSpec, ExplorationSpec, GainKind, LidarSpec, ObstacleSpec,
     OdometryNoise, PoseSpec, RobotModel, RobotSpec, Scene, ShapeSpec, SlamSpec, Strategy,

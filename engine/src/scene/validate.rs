@@ -38,6 +38,14 @@ pub enum SceneError {
         /// What is wrong and how to fix it.
         message: String,
     },
+    /// No scene file of that path or shipped scene of that name.
+    #[error(
+        "{path}: no such scene file; give a path to a .ron scene or the name of one in scenes/"
+    )]
+    NotFound {
+        /// What was asked for.
+        path: PathBuf,
+    },
     /// A referenced map could not be loaded.
     #[error("{path}: world map: {source}")]
     Map {

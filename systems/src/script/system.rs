@@ -455,16 +455,8 @@ impl ScriptState {
             }
             ActionSpec::Goal { robot: name, x, y } => {
                 let entity = robot(world, name)?;
-                let goal = Vec2::new(*x, *y);
-                let mut e = world.entity_mut(entity);
-                if let Some(mut explorer) = e.get_mut::<Explorer>() {
-                    // An exploring robot plans its way there with A* on the shared map.
-                    explorer.interrupt();
-                    explorer.commanded_goal = Some(goal);
-                    e.remove::<WaypointTour>();
-                } else {
-                    drive(world, entity, vec![goal]);
-                }
+                // An exploring robot plans its way there with A* on the shared map.
+                crate::external::command_goal(world, entity, Vec2::new(*x, *y));
                 done
             }
             ActionSpec::Waypoints {

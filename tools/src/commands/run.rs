@@ -14,6 +14,7 @@ use rove_engine::scene::LoadedScene;
 use rove_engine::scene::Strategy;
 use rove_systems::metrics::robot_metrics;
 use rove_systems::record::{FrameSink, RecordError, RecordPlugin, Recorders, ThreadedSink};
+use rove_systems::run_metrics::{events_fired, run_metrics_json, shared_map};
 use rove_systems::setup::{RunOptions, SimRun, build_simulation};
 use rove_systems::trajectory::TrajectoryLog;
 use serde_json::json;
@@ -190,11 +191,7 @@ pub fn execute_run(
         summary.push('\n');
         summary.push_str(&line);
     }
-    let slam_map = run
-        .sim
-        .world
-        .get_resource::<rove_systems::explore::system::SharedMap>()
-        .and_then(|m| m.grid.clone());
+    let slam_map = shared_map(&run).cloned();
     let script_error = run
         .sim
         .world
@@ -386,7 +383,9 @@ pub fn spawn_viewer(rrd: &Path, no_record: bool) -> Result<()> {
     }
 }
 
-/// Writes `metrics.json` and `traj.csv` for a finished run; returns the printed summary.
+/// Writes `metrics.json` and `traj.csv` for a finished run (and `slam_map.pgm/.yaml` and
+/// `coverage.png` when it explored); returns the printed summary. The metrics are
+/// [`run_metrics_json`]'s, the values the Python API's `Sim.metrics()` returns too.
 pub fn finish_run(
     run: &mut SimRun,
     scene_name: &str,
@@ -394,91 +393,9 @@ pub fn finish_run(
     wall_secs: f64,
     out: &std::path::Path,
 ) -> Result<String> {
-    let ticks = run.sim.clock().tick;
-    let sim_secs = ticks as f64 * dt_secs;
+    let metrics = run_metrics_json(run, scene_name, wall_secs);
     let robots = robot_metrics(run);
-    let outcome = run
-        .sim
-        .outcome()
-        .unwrap_or_else(|| "time limit".to_string());
-    let exploration = exploration_metrics(run, out)?;
-    let slam_error = slam_error_metrics(run);
-    let strategy = run
-        .sim
-        .world
-        .get_resource::<rove_systems::explore::system::ExplorationSettings>()
-        .map(|s| s.strategy.name());
-    let loop_closure = run
-        .sim
-        .world
-        .get_resource::<rove_systems::slam::system::SlamSettings>()
-        .map(|s| s.loop_closure.is_some());
-    let metrics = json!({
-        "scene": scene_name,
-        "strategy": strategy,
-        "loop_closure": loop_closure,
-        "seed": run.seed,
-        "robots": robots.len(),
-        "ticks": ticks,
-        "max_ticks": run.max_ticks,
-        "sim_secs": sim_secs,
-        "wall_secs": wall_secs,
-        "real_time_factor": sim_secs / wall_secs.max(1e-9),
-        "outcome": outcome,
-        "distance_m": robots.iter().map(|(n, m)| (n.clone(), json!(m.distance_m))).collect::<serde_json::Map<_, _>>(),
-        "distance_total_m": robots.values().map(|m| m.distance_m).sum::<f64>(),
-        "wall_contacts": robots.values().map(|m| m.wall_contacts).sum::<u32>(),
-        "robot_contacts": robots.values().map(|m| m.robot_contacts).sum::<u32>(),
-        "contacts_per_robot_minute": robots.values().map(|m| m.contacts).sum::<u32>() as f64
-            / (robots.len().max(1) as f64 * sim_secs.max(1e-9) / 60.0),
-        "per_robot": robots,
-    });
-    let mut metrics = metrics;
-    if let (Some(map), Some(extra)) = (
-        metrics.as_object_mut(),
-        exploration.as_ref().and_then(|e| e.json.as_object()),
-    ) {
-        for (k, v) in extra {
-            map.insert(k.clone(), v.clone());
-        }
-    }
-    if let Some(map) = metrics.as_object_mut() {
-        map.insert("slam_error".into(), slam_error.clone());
-    }
-    // Per event, in order of first firing: how often it fired, first and last time.
-    let events: Option<Vec<(String, usize, f64, f64)>> = run
-        .sim
-        .world
-        .get_resource::<rove_systems::script::system::ScriptState>()
-        .map(|s| {
-            let mut grouped: Vec<(String, usize, f64, f64)> = Vec::new();
-            for (t, name) in &s.fired {
-                match grouped.iter_mut().find(|g| &g.0 == name) {
-                    Some(g) => {
-                        g.1 += 1;
-                        g.3 = *t;
-                    }
-                    None => grouped.push((name.clone(), 1, *t, *t)),
-                }
-            }
-            grouped
-        });
-    if let (Some(map), Some(events)) = (metrics.as_object_mut(), &events) {
-        map.insert(
-            "events_fired".into(),
-            json!(
-                events
-                    .iter()
-                    .map(|(name, count, first, last)| json!({
-                        "event": name,
-                        "times": count,
-                        "first_secs": first,
-                        "last_secs": last,
-                    }))
-                    .collect::<Vec<_>>()
-            ),
-        );
-    }
+    let exploration = write_exploration_files(run, out)?;
     let names = run.robot_names();
     let log = run.sim.world.resource::<TrajectoryLog>();
     let traj_path = out.join("traj.csv");
@@ -490,6 +407,9 @@ pub fn finish_run(
         serde_json::to_string_pretty(&metrics)?.as_bytes(),
     )
     .with_context(|| format!("{}: cannot write", metrics_path.display()))?;
+    let f64_at = |value: &serde_json::Value, key: &str| value.get(key).and_then(|v| v.as_f64());
+    let sim_secs = f64_at(&metrics, "sim_secs").unwrap_or(0.0);
+    let outcome = metrics["outcome"].as_str().unwrap_or("time limit");
     let mut s = format!(
         "scene {scene_name} (seed {}): {} robots, {sim_secs:.1} s simulated in {wall_secs:.2} s wall ({:.0}x real time), ended by {outcome}\n",
         run.seed,
@@ -508,10 +428,22 @@ pub fn finish_run(
             if m.blocked_at_end { "  (blocked)" } else { "" }
         ));
     }
-    if let Some(e) = &exploration {
-        s.push_str(&e.summary);
+    if let Some(png) = exploration {
+        let fmt_t = |t: Option<f64>| {
+            t.map(|v| format!("{v:.1} s"))
+                .unwrap_or_else(|| "never".into())
+        };
+        s.push_str(&format!(
+            "  coverage {:.1}% of the reachable free area; T_90 {}, T_99 {}; overlap {:.2}; goals {}\n  wrote {}\n",
+            f64_at(&metrics, "coverage").unwrap_or(0.0) * 100.0,
+            fmt_t(f64_at(&metrics, "t90_secs")),
+            fmt_t(f64_at(&metrics, "t99_secs")),
+            f64_at(&metrics, "overlap").unwrap_or(0.0),
+            metrics["goals_chosen"].as_u64().unwrap_or(0),
+            png.display()
+        ));
     }
-    if let Some(events) = events.filter(|e| !e.is_empty()) {
+    if let Some(events) = events_fired(run).filter(|e| !e.is_empty()) {
         s.push_str(&format!(
             "  events: {}\n",
             events
@@ -525,13 +457,9 @@ pub fn finish_run(
                 .join(", ")
         ));
     }
-    let slam_f64 = |key: &str| {
-        slam_error
-            .get(key)
-            .and_then(|v| v.as_f64())
-            .unwrap_or(f64::NAN)
-    };
-    if let Some(rmse) = slam_error.get("position_rmse_m").and_then(|v| v.as_f64()) {
+    let slam_error = &metrics["slam_error"];
+    let slam_f64 = |key: &str| f64_at(slam_error, key).unwrap_or(f64::NAN);
+    if let Some(rmse) = f64_at(slam_error, "position_rmse_m") {
         s.push_str(&format!(
             "  SLAM estimate vs ground truth: position RMSE {:.3} m, heading RMSE {:.2} deg, ATE {:.3} m; map precision {:.3}, recall {:.3}\n",
             rmse,
@@ -549,34 +477,19 @@ pub fn finish_run(
     Ok(s)
 }
 
-struct ExplorationReport {
-    json: serde_json::Value,
-    summary: String,
-}
-
-/// Coverage, T_90 / T_99, overlap and the coverage plot, when the run explored.
-fn exploration_metrics(
-    run: &mut SimRun,
-    out: &std::path::Path,
-) -> Result<Option<ExplorationReport>> {
+/// The final SLAM map (`slam_map.pgm/.yaml`) and the coverage plot (`coverage.png`), when the
+/// run explored; returns the plot's path.
+fn write_exploration_files(run: &SimRun, out: &std::path::Path) -> Result<Option<PathBuf>> {
     use crate::plot::{CoveragePlotOptions, write_coverage_png};
-    use rove_systems::explore::system::{CoverageState, Explorer};
-    let Some(state) = run.sim.world.get_resource::<CoverageState>() else {
-        return Ok(None);
-    };
-    let coverage = state.tracker.latest();
-    let t90 = state.tracker.t90_secs();
-    let t99 = state.tracker.t99_secs();
-    let overlap = state.latest.overlap_rate;
-    let per_robot = state.latest.per_robot.clone();
-    let samples: Vec<(f64, f64)> = state.tracker.samples().to_vec();
-    if let Some(grid) = run
+    let Some(state) = run
         .sim
         .world
-        .get_resource::<rove_systems::explore::system::SharedMap>()
-        .and_then(|m| m.grid.clone())
-    {
-        rove_engine::formats::nav2::write_map(&grid, out, "slam_map")
+        .get_resource::<rove_systems::explore::system::CoverageState>()
+    else {
+        return Ok(None);
+    };
+    if let Some(grid) = shared_map(run) {
+        rove_engine::formats::nav2::write_map(grid, out, "slam_map")
             .map_err(|e| anyhow::anyhow!("cannot write the final SLAM map: {e}"))?;
     }
     let png = out.join("coverage.png");
@@ -585,113 +498,7 @@ fn exploration_metrics(
         state.tracker.samples(),
         &CoveragePlotOptions::default(),
     )?;
-    // The robots present at the end, in index order (the order of `per_robot`).
-    let mut present = run.sim.world.query::<&rove_engine::components::Robot>();
-    let mut live: Vec<(u32, String)> = present
-        .iter(&run.sim.world)
-        .map(|r| (r.index, r.name.clone()))
-        .collect();
-    live.sort();
-    let names: Vec<String> = live.into_iter().map(|(_, n)| n).collect();
-    let mut q = run
-        .sim
-        .world
-        .query::<(&rove_engine::components::Robot, &Explorer)>();
-    let mut goals: Vec<(u32, u32, u32)> = q
-        .iter(&run.sim.world)
-        .map(|(r, e)| (r.index, e.goals_chosen, e.plan_failures))
-        .collect();
-    goals.sort();
-    /// Per robot: index, name, seconds stalled, when and where first wedged.
-    type Stalls = Vec<(u32, String, f64, Option<(f64, rove_engine::math::Vec2)>)>;
-    let mut wedged: Stalls = q
-        .iter(&run.sim.world)
-        .map(|(r, e)| (r.index, r.name.clone(), e.stalled_secs, e.first_wedged))
-        .collect();
-    wedged.sort_by_key(|w| w.0);
-    // Explore-Bench's spread of the work: the standard deviation of the robots' own coverage.
-    let coverage_std = {
-        let n = per_robot.len().max(1) as f64;
-        let mean = per_robot.iter().sum::<f64>() / n;
-        (per_robot.iter().map(|c| (c - mean).powi(2)).sum::<f64>() / n).sqrt()
-    };
-    let fmt_t = |t: Option<f64>| {
-        t.map(|v| format!("{v:.1} s"))
-            .unwrap_or_else(|| "never".into())
-    };
-    let summary = format!(
-        "  coverage {:.1}% of the reachable free area; T_90 {}, T_99 {}; overlap {:.2}; goals {}\n  wrote {}\n",
-        coverage * 100.0,
-        fmt_t(t90),
-        fmt_t(t99),
-        overlap,
-        goals.iter().map(|g| g.1).sum::<u32>(),
-        png.display()
-    );
-    let json = json!({
-        "coverage": coverage,
-        "t90_secs": t90,
-        "t99_secs": t99,
-        "overlap": overlap,
-        "coverage_per_robot": names.iter().cloned().zip(per_robot).collect::<std::collections::BTreeMap<_, _>>(),
-        "coverage_std": coverage_std,
-        "goals_chosen": goals.iter().map(|g| g.1).sum::<u32>(),
-        "plan_failures": goals.iter().map(|g| g.2).sum::<u32>(),
-        "stalled_secs": wedged.iter().map(|w| (w.1.clone(), json!(w.2))).collect::<serde_json::Map<_, _>>(),
-        "first_wedged": wedged.iter().filter_map(|w| {
-            let (t, p) = w.3?;
-            Some(json!({"robot": w.1, "secs": t, "x_m": p.x, "y_m": p.y}))
-        }).collect::<Vec<_>>(),
-        "coverage_over_time": samples.iter().step_by(2).map(|(t, c)| json!([t, c])).collect::<Vec<_>>(),
-    });
-    Ok(Some(ExplorationReport { json, summary }))
-}
-
-/// RMSE of the robots' estimates against ground truth over the recorded trajectory.
-fn slam_error_metrics(run: &mut SimRun) -> serde_json::Value {
-    let log = run.sim.world.resource::<TrajectoryLog>();
-    if log.rows.is_empty() {
-        return serde_json::Value::Null;
-    }
-    let n = log.rows.len() as f64;
-    let pos = log
-        .rows
-        .iter()
-        .map(|r| (r.estimate.translation() - r.truth.translation()).length_squared() as f64)
-        .sum::<f64>()
-        / n;
-    let head = log
-        .rows
-        .iter()
-        .map(|r| (rove_engine::math::wrap_angle(r.estimate.theta - r.truth.theta) as f64).powi(2))
-        .sum::<f64>()
-        / n;
-    let odom = log
-        .rows
-        .iter()
-        .map(|r| (r.odometry.translation() - r.truth.translation()).length_squared() as f64)
-        .sum::<f64>()
-        / n;
-    let mut error = json!({
-        "position_rmse_m": pos.sqrt(),
-        "heading_rmse_deg": head.sqrt().to_degrees(),
-        "odometry_position_rmse_m": odom.sqrt(),
-    });
-    if let (Some(map), Some(accuracy)) = (
-        error.as_object_mut(),
-        rove_systems::metrics::slam_accuracy(run),
-    ) {
-        map.insert("ate_m".into(), json!(accuracy.ate_m));
-        map.insert("ate_max_m".into(), json!(accuracy.ate_max_m));
-        map.insert(
-            "map_precision".into(),
-            json!(accuracy.map.map(|m| m.precision)),
-        );
-        map.insert("map_recall".into(), json!(accuracy.map.map(|m| m.recall)));
-        map.insert("map".into(), json!(accuracy.map));
-        map.insert("per_robot".into(), json!(accuracy.per_robot));
-    }
-    error
+    Ok(Some(png))
 }
 
 #[cfg(test)]
