@@ -273,16 +273,21 @@ impl Sim {
         Ok(PyArray1::from_slice(py, &self.driver.scan(k).ranges_m))
     }
 
-    /// The scan's angles: (angle_min_rad, angle_increment_rad, range_min_m, range_max_m).
-    fn scan_geometry(&self, robot: &Bound<'_, PyAny>) -> PyResult<(f64, f64, f64, f64)> {
+    /// The robot's LiDAR: `{"beams", "angle_min_rad", "angle_max_rad", "range_min_m",
+    /// "range_max_m", "rate_hz", "noise_std_m"}` (its scans are empty before it first fires,
+    /// in the first tick).
+    fn lidar<'py>(&self, py: Python<'py>, robot: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
         let k = robot_position(&self.driver, robot)?;
-        let s = self.driver.scan(k);
-        Ok((
-            s.angle_min_rad as f64,
-            s.angle_increment_rad as f64,
-            s.range_min_m as f64,
-            s.range_max_m as f64,
-        ))
+        let spec = self.driver.lidar(k);
+        let dict = PyDict::new(py);
+        dict.set_item("beams", spec.beams)?;
+        dict.set_item("angle_min_rad", (spec.angle_min_deg as f64).to_radians())?;
+        dict.set_item("angle_max_rad", (spec.angle_max_deg as f64).to_radians())?;
+        dict.set_item("range_min_m", spec.range_min_m as f64)?;
+        dict.set_item("range_max_m", spec.range_max_m as f64)?;
+        dict.set_item("rate_hz", spec.rate_hz as f64)?;
+        dict.set_item("noise_std_m", spec.noise_std_m as f64)?;
+        Ok(dict)
     }
 
     /// The robot's pose (float32 x, y, theta): its own estimate, or the ground truth only

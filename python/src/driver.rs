@@ -454,6 +454,13 @@ impl Driver {
         (model.max_speed_mps, model.max_turn_rate_rps)
     }
 
+    /// The robot's LiDAR as the scene describes it.
+    pub fn lidar(&self, position: usize) -> rove_engine::scene::LidarSpec {
+        self.component::<rove_engine::components::Lidar>(position)
+            .expect("every robot has a Lidar (spawn_robot)")
+            .spec
+    }
+
     /// How often the robot was stopped by contact so far (walls and robots).
     pub fn contacts(&self, position: usize) -> u32 {
         self.component::<MotionStatus>(position)
