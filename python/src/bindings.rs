@@ -51,7 +51,7 @@ impl Goal {
     }
 
     fn __repr__(&self) -> String {
-        format!("Goal({}, {})", self.x, self.y)
+        format!("Goal({:?}, {:?})", self.x, self.y)
     }
 }
 
