@@ -35,3 +35,18 @@ def test_explore_env_truncates_at_its_time_limit():
 
 def test_parallel_env_passes_parallel_api_test():
     parallel_api_test(rove.gym.ExploreParallelEnv("office_team", robots=2), num_cycles=60)
+
+
+def test_the_example_plots_coverage(tmp_path):
+    import runpy
+    import sys
+
+    example = __import__("pathlib").Path(__file__).parents[1] / "examples/coverage_by_strategy.py"
+    out = tmp_path / "coverage.png"
+    argv = sys.argv
+    sys.argv = [str(example), "--secs", "5", "--seeds", "1", "--out", str(out)]
+    try:
+        runpy.run_path(str(example), run_name="__main__")
+    finally:
+        sys.argv = argv
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
