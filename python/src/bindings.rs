@@ -276,7 +276,11 @@ impl Sim {
     /// The robot's LiDAR: `{"beams", "angle_min_rad", "angle_max_rad", "range_min_m",
     /// "range_max_m", "rate_hz", "noise_std_m"}` (its scans are empty before it first fires,
     /// in the first tick).
-    fn lidar<'py>(&self, py: Python<'py>, robot: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
+    fn lidar<'py>(
+        &self,
+        py: Python<'py>,
+        robot: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyDict>> {
         let k = robot_position(&self.driver, robot)?;
         let spec = self.driver.lidar(k);
         let dict = PyDict::new(py);
