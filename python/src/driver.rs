@@ -336,8 +336,8 @@ impl Driver {
                 .checked()
                 .map_err(|e| DriverError::Invalid(format!("robot {:?}: {e}", robot.name)))?;
         }
-        for k in 0..actions.len() {
-            self.set_action(k, actions[k]);
+        for (k, action) in actions.iter().enumerate() {
+            self.set_action(k, *action);
         }
         Ok(())
     }
