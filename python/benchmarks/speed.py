@@ -1,6 +1,9 @@
 """The Python API's speed against issue 21's targets, one table.
 
-    python python/bench.py            # about a minute; needs `rove` built (ROVE=path overrides)
+    python python/benchmarks/speed.py   # about a minute; needs `rove` built (ROVE=path overrides)
+
+(In its own folder: a script directly in `python/` would import the source package `rove/`
+beside it, which has no compiled extension, instead of the installed one.)
 
 Rows, all on one thread (`threads=1`, and `RAYON_NUM_THREADS=1` for `rove run`), each step one
 25 ms tick returning every robot's 1081-beam scan, pose and odometry as NumPy arrays:
@@ -24,7 +27,7 @@ import time
 
 import rove
 
-REPO = pathlib.Path(__file__).resolve().parents[1]
+REPO = pathlib.Path(__file__).resolve().parents[2]
 
 
 def rove_binary():
