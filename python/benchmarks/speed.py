@@ -11,8 +11,9 @@ Rows, all on one thread (`threads=1`, and `RAYON_NUM_THREADS=1` for `rove run`),
 1. steps per second, 1 robot, SLAM off, driven by a velocity action every step;
 2. steps per second with SLAM and exploration on (`step()` with no action, the office), against
    `rove run` ticks per second on the same scene, seed and duration, measured in this run;
-3. 64 robots, SLAM off, a velocity action for each every step: simulated seconds per second
-   (and on 2 threads, for comparison);
+3. 64 robots, SLAM off, a velocity action for each every step: simulated seconds per second,
+   with the actions as one (64, 2) array and the observations stacked (`stacked=True`), and by
+   robot name (dicts); and on 2 threads, for comparison;
 4. the Python overhead per step: the wall time of a `step()` call (actions in, observations
    out) minus the time it spent simulating (the ticks alone, timed inside the extension).
 """
@@ -24,6 +25,8 @@ import pathlib
 import subprocess
 import tempfile
 import time
+
+import numpy as np
 
 import rove
 
@@ -40,12 +43,12 @@ def rove_binary():
     return target / "release" / "rove"
 
 
-def timed_steps(sim, actions, min_secs):
+def timed_steps(sim, actions, min_secs, stacked=False):
     """Steps per second of `sim.step(actions)` over at least `min_secs` of wall time."""
     steps, started = 0, time.perf_counter()
     while True:
         for _ in range(200):
-            sim.step(actions)
+            sim.step(actions, stacked=stacked)
         steps += 200
         elapsed = time.perf_counter() - started
         if elapsed >= min_secs:
@@ -74,19 +77,26 @@ def slam_on(args, rove_bin):
     return python_rate, native_rate
 
 
-def team(args, threads):
+def team_actions(sim, stacked):
+    """Every robot drives in circles, half of them each way: a dict by name, or an array."""
+    turns = [0.4 if k % 2 else -0.4 for k in range(len(sim.robot_names))]
+    if stacked:
+        return np.array([[0.6, w] for w in turns], np.float32)
+    return {name: (0.6, w) for name, w in zip(sim.robot_names, turns)}
+
+
+def team(args, threads, stacked=True):
     sim = rove.Sim("office", robots=64, seed=1, slam=False, threads=threads, duration_secs=1e6)
-    actions = {name: (0.6, 0.4 if k % 2 else -0.4) for k, name in enumerate(sim.robot_names)}
-    rate = timed_steps(sim, actions, args.min_secs)
+    rate = timed_steps(sim, team_actions(sim, stacked), args.min_secs, stacked)
     return rate * sim.dt_secs
 
 
-def overhead(args, robots=1):
+def overhead(args, robots=1, stacked=False):
     """Per step: the wall time of a `step()` call from Python, and of it the time spent
     simulating (the ticks; the `wall_secs` that `metrics()` reports). The difference is the
     Python overhead: parsing actions, releasing and taking the GIL, building the observations."""
     sim = rove.Sim("office", robots=robots, seed=1, slam=False, threads=1, duration_secs=1e6)
-    actions = {name: (0.6, 0.4 if k % 2 else -0.4) for k, name in enumerate(sim.robot_names)}
+    actions = team_actions(sim, stacked)
     sim.step(actions, ticks=40)
     best = (float("inf"), 0.0)
     for _ in range(args.repeats):
@@ -94,7 +104,7 @@ def overhead(args, robots=1):
         simulated = sim.metrics()["wall_secs"]
         started = time.perf_counter()
         for _ in range(n):
-            sim.step(actions)
+            sim.step(actions, stacked=stacked)
         total = (time.perf_counter() - started) / n
         simulated = (sim.metrics()["wall_secs"] - simulated) / n
         if total - simulated < best[0] - best[1]:
@@ -123,18 +133,23 @@ def main():
                  f"{native_rate:,.0f}", "", None))
     rows.append(("Python / native, SLAM on", f"{ratio:.1%}", ">= 90%", ratio >= 0.9))
     rtf = team(args, threads=1)
-    rows.append(("real-time factor, 64 robots, SLAM off", f"{rtf:,.1f}x", ">= 20x", rtf >= 20))
-    rtf2 = team(args, threads=2)
-    rows.append(("real-time factor, 64 robots, SLAM off, 2 threads", f"{rtf2:,.1f}x", "", None))
+    rows.append(("real-time factor, 64 robots, SLAM off (stacked)", f"{rtf:,.1f}x", ">= 20x",
+                 rtf >= 20))
+    rtf = team(args, threads=1, stacked=False)
+    rows.append(("real-time factor, 64 robots, SLAM off (by name)", f"{rtf:,.1f}x", "", None))
+    rtf = team(args, threads=2)
+    rows.append(("real-time factor, 64 robots, SLAM off (stacked), 2 threads", f"{rtf:,.1f}x",
+                 "", None))
     step_secs, sim_secs = overhead(args)
     extra_us = (step_secs - sim_secs) * 1e6
     rows.append(("per step(), 1 robot, SLAM off: total / simulating",
                  f"{step_secs * 1e6:.1f} / {sim_secs * 1e6:.1f} us", "", None))
     rows.append(("Python overhead per step, 1 robot", f"{extra_us:.1f} us", "< 20 us",
                  extra_us < 20))
-    step_secs, sim_secs = overhead(args, robots=64)
-    rows.append(("Python overhead per step, 64 robots",
-                 f"{(step_secs - sim_secs) * 1e6:.1f} us", "", None))
+    for stacked, how in [(False, "by name"), (True, "stacked")]:
+        step_secs, sim_secs = overhead(args, robots=64, stacked=stacked)
+        rows.append((f"Python overhead per step, 64 robots ({how})",
+                     f"{(step_secs - sim_secs) * 1e6:.1f} us", "", None))
     width = max(len(r[0]) for r in rows)
     print(f"| {'measure':<{width}} | {'measured':>20} | {'target':>9} | met |")
     print(f"|{'-' * (width + 2)}|{'-' * 22}|{'-' * 11}|-----|")

@@ -8,7 +8,7 @@
 //! well under a microsecond.
 
 use crate::driver::{Action, Driver, DriverConfig, DriverError, RosMap};
-use numpy::{IntoPyArray, PyArray1, PyArrayMethods};
+use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray2};
 use pyo3::exceptions::{PyOSError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
@@ -101,6 +101,12 @@ fn robot_position(driver: &Driver, robot: &Bound<'_, PyAny>) -> PyResult<usize> 
     }
 }
 
+fn array_shape_error(robots: usize, shape: (usize, usize)) -> PyErr {
+    PyValueError::new_err(format!(
+        "an array of actions has shape (robots, 2) = ({robots}, 2), one (v, omega) per robot; got {shape:?}"
+    ))
+}
+
 fn pose_array<'py>(py: Python<'py>, pose: Pose2) -> Bound<'py, PyArray1<f32>> {
     PyArray1::from_slice(py, &[pose.x, pose.y, pose.theta])
 }
@@ -136,9 +142,79 @@ impl Sim {
         Ok(out)
     }
 
+    /// The observations stacked across robots (in `robot_names` order): `scan` float32
+    /// (robots, beams), `pose` and `odometry` float32 (robots, 3).
+    fn stacked_observations<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let n = self.driver.robots().len();
+        let beams = if n == 0 {
+            0
+        } else {
+            self.driver.scan(0).ranges_m.len()
+        };
+        let mut scans: Vec<f32> = Vec::with_capacity(n * beams);
+        let mut poses: Vec<f32> = Vec::with_capacity(n * 3);
+        let mut odometry: Vec<f32> = Vec::with_capacity(n * 3);
+        for k in 0..n {
+            let ranges = &self.driver.scan(k).ranges_m;
+            if ranges.len() != beams {
+                return Err(PyValueError::new_err(format!(
+                    "stacked observations need scans of one length; robot {:?} has {} beams, robot {:?} {beams} (before the first tick scans are empty)",
+                    self.driver.robots()[k].name,
+                    ranges.len(),
+                    self.driver.robots()[0].name
+                )));
+            }
+            scans.extend_from_slice(ranges);
+            let p = self.driver.estimated_pose(k);
+            poses.extend_from_slice(&[p.x, p.y, p.theta]);
+            let o = self.driver.odometry(k);
+            odometry.extend_from_slice(&[o.x, o.y, o.theta]);
+        }
+        let dict = PyDict::new(py);
+        dict.set_item("scan", scans.into_pyarray(py).reshape([n, beams])?)?;
+        dict.set_item("pose", poses.into_pyarray(py).reshape([n, 3])?)?;
+        dict.set_item("odometry", odometry.into_pyarray(py).reshape([n, 3])?)?;
+        Ok(dict)
+    }
+
+    /// Velocities for every robot from a float NumPy array of shape (robots, 2), if `actions`
+    /// is a 2-D float array.
+    fn array_actions(&self, actions: &Bound<'_, PyAny>) -> Option<PyResult<Vec<Action>>> {
+        let rows: Vec<[f64; 2]> = if let Ok(a) = actions.extract::<PyReadonlyArray2<'_, f64>>() {
+            let a = a.as_array();
+            let n = self.driver.robots().len();
+            if a.dim() != (n, 2) {
+                return Some(Err(array_shape_error(n, a.dim())));
+            }
+            a.rows().into_iter().map(|r| [r[0], r[1]]).collect()
+        } else if let Ok(a) = actions.extract::<PyReadonlyArray2<'_, f32>>() {
+            let a = a.as_array();
+            let n = self.driver.robots().len();
+            if a.dim() != (n, 2) {
+                return Some(Err(array_shape_error(n, a.dim())));
+            }
+            a.rows()
+                .into_iter()
+                .map(|r| [r[0] as f64, r[1] as f64])
+                .collect()
+        } else {
+            return None;
+        };
+        Some(Ok(rows
+            .into_iter()
+            .map(|[v, omega]| Action::Velocity {
+                v_mps: v as Real,
+                omega_rps: omega as Real,
+            })
+            .collect()))
+    }
+
     fn apply_actions(&mut self, actions: &Bound<'_, PyAny>) -> PyResult<()> {
         if actions.is_none() {
             return Ok(());
+        }
+        if let Some(parsed) = self.array_actions(actions) {
+            return self.driver.set_actions(&parsed?).map_err(to_py_err);
         }
         let robots = self.driver.robots().to_vec();
         let mut parsed = vec![Action::Own; robots.len()];
@@ -215,13 +291,15 @@ impl Sim {
         self.observations(py)
     }
 
-    /// Applies `actions`, runs `ticks` ticks, returns the observations.
-    #[pyo3(signature = (actions=None, ticks=1))]
+    /// Applies `actions`, runs `ticks` ticks, returns the observations (by robot name, or
+    /// stacked across robots with `stacked=True`, see `observe`).
+    #[pyo3(signature = (actions=None, ticks=1, *, stacked=false))]
     fn step<'py>(
         &mut self,
         py: Python<'py>,
         actions: Option<Bound<'py, PyAny>>,
         ticks: u64,
+        stacked: bool,
     ) -> PyResult<Bound<'py, PyDict>> {
         if ticks == 0 {
             return Err(PyValueError::new_err(
@@ -233,7 +311,11 @@ impl Sim {
         }
         let driver = &mut self.driver;
         py.detach(|| driver.step(ticks));
-        self.observations(py)
+        if stacked {
+            self.stacked_observations(py)
+        } else {
+            self.observations(py)
+        }
     }
 
     /// Runs the robots' own behaviour until the run ends, `until_secs` or `until_coverage`.
@@ -259,8 +341,15 @@ impl Sim {
 
     /// The observations: per robot name, `scan` (float32 ranges, inf for no return), `pose`
     /// (the robot's own estimate, float32 x, y, theta) and `odometry` (float32 x, y, theta).
-    fn observe<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        self.observations(py)
+    /// With `stacked=True`, one array each across robots in `robot_names` order: `scan`
+    /// (robots, beams), `pose` and `odometry` (robots, 3).
+    #[pyo3(signature = (*, stacked=false))]
+    fn observe<'py>(&self, py: Python<'py>, stacked: bool) -> PyResult<Bound<'py, PyDict>> {
+        if stacked {
+            self.stacked_observations(py)
+        } else {
+            self.observations(py)
+        }
     }
 
     /// The robot's latest scan ranges (float32, metres; inf for no return).

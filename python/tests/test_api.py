@@ -172,3 +172,20 @@ def test_record_writes_the_run_folder_or_says_how_to_get_it(tmp_path):
     assert (tmp_path / "run.mcap").read_bytes()[:8] == b"\x89MCAP0\r\n"
     with pytest.raises(ValueError, match="reset"):
         sim.record(tmp_path / "again")
+
+
+def test_stacked_observations_and_array_actions_for_a_team():
+    sim = rove.Sim("office_team", robots=3, slam=False)
+    actions = np.array([[0.5, 0.0], [0.0, 1.0], [0.3, -0.5]], np.float32)
+    obs = sim.step(actions, ticks=10, stacked=True)
+    assert obs["scan"].shape == (3, 1081) and obs["scan"].dtype == np.float32
+    assert obs["pose"].shape == (3, 3) and obs["odometry"].shape == (3, 3)
+    by_name = sim.observe()
+    for k, name in enumerate(sim.robot_names):
+        assert np.array_equal(obs["scan"][k], by_name[name]["scan"])
+        assert np.array_equal(obs["pose"][k], by_name[name]["pose"])
+    sim.step(actions.astype(np.float64))
+    with pytest.raises(ValueError, match=r"shape \(robots, 2\) = \(3, 2\)"):
+        sim.step(np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="finite"):
+        sim.step(np.array([[0.5, 0.0], [np.nan, 0.0], [0.0, 0.0]]))
