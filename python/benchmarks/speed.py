@@ -10,7 +10,8 @@ Rows, all on one thread (`threads=1`, and `RAYON_NUM_THREADS=1` for `rove run`),
 
 1. steps per second, 1 robot, SLAM off, driven by a velocity action every step;
 2. steps per second with SLAM and exploration on (`step()` with no action, the office), against
-   `rove run` ticks per second on the same scene, seed and duration, measured in this run;
+   `rove run` ticks per second on the same scene, seed and duration, measured in this run
+   (alternated, best of `--repeats` each);
 3. 64 robots, SLAM off, a velocity action for each every step: simulated seconds per second,
    with the actions as one (64, 2) array and the observations stacked (`stacked=True`), and by
    robot name (dicts); and on 2 threads, for comparison;
@@ -62,19 +63,24 @@ def slam_off(args):
 
 
 def slam_on(args, rove_bin):
+    """Ticks per second of the office run with SLAM and exploration, stepped from Python and run
+    natively by `rove run`, alternated `args.repeats` times; the best of each (this machine's
+    speed swings from minute to minute, and both sides see the same swings)."""
     secs = args.slam_secs
-    sim = rove.Sim("office", seed=1, threads=1, duration_secs=secs)
-    started = time.perf_counter()
-    while not sim.done:
-        sim.step()
-    python_rate = sim.tick / (time.perf_counter() - started)
-    with tempfile.TemporaryDirectory() as out:
-        subprocess.run([str(rove_bin), "run", "office", "--seed", "1", "--duration", str(secs),
-                        "--no-record", "--quiet", "--out", out],
-                       env=dict(os.environ, RAYON_NUM_THREADS="1"), check=True)
-        metrics = json.loads((pathlib.Path(out) / "metrics.json").read_text())
-    native_rate = metrics["ticks"] / metrics["wall_secs"]
-    return python_rate, native_rate
+    best_python, best_native = 0.0, 0.0
+    for _ in range(args.repeats):
+        sim = rove.Sim("office", seed=1, threads=1, duration_secs=secs)
+        started = time.perf_counter()
+        while not sim.done:
+            sim.step()
+        best_python = max(best_python, sim.tick / (time.perf_counter() - started))
+        with tempfile.TemporaryDirectory() as out:
+            subprocess.run([str(rove_bin), "run", "office", "--seed", "1", "--duration",
+                            str(secs), "--no-record", "--quiet", "--out", out],
+                           env=dict(os.environ, RAYON_NUM_THREADS="1"), check=True)
+            metrics = json.loads((pathlib.Path(out) / "metrics.json").read_text())
+        best_native = max(best_native, metrics["ticks"] / metrics["wall_secs"])
+    return best_python, best_native
 
 
 def team_actions(sim, stacked):
@@ -116,10 +122,10 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--min-secs", type=float, default=3.0,
                         help="wall time of each steps-per-second row (default 3)")
-    parser.add_argument("--slam-secs", type=float, default=60.0,
-                        help="simulated seconds of the SLAM rows (default 60)")
+    parser.add_argument("--slam-secs", type=float, default=30.0,
+                        help="simulated seconds of the SLAM rows (default 30)")
     parser.add_argument("--repeats", type=int, default=5,
-                        help="alternations of the overhead row, best kept (default 5)")
+                        help="alternations of the SLAM and overhead rows, best kept (default 5)")
     args = parser.parse_args()
     rove_bin = rove_binary()
     rows = []
