@@ -20,7 +20,7 @@
 
 use crate::math::{Pose2, Real};
 use crate::scan::LaserScan;
-use std::io::BufRead;
+use std::io::{BufRead, Read};
 use std::path::{Path, PathBuf};
 
 /// Ranges at or above this many metres are "no return" in `FLASER` messages, whose header carries
@@ -31,12 +31,28 @@ pub const FLASER_MAX_RANGE_M: Real = 80.0;
 #[derive(Debug, thiserror::Error)]
 pub enum CarmenError {
     /// The file could not be opened or read.
-    #[error("{path}: cannot read CARMEN log")]
+    #[error("{path}: cannot read CARMEN log: {source}")]
     Io {
         /// The log file.
         path: PathBuf,
         /// The underlying I/O error.
         source: std::io::Error,
+    },
+    /// A line is not UTF-8 text (a binary or corrupted file).
+    #[error("{path}:{line}: not valid UTF-8 text; is this a CARMEN text log?")]
+    NotUtf8 {
+        /// The log file.
+        path: PathBuf,
+        /// 1-based line number.
+        line: usize,
+    },
+    /// A line is longer than [`MAX_LINE_BYTES`] (a corrupted or binary file).
+    #[error("{path}:{line}: line longer than {MAX_LINE_BYTES} bytes; is this a CARMEN text log?")]
+    LineTooLong {
+        /// The log file.
+        path: PathBuf,
+        /// 1-based line number.
+        line: usize,
     },
     /// A `FLASER`, `ROBOTLASER1` or `ODOM` line could not be parsed.
     #[error("{path}:{line}: malformed {message_type} line: {reason}")]
@@ -240,6 +256,10 @@ impl<'a> Fields<'a> {
     }
 }
 
+/// The longest line read, bytes: 16 MiB, room for [`MAX_BEAMS`] ranges and as many remissions
+/// at 80 characters each. A longer line is an error, not an unbounded allocation.
+pub const MAX_LINE_BYTES: usize = 16 << 20;
+
 /// The largest beam count accepted, against corrupted counts that would allocate gigabytes.
 const MAX_BEAMS: usize = 100_000;
 
@@ -434,10 +454,22 @@ impl<R: BufRead> Iterator for CarmenReader<R> {
     fn next(&mut self) -> Option<Self::Item> {
         while !self.done {
             self.buffer.clear();
-            match self.reader.read_line(&mut self.buffer) {
+            let limit = MAX_LINE_BYTES as u64 + 1;
+            match (&mut self.reader).take(limit).read_line(&mut self.buffer) {
                 Ok(0) => self.done = true,
                 Ok(_) => {
                     self.line_number += 1;
+                    if self.buffer.len() > MAX_LINE_BYTES && !self.buffer.ends_with('\n') {
+                        if self.options.skip_bad_lines && self.reader.skip_until(b'\n').is_ok() {
+                            self.skipped_lines += 1;
+                            continue;
+                        }
+                        self.done = true;
+                        return Some(Err(CarmenError::LineTooLong {
+                            path: self.path.clone(),
+                            line: self.line_number,
+                        }));
+                    }
                     match parse_line(&self.buffer, self.line_number) {
                         Ok(Some(record)) => return Some(Ok(record)),
                         Ok(None) => {}
@@ -452,16 +484,21 @@ impl<R: BufRead> Iterator for CarmenReader<R> {
                         }
                     }
                 }
+                Err(source) if source.kind() == std::io::ErrorKind::InvalidData => {
+                    // `read_line` consumed the line (up to its newline) before refusing it.
+                    self.line_number += 1;
+                    if self.options.skip_bad_lines {
+                        self.skipped_lines += 1;
+                        continue;
+                    }
+                    self.done = true;
+                    return Some(Err(CarmenError::NotUtf8 {
+                        path: self.path.clone(),
+                        line: self.line_number,
+                    }));
+                }
                 Err(source) => {
                     self.done = true;
-                    let source = if source.kind() == std::io::ErrorKind::InvalidData {
-                        std::io::Error::new(
-                            source.kind(),
-                            format!("line {}: not valid UTF-8 text", self.line_number + 1),
-                        )
-                    } else {
-                        source
-                    };
                     return Some(Err(CarmenError::Io {
                         path: self.path.clone(),
                         source,

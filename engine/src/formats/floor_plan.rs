@@ -33,6 +33,14 @@ pub enum FloorPlanError {
         /// The decoder's message.
         message: String,
     },
+    /// The origin is not a finite point.
+    #[error("{path}: origin must be finite, found ({}, {})", origin_m.x, origin_m.y)]
+    Origin {
+        /// The image file.
+        path: PathBuf,
+        /// The value given.
+        origin_m: Vec2,
+    },
     /// The cell size is not a positive number.
     #[error("{path}: resolution_m must be positive, found {resolution_m}")]
     Resolution {
@@ -81,14 +89,20 @@ pub fn read_floor_plan(
             resolution_m: options.resolution_m,
         });
     }
+    if !options.origin_m.is_finite() {
+        return Err(FloorPlanError::Origin {
+            path: path.to_path_buf(),
+            origin_m: options.origin_m,
+        });
+    }
     let bytes = std::fs::read(path).map_err(|source| FloorPlanError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    let rgba = image::load_from_memory(&bytes)
-        .map_err(|e| FloorPlanError::Image {
+    let rgba = super::decode_image(&bytes)
+        .map_err(|message| FloorPlanError::Image {
             path: path.to_path_buf(),
-            message: e.to_string(),
+            message,
         })?
         .to_rgba8();
     Ok(grid_from_rgba(&rgba, options))

@@ -11,6 +11,7 @@
 //! both in the file and in [`MovingAiMap`]. [`MovingAiMap::to_occupancy_grid`] flips the rows,
 //! because an [`OccupancyGrid`]'s row 0 is the bottom.
 
+use super::MAX_MAP_CELLS;
 use crate::grid::{GridGeometry, Occupancy, OccupancyGrid};
 use crate::math::{Real, Vec2};
 use std::path::{Path, PathBuf};
@@ -20,7 +21,7 @@ use thiserror::Error;
 #[derive(Debug, Error)]
 pub enum MovingAiError {
     /// The file could not be read.
-    #[error("{}: cannot read the file", path.display())]
+    #[error("{}: cannot read the file: {source}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
@@ -75,6 +76,22 @@ pub enum ParseProblem {
         what: &'static str,
         /// The text found.
         value: String,
+    },
+    /// The header's width x height is more than [`MAX_MAP_CELLS`] cells.
+    #[error(
+        "the map is {width} x {height} cells, more than the limit of {MAX_MAP_CELLS} cells; fix `height` and `width`"
+    )]
+    TooLarge {
+        /// The header's width.
+        width: u32,
+        /// The header's height.
+        height: u32,
+    },
+    /// A byte of the line is not UTF-8 text.
+    #[error("byte at column {column} is not UTF-8 text; Moving AI files are plain ASCII")]
+    NotUtf8 {
+        /// 1-based byte column.
+        column: usize,
     },
     /// A map row is shorter or longer than the width of the header.
     #[error("row has {found} cells, expected {expected} (width)")]
@@ -201,8 +218,13 @@ impl MovingAiMap {
             ));
         }
 
+        if width as u64 * height as u64 > MAX_MAP_CELLS {
+            return Err(fail(n - 1, ParseProblem::TooLarge { width, height }));
+        }
         let (w, h) = (width as usize, height as usize);
-        let mut passable = Vec::with_capacity(w * h);
+        // A valid file holds at least one byte per cell: a short file claiming a large map
+        // reserves no more than its own size.
+        let mut passable = Vec::with_capacity((w * h).min(text.len()));
         let mut rows = 0usize;
         let mut last_line = n;
         for (n, line) in lines {
@@ -437,10 +459,18 @@ fn is_version_line(line: &str) -> bool {
 }
 
 fn read_text(path: &Path) -> Result<String, MovingAiError> {
-    std::fs::read_to_string(path).map_err(|source| MovingAiError::Io {
+    let bytes = std::fs::read(path).map_err(|source| MovingAiError::Io {
         path: path.to_path_buf(),
         source,
-    })
+    })?;
+    match super::utf8_text(&bytes) {
+        Ok(text) => Ok(text.to_owned()),
+        Err((line, column)) => Err(MovingAiError::Parse {
+            path: path.to_path_buf(),
+            line,
+            problem: ParseProblem::NotUtf8 { column },
+        }),
+    }
 }
 
 fn header_number(

@@ -28,7 +28,7 @@ pub enum Nav2Error {
     Yaml {
         /// The YAML file.
         path: PathBuf,
-        /// 1-based line number (0 when the problem is a missing key).
+        /// 1-based line number (one past the last line when the problem is a missing key).
         line: usize,
         /// What is wrong and how to fix it.
         message: String,
@@ -125,7 +125,15 @@ pub fn parse_yaml(path: &Path, text: &str) -> Result<Nav2MapInfo, Nav2Error> {
                 if parts.len() != 3 {
                     return Err(yaml_err(path, line_no, "origin must be `[x, y, yaw]`"));
                 }
-                origin = Some([number(parts[0])?, number(parts[1])?, number(parts[2])?]);
+                let xyz = [number(parts[0])?, number(parts[1])?, number(parts[2])?];
+                if xyz.iter().any(|v| !v.is_finite()) {
+                    return Err(yaml_err(
+                        path,
+                        line_no,
+                        format!("origin must be finite numbers, found {xyz:?}"),
+                    ));
+                }
+                origin = Some(xyz);
             }
             "negate" => {
                 negate = match value {
@@ -140,16 +148,30 @@ pub fn parse_yaml(path: &Path, text: &str) -> Result<Nav2MapInfo, Nav2Error> {
                     }
                 }
             }
-            "occupied_thresh" => occupied_thresh = number(value)?,
-            "free_thresh" => free_thresh = number(value)?,
+            "occupied_thresh" | "free_thresh" => {
+                let t = number(value)?;
+                if !(0.0..=1.0).contains(&t) {
+                    return Err(yaml_err(
+                        path,
+                        line_no,
+                        format!("`{}` is a probability in [0, 1], found {t}", key.trim()),
+                    ));
+                }
+                if key.trim() == "free_thresh" {
+                    free_thresh = t;
+                } else {
+                    occupied_thresh = t;
+                }
+            }
             "mode" => mode = value.to_string(),
             _ => {} // map_server ignores keys it does not know; so do we.
         }
     }
-    let image = image.ok_or_else(|| yaml_err(path, 0, "missing `image:` (the PGM file name)"))?;
+    let end = text.lines().count() + 1;
+    let image = image.ok_or_else(|| yaml_err(path, end, "missing `image:` (the PGM file name)"))?;
     let resolution_m =
-        resolution.ok_or_else(|| yaml_err(path, 0, "missing `resolution:` (metres per cell)"))?;
-    let origin = origin.ok_or_else(|| yaml_err(path, 0, "missing `origin: [x, y, yaw]`"))?;
+        resolution.ok_or_else(|| yaml_err(path, end, "missing `resolution:` (metres per cell)"))?;
+    let origin = origin.ok_or_else(|| yaml_err(path, end, "missing `origin: [x, y, yaw]`"))?;
     Ok(Nav2MapInfo {
         image,
         resolution_m,
@@ -180,10 +202,10 @@ pub fn read_map(yaml_path: &Path) -> Result<OccupancyGrid, Nav2Error> {
         path: image_path.clone(),
         source,
     })?;
-    let img = image::load_from_memory(&bytes)
-        .map_err(|e| Nav2Error::Image {
+    let img = super::decode_image(&bytes)
+        .map_err(|message| Nav2Error::Image {
             path: image_path.clone(),
-            message: e.to_string(),
+            message,
         })?
         .to_luma8();
     let (width, height) = img.dimensions();

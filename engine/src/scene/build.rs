@@ -2,10 +2,10 @@
 //! walls of its items and [`LoadedScene::build_world`].
 
 use super::schema::{Scene, WallSpec, WorldSpec, v};
-use super::validate::SceneError;
+use super::validate::{MAX_WORLD_SIZE_M, SceneError};
 use crate::formats::nav2;
 use crate::grid::OccupancyGrid;
-use crate::math::{Pose2, Vec2};
+use crate::math::{Pose2, Real, Vec2};
 use crate::world::{Segment, StaticWorld, grid_boundary_segments, rectangle_segments};
 use std::path::{Path, PathBuf};
 
@@ -134,6 +134,7 @@ impl LoadedScene {
         let static_segments = segments.clone();
         let mut segments = segments;
         segments.extend(self.initial_dynamic_segments());
+        self.check_world_size(&segments)?;
         let world = StaticWorld::new(segments);
         let starts: Vec<Pose2> = self
             .scene
@@ -181,6 +182,39 @@ impl LoadedScene {
             source_grid,
             static_segments,
         })
+    }
+}
+
+impl LoadedScene {
+    /// Refuses a world whose walls are not finite or do not fit in a square of
+    /// [`MAX_WORLD_SIZE_M`] (a map with a huge cell size, or walls far apart): the grids built
+    /// over the world's bounds would not fit in memory.
+    fn check_world_size(&self, segments: &[Segment]) -> Result<(), SceneError> {
+        let (mut min_m, mut max_m) = (Vec2::splat(Real::MAX), Vec2::splat(Real::MIN));
+        for s in segments {
+            if !(s.a.is_finite() && s.b.is_finite()) {
+                return Err(self.invalid(
+                    Some("world"),
+                    format!(
+                        "a wall of the world has a coordinate that is not finite ({}, {}) - ({}, {}); check the map's resolution and origin",
+                        s.a.x, s.a.y, s.b.x, s.b.y
+                    ),
+                ));
+            }
+            min_m = min_m.min(s.a).min(s.b);
+            max_m = max_m.max(s.a).max(s.b);
+        }
+        let size_m = max_m - min_m;
+        if f64::from(size_m.max_element()) > MAX_WORLD_SIZE_M {
+            return Err(self.invalid(
+                Some("world"),
+                format!(
+                    "the world's walls span {} x {} m, more than the limit of {MAX_WORLD_SIZE_M} m; check the map's resolution or the walls' coordinates",
+                    size_m.x, size_m.y
+                ),
+            ));
+        }
+        Ok(())
     }
 }
 

@@ -15,4 +15,7 @@ pub use schema::{
     ObstacleSpec, OdometryNoise, Placement, PoseSpec, RobotModel, RobotSpec, Scene, ShapeSpec,
     SlamSpec, Strategy, TriggerSpec, WallSpec, WorldSpec,
 };
-pub use validate::{SceneError, extra_robot_name, line_of, line_of_nth};
+pub use validate::{
+    MAX_BEAMS, MAX_COORDINATE_M, MAX_CROWD, MAX_WORLD_SIZE_M, SceneError, extra_robot_name,
+    line_of, line_of_nth,
+};

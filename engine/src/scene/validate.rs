@@ -3,12 +3,23 @@
 
 use super::build::{LoadedScene, wall_segments};
 use super::schema::{
-    ActionSpec, Behaviour, EventSpec, RobotSpec, ShapeSpec, TriggerSpec, WorldSpec,
+    ActionSpec, Behaviour, EventSpec, RobotSpec, ShapeSpec, TriggerSpec, WallSpec, WorldSpec,
 };
 use std::path::PathBuf;
 
 /// The most robots a scene's `crowd` may ask for.
 pub const MAX_CROWD: usize = 100_000;
+
+/// The most beams a LiDAR may have (a full 360-degree scan at 0.01 degree is 36,000).
+pub const MAX_BEAMS: u32 = 100_000;
+
+/// The largest coordinate a scene may use, metres: walls, poses, goals and points lie within
+/// this distance of the origin along each axis.
+pub const MAX_COORDINATE_M: f64 = 100_000.0;
+
+/// The largest side of a world's bounding box, metres (the ground-truth grid at 0.05 m then has
+/// at most 20,000 x 20,000 cells).
+pub const MAX_WORLD_SIZE_M: f64 = 1_000.0;
 
 /// Why a scene could not be loaded.
 #[derive(Debug, thiserror::Error)]
@@ -59,6 +70,31 @@ pub enum SceneError {
         /// The map reader's error (it names the map file and line).
         source: Box<dyn std::error::Error + Send + Sync>,
     },
+}
+
+/// `error` with its line set to `line`.
+fn with_line(error: SceneError, line: Option<usize>) -> SceneError {
+    match error {
+        SceneError::Invalid { path, message, .. } => SceneError::Invalid {
+            path,
+            line,
+            message,
+        },
+        other => other,
+    }
+}
+
+/// The points of a wall item, for the coordinate check.
+fn wall_points(wall: &WallSpec) -> Vec<(crate::math::Real, crate::math::Real)> {
+    match wall {
+        WallSpec::Segment(a, b) => vec![*a, *b],
+        WallSpec::Polyline { points, .. } | WallSpec::Polygon(points) => points.clone(),
+        WallSpec::Box {
+            center,
+            size,
+            angle_deg,
+        } => vec![*center, *size, (*angle_deg, 0.0)],
+    }
 }
 
 /// The name `--robots N` gives the extra robot at `index` (the scene's robots come first;
@@ -195,7 +231,7 @@ impl LoadedScene {
             ));
         }
         if let WorldSpec::MovingAiMap { cell_m, .. } = &s.world
-            && !(*cell_m > 0.0)
+            && !(*cell_m > 0.0 && cell_m.is_finite())
         {
             return Err(self.invalid(
                 Some("cell_m"),
@@ -217,6 +253,19 @@ impl LoadedScene {
                 Some("resolution_m"),
                 format!("resolution_m (metres per pixel) must be positive, found {resolution_m}"),
             ));
+        }
+        if let WorldSpec::FloorPlan { origin, .. } = &s.world
+            && !(origin.0.is_finite() && origin.1.is_finite())
+        {
+            return Err(self.invalid(
+                Some("origin"),
+                format!("the floor plan's origin must be finite, found {origin:?}"),
+            ));
+        }
+        if let WorldSpec::Geometry { walls } = &s.world {
+            for wall in walls {
+                self.check_points(Some("world"), "a wall", &wall_points(wall))?;
+            }
         }
         for (i, r) in s.robots.iter().enumerate() {
             let at = format!("\"{}\"", r.name);
@@ -252,7 +301,20 @@ impl LoadedScene {
                 format!("{who}: names use letters, digits and _ only (they become topic names)"),
             ));
         }
+        let mut points = vec![(r.start.x, r.start.y), (r.start.theta_deg, 0.0)];
+        points.extend(&r.waypoints);
+        self.check_points(
+            here,
+            &format!("{who}: the start pose or a waypoint"),
+            &points,
+        )?;
         let l = &r.lidar;
+        if l.beams > MAX_BEAMS {
+            return Err(self.invalid(
+                here,
+                format!("{who}: lidar.beams is {}, more than {MAX_BEAMS}", l.beams),
+            ));
+        }
         if l.beams == 0 {
             return Err(self.invalid(
                 here,
@@ -302,6 +364,27 @@ impl LoadedScene {
             return Err(self.invalid(
                 here,
                 format!("{who}: odometry noise terms must be non-negative"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Checks that every coordinate of `points` is finite and within [`MAX_COORDINATE_M`];
+    /// `what` names them in the message.
+    fn check_points(
+        &self,
+        needle: Option<&str>,
+        what: &str,
+        points: &[(crate::math::Real, crate::math::Real)],
+    ) -> Result<(), SceneError> {
+        let bad = |v: crate::math::Real| !(f64::from(v).abs() <= MAX_COORDINATE_M);
+        if let Some(p) = points.iter().find(|p| bad(p.0) || bad(p.1)) {
+            return Err(self.invalid(
+                needle,
+                format!(
+                    "{what} has the coordinate ({}, {}); coordinates must be finite and within {MAX_COORDINATE_M} m",
+                    p.0, p.1
+                ),
             ));
         }
         Ok(())
@@ -360,7 +443,24 @@ impl LoadedScene {
                 ));
             }
         }
+        for d in &s.doors {
+            for wall in &d.walls {
+                let at = format!("\"{}\"", d.name);
+                self.check_points(
+                    Some(&at),
+                    &format!("door \"{}\"", d.name),
+                    &wall_points(wall),
+                )?;
+            }
+        }
         for o in &s.obstacles {
+            let at = format!("\"{}\"", o.name);
+            let mut points = vec![(o.pose.x, o.pose.y), (o.pose.theta_deg, 0.0)];
+            match &o.shape {
+                ShapeSpec::Box(size) => points.push(*size),
+                ShapeSpec::Polygon(p) => points.extend(p),
+            }
+            self.check_points(Some(&at), &format!("obstacle \"{}\"", o.name), &points)?;
             let ok = match &o.shape {
                 ShapeSpec::Box((w, h)) => *w > 0.0 && *h > 0.0,
                 ShapeSpec::Polygon(points) => points.len() >= 3,
@@ -458,13 +558,24 @@ impl LoadedScene {
                     ActionSpec::Spawn(spec) => {
                         self.validate_robot(spec, &format!("spawned robot \"{}\"", spec.name))?
                     }
-                    ActionSpec::Goal { x, y, .. } if !(x.is_finite() && y.is_finite()) => {
-                        return Err(self.invalid_event(i, "Goal needs finite coordinates".into()));
+                    ActionSpec::Goal { x, y, .. }
+                        if !(f64::from(x.abs()) <= MAX_COORDINATE_M
+                            && f64::from(y.abs()) <= MAX_COORDINATE_M) =>
+                    {
+                        return Err(self.invalid_event(
+                            i,
+                            format!("Goal needs finite coordinates within {MAX_COORDINATE_M} m"),
+                        ));
                     }
                     ActionSpec::Waypoints { points, .. } if points.is_empty() => {
                         return Err(
                             self.invalid_event(i, "Waypoints needs at least one point".into())
                         );
+                    }
+                    ActionSpec::Waypoints { points, .. } => {
+                        let at = self.event_line(i);
+                        self.check_points(None, &format!("event {i}: a waypoint"), points)
+                            .map_err(|e| with_line(e, at))?;
                     }
                     ActionSpec::OpenDoor(name) | ActionSpec::CloseDoor(name) => door(name)?,
                     ActionSpec::MoveObstacle { name, .. }
@@ -473,6 +584,12 @@ impl LoadedScene {
                         return Err(self.invalid_event(i, format!(
                             "no obstacle named \"{name}\"; declare it in `obstacles: [...]` or fix the name"
                         )));
+                    }
+                    ActionSpec::MoveObstacle { to, .. } => {
+                        let at = self.event_line(i);
+                        let points = [(to.x, to.y), (to.theta_deg, 0.0)];
+                        self.check_points(None, &format!("event {i}: MoveObstacle"), &points)
+                            .map_err(|e| with_line(e, at))?;
                     }
                     ActionSpec::SetMaxSpeed { mps, .. } if !(*mps > 0.0) => {
                         return Err(self

@@ -210,6 +210,21 @@ fn number(value: &Dynamic, what: &str) -> Result<f64, Box<EvalAltResult>> {
         })
 }
 
+/// A coordinate or angle a script passes: a finite number within
+/// [`rove_engine::scene::MAX_COORDINATE_M`], as the scene's own coordinates (a far-away obstacle
+/// would make the world's bounds, and the grids over them, huge).
+fn coordinate(value: &Dynamic, what: &str) -> Result<f64, Box<EvalAltResult>> {
+    let limit = rove_engine::scene::MAX_COORDINATE_M;
+    let v = number(value, what)?;
+    if v.abs() <= limit {
+        Ok(v)
+    } else {
+        Err(runtime_error(format!(
+            "{what} must be within {limit}, found {v}"
+        )))
+    }
+}
+
 /// The innermost error of a chain of function calls, and the best position for it.
 fn innermost(err: &EvalAltResult) -> (String, Position) {
     match err {
@@ -328,9 +343,9 @@ impl ScriptHost {
                     push(ActionSpec::MoveObstacle {
                         name: name.into(),
                         to: PoseSpec {
-                            x: number(&x, "x")? as Real,
-                            y: number(&y, "y")? as Real,
-                            theta_deg: number(&theta_deg, "theta_deg")? as Real,
+                            x: coordinate(&x, "x")? as Real,
+                            y: coordinate(&y, "y")? as Real,
+                            theta_deg: coordinate(&theta_deg, "theta_deg")? as Real,
                         },
                     });
                     Ok(())
@@ -343,8 +358,8 @@ impl ScriptHost {
                 check("robot", robot)?;
                 push(ActionSpec::Goal {
                     robot: robot.into(),
-                    x: number(&x, "x")? as Real,
-                    y: number(&y, "y")? as Real,
+                    x: coordinate(&x, "x")? as Real,
+                    y: coordinate(&y, "y")? as Real,
                 });
                 Ok(())
             });
@@ -366,8 +381,8 @@ impl ScriptHost {
                                 runtime_error("waypoints takes an array of [x, y] pairs".into())
                             })?;
                         out.push((
-                            number(&pair[0], "x")? as Real,
-                            number(&pair[1], "y")? as Real,
+                            coordinate(&pair[0], "x")? as Real,
+                            coordinate(&pair[1], "y")? as Real,
                         ));
                     }
                     if out.is_empty() {
@@ -473,9 +488,9 @@ impl ScriptHost {
                     spec.name = name.into();
                     spec.waypoints.clear();
                     spec.start = PoseSpec {
-                        x: number(&x, "x")? as Real,
-                        y: number(&y, "y")? as Real,
-                        theta_deg: number(&theta_deg, "theta_deg")? as Real,
+                        x: coordinate(&x, "x")? as Real,
+                        y: coordinate(&y, "y")? as Real,
+                        theta_deg: coordinate(&theta_deg, "theta_deg")? as Real,
                     };
                     drop(k);
                     push(ActionSpec::Spawn(spec));
