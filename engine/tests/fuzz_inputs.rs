@@ -33,37 +33,56 @@ fn small_number() -> impl Strategy<Value = String> {
 }
 
 fn coordinate() -> impl Strategy<Value = String> {
-    prop_oneof![6 => (-20.0f32..20.0).prop_map(|v| format!("{v:.2}")), 1 => awkward_number()]
+    number(-20.0, 20.0)
+}
+
+/// A number in `lo..hi`, awkward one time in thirteen.
+fn number(lo: f64, hi: f64) -> impl Strategy<Value = String> {
+    prop_oneof![12 => (lo..hi).prop_map(|v| format!("{v:.3}")), 1 => awkward_number()]
 }
 
 // ---------------------------------------------------------------------------------------------
 // Moving AI
 
+/// A Moving AI map: valid (rows of exactly `width` known cells) or, one time in two, with an
+/// awkward header line, a stray cell character or a row of the wrong width.
 fn movingai_map_text() -> impl Strategy<Value = Vec<u8>> {
-    let cell = prop::sample::select(vec!['.', '.', '.', '@', 'G', 'S', 'O', 'T', 'W', 'x', ' ']);
-    let row = prop::collection::vec(cell, 0..14).prop_map(String::from_iter);
-    let first = prop::sample::select(vec![
-        "type octile",
-        "type octile",
-        "type  octile ",
-        "type tile",
-        "",
-    ]);
+    let cell = prop::sample::select(vec!['.', '.', '.', '@', 'G', 'S', 'O', 'T', 'W']);
+    let first = prop_oneof![
+        17 => Just("type octile"),
+        1 => Just("type  octile "),
+        1 => Just("type tile"),
+        1 => Just(""),
+    ];
+    let header = prop_oneof![3 => Just(None), 1 => (0usize..3, awkward_number()).prop_map(Some)];
+    let damage = prop_oneof![3 => Just(None), 1 => (any::<Index>(), prop::sample::select(vec!['x', ' ', '\t', 'é', '.'])).prop_map(Some)];
     (
+        1usize..14,
+        1usize..14,
+        prop::collection::vec(cell, 14 * 14),
         first,
-        small_number(),
-        small_number(),
-        prop::collection::vec(row, 0..14),
+        header,
+        damage,
         any::<bool>(),
     )
-        .prop_map(|(first, h, w, rows, crlf)| {
+        .prop_map(|(w, h, cells, first, header, damage, crlf)| {
             let eol = if crlf { "\r\n" } else { "\n" };
-            let mut text = format!("{first}{eol}height {h}{eol}width {w}{eol}map{eol}");
-            for r in rows {
-                text.push_str(&r);
-                text.push_str(eol);
+            let mut lines = vec![
+                first.to_string(),
+                format!("height {h}"),
+                format!("width {w}"),
+                "map".to_string(),
+            ];
+            if let Some((k, value)) = header {
+                lines[k] = format!("{} {value}", ["type", "height", "width"][k]);
             }
-            text.into_bytes()
+            let mut rows: Vec<String> = cells.chunks(w).take(h).map(String::from_iter).collect();
+            if let Some((at, ch)) = damage {
+                let r = at.index(rows.len());
+                rows[r].push(ch);
+            }
+            lines.extend(rows);
+            (lines.join(eol) + eol).into_bytes()
         })
 }
 
@@ -181,23 +200,16 @@ fn movingai_scen_mutated() {
 // Nav2 map_server YAML + PGM
 
 fn nav2_yaml() -> impl Strategy<Value = Vec<u8>> {
-    let image = prop::sample::select(vec![
-        "m.pgm",
-        "m.pgm",
-        "m.pgm",
-        "\"m.pgm\"",
-        "missing.pgm",
-        "/nonexistent/m.pgm",
-        "",
-    ]);
+    let image = prop_oneof![12 => Just("m.pgm"), 1 => prop::sample::select(vec!["\"m.pgm\"", "missing.pgm", "/nonexistent/m.pgm", ""])];
     let origin = prop_oneof![
         4 => (coordinate(), coordinate(), coordinate()).prop_map(|(x, y, t)| format!("[{x}, {y}, {t}]")),
         1 => prop::collection::vec(coordinate(), 0..5).prop_map(|v| format!("[{}]", v.join(", "))),
     ];
-    let resolution = prop_oneof![3 => Just("0.05".to_string()), 2 => awkward_number()];
-    let thresh = prop_oneof![3 => (0.0f32..1.0).prop_map(|v| v.to_string()), 1 => awkward_number()];
-    let negate = prop::sample::select(vec!["0", "1", "true", "False", "2", ""]);
-    let keep = prop::collection::vec(prop::bool::weighted(0.9), 7);
+    let resolution =
+        prop_oneof![8 => (0.01f32..1.0).prop_map(|v| v.to_string()), 1 => awkward_number()];
+    let thresh = prop_oneof![8 => (0.0f32..1.0).prop_map(|v| v.to_string()), 1 => awkward_number()];
+    let negate = prop_oneof![8 => Just("0"), 4 => Just("1"), 1 => prop::sample::select(vec!["true", "False", "2", ""])];
+    let keep = prop::collection::vec(prop::bool::weighted(0.97), 7);
     (
         image,
         resolution,
@@ -227,23 +239,32 @@ fn nav2_yaml() -> impl Strategy<Value = Vec<u8>> {
         })
 }
 
+/// A PGM: mostly a binary or ASCII grey map with exactly its header's pixels, sometimes another
+/// magic, an awkward size or maximum, or the wrong amount of data.
 fn pgm() -> impl Strategy<Value = Vec<u8>> {
-    let magic = prop::sample::select(vec!["P5", "P5", "P2", "P6", "P4", "P1", "P7", "PX", ""]);
-    let maxval = prop::sample::select(vec!["255", "255", "65535", "1", "0", "70000", "-1", "abc"]);
+    let magic = prop_oneof![8 => Just("P5"), 2 => Just("P2"), 1 => prop::sample::select(vec!["P6", "P4", "P1", "P7", "PX", ""])];
+    let maxval = prop_oneof![8 => Just("255"), 1 => prop::sample::select(vec!["65535", "1", "0", "70000", "-1", "abc"])];
+    let size = || prop_oneof![8 => (1u32..16).prop_map(|v| v.to_string()), 1 => awkward_number()];
+    let extra = prop_oneof![6 => Just(0i32), 1 => -20i32..20];
     (
         magic,
-        small_number(),
-        small_number(),
+        size(),
+        size(),
         maxval,
-        prop::collection::vec(any::<u8>(), 0..300),
+        prop::collection::vec(any::<u8>(), 16 * 16 * 2),
+        extra,
     )
-        .prop_map(|(magic, w, h, maxval, data)| {
+        .prop_map(|(magic, w, h, maxval, pixels, extra)| {
             let mut bytes = format!("{magic}\n# fuzz\n{w} {h}\n{maxval}\n").into_bytes();
+            let cells =
+                w.parse::<usize>().unwrap_or(3).min(16) * h.parse::<usize>().unwrap_or(3).min(16);
+            let wide = if maxval == "65535" { 2 } else { 1 };
+            let n = ((cells * wide) as i32 + extra).clamp(0, pixels.len() as i32) as usize;
             if magic == "P2" || magic == "P1" {
-                let text: Vec<String> = data.iter().map(|b| b.to_string()).collect();
+                let text: Vec<String> = pixels[..n].iter().map(|b| b.to_string()).collect();
                 bytes.extend(text.join(" ").into_bytes());
             } else {
-                bytes.extend(data);
+                bytes.extend(&pixels[..n]);
             }
             bytes
         })
@@ -624,20 +645,26 @@ fn world() -> impl Strategy<Value = String> {
         1 => prop::collection::vec(wall(), 0..3).prop_map(|w| format!("Geometry(walls: [{}])", w.join(", "))),
         1 => prop::sample::select(vec!["m.yaml", "missing.yaml"]).prop_map(|y| format!("Nav2Map(yaml: \"{y}\")")),
         1 => small_number().prop_map(|c| format!("MovingAiMap(map: \"m.map\", cell_m: {c})")),
-        1 => (awkward_number(), pair(), any::<u8>()).prop_map(|(r, o, d)| format!("FloorPlan(image: \"fp.png\", resolution_m: {r}, origin: {o}, dark_below: {d})")),
+        1 => (number(0.01, 0.3), pair(), any::<u8>()).prop_map(|(r, o, d)| format!("FloorPlan(image: \"fp.png\", resolution_m: {r}, origin: {o}, dark_below: {d})")),
     ]
 }
 
+/// A robot for spawning: a new name, mostly.
 fn robot() -> impl Strategy<Value = String> {
-    let name = prop::sample::select(vec!["a", "a", "b", "robot3", "", "bad name"]);
+    robot_named(
+        prop_oneof![6 => Just("c"), 1 => prop::sample::select(vec!["a", "robot3", "", "bad name"])],
+    )
+}
+
+fn robot_named(name: impl Strategy<Value = &'static str>) -> impl Strategy<Value = String> {
     let lidar = prop_oneof![
         2 => Just(String::new()),
-        1 => (small_number(), awkward_number(), awkward_number()).prop_map(|(b, min, max)| format!(", lidar: (beams: {b}, range_min_m: {min}, range_max_m: {max})")),
+        1 => (small_number(), number(0.0, 0.5), number(0.5, 30.0)).prop_map(|(b, min, max)| format!(", lidar: (beams: {b}, range_min_m: {min}, range_max_m: {max})")),
         1 => prop::sample::select(vec!["4294967295", "100001", "1000000"]).prop_map(|b| format!(", lidar: (beams: {b})")),
     ];
     let model = prop_oneof![
         2 => Just(String::new()),
-        1 => (awkward_number(), awkward_number()).prop_map(|(l, w)| format!(", model: (length_m: {l}, width_m: {w})")),
+        1 => (number(0.1, 1.5), number(0.1, 1.0)).prop_map(|(l, w)| format!(", model: (length_m: {l}, width_m: {w})")),
     ];
     (name, coordinate(), coordinate(), coordinate(), lidar, model, prop::collection::vec(pair(), 0..3)).prop_map(
         |(name, x, y, t, lidar, model, waypoints)| {
@@ -648,9 +675,9 @@ fn robot() -> impl Strategy<Value = String> {
 
 fn event() -> impl Strategy<Value = String> {
     let when = prop_oneof![
-        awkward_number().prop_map(|t| format!("At({t})")),
-        awkward_number().prop_map(|t| format!("Every({t})")),
-        awkward_number().prop_map(|c| format!("Coverage({c})")),
+        number(0.0, 10.0).prop_map(|t| format!("At({t})")),
+        number(0.01, 10.0).prop_map(|t| format!("Every({t})")),
+        number(0.01, 1.0).prop_map(|c| format!("Coverage({c})")),
         (coordinate(), coordinate())
             .prop_map(|(x, y)| format!("Reached(robot: \"a\", x: {x}, y: {y})")),
         Just("Blocked(robot: \"b\")".to_string()),
@@ -664,8 +691,8 @@ fn event() -> impl Strategy<Value = String> {
         Just("CloseDoor(\"nope\")".to_string()),
         (coordinate(), coordinate())
             .prop_map(|(x, y)| format!("MoveObstacle(name: \"o\", to: (x: {x}, y: {y}))")),
-        awkward_number().prop_map(|v| format!("SetMaxSpeed(robot: \"a\", mps: {v})")),
-        awkward_number().prop_map(|v| format!("SetInflation({v})")),
+        number(0.1, 2.0).prop_map(|v| format!("SetMaxSpeed(robot: \"a\", mps: {v})")),
+        number(0.0, 1.0).prop_map(|v| format!("SetInflation({v})")),
         Just("End(\"done\")".to_string()),
         robot().prop_map(|r| format!("Spawn({r})")),
     ];
@@ -679,19 +706,20 @@ fn event() -> impl Strategy<Value = String> {
 
 fn scene_text() -> impl Strategy<Value = Vec<u8>> {
     let head = (
-        awkward_number(),
-        awkward_number(),
-        prop::sample::select(vec!["Explore", "Idle", "Wander", "Dance"]),
+        number(1.0, 100.0),
+        number(0.01, 0.5),
+        prop_oneof![12 => prop::sample::select(vec!["Explore", "Idle", "Wander"]), 1 => Just("Dance")],
         any::<bool>(),
     );
     let crowd = prop_oneof![3 => Just(String::new()), 1 => small_number().prop_map(|n| format!("    crowd: Some(Crowd(robots: {n}, placement: Random)),\n"))];
-    let doors = prop::collection::vec(wall(), 0..2).prop_map(|w| {
+    let doors = prop::collection::vec(wall(), 1..3).prop_map(|w| {
         format!(
             "    doors: [Door(name: \"d\", walls: [{}])],\n",
             w.join(", ")
         )
     });
-    let obstacles = (pair(), coordinate(), coordinate()).prop_map(|(size, x, y)| {
+    let size = (number(0.1, 1.0), number(0.1, 1.0)).prop_map(|(w, h)| format!("({w}, {h})"));
+    let obstacles = (size, coordinate(), coordinate()).prop_map(|(size, x, y)| {
         format!(
             "    obstacles: [Obstacle(name: \"o\", shape: Box({size}), pose: (x: {x}, y: {y}))],\n"
         )
@@ -699,7 +727,21 @@ fn scene_text() -> impl Strategy<Value = Vec<u8>> {
     (
         head,
         world(),
-        prop::collection::vec(robot(), 0..3),
+        (
+            robot_named(
+                prop_oneof![12 => Just("a"), 1 => prop::sample::select(vec!["b", "", "bad name"])],
+            ),
+            prop::option::weighted(
+                0.3,
+                robot_named(prop_oneof![12 => Just("b"), 1 => Just("a")]),
+            ),
+            prop::bool::weighted(0.97),
+        )
+            .prop_map(|(a, b, any)| match (any, b) {
+                (false, _) => Vec::new(),
+                (true, None) => vec![a],
+                (true, Some(b)) => vec![a, b],
+            }),
         crowd,
         doors,
         obstacles,

@@ -62,7 +62,7 @@ fn statement() -> impl Strategy<Value = String> {
             n(),
             n()
         )
-            .prop_map(|(name, x, y)| format!("spawn(\"husky\", \"{name}\", {x}, {y}, 0);")),
+            .prop_map(|(name, x, y)| format!("spawn_robot(\"husky\", \"{name}\", {x}, {y}, 0);")),
         n().prop_map(|v| format!("set_max_speed(\"husky\", {v});")),
         n().prop_map(|v| format!("set_inflation({v});")),
         n().prop_map(|v| format!("set_stop_at_coverage({v});")),
@@ -132,16 +132,11 @@ fn placed(script: impl Strategy<Value = Vec<u8>>) -> impl Strategy<Value = Place
 }
 
 /// One event: a trigger (time or a condition script) and an action script.
-fn events(
-    script: impl Strategy<Value = Vec<u8>> + Clone,
+fn events<S: Strategy<Value = Vec<u8>>>(
+    script: impl Fn() -> S,
 ) -> impl Strategy<Value = Vec<(u8, Placed, Placed, bool)>> {
     prop::collection::vec(
-        (
-            0u8..3,
-            placed(script.clone()),
-            placed(script),
-            any::<bool>(),
-        ),
+        (0u8..3, placed(script()), placed(script()), any::<bool>()),
         1..3,
     )
 }
@@ -150,7 +145,7 @@ fn events(
 fn write_scene(dir: &Path, events: &[(u8, Placed, Placed, bool)]) -> std::path::PathBuf {
     let mut text = Vec::new();
     let mut files = 0;
-    let mut place = |p: &Placed, files: &mut usize| match p {
+    let place = |p: &Placed, files: &mut usize| match p {
         Placed::Inline(s) => format!("Script(r#\"{s}\"#)"),
         Placed::File(bytes) => {
             *files += 1;
@@ -166,7 +161,6 @@ fn write_scene(dir: &Path, events: &[(u8, Placed, Placed, bool)]) -> std::path::
             _ => place(condition, &mut files),
         };
         let then = place(action, &mut files);
-        // A repeating event cannot spawn; leave `repeat` off when the action might.
         text.push(format!(
             "        Event(name: \"e{i}\", when: {when}, then: [{then}], repeat: {repeat}),"
         ));
@@ -235,13 +229,15 @@ fn load_build_run_text(path: &Path, bytes: &[u8], ticks: u32) -> Result<Outcome,
 #[test]
 fn scripts_generated() {
     let dir = tempfile::tempdir().expect("a temp dir");
-    let script = (script(), mutations(2), prop::bool::weighted(0.3)).prop_map(|(s, m, mutate)| {
-        if mutate {
-            apply(s.as_bytes(), &m)
-        } else {
-            s.into_bytes()
-        }
-    });
+    let script = || {
+        (script(), mutations(2), prop::bool::weighted(0.3)).prop_map(|(s, m, mutate)| {
+            if mutate {
+                apply(s.as_bytes(), &m)
+            } else {
+                s.into_bytes()
+            }
+        })
+    };
     fuzz("scripts_generated", CASES, events(script), |events| {
         let path = write_scene(dir.path(), &events);
         load_build_run(&path, TICKS)
@@ -256,16 +252,18 @@ fn script_seeds() -> Vec<Vec<u8>> {
         std::fs::read(shipped).expect("the shipped patrol script"),
         b"// Any robot blocked for 20 s in a row ends the experiment.\nrobots.values().some(|r| r.blocked_secs >= 20.0)\n".to_vec(),
         b"if time > 0.1 {\n    open_door(\"d\");\n    move_obstacle(\"o\", 3.5, 3.0, 45.0);\n}\nlet i = state.i ?? 0;\nstate.i = i + 1;\ngoal(\"husky\", 1.0 * i, 0.5);\n".to_vec(),
-        b"spawn(\"husky\", \"second\", -3.0, -3.0, 90.0);\nwaypoints(\"husky\", [[1.0, 1.0], [2.0, -1.0]]);\nset_max_speed(\"husky\", 0.5);\nset_inflation(0.2);\nset_stop_at_coverage(0.9);\n".to_vec(),
+        b"spawn_robot(\"husky\", \"second\", -3.0, -3.0, 90.0);\nwaypoints(\"husky\", [[1.0, 1.0], [2.0, -1.0]]);\nset_max_speed(\"husky\", 0.5);\nset_inflation(0.2);\nset_stop_at_coverage(0.9);\n".to_vec(),
     ]
 }
 
 #[test]
 fn scripts_mutated() {
     let dir = tempfile::tempdir().expect("a temp dir");
-    let seeds = script_seeds();
-    let script =
-        (any::<Index>(), mutations(5)).prop_map(move |(seed, m)| apply(pick(&seeds, &seed), &m));
+    let seeds = std::sync::Arc::new(script_seeds());
+    let script = || {
+        let seeds = seeds.clone();
+        (any::<Index>(), mutations(5)).prop_map(move |(seed, m)| apply(pick(&seeds, &seed), &m))
+    };
     fuzz("scripts_mutated", CASES, events(script), |events| {
         let path = write_scene(dir.path(), &events);
         load_build_run(&path, TICKS)

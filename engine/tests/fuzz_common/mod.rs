@@ -3,7 +3,8 @@
 //! must pass, and an allocator that refuses any single allocation above [`MAX_ALLOCATION_BYTES`].
 //!
 //! Cases are deterministic for a given `ROVE_FUZZ_SEED` (default 0) so a CI failure reproduces;
-//! `PROPTEST_CASES` sets how many inputs each property sees.
+//! `PROPTEST_CASES` sets how many inputs each property sees; `ROVE_FUZZ_VERBOSE=1` prints every
+//! refusal's message.
 
 #![allow(
     dead_code,
@@ -121,12 +122,17 @@ pub fn fuzz<S: Strategy>(
     let property = std::cell::RefCell::new(property);
     let (seen, accepted, refused) = (Cell::new(0usize), Cell::new(0usize), Cell::new(0usize));
     let slowest = Cell::new(Duration::ZERO);
+    let slowest_input = std::cell::RefCell::new(String::new());
     let started = Instant::now();
     let result = runner.run(&strategy, |input| {
+        let shown = format!("{input:?}");
         let t = Instant::now();
         let outcome = (property.borrow_mut())(input)?;
         let took = t.elapsed();
-        slowest.set(slowest.get().max(took));
+        if took > slowest.get() {
+            slowest.set(took);
+            *slowest_input.borrow_mut() = shown;
+        }
         seen.set(seen.get() + 1);
         match outcome {
             Outcome::Ok => accepted.set(accepted.get() + 1),
@@ -148,6 +154,13 @@ pub fn fuzz<S: Strategy>(
         started.elapsed().as_secs_f64(),
         largest_allocation_bytes() / 1024
     );
+    if std::env::var_os("ROVE_FUZZ_VERBOSE").is_some() {
+        let shown = slowest_input.borrow();
+        println!(
+            "fuzz {name}: slowest input: {}",
+            &shown[..shown.len().min(2000)]
+        );
+    }
     if let Err(e) = result {
         panic!("fuzz {name}: {e}");
     }
@@ -157,6 +170,9 @@ pub fn fuzz<S: Strategy>(
 /// a line right after it (`path:LINE`), with LINE at least 1.
 pub fn check_error(message: &str, path: &Path, needs_line: bool) -> Result<Outcome, TestCaseError> {
     let shown = path.display().to_string();
+    if std::env::var_os("ROVE_FUZZ_VERBOSE").is_some() {
+        println!("refused: {message}");
+    }
     prop_assert!(
         message.contains(&shown),
         "the error does not name the file {shown}: {message}"

@@ -461,7 +461,7 @@ impl ScriptHost {
             let push = push.clone();
             let known = known.clone();
             engine.register_fn(
-                "spawn",
+                "spawn_robot",
                 move |template: &str,
                       name: &str,
                       x: Dynamic,
@@ -473,7 +473,7 @@ impl ScriptHost {
                         .expect("the name list is never poisoned: reads cannot panic");
                     let Some(t) = k.templates.iter().find(|t| t.name == template) else {
                         return Err(runtime_error(format!(
-                            "spawn: no robot named \"{template}\" to copy"
+                            "spawn_robot: no robot named \"{template}\" to copy"
                         )));
                     };
                     if k.templates.iter().any(|t| t.name == name)
@@ -481,7 +481,7 @@ impl ScriptHost {
                         || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
                     {
                         return Err(runtime_error(format!(
-                            "spawn: \"{name}\" is in use or not a name (letters, digits, _)"
+                            "spawn_robot: \"{name}\" is in use or not a name (letters, digits, _)"
                         )));
                     }
                     let mut spec = t.clone();

@@ -700,6 +700,26 @@ mod tests {
         assert!(slam.grid.is_some(), "b maps with its own SLAM");
     }
 
+    /// `spawn` is a reserved keyword of rhai: a script calling the function of that name failed
+    /// to compile ("'spawn' is a reserved keyword", found by `tests/fuzz_scripts.rs`). It is
+    /// `spawn_robot` now, beside `remove_robot`.
+    #[test]
+    fn a_script_spawns_a_robot() {
+        let loaded = room(
+            r#"Robot(name: "a", start: (x: -2, y: 0))"#,
+            r#"Event(name: "join", when: At(0.2), then: [Script("spawn_robot(\"a\", \"b\", -2.0, 1.5, 90.0);")])"#,
+            true,
+        );
+        let mut run = build(&loaded, true);
+        step_to(&mut run, 1.0);
+        assert_eq!(run.sim.outcome(), None, "no script error");
+        let b = pose_of(&mut run, "b");
+        assert!(
+            (b.x + 2.0).abs() < 0.1 && (b.y - 1.5).abs() < 0.1,
+            "b at {b:?}"
+        );
+    }
+
     #[test]
     fn a_script_error_ends_the_run_naming_the_line() {
         let loaded = room(
