@@ -18,7 +18,8 @@ fn temp_file(dir: &tempfile::TempDir, name: &str, bytes: &[u8]) -> PathBuf {
 
 #[test]
 fn movingai_header_of_a_billion_squared_cells_allocated_before_reading_rows() {
-    // `Vec::with_capacity(width * height)` asked for 10^18 bytes.
+    // `Vec::with_capacity(width * height)` asked for 10^18 bytes (found reading the parser; the
+    // fuzz run on the old code stopped first at its error without a line, below).
     let text = "type octile\nheight 1000000000\nwidth 1000000000\nmap\n....\n";
     let err = MovingAiMap::parse(text, "huge.map").expect_err("refused");
     assert!(
@@ -213,8 +214,9 @@ fn scene(world: &str, robot: &str) -> String {
 
 #[test]
 fn scene_walls_at_huge_coordinates_overflowed_the_wall_bins() {
-    // A wall at 1e30 m made `StaticWorld::new` size its bins from the
-    // bounds (usize overflow, then a panic or an allocation of the whole address space).
+    // Found by scene_generated and scene_mutated (mutated shipped scenes): a wall at 1e30 m made
+    // `StaticWorld::new` size its bins from the bounds: "capacity overflow" panics, and an
+    // allocation of 4.9e18 bytes that aborted the process.
     let room = "Geometry(walls: [Polyline(points: [(-5, -5), (5, -5), (5, 5), (-5, 5)], closed: true), Segment((1e30, 0), (0, 1))])";
     let text = scene(room, "Robot(name: \"a\", start: (x: 0, y: 0))");
     let err = LoadedScene::from_text(Path::new("s.ron"), text).expect_err("refused");

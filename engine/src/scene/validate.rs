@@ -151,10 +151,6 @@ impl LoadedScene {
     }
 
     /// Checks the numbers that serde cannot: positive steps and ranges, beams, unique names.
-    #[expect(
-        clippy::neg_cmp_op_on_partial_ord,
-        reason = "`!(x > 0.0)` also rejects NaN, which `x <= 0.0` would let through"
-    )]
     pub fn validate(&self) -> Result<(), SceneError> {
         let s = &self.scene;
         if !(s.dt_secs > 0.0 && s.dt_secs <= 1.0) {
@@ -377,7 +373,10 @@ impl LoadedScene {
         what: &str,
         points: &[(crate::math::Real, crate::math::Real)],
     ) -> Result<(), SceneError> {
-        let bad = |v: crate::math::Real| !(f64::from(v).abs() <= MAX_COORDINATE_M);
+        let bad = |v: crate::math::Real| {
+            let size = f64::from(v).abs();
+            size.is_nan() || size > MAX_COORDINATE_M
+        };
         if let Some(p) = points.iter().find(|p| bad(p.0) || bad(p.1)) {
             return Err(self.invalid(
                 needle,
