@@ -25,8 +25,9 @@ use std::time::{Duration, Instant};
 /// aborts with "memory allocation of N bytes failed", so the test fails loudly).
 pub const MAX_ALLOCATION_BYTES: usize = 1 << 30;
 
-/// The longest one input may take, release build (a generous bound that catches hangs).
-pub const MAX_SECS_PER_INPUT: f64 = 5.0;
+/// The longest one input may take, release build: a bound that catches hangs without failing on
+/// a loaded machine (the slowest input seen, a script filling a map to its size limit, takes 2 s).
+pub const MAX_SECS_PER_INPUT: f64 = 30.0;
 
 /// The system allocator with a cap on the size of one allocation.
 pub struct CappedAllocator;
