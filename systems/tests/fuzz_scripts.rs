@@ -51,11 +51,18 @@ fn number() -> impl Strategy<Value = String> {
     prop_oneof![4 => (-6.0f64..6.0).prop_map(|v| format!("{v:.2}")), 1 => (0i64..20).prop_map(|v| v.to_string()), 2 => awkward_number()]
 }
 
+/// A coordinate far outside the 10 m room but within the scene's coordinate limit.
+fn far() -> impl Strategy<Value = String> {
+    prop::sample::select(vec!["99999.0", "-99999.0", "40000", "3.0", "-3.0"])
+        .prop_map(str::to_string)
+}
+
 fn statement() -> impl Strategy<Value = String> {
     let n = number;
     prop_oneof![
         (n(), n()).prop_map(|(x, y)| format!("goal(\"husky\", {x}, {y});")),
         (n(), n(), n()).prop_map(|(x, y, t)| format!("move_obstacle(\"o\", {x}, {y}, {t});")),
+        (far(), far()).prop_map(|(x, y)| format!("move_obstacle(\"o\", {x}, {y}, 0);")),
         (n(), n()).prop_map(|(x, y)| format!("waypoints(\"husky\", [[{x}, {y}], [1.0, 1.0]]);")),
         (
             prop::sample::select(vec!["b", "c2", "husky", "", "bad name"]),

@@ -402,6 +402,22 @@ impl ScriptState {
                 };
                 let pose = to.to_pose();
                 let outline = obstacle.shape.segments_at(&pose);
+                // Within the ground-truth grid (the world's bounds and a margin): the wall index
+                // is rebuilt over the bounds of everything, so a far move would size it by the
+                // distance (found by `tests/fuzz_scripts.rs`: 460 MB for a move 40 km away).
+                let area = self.truth_geometry;
+                let (lo, hi) = (area.origin_m, area.origin_m + area.size_m());
+                let inside = |p: Vec2| p.x >= lo.x && p.y >= lo.y && p.x <= hi.x && p.y <= hi.y;
+                if !outline.iter().all(|s| inside(s.a) && inside(s.b)) {
+                    return Err(self.error_at(
+                        line,
+                        event,
+                        format!(
+                            "cannot move obstacle \"{name}\" to ({}, {}): outside the world ({} .. {}, {} .. {} m)",
+                            to.x, to.y, lo.x, hi.x, lo.y, hi.y
+                        ),
+                    ));
+                }
                 if blocks_any_robot(world, &outline, true) {
                     return Ok(Applied::Wait);
                 }
@@ -717,6 +733,31 @@ mod tests {
         assert!(
             (b.x + 2.0).abs() < 0.1 && (b.y - 1.5).abs() < 0.1,
             "b at {b:?}"
+        );
+    }
+
+    #[test]
+    fn an_obstacle_moved_far_outside_the_world_is_a_script_error() {
+        // The world's wall index was rebuilt over the far obstacle's bounds: 2.5 GB at 99 km.
+        let loaded = room(
+            r#"Robot(name: "a", start: (x: -2, y: 0))"#,
+            r#"Event(name: "fling", when: At(0.2), then: [Script("move_obstacle(\"crate\", 99000.0, 99000.0, 0.0);")])"#,
+            true,
+        );
+        let text = loaded.text.replace(
+            "doors: [",
+            "obstacles: [Obstacle(name: \"crate\", shape: Box((0.4, 0.4)), pose: (x: 3, y: -2))],\n    doors: [",
+        );
+        let loaded = match LoadedScene::from_text(Path::new("door_room.ron"), text) {
+            Ok(l) => l,
+            Err(e) => panic!("test scene: {e}"),
+        };
+        let mut run = build(&loaded, true);
+        step_to(&mut run, 1.0);
+        let outcome = run.sim.outcome().expect("ended by the script error");
+        assert!(
+            outcome.contains("door_room.ron:") && outcome.contains("outside the world"),
+            "{outcome}"
         );
     }
 
