@@ -404,7 +404,7 @@ impl ScriptState {
                 let outline = obstacle.shape.segments_at(&pose);
                 // Within the ground-truth grid (the world's bounds and a margin): the wall index
                 // is rebuilt over the bounds of everything, so a far move would size it by the
-                // distance (found by `tests/fuzz_scripts.rs`: 460 MB for a move 40 km away).
+                // distance (found by `tests/fuzz_scripts.rs`: 480 MB for a move tens of km away).
                 let area = self.truth_geometry;
                 let (lo, hi) = (area.origin_m, area.origin_m + area.size_m());
                 let inside = |p: Vec2| p.x >= lo.x && p.y >= lo.y && p.x <= hi.x && p.y <= hi.y;
