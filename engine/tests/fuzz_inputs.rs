@@ -36,9 +36,9 @@ fn coordinate() -> impl Strategy<Value = String> {
     number(-20.0, 20.0)
 }
 
-/// A number in `lo..hi`, awkward one time in thirteen.
+/// A number in `lo..hi`, awkward one time in forty (a scene has dozens of numbers).
 fn number(lo: f64, hi: f64) -> impl Strategy<Value = String> {
-    prop_oneof![12 => (lo..hi).prop_map(|v| format!("{v:.3}")), 1 => awkward_number()]
+    prop_oneof![39 => (lo..hi).prop_map(|v| format!("{v:.3}")), 1 => awkward_number()]
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -658,8 +658,8 @@ fn robot() -> impl Strategy<Value = String> {
 
 fn robot_named(name: impl Strategy<Value = &'static str>) -> impl Strategy<Value = String> {
     let lidar = prop_oneof![
-        2 => Just(String::new()),
-        1 => (small_number(), number(0.0, 0.5), number(0.5, 30.0)).prop_map(|(b, min, max)| format!(", lidar: (beams: {b}, range_min_m: {min}, range_max_m: {max})")),
+        12 => Just(String::new()),
+        4 => (small_number(), number(0.0, 0.5), number(0.5, 30.0)).prop_map(|(b, min, max)| format!(", lidar: (beams: {b}, range_min_m: {min}, range_max_m: {max})")),
         1 => prop::sample::select(vec!["4294967295", "100001", "1000000"]).prop_map(|b| format!(", lidar: (beams: {b})")),
     ];
     let model = prop_oneof![
@@ -709,7 +709,7 @@ fn scene_text() -> impl Strategy<Value = Vec<u8>> {
         number(1.0, 100.0),
         number(0.01, 0.5),
         prop_oneof![12 => prop::sample::select(vec!["Explore", "Idle", "Wander"]), 1 => Just("Dance")],
-        any::<bool>(),
+        prop::bool::weighted(0.9),
     );
     let crowd = prop_oneof![3 => Just(String::new()), 1 => small_number().prop_map(|n| format!("    crowd: Some(Crowd(robots: {n}, placement: Random)),\n"))];
     let doors = prop::collection::vec(wall(), 1..3).prop_map(|w| {
