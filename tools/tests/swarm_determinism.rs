@@ -57,7 +57,7 @@ fn a_swarm_of_256_explorers_gives_the_same_run_on_1_2_3_and_8_threads() {
         serde_json::from_slice(&read(first, "metrics.json")).expect("metrics.json");
     // What the run exercised: the whole swarm, exploring with SLAM, and the timeline.
     assert_eq!(metrics["robots"], 256, "{metrics}");
-    let goals = metrics["exploration"]["goals_chosen"].as_u64().unwrap_or(0);
+    let goals = metrics["goals_chosen"].as_u64().unwrap_or(0);
     assert!(goals > 256, "the team chose {goals} goals");
     assert!(
         metrics["slam_error"]["map_recall"].as_f64().unwrap_or(0.0) > 0.5,
