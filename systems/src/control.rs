@@ -187,19 +187,19 @@ fn nearest_m(ranges_m: &[Real]) -> Real {
         .fold(m, |m, &r| if r < m { r } else { m })
 }
 
+/// What [`wander`] reads and writes, per robot.
+type WanderRow<'a> = (
+    &'a Body,
+    &'a rove_engine::scan::LaserScan,
+    &'a rove_engine::components::MotionStatus,
+    &'a mut rove_engine::components::RobotRngs,
+    &'a mut Wander,
+    &'a mut VelocityCommand,
+    Option<&'a rove_engine::components::WaypointTour>,
+);
+
 /// Drives the wanderers (the `Act` phase).
-pub fn wander(
-    clock: Res<rove_engine::components::SimClock>,
-    mut robots: Query<(
-        &Body,
-        &rove_engine::scan::LaserScan,
-        &rove_engine::components::MotionStatus,
-        &mut rove_engine::components::RobotRngs,
-        &mut Wander,
-        &mut VelocityCommand,
-        Option<&rove_engine::components::WaypointTour>,
-    )>,
-) {
+pub fn wander(clock: Res<rove_engine::components::SimClock>, mut robots: Query<WanderRow<'_>>) {
     // Each robot reads and writes only its own components and random stream: the same result
     // on any number of threads.
     let dt_secs = clock.dt_secs;

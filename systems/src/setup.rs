@@ -490,8 +490,7 @@ mod tests {
         assert!(err.to_string().contains("free start poses"), "{err}");
         let text = crowd_text(1, 0);
         let err = LoadedScene::from_text(Path::new("crowd.ron"), text)
-            .err()
-            .expect("a crowd of none is refused");
+            .expect_err("a crowd of none is refused");
         let message = err.to_string();
         assert!(
             message.contains("crowd.ron:7") && message.contains("crowd.robots"),
@@ -499,8 +498,7 @@ mod tests {
         );
         let text = crowd_text(1, 3).replace("behaviour: Wander,", "");
         let err = LoadedScene::from_text(Path::new("crowd.ron"), text)
-            .err()
-            .expect("exploring without SLAM is refused");
+            .expect_err("exploring without SLAM is refused");
         assert!(err.to_string().contains("exploration needs SLAM"), "{err}");
     }
 }

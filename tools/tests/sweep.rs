@@ -278,7 +278,7 @@ fn bad_sweep_input_gets_one_line() {
 /// A sweep killed with SIGKILL at arbitrary moments, several times over, then run to the end:
 /// every run is complete and the results, summary (but its wall-clock column) and aggregate
 /// are those of a sweep never interrupted. The kill times are a fixed pseudo-random sequence
-/// (the same every test run), spread from just after start to most of a sweep's length.
+/// (the same every test run), spread from just after the start to 60% of a sweep's length.
 #[test]
 fn a_sweep_killed_at_random_moments_resumes_to_the_same_results() {
     let dir = tempfile::tempdir().expect("temp dir");
@@ -290,11 +290,11 @@ fn a_sweep_killed_at_random_moments_resumes_to_the_same_results() {
     let mut state: u64 = 0x2545_f491_4f6c_dd1d;
     let mut kills = 0;
     for _ in 0..6 {
-        // xorshift64: a delay from 2% to 90% of the uninterrupted sweep's wall time.
+        // xorshift64: a delay from 2% to 60% of the uninterrupted sweep's wall time.
         state ^= state << 13;
         state ^= state >> 7;
         state ^= state << 17;
-        let fraction = 0.02 + 0.88 * (state % 1000) as f64 / 1000.0;
+        let fraction = 0.02 + 0.58 * (state % 1000) as f64 / 1000.0;
         let mut child = sweep_command(&killed, &["--jobs", "2", "--quiet"])
             .stdout(std::process::Stdio::null())
             .stderr(std::process::Stdio::null())
@@ -304,6 +304,10 @@ fn a_sweep_killed_at_random_moments_resumes_to_the_same_results() {
         if child.try_wait().expect("polls").is_none() {
             child.kill().expect("SIGKILL");
             kills += 1;
+        } else {
+            // It finished before the kill (this machine was faster than when it timed the
+            // whole sweep): start over, so that the next kills land in a sweep with work left.
+            std::fs::remove_dir_all(&killed).expect("removes the finished sweep");
         }
         child.wait().expect("reaped");
     }

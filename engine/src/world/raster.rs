@@ -67,7 +67,8 @@ pub fn grid_boundary_segments(grid: &OccupancyGrid) -> Vec<Segment> {
 /// fewer than two segments meet (a pixel touching another at a corner), so those points and
 /// every closed loop's topology are kept; a tolerance of zero returns the segments unchanged.
 pub fn simplify_boundary(segments: &[Segment], tolerance_m: Real) -> Vec<Segment> {
-    if !(tolerance_m > 0.0) || segments.is_empty() {
+    // (`tolerance_m > 0.0` is false for NaN too.)
+    if tolerance_m.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) || segments.is_empty() {
         return segments.to_vec();
     }
     let key = |p: Vec2| (p.x.to_bits(), p.y.to_bits());

@@ -43,7 +43,7 @@ pub fn run(args: Args) -> Result<()> {
     if !(args.minutes > 0.0 && args.minutes.is_finite()) {
         anyhow::bail!("--minutes {}: give a positive number", args.minutes);
     }
-    if !(args.tolerance_m >= 0.0) {
+    if args.tolerance_m.is_nan() || args.tolerance_m < 0.0 {
         anyhow::bail!(
             "--tolerance-m {}: give zero or more metres",
             args.tolerance_m
