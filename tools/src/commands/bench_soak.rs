@@ -7,7 +7,9 @@
 //! The check is a separating-axis test written here (rectangle against segment, rectangle
 //! against rectangle) over a uniform grid of its own; the engine uses parry2d and its own wall
 //! bins. Footprints are shrunk by the tolerance first, so robots that merely touch (the engine
-//! stops them at contact) pass.
+//! stops them at contact) pass. The trajectory log is off: it holds every row for `traj.csv`,
+//! which `rove run` writes at the end (measured: 7 MiB per simulated minute for 1024 robots, the
+//! whole of the growth the soak saw with it on).
 
 use crate::commands::bench::{cave_scene, peak_rss_mb};
 use anyhow::Result;
@@ -62,6 +64,10 @@ fn soak(loaded: &rove_engine::scene::LoadedScene, args: &Args) -> Result<()> {
         &RunOptions {
             robots: Some(args.robots),
             core_only: true,
+            // No trajectory log: it keeps every row in memory for traj.csv (for 1024 robots
+            // at the default 4 ticks, 7 MiB per simulated minute), growth by design that
+            // would hide any other.
+            trajectory_every_ticks: u32::MAX,
             ..Default::default()
         },
     )?;
