@@ -1,37 +1,55 @@
 //! `rove bench sim` runs end to end and prints a row per configuration, with the tick times.
 
+use std::ffi::OsStr;
 use std::process::Command;
+
+/// Runs `rove ARGS...`, which must succeed; returns its stdout.
+fn rove_ok<S: AsRef<OsStr>>(args: &[S]) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_rove"))
+        .args(args)
+        .output()
+        .expect("rove runs");
+    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        out.status.success(),
+        "rove failed: {stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    stdout
+}
+
+/// Whether Stage's cave bitmap is in ../shared/data (printing why not, for a skipped test).
+fn cave_bitmap_present() -> bool {
+    let bitmap = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/data/stage/cave_filled.png");
+    let present = bitmap.exists();
+    if !present {
+        println!("skipped: {} is absent", bitmap.display());
+    }
+    present
+}
 
 #[test]
 fn bench_sim_prints_a_row_with_tick_times() {
-    let out = Command::new(env!("CARGO_BIN_EXE_rove"))
-        .args([
-            "bench",
-            "sim",
-            "--world",
-            "office",
-            "--robots",
-            "16",
-            "--threads",
-            "2",
-            "--lidar",
-            "stage",
-            "--sim-secs",
-            "0.5",
-            "--min-wall-secs",
-            "0",
-            "--no-raycast",
-            "--stage-tick-ms",
-            "25,100",
-        ])
-        .output()
-        .expect("rove runs");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "bench failed: {stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let stdout = rove_ok(&[
+        "bench",
+        "sim",
+        "--world",
+        "office",
+        "--robots",
+        "16",
+        "--threads",
+        "2",
+        "--lidar",
+        "stage",
+        "--sim-secs",
+        "0.5",
+        "--min-wall-secs",
+        "0",
+        "--no-raycast",
+        "--stage-tick-ms",
+        "25,100",
+    ]);
     let rows: Vec<Vec<&str>> = stdout
         .lines()
         .filter(|l| l.starts_with("office Stage 180 beams"))
@@ -117,41 +135,32 @@ fn a_stage_tick_that_does_not_divide_the_laser_period_is_refused() {
 /// when the bitmap in ../shared/data is absent).
 #[test]
 fn the_cave_rows_run_stages_benchmark_and_write_json() {
-    let bitmap = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/data/stage/cave_filled.png");
-    if !bitmap.exists() {
-        println!("skipped: {} is absent", bitmap.display());
+    if !cave_bitmap_present() {
         return;
     }
     let dir = tempfile::tempdir().expect("a temporary folder");
     let json = dir.path().join("rows.json");
-    let out = Command::new(env!("CARGO_BIN_EXE_rove"))
-        .args([
-            "bench",
-            "sim",
-            "--world",
-            "cave",
-            "--cave-robots",
-            "100,400",
-            "--threads",
-            "1,2",
-            "--sim-secs",
-            "1",
-            "--min-wall-secs",
-            "0",
-            "--repeats",
-            "3",
-            "--json",
-        ])
-        .arg(&json)
-        .output()
-        .expect("rove runs");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "bench failed: {stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let mut args: Vec<&OsStr> = [
+        "bench",
+        "sim",
+        "--world",
+        "cave",
+        "--cave-robots",
+        "100,400",
+        "--threads",
+        "1,2",
+        "--sim-secs",
+        "1",
+        "--min-wall-secs",
+        "0",
+        "--repeats",
+        "3",
+        "--json",
+    ]
+    .map(OsStr::new)
+    .to_vec();
+    args.push(json.as_os_str());
+    let stdout = rove_ok(&args);
     let rows: Vec<Vec<&str>> = stdout
         .lines()
         .filter(|l| l.starts_with("cave "))
@@ -221,22 +230,10 @@ fn the_cave_rows_run_stages_benchmark_and_write_json() {
 /// `rove bench soak`: a short soak of the cave finds no penetration and reports memory.
 #[test]
 fn a_short_soak_finds_no_robot_in_a_wall_or_another_robot() {
-    let bitmap = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/data/stage/cave_filled.png");
-    if !bitmap.exists() {
-        println!("skipped: {} is absent", bitmap.display());
+    if !cave_bitmap_present() {
         return;
     }
-    let out = Command::new(env!("CARGO_BIN_EXE_rove"))
-        .args(["bench", "soak", "--robots", "200", "--minutes", "0.5"])
-        .output()
-        .expect("rove runs");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "soak failed: {stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let stdout = rove_ok(&["bench", "soak", "--robots", "200", "--minutes", "0.5"]);
     // 300 ticks of 200 robots, each checked.
     assert!(
         stdout

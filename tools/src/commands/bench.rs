@@ -447,8 +447,17 @@ fn reset_peak_rss() {
 /// Peak resident set size since the last [`reset_peak_rss`], MiB (`VmHWM`; `None` where
 /// `/proc/self/status` is not available).
 pub(crate) fn peak_rss_mb() -> Option<f64> {
+    proc_status_mib("VmHWM")
+}
+
+/// A memory field of `/proc/self/status` (`VmRSS`, `VmHWM`, ...), MiB; `None` where it is
+/// not available.
+pub(crate) fn proc_status_mib(field: &str) -> Option<f64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let line = status.lines().find(|l| {
+        l.strip_prefix(field)
+            .is_some_and(|rest| rest.starts_with(':'))
+    })?;
     let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb / 1024.0)
 }

@@ -11,7 +11,7 @@
 //! which `rove run` writes at the end (measured: 7 MiB per simulated minute for 1024 robots, the
 //! whole of the growth the soak saw with it on).
 
-use crate::commands::bench::{cave_scene, peak_rss_mb};
+use crate::commands::bench::{cave_scene, peak_rss_mb, proc_status_mib};
 use anyhow::Result;
 use rove_engine::components::{Body, GroundTruthPose, Robot, WorldGeometry};
 use rove_engine::math::{Pose2, Real, Vec2};
@@ -112,7 +112,7 @@ fn soak(loaded: &rove_engine::scene::LoadedScene, args: &Args) -> Result<()> {
             .collect();
         totals.add(check_tick(&walls, &bodies));
         if tick % per_minute == 0 || tick == ticks {
-            rss = resident_mb().unwrap_or(f64::NAN);
+            rss = proc_status_mib("VmRSS").unwrap_or(f64::NAN);
             let minute = tick as f64 * dt / 60.0;
             let base = *first_minute_rss.get_or_insert(rss);
             let growth = (rss / base - 1.0) * 100.0;
@@ -303,14 +303,6 @@ fn cell_of(p: Vec2) -> (i64, i64) {
         (p.x / WALL_CELL_M).floor() as i64,
         (p.y / WALL_CELL_M).floor() as i64,
     )
-}
-
-/// The process's resident memory now, MiB (`VmRSS`).
-fn resident_mb() -> Option<f64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
-    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb / 1024.0)
 }
 
 #[cfg(test)]
