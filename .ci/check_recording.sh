@@ -3,16 +3,19 @@
 # readers decode every message, `rerun rrd verify` / `rerun mcap info` read the files, two runs
 # with 1 and 2 threads give identical recordings, the maps lie where the scans hit (in the .rrd
 # as the viewer draws it and in the MCAP), the .rrd names itself, `rove replay` converts a bag
-# of an independent writer (and its truncated copy), and a killed run leaves a readable MCAP.
+# of an independent writer (and its truncated copy), the live view streams the same recording,
+# headless Chromium draws a run served by `rove view --web`, and a killed run leaves a readable
+# MCAP.
 # Needs the `rove` binary built (ROVE=path overrides) and Python 3 with venv.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/rove-target}"
 VENV="${ROVE_VENV:-$HOME/.cache/rove-venv}"
-if [ ! -x "$VENV/bin/rerun" ] || ! "$VENV/bin/python" -c "import mcap, mcap_ros2" 2>/dev/null; then
+if [ ! -x "$VENV/bin/rerun" ] || ! "$VENV/bin/python" -c "import mcap, mcap_ros2, websocket, PIL" 2>/dev/null; then
     python3 -m venv "$VENV"
-    "$VENV/bin/pip" install --quiet "rerun-sdk==0.36.3" mcap mcap-ros2-support lz4
+    "$VENV/bin/pip" install --quiet "rerun-sdk==0.36.3" mcap mcap-ros2-support lz4 websocket-client pillow
 fi
+command -v chromium >/dev/null || { echo "chromium is missing (.ci/install installs it: apt-get install chromium)"; exit 1; }
 PY="$VENV/bin/python"
 RERUN="$VENV/bin/rerun"
 "$RERUN" analytics disable >/dev/null 2>&1 || true
@@ -64,6 +67,42 @@ step "rove replay: the truncated bag, with a warning" bash -c \
 step "replayed bag: scans on the walls through /tf_static, map aligned, /rosout logged, the cut bag in part" \
     "$PY" tools/tests/ros2_bag.py check "$WORK/bag"
 step "rerun rrd verify (replayed bag)" "$RERUN" rrd verify "$WORK/bag/bag.rrd"
+
+# The live view. `--connect`: a headless Rerun server saves what it receives while the run goes
+# on; `--viewer`: rove starts the viewer itself (here a `rerun` that saves instead of drawing,
+# through ROVE_RERUN). Both streams, and the files, hold the same data as a run without a viewer.
+free_port() { "$PY" -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
+mkdir -p "$WORK/live"
+port="$(free_port)"
+setsid "$RERUN" --port "$port" --save "$WORK/live/received.rrd" >/dev/null 2>&1 &
+server=$!
+sleep 2
+"$ROVE" run --duration 5 --quiet --connect "rerun+http://127.0.0.1:$port/proxy" --out "$WORK/live/connect"
+"$ROVE" run --duration 5 --quiet --out "$WORK/live/plain"
+kill -TERM -- "-$server"
+wait "$server" 2>/dev/null || true
+step "rove run --connect: the file is the same as without a viewer" "$RERUN" rrd compare --unordered "$WORK/live/connect/run.rrd" "$WORK/live/plain/run.rrd"
+step "rove run --connect: the server received the whole recording" "$RERUN" rrd compare --unordered "$WORK/live/received.rrd" "$WORK/live/plain/run.rrd"
+cat > "$WORK/live/rerun-saving" <<EOF
+#!/usr/bin/env bash
+# rerun, saving what it receives to spawned.rrd instead of opening a window.
+[ "\$1" = "--version" ] && exec "$RERUN" --version
+exec "$RERUN" --save "$WORK/live/spawned.rrd" "\$@"
+EOF
+chmod +x "$WORK/live/rerun-saving"
+ROVE_RERUN="$WORK/live/rerun-saving" "$ROVE" run --duration 5 --quiet --viewer --viewer-port "$(free_port)" --out "$WORK/live/spawn"
+sleep 1
+pkill -TERM -f "$WORK/live/spawned.rrd" || true
+sleep 2
+step "rove run --viewer: the viewer it started received the whole recording" "$RERUN" rrd compare --unordered "$WORK/live/spawned.rrd" "$WORK/live/plain/run.rrd"
+step "rove run --viewer without a viewer installed: says how to install one, runs nothing" bash -c \
+    "! ROVE_RERUN=/nonexistent/rerun '$ROVE' run --duration 1 --quiet --viewer --out '$WORK/live/none' 2> '$WORK/live/none.txt' && grep -q 'pip install rerun-sdk==0.36.3' '$WORK/live/none.txt' && [ ! -e '$WORK/live/none' ]"
+
+# The web viewer in a real browser: `rove view --web` serves a 20 s office run, headless Chromium
+# renders it, and the screenshot must show the map with the scans on its walls.
+"$ROVE" run --duration 20 --quiet --out "$WORK/web"
+step "rove view --web: headless Chromium draws the map where the scans hit" \
+    env ROVE_RERUN="$RERUN" "$PY" tools/tests/web_view.py "$ROVE" "$WORK/web" "$WORK/web/screenshot.png"
 
 # Fault tolerance: SIGKILL a long run after a few seconds.
 "$ROVE" run scenes/office_team.ron --duration 3600 --quiet --out "$WORK/killed" &

@@ -585,7 +585,7 @@ impl Driver {
         std::fs::create_dir_all(out).map_err(|e| output_error(out, e))?;
         let name = self.config.loaded.scene.name.clone();
         let strategy = self.strategy_name();
-        rove_tools::commands::run::start_recording(&mut self.run, &name, strategy, out)
+        rove_tools::commands::run::start_recording(&mut self.run, &name, strategy, out, None)
             .map_err(|e| DriverError::Output(format!("{e:#}")))?;
         self.recording = Some(Recording {
             out: out.to_path_buf(),

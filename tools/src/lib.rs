@@ -6,3 +6,4 @@ pub mod plot;
 pub mod record;
 pub mod report;
 pub mod scene_arg;
+pub mod viewer;

@@ -299,12 +299,21 @@ def check_describe(run_dir: Path, scene: str) -> None:
     expect(any(e.startswith("/events/") for e in entities), f"{rrd}: no event log under /events")
     # The blueprint: separate time series views for coverage and the errors.
     views = []
+    eyes = []
     for store in reader.blueprints():
         for chunk in reader.stream(store=store):
             batch = chunk.to_record_batch()
             row = {n: batch.column(batch.schema.get_field_index(n)).to_pylist()[-1] for n in batch.schema.names if ":" in n}
             if any(n.endswith("class_identifier") for n in row):
                 views.append(row)
+            if str(chunk.entity_path).endswith("/EyeControls3D"):
+                eyes.append({n.split(":")[-1]: v for n, v in row.items()})
+    # The map view looks straight down, north up: the eye above its target, +y up.
+    expect(len(eyes) == 1, f"{rrd}: {len(eyes)} EyeControls3D in the blueprint")
+    eye = eyes[0]
+    (px, py, pz), (tx, ty, tz) = eye["position"][0], eye["look_target"][0]
+    expect(pz > tz + 1 and (px, py) == (tx, ty) and eye["eye_up"][0] == [0.0, 1.0, 0.0],
+           f"{rrd}: the map view's eye {eye}")
     origins = sorted(str(v) for row in views for n, v in row.items() if n.endswith("space_origin"))
     expect(any("metrics/coverage" in o for o in origins) and any("metrics/estimate_error_m" in o for o in origins),
            f"{rrd}: blueprint view origins {origins}")

@@ -11,6 +11,7 @@ pub mod run;
 pub mod scene;
 pub mod slam;
 pub mod sweep;
+pub mod view;
 
 use clap::Subcommand;
 
@@ -40,6 +41,8 @@ pub enum Command {
     PlanBench(plan_bench::Args),
     /// Hector SLAM over a CARMEN log: map, trajectory and (with relations) the accuracy metric.
     Slam(slam::Args),
+    /// Open a finished run in the Rerun viewer, or serve it in the web viewer (--web).
+    View(view::Args),
 }
 
 /// Runs one subcommand.
@@ -54,5 +57,6 @@ pub fn dispatch(command: Command) -> anyhow::Result<()> {
         Command::Bench(cmd) => bench::run(cmd),
         Command::PlanBench(args) => plan_bench::run(args),
         Command::Slam(args) => slam::run(args),
+        Command::View(args) => view::run(args),
     }
 }

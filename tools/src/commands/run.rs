@@ -4,7 +4,7 @@
 //! unless `--no-record`.
 
 use crate::record::{
-    McapConfig, McapRecorder, McapStats, RecordingLabel, RerunConfig, RerunRecorder,
+    LiveView, McapConfig, McapRecorder, McapStats, RecordingLabel, RerunConfig, RerunRecorder,
 };
 use crate::scene_arg::load_scene;
 use anyhow::{Context, Result};
@@ -49,9 +49,17 @@ pub struct Args {
     /// Do not write `run.mcap` and `run.rrd`.
     #[arg(long)]
     pub no_record: bool,
-    /// Open the recording in the Rerun viewer when the run ends (needs `rerun` on PATH).
-    #[arg(long)]
-    pub spawn: bool,
+    /// Stream the run to a Rerun viewer while it goes on (and still write the files): the one
+    /// listening on --viewer-port, or a new one (`rerun` of `pip install rerun-sdk==0.36.3`).
+    #[arg(long, alias = "spawn", conflicts_with_all = ["no_record", "connect"])]
+    pub viewer: bool,
+    /// The port of --viewer's viewer.
+    #[arg(long, default_value_t = crate::viewer::DEFAULT_GRPC_PORT, requires = "viewer")]
+    pub viewer_port: u16,
+    /// Stream the run to the Rerun viewer or server at this gRPC URL while it goes on (and still
+    /// write the files), e.g. rerun+http://127.0.0.1:9876/proxy.
+    #[arg(long, value_name = "URL", conflicts_with = "no_record")]
+    pub connect: Option<String>,
     /// Exploration strategy (default: the scene's): nearest, greedy, hungarian,
     /// anticlockwise, mmpf or rrt.
     #[arg(long, value_parser = parse_strategy)]
@@ -103,9 +111,18 @@ pub fn run(args: Args) -> Result<()> {
     } else {
         ProgressBar::no_length()
     };
+    let live = if args.viewer {
+        Some(crate::viewer::spawn_live(args.viewer_port)?)
+    } else {
+        args.connect
+            .as_deref()
+            .map(crate::viewer::connect)
+            .transpose()?
+    };
     let config = RunConfig {
         record: !args.no_record,
         realtime: args.realtime,
+        live,
     };
     let report = execute_run(&loaded, &options, &out, &config, &bar)?;
     if !args.quiet {
@@ -117,19 +134,18 @@ pub fn run(args: Args) -> Result<()> {
             out.display()
         );
     }
-    if args.spawn {
-        spawn_viewer(&out.join("run.rrd"), args.no_record)?;
-    }
     Ok(())
 }
 
 /// How one run is carried out (what `rove run` and `rove sweep` share).
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Debug, Default)]
 pub struct RunConfig {
     /// Write `run.mcap`, `run.rrd` and `record_stats.json`.
     pub record: bool,
     /// Pace the simulation to wall-clock time.
     pub realtime: bool,
+    /// Also stream the Rerun recording to this viewer (with `record`).
+    pub live: Option<LiveView>,
 }
 
 /// What a finished run reports.
@@ -157,7 +173,7 @@ pub fn execute_run(
     config: &RunConfig,
     bar: &ProgressBar,
 ) -> Result<RunReport> {
-    let mut run = prepare_run(loaded, options, out, config.record)?;
+    let mut run = prepare_run(loaded, options, out, config)?;
     bar.set_length(run.max_ticks);
     bar.set_style(
         ProgressStyle::with_template(
@@ -206,17 +222,17 @@ pub fn execute_run(
 }
 
 /// The simulation `rove run` steps: the scene's plugins (see [`build_simulation`]) and, when
-/// `record`, the recorders writing into `out` (created if missing).
+/// `config.record`, the recorders writing into `out` (created if missing).
 pub fn prepare_run(
     loaded: &LoadedScene,
     options: &RunOptions,
     out: &Path,
-    record: bool,
+    config: &RunConfig,
 ) -> Result<SimRun> {
     let mut run = build_simulation(loaded, options)?;
     std::fs::create_dir_all(out)
         .with_context(|| format!("{}: cannot create the output folder", out.display()))?;
-    if record {
+    if config.record {
         let strategy = match loaded.scene.behaviour {
             rove_engine::scene::Behaviour::Explore => options
                 .strategy
@@ -224,7 +240,13 @@ pub fn prepare_run(
                 .name(),
             _ => "none",
         };
-        start_recording(&mut run, &loaded.scene.name, strategy, out)?;
+        start_recording(
+            &mut run,
+            &loaded.scene.name,
+            strategy,
+            out,
+            config.live.as_ref(),
+        )?;
     }
     Ok(run)
 }
@@ -270,11 +292,13 @@ pub fn recording_label(
 /// Adds the MCAP and Rerun recorders (`run.mcap`, `run.rrd` in `out`) to a run, each on a thread
 /// of its own (a [`ThreadedSink`]), so that writing overlaps the simulation. `strategy` is the
 /// exploration strategy's name (`none` without exploration), for the recordings' properties.
+/// With `live`, the Rerun recording also streams to that viewer.
 pub fn start_recording(
     run: &mut SimRun,
     scene_name: &str,
     strategy: &str,
     out: &Path,
+    live: Option<&LiveView>,
 ) -> Result<()> {
     let id = recording_id(scene_name, run.robots.len(), run.seed);
     let label = recording_label(scene_name, strategy, run.robots.len(), run.seed);
@@ -294,7 +318,7 @@ pub fn start_recording(
     }
     let (mcap_path, rrd_path) = (out.join("run.mcap"), out.join("run.rrd"));
     let mcap = McapRecorder::create(&mcap_path, McapConfig::default(), metadata)?;
-    let rerun = RerunRecorder::create(&rrd_path, &id, &label, RerunConfig::default())?;
+    let rerun = RerunRecorder::create(&rrd_path, &id, &label, RerunConfig::default(), live)?;
     let threaded = |path: &Path, sink: Box<dyn FrameSink>| {
         ThreadedSink::spawn(path.display().to_string(), RECORD_QUEUE_FRAMES, sink)
             .map(|s| Box::new(s) as Box<dyn FrameSink>)
@@ -360,27 +384,11 @@ fn finish_sink(sink: Box<dyn FrameSink>) -> Result<Option<McapStats>, RecordErro
     }
     if let Some(r) = sink.downcast_mut::<RerunRecorder>() {
         r.finish()?;
+        if let Some(warning) = r.live_warning() {
+            eprintln!("warning: {warning} (the files are complete)");
+        }
     }
     Ok(None)
-}
-
-/// Opens `rrd` in the Rerun viewer if one is on PATH; otherwise says how to get one.
-pub fn spawn_viewer(rrd: &Path, no_record: bool) -> Result<()> {
-    if no_record {
-        eprintln!("--spawn: nothing to show with --no-record");
-        return Ok(());
-    }
-    match std::process::Command::new("rerun").arg(rrd).spawn() {
-        Ok(_) => Ok(()),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            eprintln!(
-                "--spawn: no `rerun` viewer on PATH; install it with `pip install rerun-sdk==0.36.3` (or `cargo install rerun-cli --version 0.36.3`), then run `rerun {}`",
-                rrd.display()
-            );
-            Ok(())
-        }
-        Err(e) => Err(e).with_context(|| format!("cannot start `rerun {}`", rrd.display())),
-    }
 }
 
 /// Writes `metrics.json` and `traj.csv` for a finished run (and `slam_map.pgm/.yaml` and
@@ -527,8 +535,16 @@ mod tests {
             std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/office_join.ron");
         let loaded = crate::scene_arg::load_scene(Some(&scene)).expect("the shipped scene loads");
         let dir = tempfile::tempdir().expect("a temporary folder");
-        let mut run = super::prepare_run(&loaded, &super::RunOptions::default(), dir.path(), true)
-            .expect("the run builds");
+        let mut run = super::prepare_run(
+            &loaded,
+            &super::RunOptions::default(),
+            dir.path(),
+            &super::RunConfig {
+                record: true,
+                ..Default::default()
+            },
+        )
+        .expect("the run builds");
         assert!(
             run.sim
                 .world

@@ -344,7 +344,7 @@ pub fn run(args: Args) -> Result<()> {
     );
     let config = RunConfig {
         record: args.record,
-        realtime: false,
+        ..Default::default()
     };
     let jobs_run = Jobs {
         scenes: &scenes,

@@ -585,7 +585,7 @@ pub fn replay(mcap_path: &Path, rrd_path: &Path) -> Result<ReplayStats, ReplayEr
         message: e.to_string(),
     };
     let result = (|| {
-        let rec = RerunRecorder::create(&tmp, &recording_id, &label, RerunConfig::default())
+        let rec = RerunRecorder::create(&tmp, &recording_id, &label, RerunConfig::default(), None)
             .map_err(|e| write_err(&e))?;
         let mut replayer = Replayer {
             rec,

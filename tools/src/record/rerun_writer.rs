@@ -20,13 +20,21 @@
 //! and carries the run's scene, seed and strategy as properties (`__properties/run`).
 //!
 //! Everything is 3D at z = 0 (`Points3D`, `LineStrips3D`) because `GridMap` is placed in 3D
-//! space; the default blueprint shows a 3D view of `world` beside the two plots of `metrics` and the
-//! event log.
+//! space; the blueprint ([`blueprint`](super::blueprint)) shows `world` from straight above,
+//! fitted to the world's bounds, beside the two plots of `metrics` and the event log. It is sent
+//! with the first frame (whose walls give the bounds), or with the first merged map when the
+//! recorder is fed piecewise (`rove replay`).
+//!
+//! A recording can also stream live to a viewer ([`LiveView`]) while it is written: the file
+//! gets exactly the bytes it gets without one.
 //! Rerun keeps the current time per thread. The recorder logs on the thread that calls it (in
 //! `rove run`, the worker of a `ThreadedSink`), and `finish`, which may run on another thread,
 //! first sets the time of the last frame again.
 
+use super::blueprint::{self, Bounds};
+pub use super::blueprint::{COVERAGE_SERIES, POSITION_ERROR_SERIES};
 use rerun::RecordingStream;
+use rerun::sink::{GrpcSink, LogSink, SinkFlushError};
 use rove_engine::math::{Pose2, Vec2};
 use rove_engine::scan::LaserScan;
 use rove_engine::world::Segment;
@@ -68,6 +76,12 @@ pub enum MapTarget<'a> {
 
 fn due(last: Option<f64>, now: f64, period: f64) -> bool {
     last.is_none_or(|l| now >= l + period - 1e-9)
+}
+
+/// A radius in screen points: lines and points keep their size at any zoom, so a robot, its
+/// scan and its plan stay legible over a whole floor's map.
+fn ui_points(points: f32) -> rerun::components::Radius {
+    rerun::components::Radius::new_ui_points(points)
 }
 
 fn p3(p: Vec2) -> [f32; 3] {
@@ -118,13 +132,68 @@ pub struct RerunRecorder {
     hits: Vec<[f32; 3]>,
     /// The tick and time of the last `set_time`, for `finish` to log at.
     time: Option<(u64, f64)>,
+    recording_id: String,
+    blueprint_sent: bool,
+    live: Option<std::sync::Arc<LiveSink>>,
 }
 
-/// The series name of the coverage plot (the legend of `metrics/coverage`).
-pub const COVERAGE_SERIES: &str = "coverage (fraction)";
-/// The series name of a robot's position error (`metrics/estimate_error_m/<robot>`), followed
-/// by the robot's name.
-pub const POSITION_ERROR_SERIES: &str = "position error (m)";
+/// A viewer that receives the recording while it is written: its gRPC proxy URL
+/// (`rerun+http://127.0.0.1:9876/proxy`, what `rerun` prints when it starts).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct LiveView {
+    /// The viewer's gRPC proxy URL.
+    pub url: String,
+}
+
+/// The live half of a recording's sinks: rerun's gRPC sink, except that it never fails the run.
+/// A viewer that is closed, or never answers, costs the live view, not the file: sends to a lost
+/// connection are dropped (rerun's client does so), and a flush that fails or times out is
+/// reported once, as a warning, instead of as the recording's error.
+pub struct LiveSink {
+    inner: GrpcSink,
+    url: String,
+    warning: std::sync::Mutex<Option<String>>,
+}
+
+impl LiveSink {
+    /// The longest the end of a run waits for the viewer to take the rest of the stream.
+    const FLUSH_SECS: u64 = 10;
+
+    /// What went wrong with the live view, if anything (taken once).
+    pub fn take_warning(&self) -> Option<String> {
+        self.warning
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .take()
+    }
+}
+
+/// [`LiveSink`] as a sink of the stream (the recorder keeps the other handle, for warnings).
+struct LiveHandle(std::sync::Arc<LiveSink>);
+
+impl LogSink for LiveHandle {
+    fn send(&self, msg: rerun::log::LogMsg) {
+        self.0.inner.send(msg);
+    }
+
+    fn flush_blocking(&self, timeout: std::time::Duration) -> Result<(), SinkFlushError> {
+        let timeout = timeout.min(std::time::Duration::from_secs(LiveSink::FLUSH_SECS));
+        if let Err(e) = self.0.inner.flush_blocking(timeout) {
+            self.0
+                .warning
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner)
+                .get_or_insert_with(|| {
+                    format!(
+                        "the live viewer at {} did not take the whole stream: {e}",
+                        self.0.url
+                    )
+                });
+        }
+        Ok(())
+    }
+}
+
 /// The colour of the coverage line (green; the errors use [`ERROR_COLORS`]).
 const COVERAGE_COLOR: [u8; 3] = [40, 170, 60];
 /// Position error colours, by robot in order of appearance (none of them green).
@@ -136,30 +205,6 @@ const ERROR_COLORS: [[u8; 3]; 6] = [
     [20, 170, 190],
     [120, 80, 40],
 ];
-
-/// The default blueprint: the world in a 3D view; beside it, coverage and the position errors
-/// in two plots of their own (a fraction of 0..1 and a few centimetres share no axis).
-pub fn default_blueprint() -> rerun::blueprint::Blueprint {
-    use rerun::blueprint::{
-        Blueprint, Horizontal, Spatial3DView, TextLogView, TimeSeriesView, Vertical,
-    };
-    Blueprint::new(
-        Horizontal::new([
-            Spatial3DView::new("world").with_origin("world").into(),
-            Vertical::new([
-                TimeSeriesView::new(COVERAGE_SERIES)
-                    .with_origin("metrics/coverage")
-                    .into(),
-                TimeSeriesView::new(POSITION_ERROR_SERIES)
-                    .with_origin("metrics/estimate_error_m")
-                    .into(),
-                TextLogView::new("events").with_origin("events").into(),
-            ])
-            .into(),
-        ])
-        .with_column_shares([3.0, 1.0]),
-    )
-}
 
 /// What a recording says about itself in the viewer: the name its recordings list shows and
 /// the properties of the run (under the recording's `__properties/run`).
@@ -173,12 +218,13 @@ pub struct RecordingLabel {
 
 impl RerunRecorder {
     /// A recording saved to `path`, with a fixed recording id (derive it from scene and seed so
-    /// equal runs give equal recordings) and the default blueprint.
+    /// equal runs give equal recordings); with `live`, also streamed to that viewer.
     pub fn create(
         path: &Path,
         recording_id: &str,
         label: &RecordingLabel,
         config: RerunConfig,
+        live: Option<&LiveView>,
     ) -> Result<Self, RecordError> {
         let err = |e: &dyn std::fmt::Display| RecordError {
             path: path.display().to_string(),
@@ -190,12 +236,29 @@ impl RerunRecorder {
             flush_tick: std::time::Duration::MAX,
             ..rerun::log::ChunkBatcherConfig::DEFAULT
         };
-        let rec = rerun::RecordingStreamBuilder::new("rove")
+        let builder = rerun::RecordingStreamBuilder::new("rove")
             .recording_id(recording_id.to_string())
-            .batcher_config(batcher)
-            .with_default_blueprint(default_blueprint())
-            .save(path)
-            .map_err(|e| err(&e))?;
+            .batcher_config(batcher);
+        let (rec, live) = match live {
+            None => (builder.save(path).map_err(|e| err(&e))?, None),
+            Some(view) => {
+                let uri = view.url.parse().map_err(|e| RecordError {
+                    path: view.url.clone(),
+                    message: format!(
+                        "not a Rerun viewer URL ({e}); expected one like rerun+http://127.0.0.1:9876/proxy"
+                    ),
+                })?;
+                let live = std::sync::Arc::new(LiveSink {
+                    inner: GrpcSink::new(uri),
+                    url: view.url.clone(),
+                    warning: std::sync::Mutex::new(None),
+                });
+                let file = rerun::sink::FileSink::new(path).map_err(|e| err(&e))?;
+                let sinks: Vec<Box<dyn LogSink>> =
+                    vec![Box::new(file), Box::new(LiveHandle(live.clone()))];
+                (builder.set_sinks(sinks).map_err(|e| err(&e))?, Some(live))
+            }
+        };
         rec.set_log_time_enabled(false);
         rec.set_log_tick_enabled(false);
         let describe = || {
@@ -226,7 +289,24 @@ impl RerunRecorder {
             last_coverage: None,
             hits: Vec::new(),
             time: None,
+            recording_id: recording_id.to_string(),
+            blueprint_sent: false,
+            live,
         })
+    }
+
+    /// Sends the blueprint, once: its map view is fitted to `bounds` when they are known.
+    pub fn send_blueprint(&mut self, bounds: Option<Bounds>) -> Result<(), RecordError> {
+        if self.blueprint_sent {
+            return Ok(());
+        }
+        self.blueprint_sent = true;
+        blueprint::send(&self.rec, &self.recording_id, bounds).map_err(|e| self.error(e))
+    }
+
+    /// What went wrong with the live view (a viewer closed mid-run), if anything.
+    pub fn live_warning(&self) -> Option<String> {
+        self.live.as_ref().and_then(|l| l.take_warning())
     }
 
     fn error(&self, e: impl std::fmt::Display) -> RecordError {
@@ -292,7 +372,7 @@ impl RerunRecorder {
                 format!("{}/{:04}", trail.prefix, trail.segment),
                 &rerun::LineStrips3D::new([trail.points.clone()])
                     .with_colors([color])
-                    .with_radii([0.02]),
+                    .with_radii([ui_points(1.0)]),
             )?;
             trail.dirty = false;
             trail.last_log_secs = Some(now);
@@ -340,7 +420,7 @@ impl RerunRecorder {
                 format!("{base}/footprint"),
                 &rerun::LineStrips3D::new(Self::footprint(&estimate, r.half_extents_m))
                     .with_colors([[40, 120, 255]])
-                    .with_radii([0.02]),
+                    .with_radii([ui_points(1.5)]),
             )?;
             Self::push_trail(
                 &self.rec,
@@ -355,7 +435,7 @@ impl RerunRecorder {
                     format!("{base}/footprint_gt"),
                     &rerun::LineStrips3D::new(Self::footprint(&t, r.half_extents_m))
                         .with_colors([[120, 120, 120]])
-                        .with_radii([0.01]),
+                        .with_radii([ui_points(1.0)]),
                 )?;
                 Self::push_trail(
                     &self.rec,
@@ -409,7 +489,7 @@ impl RerunRecorder {
                 entity,
                 &rerun::Points3D::new(self.hits.iter().copied())
                     .with_colors([[255, 60, 40]])
-                    .with_radii([0.03]),
+                    .with_radii([ui_points(1.5)]),
             )
             .map_err(|e| self.error(e))
     }
@@ -428,7 +508,7 @@ impl RerunRecorder {
                 entity,
                 &rerun::LineStrips3D::new([strip])
                     .with_colors([[40, 200, 80]])
-                    .with_radii([0.03]),
+                    .with_radii([ui_points(1.5)]),
             )
             .map_err(|e| self.error(e))
     }
@@ -451,7 +531,7 @@ impl RerunRecorder {
                 entity,
                 &rerun::Points3D::new(points)
                     .with_colors([[250, 200, 0]])
-                    .with_radii([0.08]),
+                    .with_radii([ui_points(3.0)]),
             )
             .map_err(|e| self.error(e))
     }
@@ -472,7 +552,7 @@ impl RerunRecorder {
                 format!("{base}/trajectory"),
                 &rerun::LineStrips3D::new([strip])
                     .with_colors([[120, 120, 255]])
-                    .with_radii([0.02]),
+                    .with_radii([ui_points(1.0)]),
             )
             .map_err(|e| self.error(e))?;
         let lines: Vec<[[f32; 3]; 2]> = loop_closures
@@ -484,7 +564,7 @@ impl RerunRecorder {
                 format!("{base}/loop_closures"),
                 &rerun::LineStrips3D::new(lines)
                     .with_colors([[255, 0, 200]])
-                    .with_radii([0.03]),
+                    .with_radii([ui_points(1.5)]),
             )
             .map_err(|e| self.error(e))
     }
@@ -492,6 +572,10 @@ impl RerunRecorder {
     /// Logs a map.
     pub fn log_map(&mut self, target: MapTarget, map: &MapSnapshot) -> Result<(), RecordError> {
         let g = map.geometry;
+        if matches!(target, MapTarget::Merged) {
+            let size = Vec2::new(g.width as f32, g.height as f32) * g.cell_m;
+            self.send_blueprint(Bounds::around([g.origin_m, g.origin_m + size]))?;
+        }
         let data = grid_map_image(map);
         let format = rerun::components::ImageFormat::from_color_model(
             [g.width, g.height],
@@ -526,7 +610,7 @@ impl RerunRecorder {
                 "world/walls",
                 &rerun::LineStrips3D::new(strips)
                     .with_colors([[30, 30, 30]])
-                    .with_radii([0.025]),
+                    .with_radii([ui_points(1.0)]),
             )
             .map_err(|e| self.error(e))
     }
@@ -562,6 +646,7 @@ impl RerunRecorder {
         if let Some((tick, time_secs)) = self.time {
             self.set_time(tick, time_secs);
         }
+        self.send_blueprint(None)?;
         let result = (|| {
             for r in &mut self.robots {
                 let now = r.last_pose_secs.unwrap_or(0.0);
@@ -642,6 +727,16 @@ fn no_space_left(path: &Path) -> Option<String> {
 impl FrameSink for RerunRecorder {
     fn record(&mut self, frame: &RecordFrame) -> Result<(), RecordError> {
         self.set_time(frame.tick, frame.time_secs);
+        if !self.blueprint_sent {
+            // The first frame carries the walls; a world without walls is fitted to its map.
+            let wall_bounds = frame
+                .walls
+                .as_ref()
+                .and_then(|w| Bounds::around(w.iter().flat_map(|s| [s.a, s.b])));
+            if wall_bounds.is_some() || frame.merged_map.is_none() {
+                self.send_blueprint(wall_bounds)?;
+            }
+        }
         if let Some(walls) = &frame.walls {
             self.log_walls(walls)?;
         }
@@ -659,7 +754,9 @@ impl FrameSink for RerunRecorder {
             }
             self.log_plan(i, r.plan.as_deref())?;
             self.log_frontiers(i, r.frontiers.as_deref())?;
-            if let Some(map) = &r.map {
+            // A lone robot's map is the merged map: drawn once.
+            let lone = frame.robots.len() == 1 && frame.merged_map.is_some();
+            if let Some(map) = r.map.as_ref().filter(|_| !lone) {
                 self.log_map(MapTarget::Robot(&r.name), map)?;
             }
             if let Some(graph) = &r.slam_graph {
