@@ -7,7 +7,11 @@
   mirrored left to right, or moved by 5% of its width, must score clearly (0.25) worse, so the
   check tells a map in its place from a misplaced one.
 
-Usage: web_view.py ROVE RUN_DIR SCREENSHOT.png
+The page must also not log that the viewer reached its memory limit (it then drops the start of
+the run). With SETTLE_SECS, the check waits that long after it first passed, so that a long run has
+streamed in whole, then checks that the map is still drawn and reads the console.
+
+Usage: web_view.py ROVE RUN_DIR SCREENSHOT.png [SETTLE_SECS]
 The screenshot is kept for a look (CI keeps it in its work folder while it runs).
 """
 
@@ -57,12 +61,16 @@ class Browser:
                  if t["type"] == "page"]
         self.ws = websocket.create_connection(pages[0]["webSocketDebuggerUrl"], suppress_origin=True)
         self.next_id = 0
+        self.console = []  # the page's console messages, as text
 
     def call(self, method: str, **params):
         self.next_id += 1
         self.ws.send(json.dumps({"id": self.next_id, "method": method, "params": params}))
         while True:
             reply = json.loads(self.ws.recv())
+            if reply.get("method") == "Runtime.consoleAPICalled":
+                self.console.append(" ".join(str(a.get("value", a.get("description", "")))
+                                             for a in reply["params"].get("args", [])))
             if reply.get("id") == self.next_id:
                 if "error" in reply:
                     raise SystemExit(f"chromium: {method}: {reply['error']}")
@@ -139,6 +147,7 @@ def good(result: dict) -> bool:
 
 def main() -> None:
     rove, run_dir, shot = sys.argv[1], Path(sys.argv[2]), Path(sys.argv[3])
+    settle = float(sys.argv[4]) if len(sys.argv) > 4 else 0.0
     web_port, grpc_port = free_port(), free_port()
     server = subprocess.Popen([rove, "view", str(run_dir), "--web", "--port", str(web_port),
                                "--grpc-port", str(grpc_port)],
@@ -150,6 +159,7 @@ def main() -> None:
             raise SystemExit(f"rove view --web printed {url!r}, not the page's URL")
         browser = Browser()
         browser.call("Page.enable")
+        browser.call("Runtime.enable")
         browser.call("Page.navigate", url=url)
         started = time.time()
         result = {"map": False, "why": "no screenshot yet"}
@@ -161,6 +171,19 @@ def main() -> None:
         print(f"{url}: after {time.time() - started:.0f} s: {result}; screenshot {shot}")
         if not good(result):
             raise SystemExit("the web viewer's screenshot does not show the map where the scans hit")
+        if settle > 0:
+            # Later in a run the scans hit walls with free space on both sides, which they cover
+            # on screen: the alignment score is for the first screenshots; this one must still
+            # show the map.
+            time.sleep(settle)
+            result = analyse(browser.screenshot(shot))
+            print(f"after {time.time() - started:.0f} s: {result}")
+            if not (result["map"] and result["share"]["free"] >= 0.05 and result["share"]["wall"] >= 0.002):
+                raise SystemExit("the map is gone from the web viewer's last screenshot")
+        full = [m for m in browser.console if "memory limit" in m.lower()]
+        print(f"{len(browser.console)} console messages, {len(full)} about the memory limit")
+        if full:
+            raise SystemExit(f"the web viewer ran out of memory: {full[0]}")
     finally:
         if browser:
             browser.close()

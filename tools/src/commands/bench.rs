@@ -79,6 +79,9 @@ pub enum BenchCommand {
     /// SLAM speed: Hector alone against loop closure, offline on a CARMEN log and on the
     /// office run.
     Slam(super::bench_slam::Args),
+    /// What recording costs: runs with and without the recorders, in alternating pairs, one
+    /// at a time and two at a time, wall and CPU time.
+    Record(super::bench_record::Args),
     /// Many robots for a long simulated time, checked every tick by independent code: no
     /// footprint overlaps a wall or another robot, and memory does not grow.
     Soak(super::bench_soak::Args),
@@ -108,6 +111,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
         BenchCommand::Slam(args) => super::bench_slam::run(args),
         BenchCommand::Soak(args) => super::bench_soak::run(args),
+        BenchCommand::Record(args) => super::bench_record::run(args),
         BenchCommand::Sim {
             max_robots,
             sim_secs,

@@ -1,6 +1,7 @@
 //! One module per subcommand.
 
 pub mod bench;
+pub mod bench_record;
 pub mod bench_slam;
 pub mod bench_soak;
 pub mod map;

@@ -7,7 +7,7 @@
 //! - `world/robots/<name>/footprint` and `footprint_gt`: the body at the estimated and the true pose;
 //! - `world/robots/<name>/scan`: the LiDAR hits in the world frame (at the estimated pose), 10 Hz;
 //! - `world/robots/<name>/path/estimate/<k>` and `path/ground_truth/<k>`: the trajectories, as
-//!   segments of at most 200 points so a long run stays linear in size;
+//!   segments of at most 100 points so a long run stays linear in size;
 //! - `world/robots/<name>/plan` and `frontiers`;
 //! - `world/walls`: the walls, closed doors and obstacles, whenever they change (live runs only:
 //!   the MCAP has no such topic);
@@ -41,17 +41,32 @@ use rove_engine::world::Segment;
 use rove_systems::record::{
     EventLevel, FrameSink, MapSnapshot, RecordError, RecordEvent, RecordFrame,
 };
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// Settings of the Rerun recorder.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RerunConfig {
-    /// Minimum time between two logs of poses, scans and scalars of one robot, s. Default 0.1 (10 Hz).
+    /// Minimum time between two logs of poses and scalars of one robot, s. Default 0.1 (10 Hz).
     pub visual_period_secs: f64,
-    /// Minimum time between two logs of the growing trajectory segment, s. Default 0.5.
+    /// Minimum time between two logged scans of one robot, s. Default 0.2 (5 Hz).
+    pub scan_period_secs: f64,
+    /// Minimum time between two logs of one map (merged or a robot's), s. Default 2: a map is
+    /// a fifth of a recording's bytes at 1 Hz. A map held back is logged when the next one is
+    /// due, or at the end, so the recording ends with the final maps.
+    pub map_period_secs: f64,
+    /// Every how many hits of a scan one is logged. Default 2 (0.5 degrees apart with the
+    /// 1081-beam LiDAR, 4.4 cm at 5 m: finer than the 5 cm map). The scans are most of a
+    /// recording's bytes (f32 positions barely compress): at 10 Hz and every hit they made 30 of
+    /// the 5-minute office run's 38 MB. The .rrd is for watching; the MCAP keeps every scan,
+    /// every beam, at the LiDAR's rate.
+    pub scan_hit_stride: usize,
+    /// Minimum time between two logs of the growing trajectory segment, s. Default 1. Every log
+    /// rewrites the whole segment, so the trail costs points x logs per point: 100-point
+    /// segments logged every second cost a quarter of 200-point ones logged every half second.
     pub trail_period_secs: f64,
-    /// Points per trajectory segment. Default 200.
+    /// Points per trajectory segment. Default 100.
     pub trail_segment_points: usize,
 }
 
@@ -59,8 +74,11 @@ impl Default for RerunConfig {
     fn default() -> Self {
         Self {
             visual_period_secs: 0.1,
-            trail_period_secs: 0.5,
-            trail_segment_points: 200,
+            scan_period_secs: 0.2,
+            scan_hit_stride: 2,
+            map_period_secs: 2.0,
+            trail_period_secs: 1.0,
+            trail_segment_points: 100,
         }
     }
 }
@@ -134,7 +152,17 @@ pub struct RerunRecorder {
     time: Option<(u64, f64)>,
     recording_id: String,
     blueprint_sent: bool,
+    /// When each map (by robot; `None`: the merged map) was last logged, and the newest one
+    /// held back since.
+    maps: BTreeMap<Option<String>, HeldMap>,
     live: Option<std::sync::Arc<LiveSink>>,
+}
+
+/// A map's rate limit: when it was last logged, and the newest one not logged since.
+#[derive(Default)]
+struct HeldMap {
+    last_secs: Option<f64>,
+    held: Option<Arc<MapSnapshot>>,
 }
 
 /// A viewer that receives the recording while it is written: its gRPC proxy URL
@@ -291,6 +319,7 @@ impl RerunRecorder {
             time: None,
             recording_id: recording_id.to_string(),
             blueprint_sent: false,
+            maps: BTreeMap::new(),
             live,
         })
     }
@@ -466,8 +495,8 @@ impl RerunRecorder {
         result.map_err(|e| self.error(e))
     }
 
-    /// Logs a scan's hits in the world frame, placed with `map_from_robot`; at most every
-    /// `visual_period_secs`.
+    /// Logs a scan's hits (every `scan_hit_stride`-th) in the world frame, placed with
+    /// `map_from_robot`; at most every `scan_period_secs`.
     pub fn log_scan(
         &mut self,
         robot: usize,
@@ -476,13 +505,16 @@ impl RerunRecorder {
         map_from_robot: Pose2,
     ) -> Result<(), RecordError> {
         let r = &mut self.robots[robot];
-        if !due(r.last_scan_secs, time_secs, self.config.visual_period_secs) {
+        if !due(r.last_scan_secs, time_secs, self.config.scan_period_secs) {
             return Ok(());
         }
         r.last_scan_secs = Some(time_secs);
         self.hits.clear();
-        self.hits
-            .extend(scan.hits_in_robot().map(|p| p3(map_from_robot * p)));
+        self.hits.extend(
+            scan.hits_in_robot()
+                .step_by(self.config.scan_hit_stride.max(1))
+                .map(|p| p3(map_from_robot * p)),
+        );
         let entity = format!("world/robots/{}/scan", r.name);
         self.rec
             .log(
@@ -569,6 +601,27 @@ impl RerunRecorder {
             .map_err(|e| self.error(e))
     }
 
+    /// Logs a map of `robot` (`None`: the merged map) at most every `map_period_secs`; one that
+    /// comes sooner is held back until the next is due or the recording ends.
+    pub fn offer_map(
+        &mut self,
+        robot: Option<&str>,
+        map: &Arc<MapSnapshot>,
+        time_secs: f64,
+    ) -> Result<(), RecordError> {
+        let slot = self.maps.entry(robot.map(str::to_string)).or_default();
+        if !due(slot.last_secs, time_secs, self.config.map_period_secs) {
+            slot.held = Some(map.clone());
+            return Ok(());
+        }
+        slot.last_secs = Some(time_secs);
+        slot.held = None;
+        match robot {
+            None => self.log_map(MapTarget::Merged, map),
+            Some(name) => self.log_map(MapTarget::Robot(name), map),
+        }
+    }
+
     /// Logs a map.
     pub fn log_map(&mut self, target: MapTarget, map: &MapSnapshot) -> Result<(), RecordError> {
         let g = map.geometry;
@@ -647,6 +700,17 @@ impl RerunRecorder {
             self.set_time(tick, time_secs);
         }
         self.send_blueprint(None)?;
+        let held: Vec<(Option<String>, Arc<MapSnapshot>)> = self
+            .maps
+            .iter_mut()
+            .filter_map(|(robot, slot)| slot.held.take().map(|m| (robot.clone(), m)))
+            .collect();
+        for (robot, map) in held {
+            match robot {
+                None => self.log_map(MapTarget::Merged, &map)?,
+                Some(name) => self.log_map(MapTarget::Robot(&name), &map)?,
+            }
+        }
         let result = (|| {
             for r in &mut self.robots {
                 let now = r.last_pose_secs.unwrap_or(0.0);
@@ -744,7 +808,7 @@ impl FrameSink for RerunRecorder {
             self.log_event(event)?;
         }
         if let Some(map) = &frame.merged_map {
-            self.log_map(MapTarget::Merged, map)?;
+            self.offer_map(None, map, frame.time_secs)?;
         }
         for r in &frame.robots {
             let i = self.robot(&r.name, Some(r.half_extents_m));
@@ -757,7 +821,7 @@ impl FrameSink for RerunRecorder {
             // A lone robot's map is the merged map: drawn once.
             let lone = frame.robots.len() == 1 && frame.merged_map.is_some();
             if let Some(map) = r.map.as_ref().filter(|_| !lone) {
-                self.log_map(MapTarget::Robot(&r.name), map)?;
+                self.offer_map(Some(&r.name), map, frame.time_secs)?;
             }
             if let Some(graph) = &r.slam_graph {
                 let trajectory: Vec<Vec2> =
