@@ -33,6 +33,7 @@ from mcap_ros2.decoder import DecoderFactory
 EXPECTED_SCHEMAS = {
     "/clock": "rosgraph_msgs/msg/Clock",
     "/tf": "tf2_msgs/msg/TFMessage",
+    "/tf_static": "tf2_msgs/msg/TFMessage",
     "/map": "nav_msgs/msg/OccupancyGrid",
     "/coverage": "std_msgs/msg/Float64",
     "/rosout": "rcl_interfaces/msg/Log",
@@ -127,8 +128,9 @@ def check_run(run_dir: Path, beams: int) -> None:
         rows = list(csv.DictReader(f))
     robots = sorted({r["robot"] for r in rows})
     for robot in robots:
-        for frames in [("map", f"{robot}/odom"), (f"{robot}/odom", f"{robot}/base_link"), ("map", f"{robot}/base_link_gt")]:
-            expect(frames in tf_frames, f"/tf: no transform {frames[0]} -> {frames[1]}")
+        for frames in [("map", f"{robot}/odom"), (f"{robot}/odom", f"{robot}/base_link"), ("map", f"{robot}/base_link_gt"),
+                       (f"{robot}/base_link", f"{robot}/laser")]:
+            expect(frames in tf_frames, f"/tf, /tf_static: no transform {frames[0]} -> {frames[1]}")
     matched = 0
     for r in rows:
         key = (r["robot"], round(float(r["time_secs"]) * 1e9))
@@ -214,15 +216,21 @@ def check_map_alignment(run_dir: Path) -> None:
     print(f"{run_dir}/run.rrd: {drawn:.1%} of {len(recent)} scan hits near tick {tick} on walls of the drawn map "
           f"(read upside down: {upside_down:.1%})")
 
-    # The MCAP: /map and each /<robot>/scan placed with /tf (map -> odom -> base_link) at its stamp.
+    # The MCAP: /map and each /<robot>/scan placed with /tf (map -> odom -> base_link) at its stamp
+    # and /tf_static (base_link -> laser, the scans' frame).
     last_map = None
     tf = {}  # (parent, child) -> {stamp: (x, y, yaw)}
+    mounts = {}  # child -> (parent, (x, y, yaw)), from /tf_static
     scan_msgs = []
     with open(run_dir / "run.mcap", "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
             if channel.topic == "/map":
                 last_map = (message.log_time, decoded)
+            elif channel.topic == "/tf_static":
+                for t in decoded.transforms:
+                    q, p = t.transform.rotation, t.transform.translation
+                    mounts[t.child_frame_id] = (t.header.frame_id, (p.x, p.y, yaw(q)))
             elif schema.name == "tf2_msgs/msg/TFMessage":
                 for t in decoded.transforms:
                     q, p = t.transform.rotation, t.transform.translation
@@ -237,14 +245,17 @@ def check_map_alignment(run_dir: Path) -> None:
         stamp = stamp_ns(scan.header.stamp)
         if not (map_time - 1_000_000_000 <= stamp <= map_time):
             continue
-        base = scan.header.frame_id
+        if not expect(scan.header.frame_id in mounts, f"{scan.header.frame_id}: no /tf_static mount"):
+            return
+        base, mount = mounts[scan.header.frame_id]
         odom = base.rsplit("/", 1)[0] + "/odom"
         a, b = tf.get(("map", odom), {}).get(stamp), tf.get((odom, base), {}).get(stamp)
         if a is None or b is None:
             continue
-        x = a[0] + math.cos(a[2]) * b[0] - math.sin(a[2]) * b[1]
-        y = a[1] + math.sin(a[2]) * b[0] + math.cos(a[2]) * b[1]
-        th = a[2] + b[2]
+        for c in (b, mount):
+            a = (a[0] + math.cos(a[2]) * c[0] - math.sin(a[2]) * c[1],
+                 a[1] + math.sin(a[2]) * c[0] + math.cos(a[2]) * c[1], a[2] + c[2])
+        x, y, th = a
         for i, r in enumerate(scan.ranges):
             if math.isfinite(r) and scan.range_min <= r < scan.range_max:
                 angle = th + scan.angle_min + i * scan.angle_increment

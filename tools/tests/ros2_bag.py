@@ -236,8 +236,8 @@ def check(out_dir: Path) -> None:
     expect(points and on == len(points), f"bag.rrd: {len(points) - on} of {len(points)} scan hits off the walls "
                                          "(the laser's /tf_static mount or the odom chain ignored?)")
     n_scans = sum(len(v) for v in scans.values())
-    # 80 scans at 10 Hz, one does not decode; the recorder keeps at most one per 0.1 s.
-    expect(n_scans >= SCANS - 2, f"bag.rrd: {n_scans} scans drawn, expected about {SCANS - 1}")
+    # 80 scans at 10 Hz, one does not decode; the .rrd keeps at most one per 0.2 s (5 Hz).
+    expect(n_scans >= SCANS // 2 - 2, f"bag.rrd: {n_scans} scans drawn, expected about {SCANS // 2}")
     if expect(len(maps) == 1, f"bag.rrd: {len(maps)} maps, expected 1"):
         image, w, h, cell, origin = maps[0]
         value = lambda c, r: image[r * w + c]  # noqa: E731

@@ -149,7 +149,9 @@ impl McapWriter {
                         id
                     }
                 };
-                let transient_local = M::SCHEMA_NAME == OccupancyGridMsg::SCHEMA_NAME;
+                // Latched, as ROS publishes them: maps and the static transforms.
+                let transient_local =
+                    M::SCHEMA_NAME == OccupancyGridMsg::SCHEMA_NAME || topic == "/tf_static";
                 let metadata = BTreeMap::from([(
                     "offered_qos_profiles".to_string(),
                     offered_qos_profiles(transient_local),
@@ -237,6 +239,7 @@ struct RobotTopics {
     odom_frame: String,
     base_frame: String,
     base_gt_frame: String,
+    laser_frame: String,
 }
 
 impl RobotTopics {
@@ -254,6 +257,7 @@ impl RobotTopics {
             odom_frame: format!("{name}/odom"),
             base_frame: format!("{name}/base_link"),
             base_gt_frame: format!("{name}/base_link_gt"),
+            laser_frame: format!("{name}/laser"),
         }
     }
 }
@@ -263,6 +267,8 @@ pub const MAP_FRAME: &str = "map";
 
 /// A `FrameSink` that writes every tick as ROS 2 messages:
 /// `/clock`, `/tf` (map -> <robot>/odom -> <robot>/base_link, and map -> <robot>/base_link_gt),
+/// `/tf_static` (<robot>/base_link -> <robot>/laser, the LiDAR's mount at the body's centre,
+/// once per robot, when it first appears; the scans are in the laser frame),
 /// `/<robot>/scan`, `/<robot>/odom`, `/<robot>/ground_truth`, `/<robot>/estimate_error`,
 /// `/<robot>/plan` and `/<robot>/frontiers` (on change), `/<robot>/map` and `/map` (when given,
 /// rate limited by the frame), `/coverage` (on change), `/rosout` (the frame's event log: the
@@ -363,12 +369,30 @@ impl McapRecorder {
         let stamp = secs_to_nanos(frame.time_secs);
         // Topics by robot index: robots spawned during the run get theirs when they first
         // appear, removed robots keep theirs (indices are never reused).
+        // The static transforms of robots seen for the first time, at the frame's earliest
+        // instant (its scans'), so that log times never go back.
+        let first_stamp = frame
+            .robots
+            .iter()
+            .filter(|r| r.scan_fresh)
+            .map(|r| secs_to_nanos(r.scan.stamp_secs))
+            .fold(stamp, u64::min);
+        let mut mounts = TfMessage::default();
         for r in &frame.robots {
             while self.topics.len() <= r.index as usize {
-                self.topics.push(RobotTopics::new(&r.name));
+                let topics = RobotTopics::new(&r.name);
+                mounts.transforms.push(TransformStamped {
+                    header: Header::new(first_stamp, topics.base_frame.clone()),
+                    child_frame_id: topics.laser_frame.clone(),
+                    transform: Pose::from_pose2(&Pose2::IDENTITY),
+                });
+                self.topics.push(topics);
                 self.last_plan.push(None);
                 self.last_frontiers.push(None);
             }
+        }
+        if !mounts.transforms.is_empty() {
+            self.writer.publish("/tf_static", first_stamp, &mounts)?;
         }
         // Scans first, at their own instant (the start of the tick: the previous frame's
         // instant), then the state at the end of the tick: log times never go back.
@@ -378,7 +402,7 @@ impl McapRecorder {
                 let s = &r.scan;
                 let scan_stamp = secs_to_nanos(s.stamp_secs);
                 let m = &mut self.scan_msg;
-                m.header = Header::new(scan_stamp, t.base_frame.clone());
+                m.header = Header::new(scan_stamp, t.laser_frame.clone());
                 m.angle_min = s.angle_min_rad;
                 m.angle_max = s.angle_max_rad();
                 m.angle_increment = s.angle_increment_rad;

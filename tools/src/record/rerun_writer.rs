@@ -93,7 +93,9 @@ pub enum MapTarget<'a> {
 }
 
 fn due(last: Option<f64>, now: f64, period: f64) -> bool {
-    last.is_none_or(|l| now >= l + period - 1e-9)
+    // A microsecond of slack: stamps that went through nanoseconds (a replayed bag) land a
+    // nanosecond either side of a period's end.
+    last.is_none_or(|l| now >= l + period - 1e-6)
 }
 
 /// A radius in screen points: lines and points keep their size at any zoom, so a robot, its
