@@ -225,7 +225,7 @@ mod tests {
         assert_eq!(target, [6.0, 2.0, 0.0]);
         // At that height the view's half height covers half the longer side (10 m) and more.
         let half_seen = eye[2] * (0.5 * VIEWER_FOV_Y_RAD).tan();
-        assert!(half_seen >= 10.0 && half_seen <= 11.5, "{half_seen}");
+        assert!((10.0..=11.5).contains(&half_seen), "{half_seen}");
         assert_eq!(Bounds::around([]), None);
         assert_eq!(Bounds::around([Vec2::new(f32::NAN, 0.0)]), None);
     }
