@@ -22,7 +22,10 @@ use std::sync::{Mutex, PoisonError};
 pub struct McapConfig {
     /// Uncompressed bytes after which a chunk is finished and flushed. Default 1 MiB.
     pub chunk_bytes: u64,
-    /// zstd level. Default 3 (level 1 is no faster here: the time goes elsewhere).
+    /// zstd level. Default 1: the scans, most of the bytes, are f32 noise that no level
+    /// compresses, and level 1 spends a fifth less of the writer thread's time on them than
+    /// level 3 (604 against 752 ms of CPU for 200 s of the office run) for a file 0.8% larger
+    /// (51.4 against 51.0 MB for the 5-minute run).
     pub zstd_level: u32,
 }
 
@@ -30,7 +33,7 @@ impl Default for McapConfig {
     fn default() -> Self {
         Self {
             chunk_bytes: 1024 * 1024,
-            zstd_level: 3,
+            zstd_level: 1,
         }
     }
 }
