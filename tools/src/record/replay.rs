@@ -11,7 +11,9 @@
 //! [`ReplayStats::bad_messages`], and a file that ends early (a killed recording) is replayed
 //! up to its last complete chunk, with [`ReplayStats::truncated`] saying why it stopped.
 //!
-//! Poses come from the TF tree (`/tf` and `/tf_static`, the latest transform of each frame):
+//! Poses come from the TF tree (`/tf` and `/tf_static`; a pose is drawn with the latest
+//! transforms, a scan with the tree at its own stamp, interpolated between the transforms
+//! either side of it, so a scan waits for the transform after it, up to 64 scans):
 //! a robot is a frame named `base_link` or `base_footprint`, alone (a single-robot bag: the
 //! robot `robot`) or under a namespace (`<robot>/base_link`); its estimate is that frame in the
 //! root of its tree (`map`, or `odom` when a bag has no map frame), its truth
@@ -28,7 +30,7 @@ use rove_engine::math::{Pose2, Vec2};
 use rove_engine::scan::LaserScan;
 use rove_systems::record::ros2::*;
 use rove_systems::record::{EventLevel, MapSnapshot, RecordEvent};
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
@@ -156,54 +158,131 @@ fn leaf_of(frame: &str) -> &str {
 /// The robot a frame or topic without a namespace belongs to.
 const DEFAULT_ROBOT: &str = "robot";
 
-/// The TF tree: the latest transform of every frame to its parent, from `/tf` and `/tf_static`
-/// (frame names without a leading `/`).
+/// A frame's transforms to its parent: `/tf_static`'s one, or `/tf`'s recent ones, by stamp.
+#[derive(Debug)]
+struct Edge {
+    parent: String,
+    /// (stamp in ns, parent_from_child), oldest first; one entry without a stamp when static.
+    history: VecDeque<(u64, Pose2)>,
+    is_static: bool,
+}
+
+/// `parent_from_child` at `t` within `(ta, a)` .. `(tb, b)`: translation and heading linear in
+/// time (the heading the short way round).
+fn interpolate((ta, a): (u64, Pose2), (tb, b): (u64, Pose2), t: u64) -> Pose2 {
+    if tb <= ta {
+        return b;
+    }
+    let f = ((t.saturating_sub(ta)) as f64 / (tb - ta) as f64).clamp(0.0, 1.0) as f32;
+    let dtheta = rove_engine::math::wrap_angle(b.theta - a.theta);
+    Pose2::new(
+        a.x + (b.x - a.x) * f,
+        a.y + (b.y - a.y) * f,
+        a.theta + dtheta * f,
+    )
+}
+
+/// The TF tree from `/tf` and `/tf_static` (frame names without a leading `/`): every frame's
+/// transforms to its parent, the recent ones by stamp, so that a scan is placed with the tree
+/// at its own stamp, interpolated between the transforms either side of it.
 #[derive(Debug, Default)]
 struct TfTree {
-    parent_from_child: HashMap<String, (String, Pose2)>,
+    edges: HashMap<String, Edge>,
 }
 
 impl TfTree {
     /// The longest chain followed to a root (a loop in a broken tree ends there).
     const MAX_DEPTH: usize = 64;
+    /// Transforms kept per frame: 6.4 s of a 40 Hz `/tf`.
+    const HISTORY: usize = 256;
 
-    fn set(&mut self, parent: &str, child: &str, parent_from_child: Pose2) {
+    /// Adds `parent_from_child` at `stamp_ns` (`None`: a static transform, valid at any time).
+    fn set(&mut self, parent: &str, child: &str, stamp_ns: Option<u64>, parent_from_child: Pose2) {
         let parent = parent.trim_start_matches('/');
         let child = child.trim_start_matches('/');
         if parent == child {
             return;
         }
-        match self.parent_from_child.get_mut(child) {
-            Some(entry) => {
-                if entry.0 != parent {
-                    entry.0 = parent.to_string();
-                }
-                entry.1 = parent_from_child;
-            }
-            None => {
-                self.parent_from_child
-                    .insert(child.to_string(), (parent.to_string(), parent_from_child));
-            }
+        let edge = self.edges.entry(child.to_string()).or_insert_with(|| Edge {
+            parent: parent.to_string(),
+            history: VecDeque::new(),
+            is_static: false,
+        });
+        if edge.parent != parent || edge.is_static != stamp_ns.is_none() {
+            // Re-parented, or static after dynamic (or back): the history no longer applies.
+            edge.parent = parent.to_string();
+            edge.history.clear();
+        }
+        edge.is_static = stamp_ns.is_none();
+        let stamp = stamp_ns.unwrap_or(0);
+        if edge.is_static {
+            edge.history.clear();
+        }
+        // Stamps out of order are put in their place (bags from several publishers).
+        let at = edge.history.partition_point(|(t, _)| *t <= stamp);
+        if at > 0 && edge.history[at - 1].0 == stamp {
+            edge.history[at - 1].1 = parent_from_child;
+        } else {
+            edge.history.insert(at, (stamp, parent_from_child));
+        }
+        while edge.history.len() > Self::HISTORY {
+            edge.history.pop_front();
         }
     }
 
-    /// `root_from_frame`, when `frame` has a parent (`None` for a frame the tree does not
-    /// know, or a root itself).
-    fn in_root(&self, frame: &str) -> Option<Pose2> {
+    /// `parent_from_child` of `edge` at `stamp` (the newest with `None`), and whether the
+    /// history reaches that far (a later transform exists, or the edge is static).
+    fn edge_at(edge: &Edge, stamp: Option<u64>) -> Option<(Pose2, bool)> {
+        let newest = *edge.history.back()?;
+        let Some(t) = stamp.filter(|_| !edge.is_static) else {
+            return Some((newest.1, true));
+        };
+        let after = edge.history.partition_point(|(s, _)| *s < t);
+        Some(match after {
+            0 => (edge.history[0].1, true),
+            n if n == edge.history.len() => (newest.1, false),
+            n => (interpolate(edge.history[n - 1], edge.history[n], t), true),
+        })
+    }
+
+    /// `root_from_frame` at `stamp` (the newest transforms with `None`) and whether every
+    /// transform of the chain reaches `stamp`; `None` for a frame the tree does not know, or a
+    /// root itself.
+    fn in_root_at(&self, frame: &str, stamp: Option<u64>) -> Option<(Pose2, bool)> {
         let mut frame = frame.trim_start_matches('/');
         let mut root_from_frame = Pose2::IDENTITY;
+        let mut covered = true;
         let mut depth = 0;
-        while let Some((parent, parent_from_frame)) = self.parent_from_child.get(frame) {
-            root_from_frame = *parent_from_frame * root_from_frame;
-            frame = parent;
+        while let Some(edge) = self.edges.get(frame) {
+            let (parent_from_frame, reached) = Self::edge_at(edge, stamp)?;
+            root_from_frame = parent_from_frame * root_from_frame;
+            covered &= reached;
+            frame = &edge.parent;
             depth += 1;
             if depth > Self::MAX_DEPTH {
                 return None;
             }
         }
-        (depth > 0).then_some(root_from_frame)
+        (depth > 0).then_some((root_from_frame, covered))
+    }
+
+    /// `root_from_frame` with the newest transforms.
+    fn in_root(&self, frame: &str) -> Option<Pose2> {
+        self.in_root_at(frame, None).map(|(pose, _)| pose)
     }
 }
+
+/// A scan waiting for the transforms after its stamp, to be placed in between.
+struct PendingScan {
+    robot: String,
+    frame: String,
+    stamp_ns: u64,
+    time_secs: f64,
+    scan: LaserScan,
+}
+
+/// Scans that may wait for later transforms; past that, the oldest is placed with what is there.
+const MAX_PENDING_SCANS: usize = 64;
 
 /// A robot found in the bag.
 #[derive(Debug, Default)]
@@ -291,6 +370,8 @@ struct Replayer {
     stats: ReplayStats,
     /// The last `/<robot>/slam/trajectory`, drawn with the loop closures that follow it.
     slam_trajectory: Vec<Vec2>,
+    /// Scans whose stamp the TF tree has not reached yet, oldest first.
+    pending_scans: VecDeque<PendingScan>,
 }
 
 /// A message that does not decode.
@@ -337,12 +418,13 @@ impl Replayer {
         (estimate, truth)
     }
 
-    fn on_tf(&mut self, data: &[u8], time_secs: f64) -> Result<(), MessageError> {
+    fn on_tf(&mut self, data: &[u8], time_secs: f64, is_static: bool) -> Result<(), MessageError> {
         let tf = TfMessage::from_cdr(data)?;
         for t in &tf.transforms {
             let child = t.child_frame_id.trim_start_matches('/');
+            let stamp = (!is_static).then(|| t.header.stamp.as_nanos());
             self.tf
-                .set(&t.header.frame_id, child, t.transform.to_pose2());
+                .set(&t.header.frame_id, child, stamp, t.transform.to_pose2());
             let robot = namespace_of(child).unwrap_or(DEFAULT_ROBOT).to_string();
             match leaf_of(child) {
                 "base_link" | "base_footprint" => {
@@ -366,6 +448,33 @@ impl Replayer {
                 self.rec.log_pose(i, time_secs, estimate, truth)?;
             }
         }
+        self.place_scans(false)
+    }
+
+    /// Logs the waiting scans whose stamp the TF tree now reaches, in order (all of them with
+    /// `all`, at the end: with the newest transforms); a scan whose frame the tree never
+    /// reaches is drawn at the origin and counted.
+    fn place_scans(&mut self, all: bool) -> Result<(), MessageError> {
+        while let Some(p) = self.pending_scans.front() {
+            let overfull = self.pending_scans.len() > MAX_PENDING_SCANS;
+            let at = match self.tf.in_root_at(&p.frame, Some(p.stamp_ns)) {
+                Some((pose, true)) => pose,
+                Some((pose, false)) if all || overfull => pose,
+                None if all || overfull => {
+                    self.stats.scans_without_pose += 1;
+                    Pose2::IDENTITY
+                }
+                _ => break,
+            };
+            let p = self.pending_scans.pop_front().expect("front() was Some");
+            let i = self.robot_index(&p.robot);
+            let (tick, now) = self.rec.time().unwrap_or((0, p.time_secs));
+            self.rec
+                .set_time((p.time_secs / self.dt_secs).round() as u64, p.time_secs);
+            let logged = self.rec.log_scan(i, p.time_secs, &p.scan, at);
+            self.rec.set_time(tick, now);
+            logged?;
+        }
         Ok(())
     }
 
@@ -378,17 +487,20 @@ impl Replayer {
     ) -> Result<(), MessageError> {
         let topic_robot = namespace_of(topic).unwrap_or(DEFAULT_ROBOT).to_string();
         match schema {
-            s if s == TfMessage::SCHEMA_NAME => self.on_tf(data, time_secs)?,
+            s if s == TfMessage::SCHEMA_NAME => {
+                self.on_tf(
+                    data,
+                    time_secs,
+                    topic.trim_start_matches('/') == "tf_static",
+                )?;
+            }
             s if s == LaserScanMsg::SCHEMA_NAME => {
                 let msg = LaserScanMsg::from_cdr(data)?;
                 let frame = msg.header.frame_id.trim_start_matches('/').to_string();
                 let name = namespace_of(&frame)
                     .map(str::to_string)
                     .unwrap_or(topic_robot);
-                let at = self.tf.in_root(&frame).unwrap_or_else(|| {
-                    self.stats.scans_without_pose += 1;
-                    Pose2::IDENTITY
-                });
+                let stamp_ns = msg.header.stamp.as_nanos();
                 let scan = LaserScan {
                     angle_min_rad: msg.angle_min,
                     angle_increment_rad: msg.angle_increment,
@@ -398,8 +510,15 @@ impl Replayer {
                     stamp_secs: msg.header.stamp.as_nanos() as f64 * 1e-9,
                     stamp_tick: None,
                 };
-                let i = self.robot_index(&name);
-                self.rec.log_scan(i, time_secs, &scan, at)?;
+                self.robot_index(&name);
+                self.pending_scans.push_back(PendingScan {
+                    robot: name,
+                    frame,
+                    stamp_ns,
+                    time_secs,
+                    scan,
+                });
+                self.place_scans(false)?;
             }
             s if s == OdometryMsg::SCHEMA_NAME => {
                 // Odometry poses reach the recording through /tf; without a tf tree, use them.
@@ -595,6 +714,7 @@ pub fn replay(mcap_path: &Path, rrd_path: &Path) -> Result<ReplayStats, ReplayEr
             dt_secs,
             stats: ReplayStats::default(),
             slam_trajectory: Vec::new(),
+            pending_scans: VecDeque::new(),
         };
         let file = std::fs::File::open(mcap_path).map_err(|e| read_err(&e))?;
         // A chunk's messages are handed out only once the whole chunk is in and its CRC checks
@@ -667,6 +787,10 @@ pub fn replay(mcap_path: &Path, rrd_path: &Path) -> Result<ReplayStats, ReplayEr
                 Err(MessageError::Write(e)) => return Err(write_err(&e)),
             }
         }
+        match replayer.place_scans(true) {
+            Err(MessageError::Write(e)) => return Err(write_err(&e)),
+            Err(MessageError::Bad(_)) | Ok(()) => {}
+        }
         replayer.rec.finish().map_err(|e| write_err(&e))?;
         let mut stats = replayer.stats;
         stats.robots = replayer
@@ -708,11 +832,12 @@ mod tests {
     fn a_single_robot_tf_tree_places_the_laser_through_the_static_mount() {
         let mut tf = TfTree::default();
         // /tf_static: the laser 0.3 m ahead of the body; /tf: map -> odom -> base_link.
-        tf.set("base_link", "laser", Pose2::new(0.3, 0.0, 0.0));
-        tf.set("map", "odom", Pose2::new(1.0, 0.0, 0.0));
+        tf.set("base_link", "laser", None, Pose2::new(0.3, 0.0, 0.0));
+        tf.set("map", "odom", Some(1), Pose2::new(1.0, 0.0, 0.0));
         tf.set(
             "/odom",
             "base_link",
+            Some(1),
             Pose2::new(0.0, 2.0, std::f32::consts::FRAC_PI_2),
         );
         let laser = tf.in_root("laser").expect("the laser reaches map");
@@ -728,10 +853,54 @@ mod tests {
         assert_eq!(tf.in_root("map"), None, "a root has no parent");
         assert_eq!(tf.in_root("camera"), None, "an unknown frame");
         // A newer transform replaces the old one; a loop ends.
-        tf.set("map", "odom", Pose2::new(0.0, 0.0, 0.0));
+        tf.set("map", "odom", Some(2), Pose2::new(0.0, 0.0, 0.0));
         let body = tf.in_root("base_link").expect("the body reaches map");
         assert!(body.x.abs() < 1e-5, "{body:?}");
-        tf.set("base_link", "map", Pose2::IDENTITY);
+        tf.set("base_link", "map", Some(3), Pose2::IDENTITY);
         assert_eq!(tf.in_root("laser"), None, "a loop in the tree");
+    }
+
+    #[test]
+    fn a_scan_between_two_transforms_is_placed_in_between() {
+        let mut tf = TfTree::default();
+        tf.set("base_link", "laser", None, Pose2::IDENTITY);
+        // The body drives along x at 1 m/s and turns from +170 to -170 degrees (through 180).
+        let deg = std::f32::consts::PI / 180.0;
+        tf.set(
+            "map",
+            "base_link",
+            Some(0),
+            Pose2::new(0.0, 0.0, 170.0 * deg),
+        );
+        // Not yet reached: the newest transform, flagged.
+        let (at, reached) = tf.in_root_at("laser", Some(50_000_000)).unwrap();
+        assert!(!reached && at.x.abs() < 1e-6, "{at:?} {reached}");
+        tf.set(
+            "map",
+            "base_link",
+            Some(100_000_000),
+            Pose2::new(0.1, 0.0, -170.0 * deg),
+        );
+        let (at, reached) = tf.in_root_at("laser", Some(50_000_000)).unwrap();
+        assert!(reached, "a transform after the stamp exists");
+        assert!((at.x - 0.05).abs() < 1e-6, "{at:?}");
+        // Half way from 170 to -170 the short way round is 180, not 0.
+        assert!((at.theta.abs() - 180.0 * deg).abs() < 1e-4, "{at:?}");
+        // Before the oldest transform: the oldest; the newest with no stamp.
+        assert!(tf.in_root_at("laser", Some(0)).unwrap().0.x.abs() < 1e-6);
+        assert!((tf.in_root("laser").unwrap().x - 0.1).abs() < 1e-6);
+        // Out-of-order stamps go in their place; the history is bounded.
+        tf.set(
+            "map",
+            "base_link",
+            Some(75_000_000),
+            Pose2::new(1.0, 0.0, 0.0),
+        );
+        let (at, _) = tf.in_root_at("laser", Some(75_000_000)).unwrap();
+        assert!((at.x - 1.0).abs() < 1e-6, "{at:?}");
+        for k in 0..1000u64 {
+            tf.set("map", "base_link", Some(200_000_000 + k), Pose2::IDENTITY);
+        }
+        assert_eq!(tf.edges["base_link"].history.len(), TfTree::HISTORY);
     }
 }

@@ -347,6 +347,11 @@ impl RerunRecorder {
         }
     }
 
+    /// The tick and time last set.
+    pub fn time(&self) -> Option<(u64, f64)> {
+        self.time
+    }
+
     /// Sets the time of everything logged next (on this thread, and by `finish`).
     pub fn set_time(&mut self, tick: u64, time_secs: f64) {
         self.time = Some((tick, time_secs));
