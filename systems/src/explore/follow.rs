@@ -719,7 +719,10 @@ impl PathFollower {
                 command.v_mps *= f.clamp(0.0, 1.0).max(0.2);
             }
         }
-        if command.v_mps != 0.0 {
+        // Every motion passes the guard, a turn in place too: the safety stop above keeps the
+        // arc's turn rate when it zeroes the speed, and that turn sweeps the footprint's
+        // corners (it used to pass unchecked and turn corners into walls).
+        if command.v_mps != 0.0 || command.omega_rps != 0.0 {
             let (safe, refused) = check(command);
             command = safe;
             if refused {
@@ -991,6 +994,85 @@ mod tests {
             t += 0.025;
         }
         assert_eq!(first_recovery, Some(RecoveryKind::BackOff));
+    }
+
+    /// A scan all round (0.25 degree beams, 30 m) of `world` points seen from `pose`: each
+    /// beam returns the nearest point in its bin.
+    fn scan_of(world: &[Vec2], pose: &Pose2) -> LaserScan {
+        let n = 1440;
+        let inc = core::f32::consts::TAU / n as Real;
+        let angle_min = -core::f32::consts::PI;
+        let mut ranges = vec![Real::INFINITY; n];
+        let inverse = pose.inverse();
+        for p in world {
+            let q = inverse.transform_point(*p);
+            let k = (((q.y.atan2(q.x) - angle_min) / inc).round() as usize) % n;
+            ranges[k] = ranges[k].min(q.length());
+        }
+        LaserScan {
+            angle_min_rad: angle_min,
+            angle_increment_rad: inc,
+            range_min_m: 0.05,
+            range_max_m: 30.0,
+            ranges_m: ranges,
+            stamp_secs: 0.0,
+            stamp_tick: None,
+        }
+    }
+
+    fn wall_points(from: Vec2, to: Vec2) -> Vec<Vec2> {
+        let n = ((to - from).length() / 0.02).ceil() as usize;
+        (0..=n)
+            .map(|k| from + (to - from) * (k as Real / n as Real))
+            .collect()
+    }
+
+    /// Drives the guarded follower along `path` in closed loop among fixed `world` points (a
+    /// perfect estimate; the scan and the guard's obstacles are made from the points each
+    /// tick); returns the final pose and the smallest clearance of the footprint to the points.
+    fn drive_guarded(world: &[Vec2], path: &[Vec2], start: Pose2, secs: f64) -> (Pose2, Real) {
+        use super::super::guard::clearance_at;
+        let model = RobotModel::default();
+        let mut follower = PathFollower::new(FollowConfig::default());
+        follower.set_path(path);
+        let dt = follower.config.guard.control_period_secs;
+        let (mut pose, mut velocity) = (start, BodyVelocity::default());
+        let mut closest = Real::INFINITY;
+        let mut obstacles = Obstacles::default();
+        for k in 0..(secs / dt as f64) as usize {
+            let scan = scan_of(world, &pose);
+            obstacles.begin(&model, &follower.config.guard);
+            obstacles.add_scan(&scan);
+            let now = k as f64 * dt as f64;
+            let out =
+                follower.step_guarded(now, &pose, velocity, Some(&scan), Some(&obstacles), &model);
+            velocity = limit_velocity(&model, velocity, out.command, dt);
+            pose = integrate_pose(&pose, velocity.v_mps, velocity.omega_rps, dt);
+            closest = closest.min(clearance_at(&pose, model.half_extents_m(), world));
+        }
+        (pose, closest)
+    }
+
+    #[test]
+    fn blocked_ahead_on_a_curve_does_not_turn_a_corner_into_the_wall_beside() {
+        // Something 0.2 m ahead of the front (inside the safety stop) and a wall 0.1 m to the
+        // right, with the path bending right: the safety stop zeroes the speed of the arc but
+        // kept its turn rate, and that turn in place passed the guard unchecked and swung the
+        // front-right corner into the wall (the office, 4 robots, seed 2: 11 wall contacts).
+        let model = RobotModel::default();
+        let half = model.half_extents_m();
+        let mut world = wall_points(Vec2::new(half.x + 0.2, -2.0), Vec2::new(half.x + 0.2, 2.0));
+        world.extend(wall_points(
+            Vec2::new(-3.0, -half.y - 0.1),
+            Vec2::new(half.x + 0.2, -half.y - 0.1),
+        ));
+        let path = [Vec2::ZERO, Vec2::new(1.0, -0.6)];
+        let (pose, closest) = drive_guarded(&world, &path, Pose2::IDENTITY, 6.0);
+        let floor = GuardConfig::default().hard_floor_m;
+        assert!(
+            closest >= floor - 1e-3,
+            "came within {closest} m of a wall, ended at {pose:?}"
+        );
     }
 
     #[test]

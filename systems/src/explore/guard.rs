@@ -206,8 +206,9 @@ fn rectangle_distance(pose: &Pose2, half_m: Vec2, p: Vec2) -> Real {
     (local.abs() - half_m).max(Vec2::ZERO).length()
 }
 
-/// The smallest distance from the rectangle at `pose` to any of `points`.
-fn clearance_at(pose: &Pose2, half_m: Vec2, points: &[Vec2]) -> Real {
+/// The smallest distance from the rectangle of `half_m` at `pose` to any of `points` (one
+/// frame), metres; infinite without points.
+pub(crate) fn clearance_at(pose: &Pose2, half_m: Vec2, points: &[Vec2]) -> Real {
     points
         .iter()
         .map(|p| rectangle_distance(pose, half_m, *p))
