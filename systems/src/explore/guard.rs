@@ -103,11 +103,36 @@ impl Obstacles {
         if p.length_squared() > self.within_m * self.within_m {
             return;
         }
-        let h = self.half_extents_m + Vec2::splat(0.01);
+        // Only points inside the footprint are dropped (a return from within the body is range
+        // noise of a wall the robot already touches). A band around it used to be dropped too
+        // (1 cm): then a robot that had come within 1 cm of a wall saw only the returns that
+        // noise had put farther out, took the wall for 3 cm away and kept pushing into it.
+        let h = self.half_extents_m;
         if p.x.abs() < h.x && p.y.abs() < h.y {
             return;
         }
         self.points.push(p);
+    }
+
+    /// `p` (robot frame) moved `by_m` nearer to the robot's centre, but kept 1 mm outside the
+    /// footprint: a remembered wall that may be nearer than the footprint's edge is taken to be
+    /// at the edge, so the guard allows only motions that do not close on it.
+    fn pulled_nearer(&self, p: Vec2, by_m: Real) -> Vec2 {
+        let len = p.length();
+        if len <= by_m {
+            return p;
+        }
+        let moved = p * ((len - by_m) / len);
+        let h = self.half_extents_m + Vec2::splat(1e-3);
+        let outside = (moved.x.abs() / h.x).max(moved.y.abs() / h.y);
+        if outside >= 1.0 {
+            moved
+        } else {
+            // The point where the ray from the centre to `p` leaves the footprint (it is no
+            // nearer than that: `p` itself is outside, `push` dropped the rest).
+            let at_edge = (p.x.abs() / h.x).max(p.y.abs() / h.y);
+            p / at_edge
+        }
     }
 
     /// Adds the returns of `scan` (in the robot's frame).
@@ -121,10 +146,13 @@ impl Obstacles {
         }
     }
 
-    /// Adds the centres of the occupied cells of `grid` (world frame) around `pose` (the
-    /// robot's estimated pose in that frame) that lie outside the LiDAR's field of view
-    /// (bearings beyond `±fov_half_rad`; the scan itself covers the rest), each moved
-    /// `extra_margin_m` nearer to the robot: the memory is only as good as the estimate.
+    /// Adds the occupied cells of `grid` (world frame) around `pose` (the robot's estimated
+    /// pose in that frame) that lie outside the LiDAR's field of view (bearings beyond
+    /// `±fov_half_rad`; the scan itself covers the rest). Each cell's centre is moved nearer
+    /// to the robot by half the cell's diagonal (a wall may lie anywhere in the cell: its
+    /// centre is up to that far behind the face the robot could touch) plus `extra_margin_m`
+    /// (the memory is only as good as the estimate: its position error and its heading error
+    /// times the distance), but not into the footprint.
     pub fn add_memory(
         &mut self,
         grid: &OccupancyGrid,
@@ -134,19 +162,14 @@ impl Obstacles {
     ) {
         let start = self.points.len();
         self.add_map(grid, pose);
+        let pull_m = grid.geometry.cell_m * core::f32::consts::FRAC_1_SQRT_2 + extra_margin_m;
         let mut kept = start;
         for k in start..self.points.len() {
             let p = self.points[k];
             if p.y.atan2(p.x).abs() <= fov_half_rad {
                 continue;
             }
-            let len = p.length();
-            let moved = if len > extra_margin_m {
-                p * ((len - extra_margin_m) / len)
-            } else {
-                p
-            };
-            self.points[kept] = moved;
+            self.points[kept] = self.pulled_nearer(p, pull_m);
             kept += 1;
         }
         self.points.truncate(kept);
@@ -569,7 +592,100 @@ mod tests {
             .iter()
             .map(|p| p.length())
             .fold(Real::INFINITY, Real::min);
-        assert!((nearest - (0.775 - 0.1)).abs() < 0.03, "{nearest}");
+        // The cells behind span x in [-0.80, -0.75]: their face is 0.75 m away, and the memory
+        // puts them nearer than that by the margin (and at most a cell's half-diagonal more).
+        let face_m = 0.75;
+        assert!(
+            nearest <= face_m - 0.1 + 1e-4 && nearest >= face_m - 0.1 - 0.036,
+            "{nearest}"
+        );
+    }
+
+    #[test]
+    fn a_wall_within_a_centimetre_stays_in_sight() {
+        // 5 mm from the end of a wall on the right (it runs along the rear half): turning
+        // counter-clockwise swings the rear-right corner into it. The wall's returns along the
+        // side lay within 1 cm of the footprint and were dropped with it as "the robot itself",
+        // so the guard saw only the returns behind the rear, which the turn moves away from,
+        // and let the turn go (explore_bench_loop_with_corridor, 2 robots, seed 4: 55 wall
+        // contacts against one thin wall).
+        let model = husky();
+        let y = -(model.half_extents_m().y + 0.005);
+        let wall = wall_points(Vec2::new(-3.0, y), Vec2::new(0.0, y));
+        let turn = VelocityCommand {
+            v_mps: 0.0,
+            omega_rps: 1.0,
+        };
+        let (_, closest) = closed_loop(&wall, turn, 1.0);
+        assert!(closest >= 0.005 - 1e-3, "came within {closest} m");
+    }
+
+    #[test]
+    fn remembered_walls_are_never_farther_than_they_are() {
+        // The memory is a map of 5 cm cells read through an estimate that is a centimetre and
+        // a degree and a half off. A wall's cells lie behind its face (the scan's endpoints
+        // fall in or beyond the face's cell), so the centres are up to a half-diagonal
+        // behind where the robot would touch: taken at the centres less 3 cm, the memory put
+        // a wall 5 mm to 2 cm farther than it was, and the guard let the robot back or turn
+        // a rear corner into it (explore_bench_loop_with_corridor, 2 robots, seed 4).
+        use rove_engine::grid::GridGeometry;
+        let model = husky();
+        let half = model.half_extents_m();
+        let cell_m = 0.05;
+        // Walls behind the robot (true pose: the origin, facing +x): one across its back
+        // and one along its right side behind it, each a band of cells wholly behind a face
+        // on a cell boundary.
+        let walls: [(Vec2, Vec2); 2] = [
+            (Vec2::new(-0.80, -0.60), Vec2::new(-0.75, 0.60)),
+            (Vec2::new(-1.20, -0.45), Vec2::new(-0.35, -0.40)),
+        ];
+        let mut grid = OccupancyGrid::filled(
+            GridGeometry::new(Vec2::new(-3.0, -3.0), cell_m, 120, 120),
+            Occupancy::Free,
+        );
+        let mut cells_as_squares = Vec::new();
+        for (lo, hi) in walls {
+            let (a, b) = (
+                grid.geometry.world_to_grid(lo),
+                grid.geometry.world_to_grid(hi),
+            );
+            for y in a.y.round() as u32..b.y.round() as u32 {
+                for x in a.x.round() as u32..b.x.round() as u32 {
+                    grid.set(x.into(), y.into(), Occupancy::Occupied);
+                    let c = grid.geometry.cell_center(x, y);
+                    // The square's outline, every 5 mm.
+                    for k in 0..10 {
+                        let t = (k as Real / 10.0 - 0.5) * cell_m;
+                        let e = 0.5 * cell_m;
+                        cells_as_squares.extend([
+                            c + Vec2::new(t, -e),
+                            c + Vec2::new(t, e),
+                            c + Vec2::new(-e, t),
+                            c + Vec2::new(e, t),
+                        ]);
+                    }
+                }
+            }
+        }
+        let truth = clearance_at(&Pose2::IDENTITY, half, &cells_as_squares);
+        assert!(truth > 0.05 && truth < 0.2, "the scene: {truth} m");
+        for (dx, dy, dtheta_deg) in [
+            (0.01, 0.0, 0.0),
+            (0.007, 0.007, 1.5),
+            (0.007, -0.007, -1.5),
+            (0.0, 0.01, 1.5),
+            (0.0, -0.01, -1.5),
+        ] {
+            let estimate = Pose2::new(dx, dy, (dtheta_deg as Real).to_radians());
+            let mut o = Obstacles::default();
+            o.begin(&model, &GuardConfig::default());
+            o.add_memory(&grid, &estimate, 135f32.to_radians() - 0.1, 0.03);
+            let remembered = clearance_at(&Pose2::IDENTITY, half, o.points());
+            assert!(
+                remembered <= truth,
+                "estimate {estimate:?}: remembered {remembered} m, truly {truth} m"
+            );
+        }
     }
 
     #[test]

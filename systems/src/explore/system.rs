@@ -325,7 +325,9 @@ pub fn follow_paths(
         obstacles.begin(&body.0, &explorer.follower.config.guard);
         obstacles.add_scan(scan);
         if let Some(grid) = slam.and_then(|s| s.grid.as_ref()) {
-            // The blind sector behind, from the robot's own map (3 cm nearer: its cells are 5 cm).
+            // The blind sector behind, from the robot's own map: its cells as squares, 3 cm
+            // nearer still for the estimate's error (1 cm and a degree or two, over the
+            // footprint's half-metre reach).
             let fov_half = 0.5 * (scan.angle_increment_rad * scan.ranges_m.len() as Real);
             obstacles.add_memory(grid, &estimate.0, fov_half - 0.1, 0.03);
         }
