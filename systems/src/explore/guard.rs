@@ -197,6 +197,22 @@ impl Obstacles {
         }
     }
 
+    /// Adds where a teammate may still be before it stops ([`TeammateFootprint`], world frame)
+    /// seen from `pose`: the outline of its grown footprint at its heading and at every 0.1 rad
+    /// through the angle it may still turn, a point every `spacing_m` along the edges.
+    pub fn add_teammate(&mut self, pose: &Pose2, mate: &TeammateFootprint, spacing_m: Real) {
+        let steps = (mate.turn_rad.abs() / 0.1).ceil() as usize;
+        for k in 0..=steps {
+            let turned = if steps == 0 {
+                0.0
+            } else {
+                mate.turn_rad * (k as Real / steps as Real)
+            };
+            let at = Pose2::new(mate.pose.x, mate.pose.y, mate.pose.theta + turned);
+            self.add_rectangle(pose, &at, mate.half_extents_m, spacing_m);
+        }
+    }
+
     /// Adds the outline of another robot's footprint (`other` pose and half extents, world
     /// frame) seen from `pose`, a point every `spacing_m` along its edges.
     pub fn add_rectangle(&mut self, pose: &Pose2, other: &Pose2, half_m: Vec2, spacing_m: Real) {
@@ -217,6 +233,34 @@ impl Obstacles {
                 let p = a + (b - a) * (j as Real / n as Real);
                 self.push(to_robot.transform_point(p));
             }
+        }
+    }
+}
+
+/// Where a teammate may still be before it stops, from its estimated pose and its velocity:
+/// its footprint grown by the distance it may still travel (it brakes too, but it may not have
+/// seen this robot yet) plus its estimate's error, and turned through the angle it may still
+/// turn (a Husky turning at 2 rad/s sweeps 0.43 rad, its corners 0.24 m, before it stops).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TeammateFootprint {
+    /// The teammate's estimated pose, world frame.
+    pub pose: Pose2,
+    /// Half extents of its footprint grown by the distance it may still travel, metres.
+    pub half_extents_m: Vec2,
+    /// The angle it may still turn, signed like its turn rate, radians.
+    pub turn_rad: Real,
+}
+
+impl TeammateFootprint {
+    /// The footprint of a teammate of `model` at `pose` moving at `velocity`.
+    pub fn new(pose: Pose2, model: &RobotModel, velocity: BodyVelocity) -> Self {
+        let (v, w) = (velocity.v_mps.abs(), velocity.omega_rps);
+        let reach_m = v * v / (2.0 * model.max_accel_mps2.max(0.1)) + 0.1 * v + 0.1;
+        let turn_rad = w * w.abs() / (2.0 * model.max_turn_accel_rps2.max(0.1)) + 0.1 * w;
+        Self {
+            pose,
+            half_extents_m: model.half_extents_m() + Vec2::splat(reach_m),
+            turn_rad,
         }
     }
 }
@@ -686,6 +730,62 @@ mod tests {
                 "estimate {estimate:?}: remembered {remembered} m, truly {truth} m"
             );
         }
+    }
+
+    /// The smallest distance between the footprints of `model` at `a` and at `b`.
+    fn footprint_gap(model: &RobotModel, a: &Pose2, b: &Pose2) -> Real {
+        let mut outline = Obstacles::default();
+        outline.within_m = Real::INFINITY;
+        outline.add_rectangle(&Pose2::IDENTITY, b, model.half_extents_m(), 0.005);
+        clearance_at(a, model.half_extents_m(), outline.points())
+    }
+
+    #[test]
+    fn two_robots_turning_in_place_side_by_side_do_not_touch() {
+        // Side by side 1.075 m apart (centres; the sides 0.5 m apart), the left one turning
+        // clockwise and the right one counter-clockwise: their front corners swing towards
+        // each other, each sweeping 0.565 m from its centre. Each guard saw the other as a
+        // still rectangle (grown by 0.1 m) and let its own turn go, and the two swung into
+        // each other (the 4-robot starts of explore_bench_loop_with_corridor, seed 3, placed
+        // side by side 1.08 m apart: 72 robot contacts).
+        let model = husky();
+        let guard = MotionGuard::default();
+        let dt = guard.config.control_period_secs;
+        let mut poses = [Pose2::IDENTITY, Pose2::new(0.0, 1.075, 0.0)];
+        let turn_rates_rps = [2.0, -2.0];
+        let mut velocities = [BodyVelocity::default(); 2];
+        let mut closest = Real::INFINITY;
+        for _ in 0..(4.0 / dt) as u32 {
+            let mut commands = [VelocityCommand::default(); 2];
+            for i in 0..2 {
+                let other = 1 - i;
+                let mut o = Obstacles::default();
+                o.begin(&model, &guard.config);
+                let mate = TeammateFootprint::new(poses[other], &model, velocities[other]);
+                o.add_teammate(&poses[i], &mate, 0.05);
+                let turn = VelocityCommand {
+                    v_mps: 0.0,
+                    omega_rps: turn_rates_rps[i],
+                };
+                commands[i] = guard.filter(&o, &model, velocities[i], turn).0;
+            }
+            for i in 0..2 {
+                velocities[i] = limit_velocity(&model, velocities[i], commands[i], dt);
+                poses[i] =
+                    integrate_pose(&poses[i], velocities[i].v_mps, velocities[i].omega_rps, dt);
+            }
+            closest = closest.min(footprint_gap(&model, &poses[0], &poses[1]));
+        }
+        assert!(
+            closest > 0.0,
+            "the footprints touched; ended at {:?} and {:?}",
+            poses[0],
+            poses[1]
+        );
+        assert!(
+            poses.iter().all(|p| p.theta.abs() > 0.3),
+            "both turned some: {poses:?}"
+        );
     }
 
     #[test]

@@ -11,6 +11,7 @@ pub use super::explorer::{ExplorationSettings, Explorer};
 use super::follow::FollowStatus;
 use super::frontier::FrontierMap;
 use super::goals::GoalFeedback;
+use super::guard::TeammateFootprint;
 use super::merge::merge_trinary;
 use super::team_goals::{GoalRounds, TeamMap, TeamMember};
 use crate::body::BodySystems;
@@ -281,15 +282,10 @@ pub fn follow_paths(
     mut robots: Query<FollowerRow>,
 ) {
     let now = clock.time_secs();
-    // Each teammate's footprint grown by what it may still travel before it stops (it brakes
-    // too, but it may not have seen this robot yet), plus its estimate's error.
-    let mut teammates: Vec<(u32, rove_engine::math::Pose2, Vec2)> = team
+    // Where each teammate may still be before it stops: travelling and turning.
+    let mut teammates: Vec<(u32, TeammateFootprint)> = team
         .iter()
-        .map(|(r, e, b, v)| {
-            let speed = v.v_mps.abs();
-            let reach = speed * speed / (2.0 * b.0.max_accel_mps2.max(0.1)) + 0.1 * speed + 0.1;
-            (r.index, e.0, b.0.half_extents_m() + Vec2::splat(reach))
-        })
+        .map(|(r, e, b, v)| (r.index, TeammateFootprint::new(e.0, &b.0, *v)))
         .collect();
     teammates.sort_by_key(|t| t.0);
     for row in &mut robots {
@@ -331,9 +327,9 @@ pub fn follow_paths(
             let fov_half = 0.5 * (scan.angle_increment_rad * scan.ranges_m.len() as Real);
             obstacles.add_memory(grid, &estimate.0, fov_half - 0.1, 0.03);
         }
-        for (index, pose, half) in &teammates {
+        for (index, mate) in &teammates {
             if *index != robot.index {
-                obstacles.add_rectangle(&estimate.0, pose, *half, 0.05);
+                obstacles.add_teammate(&estimate.0, mate, 0.05);
             }
         }
         let out = explorer.follower.step_guarded(
