@@ -115,8 +115,9 @@ impl Obstacles {
     }
 
     /// `p` (robot frame) moved `by_m` nearer to the robot's centre, but kept 1 mm outside the
-    /// footprint: a remembered wall that may be nearer than the footprint's edge is taken to be
-    /// at the edge, so the guard allows only motions that do not close on it.
+    /// footprint (or moved out to it): a remembered wall that may be nearer than the
+    /// footprint's edge is taken to be at the edge, so the guard allows only motions that do
+    /// not close on it.
     fn pulled_nearer(&self, p: Vec2, by_m: Real) -> Vec2 {
         let len = p.length();
         if len <= by_m {
@@ -128,8 +129,7 @@ impl Obstacles {
         if outside >= 1.0 {
             moved
         } else {
-            // The point where the ray from the centre to `p` leaves the footprint (it is no
-            // nearer than that: `p` itself is outside, `push` dropped the rest).
+            // The point where the ray from the centre through `p` leaves the footprint.
             let at_edge = (p.x.abs() / h.x).max(p.y.abs() / h.y);
             p / at_edge
         }
@@ -147,12 +147,12 @@ impl Obstacles {
     }
 
     /// Adds the occupied cells of `grid` (world frame) around `pose` (the robot's estimated
-    /// pose in that frame) that lie outside the LiDAR's field of view (bearings beyond
-    /// `±fov_half_rad`; the scan itself covers the rest). Each cell's centre is moved nearer
-    /// to the robot by half the cell's diagonal (a wall may lie anywhere in the cell: its
-    /// centre is up to that far behind the face the robot could touch) plus `extra_margin_m`
-    /// (the memory is only as good as the estimate: its position error and its heading error
-    /// times the distance), but not into the footprint.
+    /// pose in that frame) whose centres lie outside the LiDAR's field of view (bearings
+    /// beyond `±fov_half_rad`; the scan itself covers the rest). Each cell counts as a solid
+    /// square: it is represented by its point nearest to the robot (a wall's cells lie behind
+    /// its face, so a centre is up to half a cell behind where the robot could touch), moved
+    /// `extra_margin_m` nearer still (the memory is only as good as the estimate: its position
+    /// error and its heading error times the distance), but not into the footprint.
     pub fn add_memory(
         &mut self,
         grid: &OccupancyGrid,
@@ -160,19 +160,39 @@ impl Obstacles {
         fov_half_rad: Real,
         extra_margin_m: Real,
     ) {
-        let start = self.points.len();
-        self.add_map(grid, pose);
-        let pull_m = grid.geometry.cell_m * core::f32::consts::FRAC_1_SQRT_2 + extra_margin_m;
-        let mut kept = start;
-        for k in start..self.points.len() {
-            let p = self.points[k];
-            if p.y.atan2(p.x).abs() <= fov_half_rad {
-                continue;
+        let g = &grid.geometry;
+        let centre = pose.translation();
+        let lo = g.world_to_grid(centre - Vec2::splat(self.within_m)).floor();
+        let hi = g.world_to_grid(centre + Vec2::splat(self.within_m)).ceil();
+        let inverse = pose.inverse();
+        let (x0, y0) = (lo.x.max(0.0) as i64, lo.y.max(0.0) as i64);
+        let (x1, y1) = (
+            (hi.x as i64).min(g.width as i64 - 1),
+            (hi.y as i64).min(g.height as i64 - 1),
+        );
+        let half_cell = Vec2::splat(0.5 * g.cell_m);
+        let h = self.half_extents_m;
+        let within2 = self.within_m * self.within_m;
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                if grid.cells[g.index(x as u32, y as u32)] != Occupancy::Occupied {
+                    continue;
+                }
+                let cell_in_world = g.cell_center(x as u32, y as u32);
+                let cell_in_robot = inverse.transform_point(cell_in_world);
+                let inside = cell_in_robot.x.abs() < h.x && cell_in_robot.y.abs() < h.y;
+                if inside || cell_in_robot.y.atan2(cell_in_robot.x).abs() <= fov_half_rad {
+                    continue;
+                }
+                let nearest_in_world =
+                    centre.clamp(cell_in_world - half_cell, cell_in_world + half_cell);
+                let p =
+                    self.pulled_nearer(inverse.transform_point(nearest_in_world), extra_margin_m);
+                if p.length_squared() <= within2 {
+                    self.points.push(p);
+                }
             }
-            self.points[kept] = self.pulled_nearer(p, pull_m);
-            kept += 1;
         }
-        self.points.truncate(kept);
     }
 
     /// Adds the centres of the occupied cells of `grid` (world frame) around `pose` (the
