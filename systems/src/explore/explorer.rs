@@ -6,7 +6,7 @@ use super::distance_field::{DistanceField, DistanceFieldConfig};
 use super::follow::{FollowConfig, FollowStatus, PathFollower};
 use super::frontier::FrontierConfig;
 use super::goals::{CoordinationConfig, GainModel, GoalConfig, GoalFeedback, GoalSelector};
-use super::guard::Obstacles;
+use super::guard::{Obstacles, ScanMemory};
 use crate::planning::{CostConfig, CostPlanner};
 use bevy_ecs::prelude::*;
 use rove_engine::math::{Real, Vec2};
@@ -226,6 +226,8 @@ pub struct Explorer {
     pub commanded_goal: Option<Vec2>,
     /// What the motion guard checks commands against (reused buffer).
     pub(crate) obstacles: Obstacles,
+    /// The recent scan returns near teammates, for the guard's blind sector.
+    pub(crate) scan_memory: ScanMemory,
     /// Where and since when (sim seconds) the robot has stayed within
     /// [`WEDGED_RADIUS_M`] while it had a goal.
     pub(crate) still_since: Option<(Vec2, f64)>,
@@ -263,6 +265,7 @@ impl Explorer {
             plan_failures: 0,
             commanded_goal: None,
             obstacles: Obstacles::default(),
+            scan_memory: ScanMemory::default(),
             still_since: None,
             stalled_secs: 0.0,
             first_wedged: None,

@@ -84,6 +84,11 @@ impl Obstacles {
         self.within_m = model.circumscribed_radius_m() + stop_m + guard.margin_m + 0.1;
     }
 
+    /// Points farther than this from the robot's centre are not kept, metres.
+    pub fn within_m(&self) -> Real {
+        self.within_m
+    }
+
     /// The points, robot frame.
     pub fn points(&self) -> &[Vec2] {
         &self.points
@@ -254,6 +259,112 @@ impl Obstacles {
                 self.push(to_robot.transform_point(p));
             }
         }
+    }
+}
+
+/// The scan returns a robot saw near its teammates in the last few seconds, kept in its
+/// odometry frame: where a teammate is once it has passed into the LiDAR's blind sector behind.
+/// Its estimated pose says so too, but two robots' estimates can disagree by far more than
+/// the guard's margins (a SLAM estimate that slid 0.25 m along a corridor put a teammate
+/// behind the robot 0.25 m from where it was), while the robot's own odometry over a few
+/// seconds is good to a centimetre or two. Only returns near a teammate's estimated position
+/// are kept (walls are in the SLAM map's memory), so a robot alone keeps none.
+#[derive(Clone, Debug, Default)]
+pub struct ScanMemory {
+    /// (when, odometry pose then, returns near teammates in the robot's frame then).
+    scans: std::collections::VecDeque<(f64, Pose2, Vec<Vec2>)>,
+}
+
+impl ScanMemory {
+    /// Returns are kept this long, seconds.
+    pub const KEEP_SECS: f64 = 3.0;
+    /// A scan is kept at most this often, seconds.
+    pub const PERIOD_SECS: f64 = 0.25;
+    /// A return counts as near a teammate within this distance of its estimated footprint's
+    /// circumscribed circle, metres (it allows for the estimates' disagreement).
+    pub const NEAR_TEAMMATE_M: Real = 0.6;
+
+    /// Remembers the returns of `scan` (taken at `now_secs`, odometry pose `odom`, estimated
+    /// pose `estimate`) within `within_m` of the robot that lie near one of `teammates`
+    /// (their estimated footprints, world frame), and forgets what is too old.
+    pub fn remember(
+        &mut self,
+        now_secs: f64,
+        odom: &Pose2,
+        estimate: &Pose2,
+        scan: &LaserScan,
+        teammates: &[TeammateFootprint],
+        within_m: Real,
+    ) {
+        while self
+            .scans
+            .front()
+            .is_some_and(|s| now_secs - s.0 > Self::KEEP_SECS)
+        {
+            self.scans.pop_front();
+        }
+        if self
+            .scans
+            .back()
+            .is_some_and(|s| now_secs - s.0 < Self::PERIOD_SECS - 1e-9)
+        {
+            return;
+        }
+        let near: Vec<(Vec2, Real)> = teammates
+            .iter()
+            .map(|t| {
+                let reach = t.half_extents_m.length() + Self::NEAR_TEAMMATE_M;
+                (
+                    estimate.inverse().transform_point(t.pose.translation()),
+                    reach,
+                )
+            })
+            .filter(|(c, reach)| c.length() <= within_m + reach)
+            .collect();
+        if near.is_empty() {
+            self.scans.push_back((now_secs, *odom, Vec::new()));
+            return;
+        }
+        let points = scan
+            .hits_in_robot()
+            .filter(|p| p.length() <= within_m)
+            .filter(|p| near.iter().any(|(c, reach)| (*p - *c).length() <= *reach))
+            .collect();
+        self.scans.push_back((now_secs, *odom, points));
+    }
+
+    /// Adds the remembered returns that now lie in the blind sector (bearings beyond
+    /// `±fov_half_rad` from the robot at odometry pose `odom`) to `obstacles`, each moved
+    /// `extra_margin_m` nearer (odometry's drift), but not into the footprint.
+    pub fn add_to(
+        &self,
+        obstacles: &mut Obstacles,
+        odom: &Pose2,
+        fov_half_rad: Real,
+        extra_margin_m: Real,
+    ) {
+        let now_from_odom = odom.inverse();
+        for (_, then, points) in &self.scans {
+            let now_from_then = now_from_odom.compose(then);
+            for p in points {
+                let q = now_from_then.transform_point(*p);
+                if q.y.atan2(q.x).abs() <= fov_half_rad {
+                    continue;
+                }
+                let h = obstacles.half_extents_m;
+                if q.x.abs() < h.x && q.y.abs() < h.y {
+                    // Where the robot itself is now: what was there has moved.
+                    continue;
+                }
+                let q = obstacles.pulled_nearer(q, extra_margin_m);
+                obstacles.push(q);
+            }
+        }
+    }
+
+    /// Forgets everything.
+    pub fn clear(&mut self) {
+        self.scans.clear();
     }
 }
 
@@ -805,6 +916,93 @@ mod tests {
         assert!(
             poses.iter().all(|p| p.theta.abs() > 0.3),
             "both turned some: {poses:?}"
+        );
+    }
+
+    /// A 270-degree scan (0.5 degree beams) of `points_in_robot`: each beam returns the
+    /// nearest point in its bin.
+    fn scan_of(points_in_robot: &[Vec2]) -> LaserScan {
+        let n = 541;
+        let angle_min = -135f32.to_radians();
+        let inc = 270f32.to_radians() / (n - 1) as Real;
+        let mut ranges = vec![Real::INFINITY; n];
+        for p in points_in_robot {
+            let k = ((p.y.atan2(p.x) - angle_min) / inc).round();
+            if (0.0..n as Real).contains(&k) {
+                ranges[k as usize] = ranges[k as usize].min(p.length());
+            }
+        }
+        LaserScan {
+            angle_min_rad: angle_min,
+            angle_increment_rad: inc,
+            range_min_m: 0.1,
+            range_max_m: 3.5,
+            ranges_m: ranges,
+            stamp_secs: 0.0,
+            stamp_tick: None,
+        }
+    }
+
+    #[test]
+    fn backing_towards_a_teammate_seen_before_the_turn_stops_short_of_it() {
+        // A teammate stands 0.11 m behind the robot, but its estimate (this robot's view of
+        // it) is 0.35 m farther off, as when one robot's SLAM slid along a corridor. The robot
+        // saw it a second ago, facing it, then turned round; now it backs up. By the estimate
+        // alone the guard let it back into the teammate (explore_bench_loop_with_corridor,
+        // 4 robots, seed 1; explore_bench_corridor, 2 robots, seed 1, with a 0.5 m error).
+        let model = husky();
+        let guard = MotionGuard::default();
+        let dt = guard.config.control_period_secs;
+        let mate_true = Pose2::new(-1.1, 0.0, 0.0);
+        let mate_estimated = Pose2::new(-1.45, 0.0, 0.0);
+        let mut outline = Obstacles::default();
+        outline.within_m = Real::INFINITY;
+        outline.add_rectangle(&Pose2::IDENTITY, &mate_true, model.half_extents_m(), 0.01);
+        let mate = TeammateFootprint::new(mate_estimated, &model, BodyVelocity::default());
+        // A second ago, facing the teammate (odometry: the true pose, here).
+        let facing_it = Pose2::new(0.0, 0.0, core::f32::consts::PI);
+        let seen: Vec<Vec2> = outline
+            .points()
+            .iter()
+            .map(|p| facing_it.inverse().transform_point(*p))
+            .collect();
+        let mut memory = ScanMemory::default();
+        let within_m = {
+            let mut o = Obstacles::default();
+            o.begin(&model, &guard.config);
+            o.within_m()
+        };
+        memory.remember(
+            0.0,
+            &facing_it,
+            &facing_it,
+            &scan_of(&seen),
+            &[mate],
+            within_m,
+        );
+        let (mut pose, mut velocity) = (Pose2::IDENTITY, BodyVelocity::default());
+        let back = VelocityCommand {
+            v_mps: -0.25,
+            omega_rps: 0.0,
+        };
+        let mut closest = Real::INFINITY;
+        let fov_half = 135f32.to_radians();
+        for k in 0..(2.0 / dt) as u32 {
+            let now = 1.0 + k as f64 * dt as f64;
+            let mut o = Obstacles::default();
+            o.begin(&model, &guard.config);
+            o.add_teammate(&pose, &mate, 0.05);
+            // Nothing behind is in the scan: the blind sector.
+            memory.remember(now, &pose, &pose, &scan_of(&[]), &[mate], within_m);
+            memory.add_to(&mut o, &pose, fov_half - 0.1, 0.02);
+            let (command, _) = guard.filter(&o, &model, velocity, back);
+            velocity = limit_velocity(&model, velocity, command, dt);
+            pose = integrate_pose(&pose, velocity.v_mps, velocity.omega_rps, dt);
+            closest = closest.min(footprint_gap(&model, &pose, &mate_true));
+        }
+        assert!(
+            closest >= guard.config.hard_floor_m - 0.02 - 1e-3,
+            "came within {closest} m of the teammate, ended at {pose:?}"
         );
     }
 

@@ -23,7 +23,8 @@ use crate::record::{
 use crate::slam::system::{SlamState, SlamSystems};
 use bevy_ecs::prelude::*;
 use rove_engine::components::{
-    Body, BodyVelocity, EstimatedPose, GroundTruthMap, Robot, RunOutcome, SimClock, VelocityCommand,
+    Body, BodyVelocity, EstimatedPose, GroundTruthMap, Odometry, Robot, RunOutcome, SimClock,
+    VelocityCommand,
 };
 use rove_engine::grid::OccupancyGrid;
 use rove_engine::math::{Real, Vec2};
@@ -266,6 +267,7 @@ pub struct FollowerRow {
     estimate: &'static EstimatedPose,
     velocity: &'static BodyVelocity,
     scan: &'static LaserScan,
+    odometry: Option<&'static Odometry>,
     body: &'static Body,
     tour: Option<&'static WaypointTour>,
     explorer: &'static mut Explorer,
@@ -295,6 +297,7 @@ pub fn follow_paths(
             estimate,
             velocity,
             scan,
+            odometry,
             body,
             tour,
             mut explorer,
@@ -331,6 +334,20 @@ pub fn follow_paths(
             if *index != robot.index {
                 obstacles.add_teammate(&estimate.0, mate, 0.05);
             }
+        }
+        if let Some(odometry) = odometry {
+            // Teammates seen before they passed behind, placed by this robot's own odometry
+            // (2 cm nearer for its drift over a few seconds).
+            let others: Vec<TeammateFootprint> = teammates
+                .iter()
+                .filter(|(index, _)| *index != robot.index)
+                .map(|(_, mate)| *mate)
+                .collect();
+            let within_m = obstacles.within_m();
+            let memory = &mut explorer.scan_memory;
+            memory.remember(now, &odometry.pose, &estimate.0, scan, &others, within_m);
+            let fov_half = 0.5 * (scan.angle_increment_rad * scan.ranges_m.len() as Real);
+            memory.add_to(obstacles, &odometry.pose, fov_half - 0.1, 0.02);
         }
         let out = explorer.follower.step_guarded(
             now,
