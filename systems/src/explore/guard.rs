@@ -865,8 +865,10 @@ mod tests {
 
     /// The smallest distance between the footprints of `model` at `a` and at `b`.
     fn footprint_gap(model: &RobotModel, a: &Pose2, b: &Pose2) -> Real {
-        let mut outline = Obstacles::default();
-        outline.within_m = Real::INFINITY;
+        let mut outline = Obstacles {
+            within_m: Real::INFINITY,
+            ..Default::default()
+        };
         outline.add_rectangle(&Pose2::IDENTITY, b, model.half_extents_m(), 0.005);
         clearance_at(a, model.half_extents_m(), outline.points())
     }
@@ -955,8 +957,10 @@ mod tests {
         let dt = guard.config.control_period_secs;
         let mate_true = Pose2::new(-1.1, 0.0, 0.0);
         let mate_estimated = Pose2::new(-1.45, 0.0, 0.0);
-        let mut outline = Obstacles::default();
-        outline.within_m = Real::INFINITY;
+        let mut outline = Obstacles {
+            within_m: Real::INFINITY,
+            ..Default::default()
+        };
         outline.add_rectangle(&Pose2::IDENTITY, &mate_true, model.half_extents_m(), 0.01);
         let mate = TeammateFootprint::new(mate_estimated, &model, BodyVelocity::default());
         // A second ago, facing the teammate (odometry: the true pose, here).
