@@ -84,6 +84,11 @@ impl Obstacles {
         self.within_m = model.circumscribed_radius_m() + stop_m + guard.margin_m + 0.1;
     }
 
+    /// Points farther than this from the robot's centre are not kept, metres.
+    pub fn within_m(&self) -> Real {
+        self.within_m
+    }
+
     /// The points, robot frame.
     pub fn points(&self) -> &[Vec2] {
         &self.points
@@ -103,11 +108,36 @@ impl Obstacles {
         if p.length_squared() > self.within_m * self.within_m {
             return;
         }
-        let h = self.half_extents_m + Vec2::splat(0.01);
+        // Only points inside the footprint are dropped (a return from within the body is range
+        // noise of a wall the robot already touches). A band around it used to be dropped too
+        // (1 cm): then a robot that had come within 1 cm of a wall saw only the returns that
+        // noise had put farther out, took the wall for 3 cm away and kept pushing into it.
+        let h = self.half_extents_m;
         if p.x.abs() < h.x && p.y.abs() < h.y {
             return;
         }
         self.points.push(p);
+    }
+
+    /// `p` (robot frame) moved `by_m` nearer to the robot's centre, but kept 1 mm outside the
+    /// footprint (or moved out to it): a remembered wall that may be nearer than the
+    /// footprint's edge is taken to be at the edge, so the guard allows only motions that do
+    /// not close on it.
+    fn pulled_nearer(&self, p: Vec2, by_m: Real) -> Vec2 {
+        let len = p.length();
+        if len <= by_m {
+            return p;
+        }
+        let moved = p * ((len - by_m) / len);
+        let h = self.half_extents_m + Vec2::splat(1e-3);
+        let outside = (moved.x.abs() / h.x).max(moved.y.abs() / h.y);
+        if outside >= 1.0 {
+            moved
+        } else {
+            // The point where the ray from the centre through `p` leaves the footprint.
+            let at_edge = (p.x.abs() / h.x).max(p.y.abs() / h.y);
+            p / at_edge
+        }
     }
 
     /// Adds the returns of `scan` (in the robot's frame).
@@ -121,10 +151,13 @@ impl Obstacles {
         }
     }
 
-    /// Adds the centres of the occupied cells of `grid` (world frame) around `pose` (the
-    /// robot's estimated pose in that frame) that lie outside the LiDAR's field of view
-    /// (bearings beyond `±fov_half_rad`; the scan itself covers the rest), each moved
-    /// `extra_margin_m` nearer to the robot: the memory is only as good as the estimate.
+    /// Adds the occupied cells of `grid` (world frame) around `pose` (the robot's estimated
+    /// pose in that frame) whose centres lie outside the LiDAR's field of view (bearings
+    /// beyond `±fov_half_rad`; the scan itself covers the rest). Each cell counts as a solid
+    /// square: it is represented by its point nearest to the robot (a wall's cells lie behind
+    /// its face, so a centre is up to half a cell behind where the robot could touch), moved
+    /// `extra_margin_m` nearer still (the memory is only as good as the estimate: its position
+    /// error and its heading error times the distance), but not into the footprint.
     pub fn add_memory(
         &mut self,
         grid: &OccupancyGrid,
@@ -132,24 +165,39 @@ impl Obstacles {
         fov_half_rad: Real,
         extra_margin_m: Real,
     ) {
-        let start = self.points.len();
-        self.add_map(grid, pose);
-        let mut kept = start;
-        for k in start..self.points.len() {
-            let p = self.points[k];
-            if p.y.atan2(p.x).abs() <= fov_half_rad {
-                continue;
+        let g = &grid.geometry;
+        let centre = pose.translation();
+        let lo = g.world_to_grid(centre - Vec2::splat(self.within_m)).floor();
+        let hi = g.world_to_grid(centre + Vec2::splat(self.within_m)).ceil();
+        let inverse = pose.inverse();
+        let (x0, y0) = (lo.x.max(0.0) as i64, lo.y.max(0.0) as i64);
+        let (x1, y1) = (
+            (hi.x as i64).min(g.width as i64 - 1),
+            (hi.y as i64).min(g.height as i64 - 1),
+        );
+        let half_cell = Vec2::splat(0.5 * g.cell_m);
+        let h = self.half_extents_m;
+        let within2 = self.within_m * self.within_m;
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                if grid.cells[g.index(x as u32, y as u32)] != Occupancy::Occupied {
+                    continue;
+                }
+                let cell_in_world = g.cell_center(x as u32, y as u32);
+                let cell_in_robot = inverse.transform_point(cell_in_world);
+                let inside = cell_in_robot.x.abs() < h.x && cell_in_robot.y.abs() < h.y;
+                if inside || cell_in_robot.y.atan2(cell_in_robot.x).abs() <= fov_half_rad {
+                    continue;
+                }
+                let nearest_in_world =
+                    centre.clamp(cell_in_world - half_cell, cell_in_world + half_cell);
+                let p =
+                    self.pulled_nearer(inverse.transform_point(nearest_in_world), extra_margin_m);
+                if p.length_squared() <= within2 {
+                    self.points.push(p);
+                }
             }
-            let len = p.length();
-            let moved = if len > extra_margin_m {
-                p * ((len - extra_margin_m) / len)
-            } else {
-                p
-            };
-            self.points[kept] = moved;
-            kept += 1;
         }
-        self.points.truncate(kept);
     }
 
     /// Adds the centres of the occupied cells of `grid` (world frame) around `pose` (the
@@ -171,6 +219,22 @@ impl Obstacles {
                     self.push(inverse.transform_point(g.cell_center(x as u32, y as u32)));
                 }
             }
+        }
+    }
+
+    /// Adds where a teammate may still be before it stops ([`TeammateFootprint`], world frame)
+    /// seen from `pose`: the outline of its grown footprint at its heading and at every 0.1 rad
+    /// through the angle it may still turn, a point every `spacing_m` along the edges.
+    pub fn add_teammate(&mut self, pose: &Pose2, mate: &TeammateFootprint, spacing_m: Real) {
+        let steps = (mate.turn_rad.abs() / 0.1).ceil() as usize;
+        for k in 0..=steps {
+            let turned = if steps == 0 {
+                0.0
+            } else {
+                mate.turn_rad * (k as Real / steps as Real)
+            };
+            let at = Pose2::new(mate.pose.x, mate.pose.y, mate.pose.theta + turned);
+            self.add_rectangle(pose, &at, mate.half_extents_m, spacing_m);
         }
     }
 
@@ -198,6 +262,140 @@ impl Obstacles {
     }
 }
 
+/// The scan returns a robot saw near its teammates in the last few seconds, kept in its
+/// odometry frame: where a teammate is once it has passed into the LiDAR's blind sector behind.
+/// Its estimated pose says so too, but two robots' estimates can disagree by far more than
+/// the guard's margins (a SLAM estimate that slid 0.25 m along a corridor put a teammate
+/// behind the robot 0.25 m from where it was), while the robot's own odometry over a few
+/// seconds is good to a centimetre or two. Only returns near a teammate's estimated position
+/// are kept (walls are in the SLAM map's memory), so a robot alone keeps none.
+#[derive(Clone, Debug, Default)]
+pub struct ScanMemory {
+    /// (when, odometry pose then, returns near teammates in the robot's frame then).
+    scans: std::collections::VecDeque<(f64, Pose2, Vec<Vec2>)>,
+}
+
+impl ScanMemory {
+    /// Returns are kept this long, seconds.
+    pub const KEEP_SECS: f64 = 3.0;
+    /// A scan is kept at most this often, seconds.
+    pub const PERIOD_SECS: f64 = 0.25;
+    /// A return counts as near a teammate within this distance of its estimated footprint's
+    /// circumscribed circle, metres (it allows for the estimates' disagreement).
+    pub const NEAR_TEAMMATE_M: Real = 0.6;
+
+    /// Remembers the returns of `scan` (taken at `now_secs`, odometry pose `odom`, estimated
+    /// pose `estimate`) within `within_m` of the robot that lie near one of `teammates`
+    /// (their estimated footprints, world frame), and forgets what is too old.
+    pub fn remember(
+        &mut self,
+        now_secs: f64,
+        odom: &Pose2,
+        estimate: &Pose2,
+        scan: &LaserScan,
+        teammates: &[TeammateFootprint],
+        within_m: Real,
+    ) {
+        while self
+            .scans
+            .front()
+            .is_some_and(|s| now_secs - s.0 > Self::KEEP_SECS)
+        {
+            self.scans.pop_front();
+        }
+        if self
+            .scans
+            .back()
+            .is_some_and(|s| now_secs - s.0 < Self::PERIOD_SECS - 1e-9)
+        {
+            return;
+        }
+        let near: Vec<(Vec2, Real)> = teammates
+            .iter()
+            .map(|t| {
+                let reach = t.half_extents_m.length() + Self::NEAR_TEAMMATE_M;
+                (
+                    estimate.inverse().transform_point(t.pose.translation()),
+                    reach,
+                )
+            })
+            .filter(|(c, reach)| c.length() <= within_m + reach)
+            .collect();
+        if near.is_empty() {
+            self.scans.push_back((now_secs, *odom, Vec::new()));
+            return;
+        }
+        let points = scan
+            .hits_in_robot()
+            .filter(|p| p.length() <= within_m)
+            .filter(|p| near.iter().any(|(c, reach)| (*p - *c).length() <= *reach))
+            .collect();
+        self.scans.push_back((now_secs, *odom, points));
+    }
+
+    /// Adds the remembered returns that now lie in the blind sector (bearings beyond
+    /// `±fov_half_rad` from the robot at odometry pose `odom`) to `obstacles`, each moved
+    /// `extra_margin_m` nearer (odometry's drift), but not into the footprint.
+    pub fn add_to(
+        &self,
+        obstacles: &mut Obstacles,
+        odom: &Pose2,
+        fov_half_rad: Real,
+        extra_margin_m: Real,
+    ) {
+        let now_from_odom = odom.inverse();
+        for (_, then, points) in &self.scans {
+            let now_from_then = now_from_odom.compose(then);
+            for p in points {
+                let q = now_from_then.transform_point(*p);
+                if q.y.atan2(q.x).abs() <= fov_half_rad {
+                    continue;
+                }
+                let h = obstacles.half_extents_m;
+                if q.x.abs() < h.x && q.y.abs() < h.y {
+                    // Where the robot itself is now: what was there has moved.
+                    continue;
+                }
+                let q = obstacles.pulled_nearer(q, extra_margin_m);
+                obstacles.push(q);
+            }
+        }
+    }
+
+    /// Forgets everything.
+    pub fn clear(&mut self) {
+        self.scans.clear();
+    }
+}
+
+/// Where a teammate may still be before it stops, from its estimated pose and its velocity:
+/// its footprint grown by the distance it may still travel (it brakes too, but it may not have
+/// seen this robot yet) plus its estimate's error, and turned through the angle it may still
+/// turn (a Husky turning at 2 rad/s sweeps 0.43 rad, its corners 0.24 m, before it stops).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TeammateFootprint {
+    /// The teammate's estimated pose, world frame.
+    pub pose: Pose2,
+    /// Half extents of its footprint grown by the distance it may still travel, metres.
+    pub half_extents_m: Vec2,
+    /// The angle it may still turn, signed like its turn rate, radians.
+    pub turn_rad: Real,
+}
+
+impl TeammateFootprint {
+    /// The footprint of a teammate of `model` at `pose` moving at `velocity`.
+    pub fn new(pose: Pose2, model: &RobotModel, velocity: BodyVelocity) -> Self {
+        let (v, w) = (velocity.v_mps.abs(), velocity.omega_rps);
+        let reach_m = v * v / (2.0 * model.max_accel_mps2.max(0.1)) + 0.1 * v + 0.1;
+        let turn_rad = w * w.abs() / (2.0 * model.max_turn_accel_rps2.max(0.1)) + 0.1 * w;
+        Self {
+            pose,
+            half_extents_m: model.half_extents_m() + Vec2::splat(reach_m),
+            turn_rad,
+        }
+    }
+}
+
 /// Distance from the rectangle of `half_m` at `pose` to point `p` (both in one frame); 0 inside.
 fn rectangle_distance(pose: &Pose2, half_m: Vec2, p: Vec2) -> Real {
     let (s, c) = pose.theta.sin_cos();
@@ -206,8 +404,9 @@ fn rectangle_distance(pose: &Pose2, half_m: Vec2, p: Vec2) -> Real {
     (local.abs() - half_m).max(Vec2::ZERO).length()
 }
 
-/// The smallest distance from the rectangle at `pose` to any of `points`.
-fn clearance_at(pose: &Pose2, half_m: Vec2, points: &[Vec2]) -> Real {
+/// The smallest distance from the rectangle of `half_m` at `pose` to any of `points` (one
+/// frame), metres; infinite without points.
+pub(crate) fn clearance_at(pose: &Pose2, half_m: Vec2, points: &[Vec2]) -> Real {
     points
         .iter()
         .map(|p| rectangle_distance(pose, half_m, *p))
@@ -568,7 +767,247 @@ mod tests {
             .iter()
             .map(|p| p.length())
             .fold(Real::INFINITY, Real::min);
-        assert!((nearest - (0.775 - 0.1)).abs() < 0.03, "{nearest}");
+        // The cells behind span x in [-0.80, -0.75]: their face is 0.75 m away, and the memory
+        // puts them nearer than that by the margin (and at most a cell's half-diagonal more).
+        let face_m = 0.75;
+        assert!(
+            nearest <= face_m - 0.1 + 1e-4 && nearest >= face_m - 0.1 - 0.036,
+            "{nearest}"
+        );
+    }
+
+    #[test]
+    fn a_wall_within_a_centimetre_stays_in_sight() {
+        // 5 mm from the end of a wall on the right (it runs along the rear half): turning
+        // counter-clockwise swings the rear-right corner into it. The wall's returns along the
+        // side lay within 1 cm of the footprint and were dropped with it as "the robot itself",
+        // so the guard saw only the returns behind the rear, which the turn moves away from,
+        // and let the turn go (explore_bench_loop_with_corridor, 2 robots, seed 4: 55 wall
+        // contacts against one thin wall).
+        let model = husky();
+        let y = -(model.half_extents_m().y + 0.005);
+        let wall = wall_points(Vec2::new(-3.0, y), Vec2::new(0.0, y));
+        let turn = VelocityCommand {
+            v_mps: 0.0,
+            omega_rps: 1.0,
+        };
+        let (_, closest) = closed_loop(&wall, turn, 1.0);
+        assert!(closest >= 0.005 - 1e-3, "came within {closest} m");
+    }
+
+    #[test]
+    fn remembered_walls_are_never_farther_than_they_are() {
+        // The memory is a map of 5 cm cells read through an estimate that is a centimetre and
+        // a degree and a half off. A wall's cells lie behind its face (the scan's endpoints
+        // fall in or beyond the face's cell), so the centres are up to a half-diagonal
+        // behind where the robot would touch: taken at the centres less 3 cm, the memory put
+        // a wall 5 mm to 2 cm farther than it was, and the guard let the robot back or turn
+        // a rear corner into it (explore_bench_loop_with_corridor, 2 robots, seed 4).
+        use rove_engine::grid::GridGeometry;
+        let model = husky();
+        let half = model.half_extents_m();
+        let cell_m = 0.05;
+        // Walls behind the robot (true pose: the origin, facing +x): one across its back
+        // and one along its right side behind it, each a band of cells wholly behind a face
+        // on a cell boundary.
+        let walls: [(Vec2, Vec2); 2] = [
+            (Vec2::new(-0.80, -0.60), Vec2::new(-0.75, 0.60)),
+            (Vec2::new(-1.20, -0.45), Vec2::new(-0.35, -0.40)),
+        ];
+        let mut grid = OccupancyGrid::filled(
+            GridGeometry::new(Vec2::new(-3.0, -3.0), cell_m, 120, 120),
+            Occupancy::Free,
+        );
+        let mut cells_as_squares = Vec::new();
+        for (lo, hi) in walls {
+            let (a, b) = (
+                grid.geometry.world_to_grid(lo),
+                grid.geometry.world_to_grid(hi),
+            );
+            for y in a.y.round() as u32..b.y.round() as u32 {
+                for x in a.x.round() as u32..b.x.round() as u32 {
+                    grid.set(x.into(), y.into(), Occupancy::Occupied);
+                    let c = grid.geometry.cell_center(x, y);
+                    // The square's outline, every 5 mm.
+                    for k in 0..10 {
+                        let t = (k as Real / 10.0 - 0.5) * cell_m;
+                        let e = 0.5 * cell_m;
+                        cells_as_squares.extend([
+                            c + Vec2::new(t, -e),
+                            c + Vec2::new(t, e),
+                            c + Vec2::new(-e, t),
+                            c + Vec2::new(e, t),
+                        ]);
+                    }
+                }
+            }
+        }
+        let truth = clearance_at(&Pose2::IDENTITY, half, &cells_as_squares);
+        assert!(truth > 0.05 && truth < 0.2, "the scene: {truth} m");
+        for (dx, dy, dtheta_deg) in [
+            (0.01, 0.0, 0.0),
+            (0.007, 0.007, 1.5),
+            (0.007, -0.007, -1.5),
+            (0.0, 0.01, 1.5),
+            (0.0, -0.01, -1.5),
+        ] {
+            let estimate = Pose2::new(dx, dy, (dtheta_deg as Real).to_radians());
+            let mut o = Obstacles::default();
+            o.begin(&model, &GuardConfig::default());
+            o.add_memory(&grid, &estimate, 135f32.to_radians() - 0.1, 0.03);
+            let remembered = clearance_at(&Pose2::IDENTITY, half, o.points());
+            assert!(
+                remembered <= truth,
+                "estimate {estimate:?}: remembered {remembered} m, truly {truth} m"
+            );
+        }
+    }
+
+    /// The smallest distance between the footprints of `model` at `a` and at `b`.
+    fn footprint_gap(model: &RobotModel, a: &Pose2, b: &Pose2) -> Real {
+        let mut outline = Obstacles {
+            within_m: Real::INFINITY,
+            ..Default::default()
+        };
+        outline.add_rectangle(&Pose2::IDENTITY, b, model.half_extents_m(), 0.005);
+        clearance_at(a, model.half_extents_m(), outline.points())
+    }
+
+    #[test]
+    fn two_robots_turning_in_place_side_by_side_do_not_touch() {
+        // Side by side 1.075 m apart (centres; the sides 0.5 m apart), the left one turning
+        // clockwise and the right one counter-clockwise: their front corners swing towards
+        // each other, each sweeping 0.565 m from its centre. Each guard saw the other as a
+        // still rectangle (grown by 0.1 m) and let its own turn go, and the two swung into
+        // each other (the 4-robot starts of explore_bench_loop_with_corridor, seed 3, placed
+        // side by side 1.08 m apart: 72 robot contacts).
+        let model = husky();
+        let guard = MotionGuard::default();
+        let dt = guard.config.control_period_secs;
+        let mut poses = [Pose2::IDENTITY, Pose2::new(0.0, 1.075, 0.0)];
+        let turn_rates_rps = [2.0, -2.0];
+        let mut velocities = [BodyVelocity::default(); 2];
+        let mut closest = Real::INFINITY;
+        for _ in 0..(4.0 / dt) as u32 {
+            let mut commands = [VelocityCommand::default(); 2];
+            for i in 0..2 {
+                let other = 1 - i;
+                let mut o = Obstacles::default();
+                o.begin(&model, &guard.config);
+                let mate = TeammateFootprint::new(poses[other], &model, velocities[other]);
+                o.add_teammate(&poses[i], &mate, 0.05);
+                let turn = VelocityCommand {
+                    v_mps: 0.0,
+                    omega_rps: turn_rates_rps[i],
+                };
+                commands[i] = guard.filter(&o, &model, velocities[i], turn).0;
+            }
+            for i in 0..2 {
+                velocities[i] = limit_velocity(&model, velocities[i], commands[i], dt);
+                poses[i] =
+                    integrate_pose(&poses[i], velocities[i].v_mps, velocities[i].omega_rps, dt);
+            }
+            closest = closest.min(footprint_gap(&model, &poses[0], &poses[1]));
+        }
+        assert!(
+            closest > 0.0,
+            "the footprints touched; ended at {:?} and {:?}",
+            poses[0],
+            poses[1]
+        );
+        assert!(
+            poses.iter().all(|p| p.theta.abs() > 0.3),
+            "both turned some: {poses:?}"
+        );
+    }
+
+    /// A 270-degree scan (0.5 degree beams) of `points_in_robot`: each beam returns the
+    /// nearest point in its bin.
+    fn scan_of(points_in_robot: &[Vec2]) -> LaserScan {
+        let n = 541;
+        let angle_min = -135f32.to_radians();
+        let inc = 270f32.to_radians() / (n - 1) as Real;
+        let mut ranges = vec![Real::INFINITY; n];
+        for p in points_in_robot {
+            let k = ((p.y.atan2(p.x) - angle_min) / inc).round();
+            if (0.0..n as Real).contains(&k) {
+                ranges[k as usize] = ranges[k as usize].min(p.length());
+            }
+        }
+        LaserScan {
+            angle_min_rad: angle_min,
+            angle_increment_rad: inc,
+            range_min_m: 0.1,
+            range_max_m: 3.5,
+            ranges_m: ranges,
+            stamp_secs: 0.0,
+            stamp_tick: None,
+        }
+    }
+
+    #[test]
+    fn backing_towards_a_teammate_seen_before_the_turn_stops_short_of_it() {
+        // A teammate stands 0.11 m behind the robot, but its estimate (this robot's view of
+        // it) is 0.35 m farther off, as when one robot's SLAM slid along a corridor. The robot
+        // saw it a second ago, facing it, then turned round; now it backs up. By the estimate
+        // alone the guard let it back into the teammate (explore_bench_loop_with_corridor,
+        // 4 robots, seed 1; explore_bench_corridor, 2 robots, seed 1, with a 0.5 m error).
+        let model = husky();
+        let guard = MotionGuard::default();
+        let dt = guard.config.control_period_secs;
+        let mate_true = Pose2::new(-1.1, 0.0, 0.0);
+        let mate_estimated = Pose2::new(-1.45, 0.0, 0.0);
+        let mut outline = Obstacles {
+            within_m: Real::INFINITY,
+            ..Default::default()
+        };
+        outline.add_rectangle(&Pose2::IDENTITY, &mate_true, model.half_extents_m(), 0.01);
+        let mate = TeammateFootprint::new(mate_estimated, &model, BodyVelocity::default());
+        // A second ago, facing the teammate (odometry: the true pose, here).
+        let facing_it = Pose2::new(0.0, 0.0, core::f32::consts::PI);
+        let seen: Vec<Vec2> = outline
+            .points()
+            .iter()
+            .map(|p| facing_it.inverse().transform_point(*p))
+            .collect();
+        let mut memory = ScanMemory::default();
+        let within_m = {
+            let mut o = Obstacles::default();
+            o.begin(&model, &guard.config);
+            o.within_m()
+        };
+        memory.remember(
+            0.0,
+            &facing_it,
+            &facing_it,
+            &scan_of(&seen),
+            &[mate],
+            within_m,
+        );
+        let (mut pose, mut velocity) = (Pose2::IDENTITY, BodyVelocity::default());
+        let back = VelocityCommand {
+            v_mps: -0.25,
+            omega_rps: 0.0,
+        };
+        let mut closest = Real::INFINITY;
+        let fov_half = 135f32.to_radians();
+        for k in 0..(2.0 / dt) as u32 {
+            let now = 1.0 + k as f64 * dt as f64;
+            let mut o = Obstacles::default();
+            o.begin(&model, &guard.config);
+            o.add_teammate(&pose, &mate, 0.05);
+            // Nothing behind is in the scan: the blind sector.
+            memory.remember(now, &pose, &pose, &scan_of(&[]), &[mate], within_m);
+            memory.add_to(&mut o, &pose, fov_half - 0.1, 0.02);
+            let (command, _) = guard.filter(&o, &model, velocity, back);
+            velocity = limit_velocity(&model, velocity, command, dt);
+            pose = integrate_pose(&pose, velocity.v_mps, velocity.omega_rps, dt);
+            closest = closest.min(footprint_gap(&model, &pose, &mate_true));
+        }
+        assert!(
+            closest >= guard.config.hard_floor_m - 0.02 - 1e-3,
+            "came within {closest} m of the teammate, ended at {pose:?}"
+        );
     }
 
     #[test]

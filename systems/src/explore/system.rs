@@ -11,6 +11,7 @@ pub use super::explorer::{ExplorationSettings, Explorer};
 use super::follow::FollowStatus;
 use super::frontier::FrontierMap;
 use super::goals::GoalFeedback;
+use super::guard::TeammateFootprint;
 use super::merge::merge_trinary;
 use super::team_goals::{GoalRounds, TeamMap, TeamMember};
 use crate::body::BodySystems;
@@ -22,7 +23,8 @@ use crate::record::{
 use crate::slam::system::{SlamState, SlamSystems};
 use bevy_ecs::prelude::*;
 use rove_engine::components::{
-    Body, BodyVelocity, EstimatedPose, GroundTruthMap, Robot, RunOutcome, SimClock, VelocityCommand,
+    Body, BodyVelocity, EstimatedPose, GroundTruthMap, Odometry, Robot, RunOutcome, SimClock,
+    VelocityCommand,
 };
 use rove_engine::grid::OccupancyGrid;
 use rove_engine::math::{Real, Vec2};
@@ -265,6 +267,7 @@ pub struct FollowerRow {
     estimate: &'static EstimatedPose,
     velocity: &'static BodyVelocity,
     scan: &'static LaserScan,
+    odometry: Option<&'static Odometry>,
     body: &'static Body,
     tour: Option<&'static WaypointTour>,
     explorer: &'static mut Explorer,
@@ -281,15 +284,10 @@ pub fn follow_paths(
     mut robots: Query<FollowerRow>,
 ) {
     let now = clock.time_secs();
-    // Each teammate's footprint grown by what it may still travel before it stops (it brakes
-    // too, but it may not have seen this robot yet), plus its estimate's error.
-    let mut teammates: Vec<(u32, rove_engine::math::Pose2, Vec2)> = team
+    // Where each teammate may still be before it stops: travelling and turning.
+    let mut teammates: Vec<(u32, TeammateFootprint)> = team
         .iter()
-        .map(|(r, e, b, v)| {
-            let speed = v.v_mps.abs();
-            let reach = speed * speed / (2.0 * b.0.max_accel_mps2.max(0.1)) + 0.1 * speed + 0.1;
-            (r.index, e.0, b.0.half_extents_m() + Vec2::splat(reach))
-        })
+        .map(|(r, e, b, v)| (r.index, TeammateFootprint::new(e.0, &b.0, *v)))
         .collect();
     teammates.sort_by_key(|t| t.0);
     for row in &mut robots {
@@ -299,6 +297,7 @@ pub fn follow_paths(
             estimate,
             velocity,
             scan,
+            odometry,
             body,
             tour,
             mut explorer,
@@ -325,14 +324,30 @@ pub fn follow_paths(
         obstacles.begin(&body.0, &explorer.follower.config.guard);
         obstacles.add_scan(scan);
         if let Some(grid) = slam.and_then(|s| s.grid.as_ref()) {
-            // The blind sector behind, from the robot's own map (3 cm nearer: its cells are 5 cm).
+            // The blind sector behind, from the robot's own map: its cells as squares, 3 cm
+            // nearer still for the estimate's error (1 cm and a degree or two, over the
+            // footprint's half-metre reach).
             let fov_half = 0.5 * (scan.angle_increment_rad * scan.ranges_m.len() as Real);
             obstacles.add_memory(grid, &estimate.0, fov_half - 0.1, 0.03);
         }
-        for (index, pose, half) in &teammates {
+        for (index, mate) in &teammates {
             if *index != robot.index {
-                obstacles.add_rectangle(&estimate.0, pose, *half, 0.05);
+                obstacles.add_teammate(&estimate.0, mate, 0.05);
             }
+        }
+        if let Some(odometry) = odometry {
+            // Teammates seen before they passed behind, placed by this robot's own odometry
+            // (2 cm nearer for its drift over a few seconds).
+            let others: Vec<TeammateFootprint> = teammates
+                .iter()
+                .filter(|(index, _)| *index != robot.index)
+                .map(|(_, mate)| *mate)
+                .collect();
+            let within_m = obstacles.within_m();
+            let memory = &mut explorer.scan_memory;
+            memory.remember(now, &odometry.pose, &estimate.0, scan, &others, within_m);
+            let fov_half = 0.5 * (scan.angle_increment_rad * scan.ranges_m.len() as Real);
+            memory.add_to(obstacles, &odometry.pose, fov_half - 0.1, 0.02);
         }
         let out = explorer.follower.step_guarded(
             now,
