@@ -91,6 +91,19 @@ fn the_mcap_reads_back_with_its_counts_and_schemas() {
                 assert_eq!(scan.ranges.len(), 1081);
                 scans += 1;
             }
+            "tf2_msgs/msg/TFMessage" if message.channel.topic == "/tf_static" => {
+                let tf = TfMessage::from_cdr(&message.data).expect("tf decodes");
+                let mounts: Vec<(&str, &str)> = tf
+                    .transforms
+                    .iter()
+                    .map(|t| (t.header.frame_id.as_str(), t.child_frame_id.as_str()))
+                    .collect();
+                assert_eq!(
+                    mounts,
+                    [("a/base_link", "a/laser"), ("b/base_link", "b/laser")],
+                    "one laser mount per robot"
+                );
+            }
             "tf2_msgs/msg/TFMessage" => {
                 let tf = TfMessage::from_cdr(&message.data).expect("tf decodes");
                 assert_eq!(tf.transforms.len(), 6, "three transforms per robot");
