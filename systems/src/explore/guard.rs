@@ -167,14 +167,8 @@ impl Obstacles {
     ) {
         let g = &grid.geometry;
         let centre = pose.translation();
-        let lo = g.world_to_grid(centre - Vec2::splat(self.within_m)).floor();
-        let hi = g.world_to_grid(centre + Vec2::splat(self.within_m)).ceil();
         let inverse = pose.inverse();
-        let (x0, y0) = (lo.x.max(0.0) as i64, lo.y.max(0.0) as i64);
-        let (x1, y1) = (
-            (hi.x as i64).min(g.width as i64 - 1),
-            (hi.y as i64).min(g.height as i64 - 1),
-        );
+        let (x0, y0, x1, y1) = self.cell_window(grid, centre);
         let half_cell = Vec2::splat(0.5 * g.cell_m);
         let h = self.half_extents_m;
         let within2 = self.within_m * self.within_m;
@@ -200,19 +194,27 @@ impl Obstacles {
         }
     }
 
+    /// The cells of `grid` within `within_m` of `centre` in x and y: the first and last
+    /// column and row, clamped to the grid (empty when `x0 > x1` or `y0 > y1`).
+    fn cell_window(&self, grid: &OccupancyGrid, centre: Vec2) -> (i64, i64, i64, i64) {
+        let g = &grid.geometry;
+        let lo = g.world_to_grid(centre - Vec2::splat(self.within_m)).floor();
+        let hi = g.world_to_grid(centre + Vec2::splat(self.within_m)).ceil();
+        (
+            lo.x.max(0.0) as i64,
+            lo.y.max(0.0) as i64,
+            (hi.x as i64).min(g.width as i64 - 1),
+            (hi.y as i64).min(g.height as i64 - 1),
+        )
+    }
+
     /// Adds the centres of the occupied cells of `grid` (world frame) around `pose` (the
     /// robot's estimated pose in that frame).
     pub fn add_map(&mut self, grid: &OccupancyGrid, pose: &Pose2) {
         let g = &grid.geometry;
         let centre = pose.translation();
-        let lo = g.world_to_grid(centre - Vec2::splat(self.within_m)).floor();
-        let hi = g.world_to_grid(centre + Vec2::splat(self.within_m)).ceil();
         let inverse = pose.inverse();
-        let (x0, y0) = (lo.x.max(0.0) as i64, lo.y.max(0.0) as i64);
-        let (x1, y1) = (
-            (hi.x as i64).min(g.width as i64 - 1),
-            (hi.y as i64).min(g.height as i64 - 1),
-        );
+        let (x0, y0, x1, y1) = self.cell_window(grid, centre);
         for y in y0..=y1 {
             for x in x0..=x1 {
                 if grid.cells[g.index(x as u32, y as u32)] == Occupancy::Occupied {
