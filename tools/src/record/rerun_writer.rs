@@ -92,6 +92,13 @@ pub enum MapTarget<'a> {
     Robot(&'a str),
 }
 
+impl<'a> MapTarget<'a> {
+    /// The map of `robot`, or the merged map for `None`.
+    pub fn of(robot: Option<&'a str>) -> Self {
+        robot.map_or(MapTarget::Merged, MapTarget::Robot)
+    }
+}
+
 fn due(last: Option<f64>, now: f64, period: f64) -> bool {
     // A microsecond of slack: stamps that went through nanoseconds (a replayed bag) land a
     // nanosecond either side of a period's end.
@@ -623,18 +630,14 @@ impl RerunRecorder {
         }
         slot.last_secs = Some(time_secs);
         slot.held = None;
-        match robot {
-            None => self.log_map(MapTarget::Merged, map),
-            Some(name) => self.log_map(MapTarget::Robot(name), map),
-        }
+        self.log_map(MapTarget::of(robot), map)
     }
 
     /// Logs a map.
     pub fn log_map(&mut self, target: MapTarget, map: &MapSnapshot) -> Result<(), RecordError> {
         let g = map.geometry;
         if matches!(target, MapTarget::Merged) {
-            let size = Vec2::new(g.width as f32, g.height as f32) * g.cell_m;
-            self.send_blueprint(Bounds::around([g.origin_m, g.origin_m + size]))?;
+            self.send_blueprint(Bounds::around([g.origin_m, g.origin_m + g.size_m()]))?;
         }
         let data = grid_map_image(map);
         let format = rerun::components::ImageFormat::from_color_model(
@@ -713,10 +716,7 @@ impl RerunRecorder {
             .filter_map(|(robot, slot)| slot.held.take().map(|m| (robot.clone(), m)))
             .collect();
         for (robot, map) in held {
-            match robot {
-                None => self.log_map(MapTarget::Merged, &map)?,
-                Some(name) => self.log_map(MapTarget::Robot(&name), &map)?,
-            }
+            self.log_map(MapTarget::of(robot.as_deref()), &map)?;
         }
         let result = (|| {
             for r in &mut self.robots {
