@@ -448,7 +448,12 @@ impl DepthBuffer<'_> {
                 .zip(&mut self.depth[j0..j1]);
             for ((dx, dy), r) in beams {
                 let t = num / (dx * e.y - dy * e.x);
-                *r = if t > 0.0 && t < *r { t } else { *r };
+                // (`t` if it is ahead and closer, else the depth as it was, written as a
+                // minimum so that every depth is stored: the select `if t < *r { t } else {
+                // *r }` becomes a masked store with AVX2, which is slow on AMD CPUs. The same
+                // result, NaN included: a NaN `t` is not ahead.)
+                let ahead = if t > 0.0 { t } else { Real::INFINITY };
+                *r = r.min(ahead);
             }
             // (A loop over the few blocks, not a `fill`, which may call memset.)
             for b in i0 / BLOCK_BEAMS..=(i1 - 1) / BLOCK_BEAMS {
@@ -460,7 +465,96 @@ impl DepthBuffer<'_> {
 }
 
 /// The angular sweep of [`cast_scan`](super::cast_scan) for patterns of distinct beam directions.
+///
+/// On a CPU with AVX2 it runs [`sweep_scan_avx2`], the same code compiled for 8-lane vectors:
+/// its beam loops do the same IEEE operations (no fused multiply-add) in the same order per
+/// beam, so the ranges are bit for bit those of the portable build, on any machine.
 pub(super) fn sweep_scan(
+    occluders: Occluders<'_>,
+    frame: &SensorFrame,
+    pattern: &BeamPattern,
+    range_max_m: Real,
+    scratch: &mut ScanScratch,
+    hint: Option<&mut ScanHint>,
+    ranges_m: &mut [Real],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above. (The one unsafe block of the engine:
+        // calling a function compiled for a CPU feature needs the caller's word for it.)
+        #[allow(unsafe_code)]
+        unsafe {
+            sweep_scan_avx2(
+                occluders,
+                frame,
+                pattern,
+                range_max_m,
+                scratch,
+                hint,
+                ranges_m,
+            )
+        };
+        return;
+    }
+    sweep_scan_portable(
+        occluders,
+        frame,
+        pattern,
+        range_max_m,
+        scratch,
+        hint,
+        ranges_m,
+    );
+}
+
+/// [`sweep_scan_body`] compiled for the baseline CPU.
+pub(super) fn sweep_scan_portable(
+    occluders: Occluders<'_>,
+    frame: &SensorFrame,
+    pattern: &BeamPattern,
+    range_max_m: Real,
+    scratch: &mut ScanScratch,
+    hint: Option<&mut ScanHint>,
+    ranges_m: &mut [Real],
+) {
+    sweep_scan_body(
+        occluders,
+        frame,
+        pattern,
+        range_max_m,
+        scratch,
+        hint,
+        ranges_m,
+    );
+}
+
+/// [`sweep_scan_body`] compiled with AVX2 (8-lane beam loops); to be called only on a CPU with
+/// AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+pub(super) fn sweep_scan_avx2(
+    occluders: Occluders<'_>,
+    frame: &SensorFrame,
+    pattern: &BeamPattern,
+    range_max_m: Real,
+    scratch: &mut ScanScratch,
+    hint: Option<&mut ScanHint>,
+    ranges_m: &mut [Real],
+) {
+    sweep_scan_body(
+        occluders,
+        frame,
+        pattern,
+        range_max_m,
+        scratch,
+        hint,
+        ranges_m,
+    );
+}
+
+/// The sweep itself, inlined into each of its builds.
+#[inline(always)]
+fn sweep_scan_body(
     occluders: Occluders<'_>,
     frame: &SensorFrame,
     pattern: &BeamPattern,
@@ -540,26 +634,22 @@ pub(super) fn sweep_scan(
     if let Some(hint) = hint.as_deref() {
         for &id in &hint.ids {
             let (kind, index) = (id & KIND_BITS, (id & !KIND_BITS) as usize);
-            let mut take = |c: Option<Candidate>| {
-                if let Some(c) = c {
-                    stats.segments += 1;
-                    sweep_into(&mut buffer, &c, stats, swept);
-                }
-            };
+            // (A function, not a closure: a closure is compiled on its own, without AVX2.)
             if kind == BOX_KIND
                 && index < box_count
                 && first_visit(&mut box_seen[index], generation)
             {
                 if Some(index) != skip_box {
                     for s in facing_edges(&boxes.edges[index], origin) {
-                        take(frame.candidate(s, id));
+                        sweep_hinted(frame.candidate(s, id), &mut buffer, stats, swept);
                     }
                 }
             } else if kind == 0
                 && index < segment_count
                 && first_visit(&mut seen[index], generation)
             {
-                take(frame.candidate(&world.segments[index], id));
+                let c = frame.candidate(&world.segments[index], id);
+                sweep_hinted(c, &mut buffer, stats, swept);
             }
         }
     }
@@ -765,6 +855,20 @@ fn sweep_or_defer(
     if at > k {
         pending[at].push(c);
     } else {
+        sweep_into(buffer, &c, stats, swept);
+    }
+}
+
+/// Sweeps a hinted occluder's candidate, if it has one, into the depth buffer (counting it).
+#[inline(always)]
+fn sweep_hinted(
+    c: Option<Candidate>,
+    buffer: &mut DepthBuffer<'_>,
+    stats: &mut ScanStats,
+    swept: &mut Vec<u32>,
+) {
+    if let Some(c) = c {
+        stats.segments += 1;
         sweep_into(buffer, &c, stats, swept);
     }
 }
@@ -1050,6 +1154,61 @@ mod tests {
             segs.push(Segment::new(a, b));
         }
         assert_sweep_is_exact(segs, &random_boxes(20, 10.0, 12), 11.0, 13);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx2_build_gives_the_portable_ranges_bit_for_bit() {
+        if !std::is_x86_feature_detected!("avx2") {
+            println!("skipped: this CPU has no AVX2, so only the portable build runs here");
+            return;
+        }
+        let mut rng = crate::rng::RngStream::from_seed(5);
+        let mut u = |lo: f64, hi: f64| rng.uniform_range(lo, hi) as Real;
+        let mut segs = square_room(12.0).segments().to_vec();
+        for _ in 0..300 {
+            let a = Vec2::new(u(-12.0, 12.0), u(-12.0, 12.0));
+            let b = a + Vec2::new(u(-2.0, 2.0), u(-2.0, 2.0));
+            segs.push(Segment::new(a, b));
+        }
+        let world = StaticWorld::new(segs);
+        let boxes = BoxSet::new(random_boxes(20, 10.0, 6));
+        let patterns = [
+            BeamPattern::new(-0.75 * PI, 0.75 * PI, 1081),
+            BeamPattern::new(-0.5 * PI, 0.5 * PI, 180),
+            BeamPattern::new(-PI, PI * 0.999, 360),
+        ];
+        let (mut portable, mut avx2) = (ScanScratch::default(), ScanScratch::default());
+        for k in 0..300 {
+            let pose = Pose2::new(u(-11.0, 11.0), u(-11.0, 11.0), u(-3.2, 3.2));
+            let pattern = &patterns[k % patterns.len()];
+            let range_m = [3.5, 8.0, 30.0][k % 3];
+            let occluders = Occluders {
+                walls: &world,
+                boxes: &boxes,
+                skip_box: Some(k % 20),
+            };
+            let frame = SensorFrame::new(&pose, pattern, range_m);
+            let mut a = vec![range_m.next_up(); pattern.len()];
+            let mut b = a.clone();
+            sweep_scan_portable(
+                occluders,
+                &frame,
+                pattern,
+                range_m,
+                &mut portable,
+                None,
+                &mut a,
+            );
+            // (On this CPU `sweep_scan` runs the AVX2 build.)
+            sweep_scan(occluders, &frame, pattern, range_m, &mut avx2, None, &mut b);
+            assert_eq!(
+                a.iter().map(|r| r.to_bits()).collect::<Vec<_>>(),
+                b.iter().map(|r| r.to_bits()).collect::<Vec<_>>(),
+                "case {k}"
+            );
+        }
+        assert_eq!(portable.stats, avx2.stats);
     }
 
     #[test]
