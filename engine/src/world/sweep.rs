@@ -654,11 +654,12 @@ fn sweep_scan_body(
         }
     }
     let bin_radius_m = world.bin_half_diagonal_m() + DISC_PAD_M;
-    // Within a short range, or where the range covers the whole index, the walls are few
-    // enough to take one by one: culling bins would cost more than it saves.
-    let covers_all = world.covers_all_bins(origin, range_max_m);
-    let direct = range_max_m <= DIRECT_RANGE_M || covers_all;
-    if covers_all {
+    // Within a short range the walls are few enough to take one by one: culling bins would
+    // cost more than it saves (and where that range covers the whole index, the walls are
+    // taken straight from the list). A long range culls bins even where it covers the whole
+    // index: in the 40 x 40 m office tiles a 30 m scan then tests 53 walls instead of 119.
+    let direct = range_max_m <= DIRECT_RANGE_M;
+    if direct && world.covers_all_bins(origin, range_max_m) {
         for (i, s) in world.segments.iter().enumerate() {
             if seen[i] != generation
                 && let Some(c) = frame.candidate(s, i as u32)
