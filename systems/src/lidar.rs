@@ -65,18 +65,26 @@ pub fn simulate_scan(
     scan.range_max_m = lidar.spec.range_max_m;
 }
 
-/// The robots' footprints at their true poses, in the order given, for the ray casting.
+/// The robots' footprints at their true poses, in the order given, for the ray casting of
+/// LiDARs that reach no farther than `range_m` (see [`BoxSet::for_range`]).
 pub fn robot_footprints<'a>(
     robots: impl Iterator<Item = (&'a GroundTruthPose, &'a Body)>,
+    range_m: Real,
 ) -> BoxSet {
-    BoxSet::new(
+    BoxSet::for_range(
         robots
             .map(|(pose, body)| BoxObstacle {
                 pose: pose.0,
                 half_extents_m: body.0.half_extents_m(),
             })
             .collect(),
+        range_m,
     )
+}
+
+/// The longest range of the LiDARs in `lidars`, metres (0 without any).
+pub fn longest_range_m<'a>(lidars: impl Iterator<Item = &'a Lidar>) -> Real {
+    lidars.map(|l| l.spec.range_max_m).fold(0.0, Real::max)
 }
 
 /// Casts the scans of every robot whose LiDAR fires this tick (the `Sense` phase).
@@ -100,7 +108,8 @@ pub fn cast_lidar_rays(
     }
     let mut rows = crate::rows::gather(robots.iter_mut());
     rows.sort_by_key(|r| r.0.index);
-    let footprints = robot_footprints(rows.iter().map(|r| (r.1, r.2)));
+    let range_m = longest_range_m(rows.iter().map(|r| &*r.3));
+    let footprints = robot_footprints(rows.iter().map(|r| (r.1, r.2)), range_m);
     let stamp = clock.time_secs();
     rows.par_iter_mut()
         .enumerate()

@@ -498,10 +498,28 @@ impl Default for BoxSet {
 }
 
 impl BoxSet {
-    /// Bins `boxes` by their centres.
+    /// Bins `boxes` by their centres, in cells for scans of any range.
     pub fn new(boxes: Vec<BoxObstacle>) -> Self {
+        Self::with_cell_m(boxes, BOX_CELL_M)
+    }
+
+    /// Bins `boxes` for scans that reach no farther than `range_m`: a short range (whose
+    /// boxes the ray casting takes one by one) gets cells of a quarter of it, at least 1 m, so
+    /// that a scan in a dense crowd looks at the boxes of a few small cells around it instead
+    /// of the hundreds in a 12 m cell; a long range gets the cells it culls whole. The cells
+    /// change how fast a scan is, never a range.
+    pub fn for_range(boxes: Vec<BoxObstacle>, range_m: Real) -> Self {
+        let cell_m = if range_m <= super::sweep::DIRECT_RANGE_M {
+            (0.25 * range_m).clamp(1.0, BOX_CELL_M)
+        } else {
+            BOX_CELL_M
+        };
+        Self::with_cell_m(boxes, cell_m)
+    }
+
+    fn with_cell_m(boxes: Vec<BoxObstacle>, cell_m: Real) -> Self {
         let grid =
-            crate::spatial::PointGrid::new(boxes.iter().map(|b| b.pose.translation()), BOX_CELL_M);
+            crate::spatial::PointGrid::new(boxes.iter().map(|b| b.pose.translation()), cell_m);
         let reach_m: Vec<Real> = boxes.iter().map(|b| b.half_extents_m.length()).collect();
         let max_reach_m = reach_m.iter().copied().fold(0.0, Real::max);
         let edges = boxes

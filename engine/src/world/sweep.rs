@@ -32,7 +32,7 @@ const KIND_BITS: u32 = 3 << 30;
 
 /// Ranges up to this take the walls near the sensor one by one instead of culling bins of
 /// them, metres.
-const DIRECT_RANGE_M: Real = 10.0;
+pub(super) const DIRECT_RANGE_M: Real = 10.0;
 
 /// What a scan can hit: the static walls and a set of boxes (other robots), less the box of
 /// the sensor's own robot.
@@ -701,19 +701,21 @@ fn sweep_scan_body(
     let box_reach_m = boxes.max_reach_m + DISC_PAD_M;
     let cell_half_m = 0.5 * boxes.grid.cell_m();
     if direct {
-        // Likewise the few boxes in a short range.
+        // Likewise the boxes in a short range, one by one; each waits for its distance as an
+        // item, so that one hidden behind nearer walls or boxes is culled whole (in a crowd,
+        // most are).
         boxes.for_each_near(origin, range_max_m, skip_box, |j, b| {
-            if box_seen[j as usize] == generation
-                || frame.disc_behind(b.pose.translation(), boxes.reach_m[j as usize] + DISC_PAD_M)
-            {
+            let center = b.pose.translation();
+            let reach_m = boxes.reach_m[j as usize] + DISC_PAD_M;
+            if box_seen[j as usize] == generation || frame.disc_behind(center, reach_m) {
                 return;
             }
-            for s in facing_edges(&boxes.edges[j as usize], origin) {
-                if let Some(c) = frame.candidate(s, j | BOX_KIND) {
-                    stats.segments += 1;
-                    pending[bucket_of(c.dist_m)].push(c);
-                }
-            }
+            let dist_m = ((center - origin).length() - reach_m).max(0.0);
+            items[bucket_of(dist_m)].push(Item {
+                dist_m,
+                id: j | BOX_KIND,
+                center,
+            });
         });
     } else {
         boxes
@@ -1011,7 +1013,12 @@ mod tests {
         seed: u64,
     ) -> (ScanStats, ScanStats) {
         let world = StaticWorld::new(segs);
-        let box_set = BoxSet::new(boxes.to_vec());
+        // The boxes binned as for any range, and as for 8 m and 3.5 m scans (2 and 1 m cells).
+        let box_sets = [
+            BoxSet::new(boxes.to_vec()),
+            BoxSet::for_range(boxes.to_vec(), 8.0),
+            BoxSet::for_range(boxes.to_vec(), 3.5),
+        ];
         let patterns = [
             BeamPattern::new(-135f32.to_radians(), 135f32.to_radians(), 1081),
             BeamPattern::new(-PI, PI, 720),
@@ -1040,6 +1047,7 @@ mod tests {
             // Every pattern with every range (and from inside a box or not).
             let pattern = &patterns[(k / 3) % patterns.len()];
             let range = [30.0, 8.0, 3.5][k % 3];
+            let box_set = &box_sets[(k / 7) % box_sets.len()];
             // Every third scan is cast from inside the first box, skipping it.
             let (pose, skip) = if k % 3 == 1 && !boxes.is_empty() {
                 (
@@ -1054,7 +1062,7 @@ mod tests {
             };
             let occluders = Occluders {
                 walls: &world,
-                boxes: &box_set,
+                boxes: box_set,
                 skip_box: skip,
             };
             cast_scan(occluders, &pose, pattern, range, &mut scratch, &mut ranges);
@@ -1210,6 +1218,26 @@ mod tests {
             );
         }
         assert_eq!(portable.stats, avx2.stats);
+    }
+
+    #[test]
+    fn a_dense_crowd_is_exact_and_hidden_robots_are_culled() {
+        // Stage's density (0.4 robots per square metre) in a cluttered room: short-range
+        // scans take the boxes as items, and many are hidden behind nearer ones.
+        let mut rng = crate::rng::RngStream::from_seed(21);
+        let mut u = |lo: f64, hi: f64| rng.uniform_range(lo, hi) as Real;
+        let mut segs = square_room(10.0).segments().to_vec();
+        for _ in 0..60 {
+            let a = Vec2::new(u(-10.0, 10.0), u(-10.0, 10.0));
+            let b = a + Vec2::new(u(-1.0, 1.0), u(-1.0, 1.0));
+            segs.push(Segment::new(a, b));
+        }
+        let (stats, _) = assert_sweep_is_exact(segs, &random_boxes(160, 9.5, 22), 9.0, 23);
+        // (Over every range and pattern, from inside a box too: 53% of the items are visible.)
+        assert!(
+            stats.items_visible * 4 < stats.items * 3,
+            "a quarter of the items at least are culled whole: {stats:?}"
+        );
     }
 
     #[test]

@@ -21,7 +21,7 @@ use rove_engine::scene::{
 use rove_engine::world::{
     BeamPattern, Occluders, ScanHint, ScanScratch, ScanStats, cast_scan, cast_scan_hinted,
 };
-use rove_systems::lidar::robot_footprints;
+use rove_systems::lidar::{longest_range_m, robot_footprints};
 use rove_systems::setup::{RunOptions, build_simulation};
 use std::path::Path;
 use std::time::Instant;
@@ -530,7 +530,8 @@ fn scan_stats(world: &mut World) -> (ScanStats, f64) {
     let mut query = world.query::<(&Robot, &GroundTruthPose, &Body, &Lidar, &LidarHint)>();
     let mut rows: Vec<_> = query.iter(world).collect();
     rows.sort_by_key(|r| r.0.index);
-    let footprints = robot_footprints(rows.iter().map(|r| (r.1, r.2)));
+    let range_m = longest_range_m(rows.iter().map(|r| r.3));
+    let footprints = robot_footprints(rows.iter().map(|r| (r.1, r.2)), range_m);
     let geometry = &world.resource::<WorldGeometry>().0;
     let (mut scratch, mut ranges) = (ScanScratch::default(), Vec::new());
     let mut hint = ScanHint::default();
