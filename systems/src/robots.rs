@@ -26,6 +26,30 @@ pub struct RobotRoster {
 #[derive(Component, Clone, Copy, Debug, Default)]
 pub struct HasPoseEstimator;
 
+/// Present when the robots do not know where their teammates started (`slam: (known_starts:
+/// false)`): each robot's odometry, estimate and map then start at the identity of its own frame.
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct UnknownStarts;
+
+/// Where a robot's own map frame lies in the world: its true start pose. Ground truth, for
+/// scoring only (the trajectory log, the coverage and the alignment error); nothing that
+/// estimates or plans reads it. Only robots of a run with [`UnknownStarts`] have it (with known
+/// starts the map frame is the world frame).
+#[derive(Component, Clone, Copy, Debug, PartialEq)]
+pub struct TrueMapFrame {
+    /// The world from the robot's map frame.
+    pub world_from_map: Pose2,
+}
+
+/// `pose` of a robot's map frame in the world: through its [`TrueMapFrame`] when it has one
+/// (scoring only), else the pose itself.
+pub fn in_world(frame: Option<&TrueMapFrame>, pose: Pose2) -> Pose2 {
+    match frame {
+        Some(f) => f.world_from_map.compose(&pose),
+        None => pose,
+    }
+}
+
 /// Spawns a robot with the next free index: its core components, its own random streams
 /// (from the scene seed and that index) and its waypoint tour. The plugins' observers attach
 /// the rest (SLAM, explorer) as the entity appears. Needs the [`RobotRoster`], [`SceneSeed`]
@@ -37,6 +61,13 @@ pub fn spawn_robot(world: &mut World, spec: &RobotSpec) -> Entity {
     let index = roster.names.len() as u32;
     roster.names.push(spec.name.clone());
     let start = spec.start.to_pose();
+    let unknown_starts = world.contains_resource::<UnknownStarts>();
+    // With unknown starts the robot's own frame starts at its start pose.
+    let believed_start = if unknown_starts {
+        Pose2::IDENTITY
+    } else {
+        start
+    };
     let tour = (!spec.waypoints.is_empty())
         .then(|| WaypointTour::new(spec.waypoints.iter().map(|p| Vec2::new(p.0, p.1)).collect()));
     let mut entity = world.spawn((
@@ -45,7 +76,7 @@ pub fn spawn_robot(world: &mut World, spec: &RobotSpec) -> Entity {
             name: spec.name.clone(),
         },
         GroundTruthPose(start),
-        EstimatedPose(start),
+        EstimatedPose(believed_start),
         PreviousPose(start),
         BodyVelocity::default(),
         VelocityCommand::default(),
@@ -54,7 +85,7 @@ pub fn spawn_robot(world: &mut World, spec: &RobotSpec) -> Entity {
         LaserScan::default(),
         LidarHint::default(),
         Odometry {
-            pose: start,
+            pose: believed_start,
             noise: spec.odometry,
         },
         MotionStatus::default(),
@@ -66,6 +97,11 @@ pub fn spawn_robot(world: &mut World, spec: &RobotSpec) -> Entity {
     ));
     if let Some(tour) = tour {
         entity.insert(tour);
+    }
+    if unknown_starts {
+        entity.insert(TrueMapFrame {
+            world_from_map: start,
+        });
     }
     entity.id()
 }

@@ -154,6 +154,11 @@ pub struct SlamSpec {
     /// The pose-graph back end over Hector SLAM (loop closure). Default false: in the
     /// simulation its corrections still cost wall contacts (see the README).
     pub loop_closure: bool,
+    /// The robots know where their teammates started (default true): every robot's map frame is
+    /// the world frame. False: each robot maps in its own frame (its start pose is the origin)
+    /// and the team finds the relative transforms by matching scans against teammates' maps;
+    /// until a robot is aligned with a teammate it explores alone.
+    pub known_starts: bool,
 }
 
 impl Default for SlamSpec {
@@ -161,6 +166,7 @@ impl Default for SlamSpec {
         Self {
             enabled: true,
             loop_closure: false,
+            known_starts: true,
         }
     }
 }

@@ -180,6 +180,13 @@ impl LoadedScene {
                     .to_string(),
             ));
         }
+        if !s.slam.known_starts && !s.slam.enabled {
+            return Err(self.invalid(
+                Some("known_starts"),
+                "unknown starts are found by SLAM: set `slam: (enabled: true)` or `known_starts: true`"
+                    .to_string(),
+            ));
+        }
         if let Some(c) = &s.crowd
             && !(1..=MAX_CROWD).contains(&c.robots)
         {

@@ -22,6 +22,7 @@
 //! over CARMEN logs.
 
 pub mod accuracy;
+pub mod alignment;
 pub mod backend;
 pub mod config;
 pub mod graph_slam;

@@ -288,7 +288,7 @@ fn tiled_office(robots: usize, lidar: LidarSpec) -> Result<LoadedScene> {
         exploration: Default::default(),
         slam: rove_engine::scene::SlamSpec {
             enabled: false,
-            loop_closure: false,
+            ..Default::default()
         },
         doors: Vec::new(),
         obstacles: Vec::new(),

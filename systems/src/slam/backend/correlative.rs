@@ -116,6 +116,12 @@ impl MatchGrid {
         }
     }
 
+    /// The grid's lower and upper corners, metres (grid frame).
+    pub fn bounds_m(&self) -> (Vec2, Vec2) {
+        let size = Vec2::new(self.width as Real, self.height as Real) * self.cell_m;
+        (self.origin_m, self.origin_m + size)
+    }
+
     /// Number of pyramid levels.
     pub fn depth(&self) -> usize {
         self.levels.len()

@@ -505,7 +505,12 @@ const UNKNOWN_PROBABILITY: Real = 0.5;
 /// neutral, see [`UNKNOWN_PROBABILITY`]), padded so that coarse levels bound the poses near its
 /// edges too.
 fn match_grid(map: &MapPyramid, depth: usize) -> MatchGrid {
-    let finest = map.finest();
+    match_grid_of(map.finest(), depth)
+}
+
+/// The branch-and-bound grid of one map level (see [`match_grid`]): its probabilities, unknown
+/// cells neutral, cropped to the known cells and padded.
+pub(crate) fn match_grid_of(finest: &super::LogOddsGrid, depth: usize) -> MatchGrid {
     let g = *finest.geometry();
     let log_odds = finest.log_odds();
     // The known cells' bounding box.
