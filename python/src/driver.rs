@@ -134,6 +134,7 @@ impl DriverConfig {
                 core_only: !slam,
                 strategy,
                 loop_closure: None,
+                known_starts: None,
             },
             threads,
         })

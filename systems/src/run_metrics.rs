@@ -2,7 +2,7 @@
 //! the Python API's `Sim.metrics()` returns, computed in one place from the world (no files).
 
 use crate::explore::system::{CoverageState, ExplorationSettings, Explorer, SharedMap};
-use crate::metrics::{robot_metrics, slam_accuracy};
+use crate::metrics::{robot_metrics, slam_accuracy, team_alignment};
 use crate::script::system::ScriptState;
 use crate::setup::SimRun;
 use crate::slam::system::SlamSettings;
@@ -60,6 +60,9 @@ pub fn run_metrics_json(run: &mut SimRun, scene_name: &str, wall_secs: f64) -> V
         map.extend(extra);
     }
     map.insert("slam_error".into(), slam_error_json(run));
+    if let Some(alignment) = team_alignment(run) {
+        map.insert("team_alignment".into(), json!(alignment));
+    }
     if let Some(events) = events_fired(run) {
         map.insert(
             "events_fired".into(),

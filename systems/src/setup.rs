@@ -39,6 +39,8 @@ pub struct RunOptions {
     /// Turns loop closure on or off whatever the scene says (`--loop-closure`,
     /// `--no-loop-closure`).
     pub loop_closure: Option<bool>,
+    /// Replaces the scene's `slam.known_starts` (`--unknown-starts`).
+    pub known_starts: Option<bool>,
 }
 
 /// A simulation ready to step, with what the runner needs to know about it.
@@ -193,8 +195,13 @@ pub fn build_simulation(loaded: &LoadedScene, options: &RunOptions) -> Result<Si
         .add_plugin(TrajectoryPlugin { every_ticks });
     if !options.core_only && scene.slam.enabled {
         let loop_closure = options.loop_closure.unwrap_or(scene.slam.loop_closure);
+        let known_starts = options.known_starts.unwrap_or(scene.slam.known_starts);
+        if !known_starts {
+            sim.world.insert_resource(crate::robots::UnknownStarts);
+        }
         sim.add_plugin(SlamPlugin {
             loop_closure: loop_closure.then(Default::default),
+            alignment: (!known_starts).then(Default::default),
             ..SlamPlugin::default()
         });
         if scene.behaviour == Behaviour::Explore {

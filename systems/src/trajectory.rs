@@ -2,6 +2,7 @@
 //! sampled at one instant (the end of a tick, after motion, when the estimate has been carried
 //! forward by that tick's odometry), every few ticks.
 
+use crate::robots::{TrueMapFrame, in_world};
 use bevy_ecs::prelude::*;
 use rove_engine::components::{EstimatedPose, GroundTruthPose, Odometry, Robot, SimClock};
 use rove_engine::math::Pose2;
@@ -16,9 +17,10 @@ pub struct TrajectoryRow {
     pub robot: u32,
     /// Ground truth.
     pub truth: Pose2,
-    /// Odometry.
+    /// Odometry (with unknown starts, moved from the robot's own frame into the world through
+    /// its true start: scoring only).
     pub odometry: Pose2,
-    /// The robot's own estimate.
+    /// The robot's own estimate (with unknown starts, in the world as `odometry` is).
     pub estimate: Pose2,
 }
 
@@ -75,7 +77,13 @@ pub enum TrajectorySystems {
 pub fn record_trajectories(
     clock: Res<SimClock>,
     mut log: ResMut<TrajectoryLog>,
-    robots: Query<(&Robot, &GroundTruthPose, &Odometry, &EstimatedPose)>,
+    robots: Query<(
+        &Robot,
+        &GroundTruthPose,
+        &Odometry,
+        &EstimatedPose,
+        Option<&TrueMapFrame>,
+    )>,
 ) {
     if !clock.tick.is_multiple_of(log.every_ticks.max(1) as u64) {
         return;
@@ -85,12 +93,12 @@ pub fn record_trajectories(
     let start = log.rows.len();
     let samples = robots
         .iter()
-        .map(|(robot, truth, odom, est)| TrajectoryRow {
+        .map(|(robot, truth, odom, est, frame)| TrajectoryRow {
             tick: instant,
             robot: robot.index,
             truth: truth.0,
-            odometry: odom.pose,
-            estimate: est.0,
+            odometry: in_world(frame, odom.pose),
+            estimate: in_world(frame, est.0),
         });
     crate::rows::gather_into(samples, &mut log.rows);
     log.rows[start..].sort_by_key(|r| r.robot);

@@ -1,11 +1,13 @@
 //! Merging several robots' maps into one that covers their union.
 //!
-//! The maps must share the world frame (known start poses) and the cell side. Their origins
-//! need not lie on one lattice: each map is placed at the cell offset nearest to its origin
-//! relative to the first map's, so an origin off the lattice moves by at most half a cell.
+//! The maps must share one frame and the cell side. Their origins need not lie on one lattice:
+//! each map is placed at the cell offset nearest to its origin relative to the first map's, so
+//! an origin off the lattice moves by at most half a cell. A map in another frame (a robot that
+//! did not know its teammates' starts, aligned since) is first resampled into the shared one
+//! ([`transform_trinary`]).
 
 use rove_engine::grid::{GridGeometry, Occupancy, OccupancyGrid};
-use rove_engine::math::{Real, Vec2};
+use rove_engine::math::{Pose2, Real, Vec2};
 
 /// Why maps could not be merged.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -66,6 +68,58 @@ pub fn union_geometry(
         .map(|l| ((l.0 - x_min) as u32, (l.1 - y_min) as u32))
         .collect();
     Ok((geometry, offsets))
+}
+
+/// `grid` (in its own frame) resampled into the frame `target_from_grid` maps it to, at the same
+/// cell side, on the cell lattice through `lattice_origin_m` (target frame): each target cell
+/// takes the value of the source cell its centre falls in (nearest neighbour), unknown outside
+/// the source. The result covers the source's rotated bounding box.
+pub fn transform_trinary(
+    grid: &OccupancyGrid,
+    target_from_grid: &Pose2,
+    lattice_origin_m: Vec2,
+) -> OccupancyGrid {
+    let g = grid.geometry;
+    let cell = g.cell_m;
+    let size = Vec2::new(g.width as Real, g.height as Real) * cell;
+    let corners = [
+        g.origin_m,
+        g.origin_m + Vec2::new(size.x, 0.0),
+        g.origin_m + Vec2::new(0.0, size.y),
+        g.origin_m + size,
+    ];
+    let (mut lo, mut hi) = (Vec2::splat(Real::INFINITY), Vec2::splat(Real::NEG_INFINITY));
+    for c in corners {
+        let q = target_from_grid.transform_point(c);
+        lo = lo.min(q);
+        hi = hi.max(q);
+    }
+    if !(lo.is_finite() && hi.is_finite()) || g.width == 0 || g.height == 0 {
+        return OccupancyGrid::filled(GridGeometry::new(lattice_origin_m, cell, 0, 0), Occupancy::Unknown);
+    }
+    let k0 = ((lo - lattice_origin_m) / cell).floor();
+    let k1 = ((hi - lattice_origin_m) / cell).ceil();
+    let origin = lattice_origin_m + k0 * cell;
+    let (w, h) = ((k1.x - k0.x) as u32, (k1.y - k0.y) as u32);
+    let geometry = GridGeometry::new(origin, cell, w, h);
+    let mut out = OccupancyGrid::filled(geometry, Occupancy::Unknown);
+    let grid_from_target = target_from_grid.inverse();
+    // Walk the target's cell centres in the source's frame by constant steps.
+    let first = grid_from_target.transform_point(origin + Vec2::splat(0.5 * cell));
+    let step_x = grid_from_target.rotate_vector(Vec2::new(cell, 0.0));
+    let step_y = grid_from_target.rotate_vector(Vec2::new(0.0, cell));
+    let (sw, sh) = (g.width as i64, g.height as i64);
+    for y in 0..h as usize {
+        let row_start = first + step_y * y as Real;
+        for x in 0..w as usize {
+            let p = (row_start + step_x * x as Real - g.origin_m) / cell;
+            let (sx, sy) = (p.x.floor() as i64, p.y.floor() as i64);
+            if sx >= 0 && sy >= 0 && sx < sw && sy < sh {
+                out.cells[y * w as usize + x] = grid.cells[(sy * sw + sx) as usize];
+            }
+        }
+    }
+    out
 }
 
 fn rank(o: Occupancy) -> u8 {
@@ -230,6 +284,35 @@ mod tests {
             Err(MergeError::Resolution { map_index: 1, .. })
         ));
         assert_eq!(merge_trinary(&[]), Err(MergeError::Empty));
+    }
+
+    #[test]
+    fn a_map_in_another_frame_is_resampled_into_the_shared_one() {
+        // A 2 x 1 m map at 0.1 m with a wall cell at its local (1.55, 0.25).
+        let mut local = OccupancyGrid::filled(
+            GridGeometry::new(Vec2::ZERO, 0.1, 20, 10),
+            Occupancy::Free,
+        );
+        local.set(15, 2, Occupancy::Occupied);
+        // Its frame lies at (3, -1) in the shared one, turned by 90 degrees.
+        let shared_from_local = Pose2::new(3.0, -1.0, std::f32::consts::FRAC_PI_2);
+        let out = transform_trinary(&local, &shared_from_local, Vec2::new(0.05, 0.05));
+        // The wall reads back at its true place: (3 - 0.25, -1 + 1.55).
+        let wall = shared_from_local.transform_point(Vec2::new(1.55, 0.25));
+        let (x, y) = out.geometry.cell_of(wall).expect("inside");
+        assert_eq!(out.get(x as i64, y as i64), Occupancy::Occupied);
+        assert!((wall - Vec2::new(2.75, 0.55)).length() < 1e-5);
+        // On the requested lattice, 1 x 2 m (plus the lattice's rounding), free inside.
+        let o = out.geometry.origin_m;
+        assert!((o.x / 0.1 - 0.5).fract().abs() < 1e-3 && (o.y / 0.1 - 0.5).fract().abs() < 1e-3);
+        assert!((10..=11).contains(&out.geometry.width) && (20..=21).contains(&out.geometry.height));
+        let inside = shared_from_local.transform_point(Vec2::new(0.5, 0.5));
+        let (x, y) = out.geometry.cell_of(inside).expect("inside");
+        assert_eq!(out.get(x as i64, y as i64), Occupancy::Free);
+        assert_eq!(
+            out.cells.iter().filter(|c| **c == Occupancy::Occupied).count(),
+            1
+        );
     }
 
     #[test]

@@ -12,7 +12,7 @@ use super::follow::FollowStatus;
 use super::frontier::FrontierMap;
 use super::goals::GoalFeedback;
 use super::guard::TeammateFootprint;
-use super::merge::merge_trinary;
+use super::merge::{merge_trinary, transform_trinary};
 use super::team_goals::{GoalRounds, TeamMap, TeamMember};
 use crate::body::BodySystems;
 use crate::control::WaypointTour;
@@ -20,15 +20,17 @@ use crate::planning::CostGrid;
 use crate::record::{
     EventLevel, MapSnapshot, MergedMapFeed, RecordEvent, RecordFrame, RecordSystems,
 };
-use crate::slam::system::{SlamState, SlamSystems};
+use crate::robots::TrueMapFrame;
+use crate::slam::system::{SlamState, SlamSystems, TeamFrames};
 use bevy_ecs::prelude::*;
 use rove_engine::components::{
     Body, BodyVelocity, EstimatedPose, GroundTruthMap, Odometry, Robot, RunOutcome, SimClock,
     VelocityCommand,
 };
 use rove_engine::grid::OccupancyGrid;
-use rove_engine::math::{Real, Vec2};
+use rove_engine::math::{Pose2, Real, Vec2};
 use rove_engine::scan::LaserScan;
+use std::collections::BTreeMap;
 use rove_engine::sim::{SimPlugin, SimSystems, Simulation};
 use std::sync::{Arc, OnceLock};
 
@@ -69,15 +71,78 @@ impl CoverageState {
     }
 }
 
+/// The shared maps of the teams that are not the first, by the lowest robot index of each
+/// (without known starts, robots not yet aligned with the first team explore in teams of their
+/// own, alone at first). Empty with known starts: every robot is in the first team, whose map
+/// is [`SharedMap`].
+#[derive(Resource, Default)]
+pub struct TeamMaps {
+    /// Each team's shared map, in its leader's frame.
+    pub by_leader: BTreeMap<u32, SharedMap>,
+}
+
+/// One robot's part in a team merge: its SLAM, its estimate in the team's frame, its body, and
+/// the team's frame from its own (`None`: the same frame).
+type MergeMember<'a> = (&'a SlamState, Pose2, &'a Body, Option<Pose2>);
+
 /// Merges the robots' maps and refreshes the frontiers when any map changed (the `Map` phase,
-/// after `update_maps`).
+/// after `update_maps` and the frame alignment). Without known starts each team of aligned
+/// robots gets its own merge, in its leader's frame.
 pub fn merge_maps(
     clock: Res<SimClock>,
     settings: Res<ExplorationSettings>,
     mut shared: ResMut<SharedMap>,
+    mut teams: ResMut<TeamMaps>,
+    frames: Option<Res<TeamFrames>>,
     robots: Query<(&Robot, &SlamState, &EstimatedPose, &Body)>,
 ) {
     let now = clock.time_secs();
+    let mut rows = crate::rows::gather(robots.iter());
+    rows.sort_by_key(|r| r.0.index);
+    let Some(frames) = frames else {
+        let members: Vec<MergeMember<'_>> =
+            rows.iter().map(|r| (r.1, r.2.0, r.3, None)).collect();
+        let versions: Vec<u64> = rows.iter().map(|r| r.1.map_version).collect();
+        merge_team(&mut shared, now, &settings, &members, versions);
+        return;
+    };
+    let alignment = &frames.alignment;
+    let mut leaders: Vec<u32> = rows.iter().map(|r| alignment.leader(r.0.index)).collect();
+    leaders.sort_unstable();
+    leaders.dedup();
+    teams
+        .by_leader
+        .retain(|l, _| leaders.contains(l) && Some(l) != leaders.first());
+    for (k, &leader) in leaders.iter().enumerate() {
+        let members: Vec<MergeMember<'_>> = rows
+            .iter()
+            .filter(|r| alignment.leader(r.0.index) == leader)
+            .map(|r| {
+                let t = alignment.team_from_robot(r.0.index);
+                let t = (r.0.index != leader).then_some(t);
+                (r.1, t.map_or(r.2.0, |t| t.compose(&r.2.0)), r.3, t)
+            })
+            .collect();
+        let mut versions: Vec<u64> = members.iter().map(|m| m.0.map_version).collect();
+        versions.push(alignment.version());
+        let target = if k == 0 {
+            &mut *shared
+        } else {
+            teams.by_leader.entry(leader).or_default()
+        };
+        merge_team(target, now, &settings, &members, versions);
+    }
+}
+
+/// Merges one team's maps into `shared` (see [`merge_maps`]) when its `versions` changed and
+/// the merge period has passed.
+fn merge_team(
+    shared: &mut SharedMap,
+    now: f64,
+    settings: &ExplorationSettings,
+    members: &[MergeMember<'_>],
+    versions: Vec<u64>,
+) {
     if shared.grid.is_some()
         && shared
             .merged_at_secs
@@ -85,13 +150,27 @@ pub fn merge_maps(
     {
         return;
     }
-    let mut rows = crate::rows::gather(robots.iter());
-    rows.sort_by_key(|r| r.0.index);
-    let versions: Vec<u64> = rows.iter().map(|r| r.1.map_version).collect();
     if versions == shared.versions {
         return;
     }
-    let grids: Vec<&OccupancyGrid> = rows.iter().filter_map(|r| r.1.grid.as_ref()).collect();
+    // Maps in another frame are resampled into the team's, on the lattice of the first map.
+    let lattice = members
+        .iter()
+        .find_map(|m| m.0.grid.as_ref().filter(|_| m.3.is_none()))
+        .map(|g| g.geometry.origin_m);
+    let moved: Vec<Option<OccupancyGrid>> = members
+        .iter()
+        .map(|m| {
+            let (grid, t) = (m.0.grid.as_ref()?, m.3?);
+            let lattice = lattice.unwrap_or(grid.geometry.origin_m);
+            Some(transform_trinary(&crop_to_known(grid, 1, 1), &t, lattice))
+        })
+        .collect();
+    let grids: Vec<&OccupancyGrid> = members
+        .iter()
+        .zip(&moved)
+        .filter_map(|(m, moved)| moved.as_ref().or(m.0.grid.as_ref()))
+        .collect();
     if grids.is_empty() {
         return;
     }
@@ -106,10 +185,10 @@ pub fn merge_maps(
     let mut merged = crop_to_known(&merged, 20, 32);
     // The robots see each other as obstacles; the team knows where its members are, so their
     // bodies are not obstacles to plan around (their maps keep them until scans clear them).
-    for (_, _, estimate, body) in &rows {
+    for (_, estimate, body, _) in members {
         clear_footprint(
             &mut merged,
-            &estimate.0,
+            estimate,
             body.0.half_extents_m() + Vec2::splat(0.15),
         );
     }
@@ -217,23 +296,82 @@ pub struct GoalRow {
 }
 
 /// Gives the exploring robots goals and paths (the `Plan` phase): a [`GoalRounds`] round every
-/// `replan_period_secs`, or at once when a robot reached or failed its goal.
+/// `replan_period_secs`, or at once when a robot reached or failed its goal. Without known
+/// starts each team of aligned robots has its rounds on its own shared map, in its leader's
+/// frame; a robot whose team (or its frame) changed drops its goal and plans afresh.
+#[expect(
+    clippy::too_many_arguments,
+    reason = "a system's parameters name the resources it touches"
+)]
 pub fn assign_goals(
     clock: Res<SimClock>,
     settings: Res<ExplorationSettings>,
     mut shared: ResMut<SharedMap>,
+    mut teams: ResMut<TeamMaps>,
+    frames: Option<Res<TeamFrames>>,
     mut rounds: Local<GoalRounds>,
+    mut team_rounds: Local<BTreeMap<u32, GoalRounds>>,
+    mut frame_seen: Local<BTreeMap<u32, (u32, Pose2)>>,
     mut robots: Query<GoalRow>,
 ) {
     let now = clock.time_secs();
     let mut rows: Vec<GoalRowItem<'_, '_>> =
         robots.iter_mut().filter(|r| exploring(r.tour)).collect();
     rows.sort_by_key(|r| r.robot.index);
+    let Some(frames) = frames else {
+        run_team_round(now, &settings, &mut shared, &mut rounds, &mut rows, |_| None);
+        return;
+    };
+    let alignment = &frames.alignment;
+    for row in &mut rows {
+        let index = row.robot.index;
+        let frame = (alignment.leader(index), alignment.team_from_robot(index));
+        if frame_seen.insert(index, frame).is_some_and(|seen| seen != frame) {
+            let explorer = &mut *row.explorer;
+            explorer.interrupt();
+            explorer.selector = super::goals::GoalSelector::new(explorer.selector.config);
+        }
+    }
+    let mut leaders: Vec<u32> = rows.iter().map(|r| alignment.leader(r.robot.index)).collect();
+    leaders.sort_unstable();
+    leaders.dedup();
+    let first = alignment.robots().next();
+    team_rounds.retain(|l, _| leaders.contains(l));
+    for leader in leaders {
+        let mut members: Vec<GoalRowItem<'_, '_>> = Vec::new();
+        let mut k = 0;
+        while k < rows.len() {
+            if alignment.leader(rows[k].robot.index) == leader {
+                members.push(rows.remove(k));
+            } else {
+                k += 1;
+            }
+        }
+        let to_team = |index: u32| (index != leader).then(|| alignment.team_from_robot(index));
+        if Some(leader) == first {
+            run_team_round(now, &settings, &mut shared, &mut rounds, &mut members, to_team);
+        } else {
+            let map = teams.by_leader.entry(leader).or_default();
+            let rounds = team_rounds.entry(leader).or_default();
+            run_team_round(now, &settings, map, rounds, &mut members, to_team);
+        }
+    }
+}
+
+/// One team's goal round on its shared map, when due; `team_from` gives a member's team frame
+/// from its own (`None`: the same).
+fn run_team_round(
+    now: f64,
+    settings: &ExplorationSettings,
+    shared: &mut SharedMap,
+    rounds: &mut GoalRounds,
+    rows: &mut [GoalRowItem<'_, '_>],
+    team_from: impl Fn(u32) -> Option<Pose2>,
+) {
     let urgent = rows.iter().any(|r| r.explorer.needs_plan);
     if rows.is_empty() || !rounds.is_due(now, settings.replan_period_secs, urgent, rows.len()) {
         return;
     }
-    let shared = &mut *shared;
     if shared.cost_version != shared.version {
         shared.cost = OnceLock::new();
         shared.cost_version = shared.version;
@@ -249,13 +387,17 @@ pub fn assign_goals(
     };
     let mut members: Vec<TeamMember<'_>> = rows
         .iter_mut()
-        .map(|row| TeamMember {
-            position_m: row.estimate.0.translation(),
-            heading_rad: row.estimate.0.theta,
-            explorer: &mut row.explorer,
+        .map(|row| {
+            let estimate = team_from(row.robot.index)
+                .map_or(row.estimate.0, |t| t.compose(&row.estimate.0));
+            TeamMember {
+                position_m: estimate.translation(),
+                heading_rad: estimate.theta,
+                explorer: &mut row.explorer,
+            }
         })
         .collect();
-    rounds.run(now, &settings, &map, &mut members);
+    rounds.run(now, settings, &map, &mut members);
 }
 
 /// The components `follow_paths` reads and writes, per robot.
@@ -280,14 +422,36 @@ pub struct FollowerRow {
 pub fn follow_paths(
     clock: Res<SimClock>,
     settings: Res<ExplorationSettings>,
+    frames: Option<Res<TeamFrames>>,
     team: Query<(&Robot, &EstimatedPose, &Body, &BodyVelocity)>,
     mut robots: Query<FollowerRow>,
 ) {
     let now = clock.time_secs();
-    // Where each teammate may still be before it stops: travelling and turning.
-    let mut teammates: Vec<(u32, TeammateFootprint)> = team
+    let alignment = frames.as_ref().map(|f| &f.alignment);
+    // A robot's team (its leader) and its team's frame from its own; with known starts one
+    // team in the world frame.
+    let team_of = |index: u32| -> (u32, Option<Pose2>) {
+        match alignment {
+            None => (0, None),
+            Some(a) => {
+                let leader = a.leader(index);
+                (leader, (index != leader).then(|| a.team_from_robot(index)))
+            }
+        }
+    };
+    let in_team = |t: Option<Pose2>, pose: Pose2| t.map_or(pose, |t| t.compose(&pose));
+    // Where each teammate may still be before it stops: travelling and turning (in its team's
+    // frame; only teammates of one team know where the others are).
+    let mut teammates: Vec<(u32, u32, TeammateFootprint)> = team
         .iter()
-        .map(|(r, e, b, v)| (r.index, TeammateFootprint::new(e.0, &b.0, *v)))
+        .map(|(r, e, b, v)| {
+            let (leader, t) = team_of(r.index);
+            (
+                r.index,
+                leader,
+                TeammateFootprint::new(in_team(t, e.0), &b.0, *v),
+            )
+        })
         .collect();
     teammates.sort_by_key(|t| t.0);
     for row in &mut robots {
@@ -306,6 +470,11 @@ pub fn follow_paths(
         if !exploring(tour) {
             continue;
         }
+        // The explorer's path and goals are in the team's frame.
+        let (leader, team_from_robot) = team_of(robot.index);
+        let estimate = EstimatedPose(in_team(team_from_robot, estimate.0));
+        let estimate = &estimate;
+        let own_estimate = in_team(team_from_robot.map(|t| t.inverse()), estimate.0);
         if explorer.exhausted {
             explorer.exhausted_since.get_or_insert(now);
         } else {
@@ -328,10 +497,10 @@ pub fn follow_paths(
             // nearer still for the estimate's error (1 cm and a degree or two, over the
             // footprint's half-metre reach).
             let fov_half = 0.5 * (scan.angle_increment_rad * scan.ranges_m.len() as Real);
-            obstacles.add_memory(grid, &estimate.0, fov_half - 0.1, 0.03);
+            obstacles.add_memory(grid, &own_estimate, fov_half - 0.1, 0.03);
         }
-        for (index, mate) in &teammates {
-            if *index != robot.index {
+        for (index, mate_leader, mate) in &teammates {
+            if *index != robot.index && *mate_leader == leader {
                 obstacles.add_teammate(&estimate.0, mate, 0.05);
             }
         }
@@ -340,8 +509,8 @@ pub fn follow_paths(
             // (2 cm nearer for its drift over a few seconds).
             let others: Vec<TeammateFootprint> = teammates
                 .iter()
-                .filter(|(index, _)| *index != robot.index)
-                .map(|(_, mate)| *mate)
+                .filter(|(index, mate_leader, _)| *index != robot.index && *mate_leader == leader)
+                .map(|(_, _, mate)| *mate)
                 .collect();
             let within_m = obstacles.within_m();
             let memory = &mut explorer.scan_memory;
@@ -389,7 +558,13 @@ pub fn measure_coverage(
     settings: Res<ExplorationSettings>,
     mut coverage: ResMut<CoverageState>,
     mut outcome: ResMut<RunOutcome>,
-    robots: Query<(&Robot, &SlamState, Option<&Explorer>, Option<&WaypointTour>)>,
+    robots: Query<(
+        &Robot,
+        &SlamState,
+        Option<&Explorer>,
+        Option<&WaypointTour>,
+        Option<&TrueMapFrame>,
+    )>,
 ) {
     let now = clock.time_secs();
     if now - coverage.last_secs < settings.coverage_period_secs - 1e-9 && clock.tick > 0 {
@@ -398,7 +573,23 @@ pub fn measure_coverage(
     coverage.last_secs = now;
     let mut rows = crate::rows::gather(robots.iter());
     rows.sort_by_key(|r| r.0.index);
-    let grids: Vec<&OccupancyGrid> = rows.iter().filter_map(|r| r.1.grid.as_ref()).collect();
+    // A map in a robot's own frame is scored in the world through the truth (scoring only).
+    let in_world_frame: Vec<OccupancyGrid> = rows
+        .iter()
+        .filter_map(|r| {
+            let (grid, frame) = (r.1.grid.as_ref()?, r.4?);
+            Some(transform_trinary(
+                &crop_to_known(grid, 1, 1),
+                &frame.world_from_map,
+                Vec2::ZERO,
+            ))
+        })
+        .collect();
+    let grids: Vec<&OccupancyGrid> = if in_world_frame.is_empty() {
+        rows.iter().filter_map(|r| r.1.grid.as_ref()).collect()
+    } else {
+        in_world_frame.iter().collect()
+    };
     if grids.len() < rows.len() {
         return;
     }
@@ -498,6 +689,7 @@ impl SimPlugin for ExplorePlugin {
             last_secs: f64::NEG_INFINITY,
         });
         sim.world.insert_resource(SharedMap::default());
+        sim.world.insert_resource(TeamMaps::default());
         sim.world.insert_resource(self.settings);
         sim.world.insert_resource(MergedMapFeed);
         sim.world.add_observer(attach_explorer);
@@ -507,7 +699,8 @@ impl SimPlugin for ExplorePlugin {
             merge_maps
                 .in_set(ExploreSystems::MergeMaps)
                 .in_set(SimSystems::Map)
-                .after(SlamSystems::UpdateMaps),
+                .after(SlamSystems::UpdateMaps)
+                .after(SlamSystems::AlignFrames),
             assign_goals
                 .in_set(ExploreSystems::AssignGoals)
                 .in_set(SimSystems::Plan),

@@ -29,6 +29,13 @@ pub struct AlignmentConfig {
     /// Every robot's latest scan is matched against the teammates it is not aligned with this
     /// often, simulated seconds. Default 1.
     pub search_period_secs: f64,
+    /// During the first `early_secs` of a run the searches come this often instead, simulated
+    /// seconds: robots that start together should align before they drive off, since until
+    /// then they cannot mask each other out of their scans (a teammate leaving a robot's first
+    /// scan drags its estimate). Default 0.25.
+    pub early_search_period_secs: f64,
+    /// See `early_search_period_secs`, simulated seconds. Default 5.
+    pub early_secs: f64,
     /// The teammate's pyramid level searched by branch and bound (0 = finest). Default 1
     /// (0.10 m cells by default: a global search on the finest level costs four times more).
     pub level: usize,
@@ -43,6 +50,10 @@ pub struct AlignmentConfig {
     /// The best pose farther than `unique_radius_m` / `unique_radius_rad` from the best must
     /// score below this share of its score. Default 0.9.
     pub max_rival_score: Real,
+    /// A rival that passes `max_rival_score` is refined on the teammate's finest level, like
+    /// the best: unless it joins the best, its refined score must stay below this share of the
+    /// best's. Default 0.9.
+    pub max_rival_refined_score: Real,
     /// See `max_rival_score`, metres. Default 0.5.
     pub unique_radius_m: Real,
     /// See `max_rival_score`, radians. Default 0.1.
@@ -60,7 +71,11 @@ pub struct AlignmentConfig {
     pub agree_m: Real,
     /// Hypotheses of a pair agree within this rotation, radians. Default 1 degree.
     pub agree_rad: Real,
-    /// Agreeing hypotheses from different scans needed to accept a pair. Default 3.
+    /// Agreeing hypotheses from different scans needed to accept a pair. Default 2: the
+    /// first search already gives two, each robot's scan in the other's map, which are
+    /// independent (two scans, two maps); a pair aligned at once masks its teammates' bodies
+    /// out of its scans before they drive off (unmasked, a teammate leaving the first scan's
+    /// map drags the estimate: 0.13 m in the office team).
     pub matches_needed: usize,
     /// Two hypotheses come from different scans when their source robots differ, or their
     /// scan poses lie this far apart, metres. Default 0.25.
@@ -75,12 +90,15 @@ impl Default for AlignmentConfig {
     fn default() -> Self {
         Self {
             search_period_secs: 1.0,
+            early_search_period_secs: 0.25,
+            early_secs: 5.0,
             level: 1,
             depth: 7,
             search_points: 200,
             search_range_m: 12.0,
-            min_score: 0.65,
+            min_score: 0.55,
             max_rival_score: 0.9,
+            max_rival_refined_score: 0.9,
             unique_radius_m: 0.5,
             unique_radius_rad: 0.1,
             max_refinement_m: 0.2,
@@ -88,7 +106,7 @@ impl Default for AlignmentConfig {
             min_points_in_map: 0.6,
             agree_m: 0.1,
             agree_rad: 1.0_f32.to_radians(),
-            matches_needed: 3,
+            matches_needed: 2,
             distinct_m: 0.25,
             distinct_rad: 0.1,
             max_hypotheses: 32,
@@ -172,11 +190,22 @@ pub fn match_to_teammate(
             radius_rad: config.unique_radius_rad,
         },
     );
-    if rival.is_some() {
-        return Err(MatchRejection::Ambiguous);
-    }
     let coarse = Pose2::new(found.x, found.y, found.theta);
     let (refined, _) = matcher.match_scan_from(hits_in_sensor, mate_pyramid, &[coarse], None);
+    if let Some(rival) = rival {
+        // A rival nearly as good on the searched level may still be told apart on the finest:
+        // refined there, it must score clearly less than the best refined (or join it).
+        let rival_pose = Pose2::new(rival.x, rival.y, rival.theta);
+        let (rival_refined, _) =
+            matcher.match_scan_from(hits_in_sensor, mate_pyramid, &[rival_pose], None);
+        let d = refined.pose.between(&rival_refined.pose);
+        let joined = d.translation().length() <= config.unique_radius_m
+            && d.theta.abs() <= config.unique_radius_rad;
+        let ratio = rival_refined.score / refined.score.max(1e-9);
+        if !joined && ratio >= config.max_rival_refined_score as f64 {
+            return Err(MatchRejection::Ambiguous);
+        }
+    }
     let h = &refined.hessian;
     let (small, large, _) = eigen_sym2(h[0][0], h[0][1], h[1][1]);
     let moved = (refined.pose.translation() - coarse.translation()).length();
@@ -271,6 +300,15 @@ impl FrameAlignment {
     /// The settings.
     pub fn config(&self) -> &AlignmentConfig {
         &self.config
+    }
+
+    /// The time between searches at `now_secs`, simulated seconds.
+    pub fn search_period_at(&self, now_secs: f64) -> f64 {
+        if now_secs < self.config.early_secs {
+            self.config.early_search_period_secs
+        } else {
+            self.config.search_period_secs
+        }
     }
 
     /// Adds `robot` in a cluster of its own (nothing when it is known).
@@ -583,8 +621,8 @@ mod tests {
         );
         let pair = alignment.accepted()[0];
         assert!(
-            pair.at_secs <= 3.0,
-            "three distinct agreeing matches suffice: {pair:?}"
+            pair.at_secs <= 2.0,
+            "two distinct agreeing matches suffice: {pair:?}"
         );
         let (err_m, err_rad) = transform_error(&pair.low_from_high, &truth);
         assert!(

@@ -5,7 +5,10 @@
 //! scan, so that the estimate, the odometry and the ground truth recorded for a tick are of
 //! one instant.
 
-use super::{GraphSlam, HectorConfig, LoopClosureConfig, MatchStatus, SlamUpdate};
+use super::alignment::{
+    AlignmentConfig, FrameAlignment, MatchRejection, TeammateMap, match_to_teammate,
+};
+use super::{GraphSlam, HectorConfig, HectorMatcher, LoopClosureConfig, MatchStatus, SlamUpdate};
 use crate::body::BodySystems;
 use crate::record::{RecordFrame, RecordSystems, SlamGraphSnapshot};
 use crate::robots::HasPoseEstimator;
@@ -152,6 +155,7 @@ pub fn mask_teammates(
 )]
 pub fn match_scans(
     clock: Res<SimClock>,
+    frames: Option<Res<TeamFrames>>,
     mut robots: Query<
         (
             &Robot,
@@ -184,10 +188,17 @@ pub fn match_scans(
             let state = &mut **state;
             // A robot alone matches its scan as it is (no copy on the hot path).
             let masked = team.len() > 1 && {
+                // Without known starts, only the teammates aligned with it, in its frame.
                 let teammates: Vec<(Pose2, Vec2)> = team
                     .iter()
                     .filter(|t| t.0 != robot.index)
-                    .map(|t| (t.1, t.2))
+                    .filter_map(|t| match &frames {
+                        None => Some((t.1, t.2)),
+                        Some(f) => f
+                            .alignment
+                            .a_from_b(robot.index, t.0)
+                            .map(|own_from_mate| (own_from_mate.compose(&t.1), t.2)),
+                    })
                     .collect();
                 mask_teammates(scan, &estimate.0, &teammates, &mut state.masked_scan)
             };
@@ -234,6 +245,120 @@ pub fn update_maps(mut robots: Query<(&Robot, &mut SlamState)>) {
             state.map_version += 1;
         }
     });
+}
+
+/// The team's frame alignment when the robots do not know where their teammates started (the
+/// resource exists only then): the clusters of aligned robots and what the searches need.
+#[derive(Resource)]
+pub struct TeamFrames {
+    /// Which robots are aligned, and how.
+    pub alignment: FrameAlignment,
+    /// The refinement's matcher (the robots' front-end settings, from the first robot seen).
+    matcher: Option<HectorMatcher>,
+    /// Each robot's map prepared for global matching, with the map version it was made from.
+    maps: std::collections::BTreeMap<u32, (u64, TeammateMap)>,
+    last_search_secs: Option<f64>,
+}
+
+impl TeamFrames {
+    /// No robot aligned yet.
+    pub fn new(config: AlignmentConfig) -> Self {
+        Self {
+            alignment: FrameAlignment::new(config),
+            matcher: None,
+            maps: std::collections::BTreeMap::new(),
+            last_search_secs: None,
+        }
+    }
+}
+
+/// Inter-robot loop closures (the `Map` phase, after `update_maps`): every
+/// `search_period_secs`, each robot's latest matched scan is matched against the map of every
+/// teammate it is not aligned with (see [`super::alignment`]), in parallel over the pairs, and
+/// the verified matches are added in robot order.
+pub fn align_frames(
+    clock: Res<SimClock>,
+    mut frames: ResMut<TeamFrames>,
+    robots: Query<(&Robot, &SlamState)>,
+) {
+    let now = clock.time_secs();
+    let frames = &mut *frames;
+    let period = frames.alignment.search_period_at(now);
+    if frames
+        .last_search_secs
+        .is_some_and(|t| now - t < period - 1e-9)
+    {
+        return;
+    }
+    let mut rows = crate::rows::gather(robots.iter());
+    rows.sort_by_key(|r| r.0.index);
+    for (robot, _) in &rows {
+        frames.alignment.add_robot(robot.index);
+    }
+    let pairs = frames.alignment.pairs_to_search();
+    // Only robots with a map and a scan matched into it take part.
+    let ready = |state: &SlamState| {
+        state.slam.map().is_some()
+            && state.last_update.as_ref().is_some_and(|u| {
+                matches!(u.status, MatchStatus::Matched | MatchStatus::FirstScan)
+            })
+    };
+    let row_of = |index: u32| rows.iter().find(|r| r.0.index == index).map(|r| r.1);
+    let pairs: Vec<(u32, u32)> = pairs
+        .into_iter()
+        .filter(|&(a, b)| row_of(a).is_some_and(ready) && row_of(b).is_some_and(ready))
+        .collect();
+    if pairs.is_empty() {
+        return;
+    }
+    frames.last_search_secs = Some(now);
+    if frames.matcher.is_none() {
+        frames.matcher = Some(HectorMatcher::new(rows[0].1.slam.config()));
+    }
+    // Refresh the target maps that changed.
+    let config = frames.alignment.config().clone();
+    let mut targets: Vec<u32> = pairs.iter().map(|p| p.1).collect();
+    targets.dedup();
+    targets.sort_unstable();
+    targets.dedup();
+    for t in targets {
+        let state = row_of(t).expect("a ready robot has a row");
+        let stale = frames
+            .maps
+            .get(&t)
+            .is_none_or(|(version, _)| *version != state.map_version);
+        if stale && let Some(pyramid) = state.slam.map() {
+            frames
+                .maps
+                .insert(t, (state.map_version, TeammateMap::new(pyramid, &config)));
+        }
+    }
+    let matcher = frames.matcher.as_ref().expect("set above");
+    let maps = &frames.maps;
+    let results: Vec<(u32, u32, Pose2, Result<Pose2, MatchRejection>)> = pairs
+        .par_iter()
+        .map(|&(a, b)| {
+            let source = row_of(a).expect("a ready robot has a row");
+            let target = row_of(b).expect("a ready robot has a row");
+            let (hits, _) = source.slam.front_end().last_scan_points();
+            let pose = source.slam.pose();
+            let result = match (maps.get(&b), target.slam.map()) {
+                (Some((_, mate)), Some(pyramid)) => {
+                    match_to_teammate(&config, matcher, hits, mate, pyramid)
+                }
+                _ => Err(MatchRejection::NoMatch),
+            };
+            (a, b, pose, result)
+        })
+        .collect();
+    for (a, b, pose, result) in results {
+        match result {
+            Ok(in_target) => {
+                frames.alignment.add_match(a, b, pose, in_target, now);
+            }
+            Err(why) => frames.alignment.record_rejection(why),
+        }
+    }
 }
 
 /// Puts every robot's pose graph into the recording frame on the ticks its back end optimised
@@ -294,6 +419,9 @@ pub enum SlamSystems {
     Propagate,
     /// `gather_slam_streams` (`Record`, gather set).
     Record,
+    /// `align_frames` (`Map`, after `UpdateMaps`; only without known starts): the team's frame
+    /// alignment is current after it.
+    AlignFrames,
 }
 
 /// Gives a robot its SLAM as it appears (scene robots and scripted spawns alike).
@@ -324,10 +452,22 @@ pub struct SlamPlugin {
     pub config: HectorConfig,
     /// The back end's configuration; `None` runs Hector alone.
     pub loop_closure: Option<LoopClosureConfig>,
+    /// Without known starts, the frame alignment's settings (the [`TeamFrames`] resource and
+    /// `align_frames`); `None` when every robot's map frame is the world frame.
+    pub alignment: Option<AlignmentConfig>,
 }
 
 impl SimPlugin for SlamPlugin {
     fn build(self, sim: &mut Simulation) {
+        if let Some(config) = self.alignment {
+            sim.world.insert_resource(TeamFrames::new(config));
+            sim.add_systems(
+                align_frames
+                    .in_set(SlamSystems::AlignFrames)
+                    .in_set(SimSystems::Map)
+                    .after(SlamSystems::UpdateMaps),
+            );
+        }
         sim.world.insert_resource(SlamSettings {
             config: self.config,
             loop_closure: self.loop_closure,

@@ -70,6 +70,10 @@ pub struct Args {
     /// Hector SLAM alone (no loop closure), whatever the scene says.
     #[arg(long)]
     pub no_loop_closure: bool,
+    /// The robots do not know where their teammates started (`slam: (known_starts: false)`),
+    /// whatever the scene says: each maps in its own frame until matched with a teammate's map.
+    #[arg(long)]
+    pub unknown_starts: bool,
 }
 
 /// The run option of `--loop-closure` / `--no-loop-closure` (clap keeps them exclusive):
@@ -98,6 +102,7 @@ pub fn run(args: Args) -> Result<()> {
         core_only: false,
         strategy: args.strategy,
         loop_closure: loop_closure_flag(args.loop_closure, args.no_loop_closure),
+        known_starts: args.unknown_starts.then_some(false),
     };
     let out = args.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!(
@@ -491,6 +496,35 @@ pub fn finish_run(
             rmse,
             slam_f64("heading_rmse_deg"),
             slam_f64("ate_m"),
+        ));
+    }
+    if let Some(alignment) = metrics.get("team_alignment").filter(|a| !a.is_null()) {
+        let pairs: Vec<String> = alignment["pairs"]
+            .as_array()
+            .map(|pairs| {
+                pairs
+                    .iter()
+                    .map(|p| {
+                        let names = format!(
+                            "{}-{}",
+                            p["robots"][0].as_str().unwrap_or("?"),
+                            p["robots"][1].as_str().unwrap_or("?")
+                        );
+                        match f64_at(p, "aligned_at_secs") {
+                            Some(t) => format!(
+                                "{names} at {t:.1} s ({:.3} m, {:.2} deg)",
+                                f64_at(p, "error_m").unwrap_or(f64::NAN),
+                                f64_at(p, "error_deg").unwrap_or(f64::NAN)
+                            ),
+                            None => format!("{names} never"),
+                        }
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        s.push_str(&format!(
+            "  unknown starts: frames aligned {}\n",
+            pairs.join(", ")
         ));
     }
     s.push_str(&format!(

@@ -51,6 +51,9 @@ pub struct Args {
     /// Hector SLAM alone in every run (no loop closure), whatever the scenes say.
     #[arg(long)]
     pub no_loop_closure: bool,
+    /// Every run without known starts (`slam: (known_starts: false)`), whatever the scenes say.
+    #[arg(long)]
+    pub unknown_starts: bool,
     /// Runs at the same time (default: the available cores); each run uses one thread.
     #[arg(long)]
     pub jobs: Option<usize>,
@@ -325,6 +328,15 @@ pub fn run(args: Args) -> Result<()> {
             Some(m) => {
                 let loaded = &scenes[key.scene];
                 check_same_run(&dir, &m, loaded, key, args.duration, loop_closure)?;
+                let want_known = !args.unknown_starts && loaded.scene.slam.known_starts;
+                if m.get("team_alignment").is_some() == want_known {
+                    anyhow::bail!(
+                        "{}: holds a run {} known starts, and this sweep asks for one {}; sweep into another --out",
+                        dir.display(),
+                        if want_known { "without" } else { "with" },
+                        if want_known { "with" } else { "without" }
+                    );
+                }
                 skipped += 1;
             }
             None => pending.push(*key),
@@ -351,6 +363,7 @@ pub fn run(args: Args) -> Result<()> {
         out: &args.out,
         duration_secs: args.duration,
         loop_closure,
+        known_starts: args.unknown_starts.then_some(false),
         config: &config,
         folder: &folder,
     };
@@ -455,6 +468,7 @@ struct Jobs<'a> {
     out: &'a Path,
     duration_secs: Option<f64>,
     loop_closure: Option<bool>,
+    known_starts: Option<bool>,
     config: &'a RunConfig,
     folder: &'a (dyn Fn(&RunKey) -> String + Sync),
 }
@@ -496,6 +510,7 @@ fn run_all(
                         core_only: false,
                         strategy: key.strategy(),
                         loop_closure: shared.loop_closure,
+                        known_starts: shared.known_starts,
                     };
                     let name = (shared.folder)(key);
                     let dir = shared.out.join(&name);
