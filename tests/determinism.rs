@@ -91,3 +91,43 @@ fn loop_closure_gives_the_same_run_on_one_two_and_three_threads() {
         );
     }
 }
+
+/// The office team for 20 s without known starts: the trajectories and the accepted pair
+/// alignments.
+fn unknown_starts_run(threads: usize) -> (String, String) {
+    on_threads(threads, "office_team.ron", |loaded| {
+        let options = RunOptions {
+            duration_secs: Some(20.0),
+            known_starts: Some(false),
+            ..Default::default()
+        };
+        let mut run = build_simulation(loaded, &options).expect("builds");
+        run.run_to_end(|_| {});
+        let frames = run
+            .sim
+            .world
+            .resource::<rove::systems::slam::system::TeamFrames>();
+        let accepted = format!("{:?}", frames.alignment.accepted());
+        let names = run.robot_names();
+        let csv = run
+            .sim
+            .world
+            .resource::<TrajectoryLog>()
+            .to_csv(loaded.scene.dt_secs, &names);
+        (csv, accepted)
+    })
+}
+
+#[test]
+fn unknown_starts_give_the_same_run_on_one_two_and_three_threads() {
+    let (one, accepted) = unknown_starts_run(1);
+    assert!(accepted.contains("low_from_high"), "the team aligns in 20 s: {accepted}");
+    for threads in [2, 3] {
+        let (other, other_accepted) = unknown_starts_run(threads);
+        assert_eq!(accepted, other_accepted, "{threads} threads");
+        assert!(
+            one == other,
+            "trajectories differ between 1 and {threads} threads"
+        );
+    }
+}

@@ -9,7 +9,7 @@ use super::goals::{CoordinationConfig, GainModel, GoalConfig, GoalFeedback, Goal
 use super::guard::{Obstacles, ScanMemory};
 use crate::planning::{CostConfig, CostPlanner};
 use bevy_ecs::prelude::*;
-use rove_engine::math::{Real, Vec2};
+use rove_engine::math::{Pose2, Real, Vec2};
 use rove_engine::scene::{ExplorationSpec, GainKind, Strategy};
 
 /// Settings of exploration, one resource for the run.
@@ -300,6 +300,21 @@ impl Explorer {
                 self.first_wedged = Some((now, position));
             }
         }
+    }
+
+    /// Moves the goal, the path and the progress tracking by `new_from_old`: the robot's map
+    /// frame was aligned with a team's (unknown starts), so they keep pointing at the same
+    /// places. The goal selector starts afresh (its blacklist is of the old frame's places).
+    pub fn move_frame(&mut self, new_from_old: &Pose2) {
+        let moved = |p: &mut Vec2| *p = new_from_old.transform_point(*p);
+        self.path.iter_mut().for_each(moved);
+        self.target.as_mut().map(moved);
+        self.commanded_goal.as_mut().map(moved);
+        if let Some((p, _)) = &mut self.still_since {
+            moved(p);
+        }
+        self.follower.move_frame(new_from_old);
+        self.selector = GoalSelector::new(self.selector.config);
     }
 
     /// Drops the current goal and path and asks for a new plan (used when a scripted goal

@@ -224,6 +224,21 @@ impl PathFollower {
         }
     }
 
+    /// Moves the path and everything else held in the map frame by `new_from_old` (a rigid
+    /// motion keeps lengths, so the progress along the path stays valid): the robot's frame
+    /// was aligned with a team's.
+    pub fn move_frame(&mut self, new_from_old: &Pose2) {
+        for p in &mut self.path {
+            *p = new_from_old.transform_point(*p);
+        }
+        if let Some(anchor) = &mut self.recovery_anchor_m {
+            *anchor = new_from_old.transform_point(*anchor);
+        }
+        if let Some((_, theta)) = &mut self.turn_check {
+            *theta += new_from_old.theta;
+        }
+    }
+
     /// Starts following `path_m` (world points, first near the robot); resets progress and any
     /// running recovery (the escalation level is kept until the robot has moved away from where
     /// its last recovery started). An empty path makes the follower idle.

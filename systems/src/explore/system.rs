@@ -94,6 +94,7 @@ pub fn merge_maps(
     mut shared: ResMut<SharedMap>,
     mut teams: ResMut<TeamMaps>,
     frames: Option<Res<TeamFrames>>,
+    mut trails: Local<Trails>,
     robots: Query<(&Robot, &SlamState, &EstimatedPose, &Body)>,
 ) {
     let now = clock.time_secs();
@@ -103,10 +104,25 @@ pub fn merge_maps(
         let members: Vec<MergeMember<'_>> =
             rows.iter().map(|r| (r.1, r.2.0, r.3, None)).collect();
         let versions: Vec<u64> = rows.iter().map(|r| r.1.map_version).collect();
-        merge_team(&mut shared, now, &settings, &members, versions);
+        merge_team(&mut shared, now, &settings, &members, versions, &[]);
         return;
     };
     let alignment = &frames.alignment;
+    // Until the whole team shares one frame, every robot's trail (its own estimates) is kept:
+    // the teammates that did not know where it was mapped its body as a wall there.
+    if !alignment.pairs_to_search().is_empty()
+        && trails
+            .last_secs
+            .is_none_or(|t| now - t >= Trails::PERIOD_SECS - 1e-9)
+    {
+        trails.last_secs = Some(now);
+        for (robot, _, estimate, body) in &rows {
+            let trail = trails.by_robot.entry(robot.index).or_default();
+            if trail.len() < Trails::MAX_POSES {
+                trail.push((estimate.0, body.0.half_extents_m()));
+            }
+        }
+    }
     let mut leaders: Vec<u32> = rows.iter().map(|r| alignment.leader(r.0.index)).collect();
     leaders.sort_unstable();
     leaders.dedup();
@@ -125,13 +141,43 @@ pub fn merge_maps(
             .collect();
         let mut versions: Vec<u64> = members.iter().map(|m| m.0.map_version).collect();
         versions.push(alignment.version());
+        // The members' trails, in the team's frame: their bodies stood there, so it is free.
+        let free: Vec<(Pose2, Vec2)> = rows
+            .iter()
+            .filter(|r| alignment.leader(r.0.index) == leader)
+            .flat_map(|r| {
+                let t = alignment.team_from_robot(r.0.index);
+                trails
+                    .by_robot
+                    .get(&r.0.index)
+                    .into_iter()
+                    .flatten()
+                    .map(move |(pose, half)| (t.compose(pose), *half))
+            })
+            .collect();
         let target = if k == 0 {
             &mut *shared
         } else {
             teams.by_leader.entry(leader).or_default()
         };
-        merge_team(target, now, &settings, &members, versions);
+        merge_team(target, now, &settings, &members, versions, &free);
     }
+}
+
+/// Where each robot has been (its estimates in its own frame, with its half extents) while
+/// the team did not share one frame (unknown starts): its teammates, not knowing where it was,
+/// mapped its body as a wall there, and the merged map clears those places again.
+#[derive(Default)]
+pub struct Trails {
+    by_robot: BTreeMap<u32, Vec<(Pose2, Vec2)>>,
+    last_secs: Option<f64>,
+}
+
+impl Trails {
+    /// A pose is kept this often, seconds.
+    pub const PERIOD_SECS: f64 = 0.25;
+    /// At most this many poses per robot (a minute).
+    pub const MAX_POSES: usize = 240;
 }
 
 /// Merges one team's maps into `shared` (see [`merge_maps`]) when its `versions` changed and
@@ -142,6 +188,7 @@ fn merge_team(
     settings: &ExplorationSettings,
     members: &[MergeMember<'_>],
     versions: Vec<u64>,
+    free: &[(Pose2, Vec2)],
 ) {
     if shared.grid.is_some()
         && shared
@@ -191,6 +238,9 @@ fn merge_team(
             estimate,
             body.0.half_extents_m() + Vec2::splat(0.15),
         );
+    }
+    for (pose, half_extents_m) in free {
+        clear_footprint(&mut merged, pose, *half_extents_m + Vec2::splat(0.15));
     }
     let frontiers = shared
         .frontiers
@@ -298,7 +348,8 @@ pub struct GoalRow {
 /// Gives the exploring robots goals and paths (the `Plan` phase): a [`GoalRounds`] round every
 /// `replan_period_secs`, or at once when a robot reached or failed its goal. Without known
 /// starts each team of aligned robots has its rounds on its own shared map, in its leader's
-/// frame; a robot whose team (or its frame) changed drops its goal and plans afresh.
+/// frame; the goal and path of a robot whose team (or its frame) changed are moved into the
+/// new frame.
 #[expect(
     clippy::too_many_arguments,
     reason = "a system's parameters name the resources it touches"
@@ -326,10 +377,12 @@ pub fn assign_goals(
     for row in &mut rows {
         let index = row.robot.index;
         let frame = (alignment.leader(index), alignment.team_from_robot(index));
-        if frame_seen.insert(index, frame).is_some_and(|seen| seen != frame) {
-            let explorer = &mut *row.explorer;
-            explorer.interrupt();
-            explorer.selector = super::goals::GoalSelector::new(explorer.selector.config);
+        if let Some(seen) = frame_seen.insert(index, frame)
+            && seen != frame
+        {
+            // The robot keeps driving to the same place, now in the team's frame; the team's
+            // next round reassigns it.
+            row.explorer.move_frame(&frame.1.compose(&seen.1.inverse()));
         }
     }
     let mut leaders: Vec<u32> = rows.iter().map(|r| alignment.leader(r.robot.index)).collect();
