@@ -121,7 +121,10 @@ fn unknown_starts_run(threads: usize) -> (String, String) {
 #[test]
 fn unknown_starts_give_the_same_run_on_one_two_and_three_threads() {
     let (one, accepted) = unknown_starts_run(1);
-    assert!(accepted.contains("low_from_high"), "the team aligns in 20 s: {accepted}");
+    assert!(
+        accepted.contains("low_from_high"),
+        "the team aligns in 20 s: {accepted}"
+    );
     for threads in [2, 3] {
         let (other, other_accepted) = unknown_starts_run(threads);
         assert_eq!(accepted, other_accepted, "{threads} threads");

@@ -43,7 +43,10 @@ fn the_office_team_aligns_every_pair_within_a_minute_and_touches_no_wall() {
         println!("{pair:?}");
         let at = pair.aligned_at_secs.expect("every pair is aligned");
         assert!(at <= 60.0, "{pair:?}");
-        let (m, deg) = (pair.error_m.unwrap_or(f64::NAN), pair.error_deg.unwrap_or(f64::NAN));
+        let (m, deg) = (
+            pair.error_m.unwrap_or(f64::NAN),
+            pair.error_deg.unwrap_or(f64::NAN),
+        );
         assert!(m <= 0.10 && deg <= 1.0, "{pair:?}");
     }
     let contacts: u32 = run

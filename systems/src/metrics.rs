@@ -1,16 +1,16 @@
 //! What a run measured, gathered from the world at the end (and, for coverage, every tick).
 
-use crate::explore::system::SharedMap;
 use crate::explore::merge::transform_trinary;
+use crate::explore::system::SharedMap;
 use crate::explore::system::crop_to_known;
 use crate::robots::{RobotRoster, TrueMapFrame, in_world};
-use crate::slam::alignment::transform_error;
-use crate::slam::system::TeamFrames;
 use crate::setup::SimRun;
 use crate::slam::accuracy::{
     MAP_TOLERANCE_M, MapAccuracy, TrajectoryError, map_accuracy, trajectory_error,
 };
+use crate::slam::alignment::transform_error;
 use crate::slam::system::SlamState;
+use crate::slam::system::TeamFrames;
 use crate::trajectory::TrajectoryLog;
 use rove_engine::components::{
     EstimatedPose, GroundTruthMap, GroundTruthPose, MotionStatus, Odometry, Robot, WorldGeometry,
@@ -119,7 +119,8 @@ pub fn slam_accuracy(run: &mut SimRun) -> Option<SlamAccuracy> {
     let score = |grid: &OccupancyGrid, frame: Option<&TrueMapFrame>| match frame {
         None => map_accuracy(grid, walls, reachable, MAP_TOLERANCE_M),
         Some(f) => {
-            let moved = transform_trinary(&crop_to_known(grid, 1, 1), &f.world_from_map, Vec2::ZERO);
+            let moved =
+                transform_trinary(&crop_to_known(grid, 1, 1), &f.world_from_map, Vec2::ZERO);
             map_accuracy(&moved, walls, reachable, MAP_TOLERANCE_M)
         }
     };
@@ -239,9 +240,8 @@ pub fn team_alignment(run: &mut SimRun) -> Option<TeamAlignmentMetrics> {
         .iter()
         .map(|p| p.aligned_at_secs)
         .try_fold(0.0f64, |m, t| t.map(|t| m.max(t)));
-    let max_of = |f: fn(&PairAlignmentMetrics) -> Option<f64>| {
-        pairs.iter().filter_map(f).reduce(f64::max)
-    };
+    let max_of =
+        |f: fn(&PairAlignmentMetrics) -> Option<f64>| pairs.iter().filter_map(f).reduce(f64::max);
     let stats = alignment.stats();
     Some(TeamAlignmentMetrics {
         all_aligned_at_secs: all,

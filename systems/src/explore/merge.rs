@@ -95,7 +95,10 @@ pub fn transform_trinary(
         hi = hi.max(q);
     }
     if !(lo.is_finite() && hi.is_finite()) || g.width == 0 || g.height == 0 {
-        return OccupancyGrid::filled(GridGeometry::new(lattice_origin_m, cell, 0, 0), Occupancy::Unknown);
+        return OccupancyGrid::filled(
+            GridGeometry::new(lattice_origin_m, cell, 0, 0),
+            Occupancy::Unknown,
+        );
     }
     let k0 = ((lo - lattice_origin_m) / cell).floor();
     let k1 = ((hi - lattice_origin_m) / cell).ceil();
@@ -289,14 +292,12 @@ mod tests {
     #[test]
     fn a_map_in_another_frame_is_resampled_into_the_shared_one() {
         // A 2 x 1 m map at 0.1 m with a wall cell at its local (1.55, 0.25).
-        let mut local = OccupancyGrid::filled(
-            GridGeometry::new(Vec2::ZERO, 0.1, 20, 10),
-            Occupancy::Free,
-        );
+        let mut local =
+            OccupancyGrid::filled(GridGeometry::new(Vec2::ZERO, 0.1, 20, 10), Occupancy::Free);
         local.set(15, 2, Occupancy::Occupied);
         // Its frame lies at (3, -1) in the shared one, turned by 90 degrees.
         let shared_from_local = Pose2::new(3.0, -1.0, std::f32::consts::FRAC_PI_2);
-        let out = transform_trinary(&local, &shared_from_local, Vec2::new(0.05, 0.05));
+        let out = transform_trinary(&local, &shared_from_local, Vec2::new(-0.3, 0.2));
         // The wall reads back at its true place: (3 - 0.25, -1 + 1.55).
         let wall = shared_from_local.transform_point(Vec2::new(1.55, 0.25));
         let (x, y) = out.geometry.cell_of(wall).expect("inside");
@@ -304,13 +305,19 @@ mod tests {
         assert!((wall - Vec2::new(2.75, 0.55)).length() < 1e-5);
         // On the requested lattice, 1 x 2 m (plus the lattice's rounding), free inside.
         let o = out.geometry.origin_m;
-        assert!((o.x / 0.1 - 0.5).fract().abs() < 1e-3 && (o.y / 0.1 - 0.5).fract().abs() < 1e-3);
-        assert!((10..=11).contains(&out.geometry.width) && (20..=21).contains(&out.geometry.height));
+        let on_lattice = |v: Real| ((v / 0.1).round() - v / 0.1).abs() < 1e-3;
+        assert!(on_lattice(o.x) && on_lattice(o.y), "{o}");
+        assert!(
+            (10..=11).contains(&out.geometry.width) && (20..=21).contains(&out.geometry.height)
+        );
         let inside = shared_from_local.transform_point(Vec2::new(0.5, 0.5));
         let (x, y) = out.geometry.cell_of(inside).expect("inside");
         assert_eq!(out.get(x as i64, y as i64), Occupancy::Free);
         assert_eq!(
-            out.cells.iter().filter(|c| **c == Occupancy::Occupied).count(),
+            out.cells
+                .iter()
+                .filter(|c| **c == Occupancy::Occupied)
+                .count(),
             1
         );
     }

@@ -30,8 +30,8 @@ use rove_engine::components::{
 use rove_engine::grid::OccupancyGrid;
 use rove_engine::math::{Pose2, Real, Vec2};
 use rove_engine::scan::LaserScan;
-use std::collections::BTreeMap;
 use rove_engine::sim::{SimPlugin, SimSystems, Simulation};
+use std::collections::BTreeMap;
 use std::sync::{Arc, OnceLock};
 
 /// The map the robots share: the merge of every robot's SLAM map, its frontiers and A* costs.
@@ -101,8 +101,7 @@ pub fn merge_maps(
     let mut rows = crate::rows::gather(robots.iter());
     rows.sort_by_key(|r| r.0.index);
     let Some(frames) = frames else {
-        let members: Vec<MergeMember<'_>> =
-            rows.iter().map(|r| (r.1, r.2.0, r.3, None)).collect();
+        let members: Vec<MergeMember<'_>> = rows.iter().map(|r| (r.1, r.2.0, r.3, None)).collect();
         let versions: Vec<u64> = rows.iter().map(|r| r.1.map_version).collect();
         merge_team(&mut shared, now, &settings, &members, versions, &[]);
         return;
@@ -370,7 +369,9 @@ pub fn assign_goals(
         robots.iter_mut().filter(|r| exploring(r.tour)).collect();
     rows.sort_by_key(|r| r.robot.index);
     let Some(frames) = frames else {
-        run_team_round(now, &settings, &mut shared, &mut rounds, &mut rows, |_| None);
+        run_team_round(now, &settings, &mut shared, &mut rounds, &mut rows, |_| {
+            None
+        });
         return;
     };
     let alignment = &frames.alignment;
@@ -385,7 +386,10 @@ pub fn assign_goals(
             row.explorer.move_frame(&frame.1.compose(&seen.1.inverse()));
         }
     }
-    let mut leaders: Vec<u32> = rows.iter().map(|r| alignment.leader(r.robot.index)).collect();
+    let mut leaders: Vec<u32> = rows
+        .iter()
+        .map(|r| alignment.leader(r.robot.index))
+        .collect();
     leaders.sort_unstable();
     leaders.dedup();
     let first = alignment.robots().next();
@@ -402,7 +406,14 @@ pub fn assign_goals(
         }
         let to_team = |index: u32| (index != leader).then(|| alignment.team_from_robot(index));
         if Some(leader) == first {
-            run_team_round(now, &settings, &mut shared, &mut rounds, &mut members, to_team);
+            run_team_round(
+                now,
+                &settings,
+                &mut shared,
+                &mut rounds,
+                &mut members,
+                to_team,
+            );
         } else {
             let map = teams.by_leader.entry(leader).or_default();
             let rounds = team_rounds.entry(leader).or_default();
@@ -441,8 +452,8 @@ fn run_team_round(
     let mut members: Vec<TeamMember<'_>> = rows
         .iter_mut()
         .map(|row| {
-            let estimate = team_from(row.robot.index)
-                .map_or(row.estimate.0, |t| t.compose(&row.estimate.0));
+            let estimate =
+                team_from(row.robot.index).map_or(row.estimate.0, |t| t.compose(&row.estimate.0));
             TeamMember {
                 position_m: estimate.translation(),
                 heading_rad: estimate.theta,

@@ -8,7 +8,8 @@
 //!   Gauss-Newton refinement against the teammate's map that stays near the correlative pose,
 //!   keeps most points on known cells and is constrained in both directions;
 //! - [`FrameAlignment`] collects such matches as hypotheses of a pair's relative transform and
-//!   accepts a pair only when [`AlignmentConfig::matches_needed`] of them, from different scans,
+//!   accepts a pair only when [`AlignmentConfig::matches_needed`] of them, from different scans
+//!   and both robots' (each one's scan in the other's map),
 //!   agree within [`AlignmentConfig::agree_m`] and [`AlignmentConfig::agree_rad`] (a false
 //!   alignment wrecks the merged map, so one match is never enough). Accepted pairs join the
 //!   robots' clusters: every cluster has one frame, its lowest-index robot's, and
@@ -67,15 +68,25 @@ pub struct AlignmentConfig {
     /// The refined match must keep at least this share of the scan's points on the teammate's
     /// map. Default 0.6.
     pub min_points_in_map: Real,
+    /// At most this share of the scan's points, at the refined match, may fall where the
+    /// teammate saw free space clearly (every cell within one cell of the point's on the
+    /// searched level below `free_probability`): a wall where the teammate looked through is a
+    /// contradiction no score outweighs (a place that only looks like another, a corner of
+    /// two long walls, scores well on the walls it shares). Default 0.1.
+    pub max_points_on_free: Real,
+    /// See `max_points_on_free`. Default 0.35.
+    pub free_probability: Real,
     /// Hypotheses of a pair agree within this translation, metres. Default 0.1.
     pub agree_m: Real,
     /// Hypotheses of a pair agree within this rotation, radians. Default 1 degree.
     pub agree_rad: Real,
-    /// Agreeing hypotheses from different scans needed to accept a pair. Default 2: the
-    /// first search already gives two, each robot's scan in the other's map, which are
-    /// independent (two scans, two maps); a pair aligned at once masks its teammates' bodies
-    /// out of its scans before they drive off (unmasked, a teammate leaving the first scan's
-    /// map drags the estimate: 0.13 m in the office team).
+    /// Agreeing hypotheses from different scans needed to accept a pair; among them must be at
+    /// least one of each robot's scans in the other's map (two scans, two maps: a place that
+    /// merely looks like another seldom does so both ways; in the disjoint-areas test three
+    /// agreeing one-way matches still paired two corners of long walls). Default 2: robots
+    /// that start together are then aligned before they drive off (until aligned, a
+    /// teammate's body in a robot's first scan drags its estimate as the teammate leaves:
+    /// 0.13 m in the office team when aligned a second later).
     pub matches_needed: usize,
     /// Two hypotheses come from different scans when their source robots differ, or their
     /// scan poses lie this far apart, metres. Default 0.25.
@@ -104,6 +115,8 @@ impl Default for AlignmentConfig {
             max_refinement_m: 0.2,
             min_eigen_ratio: 0.05,
             min_points_in_map: 0.6,
+            max_points_on_free: 0.1,
+            free_probability: 0.35,
             agree_m: 0.1,
             agree_rad: 1.0_f32.to_radians(),
             matches_needed: 2,
@@ -192,9 +205,11 @@ pub fn match_to_teammate(
     );
     let coarse = Pose2::new(found.x, found.y, found.theta);
     let (refined, _) = matcher.match_scan_from(hits_in_sensor, mate_pyramid, &[coarse], None);
+    let level = mate_pyramid.level(config.level.min(mate_pyramid.num_levels() - 1));
     if let Some(rival) = rival {
         // A rival nearly as good on the searched level may still be told apart on the finest:
-        // refined there, it must score clearly less than the best refined (or join it).
+        // refined there, it must score clearly less than the best refined, join it, or put
+        // walls where the teammate saw free space (then it is no place the scan could be).
         let rival_pose = Pose2::new(rival.x, rival.y, rival.theta);
         let (rival_refined, _) =
             matcher.match_scan_from(hits_in_sensor, mate_pyramid, &[rival_pose], None);
@@ -202,7 +217,13 @@ pub fn match_to_teammate(
         let joined = d.translation().length() <= config.unique_radius_m
             && d.theta.abs() <= config.unique_radius_rad;
         let ratio = rival_refined.score / refined.score.max(1e-9);
-        if !joined && ratio >= config.max_rival_refined_score as f64 {
+        let contradicts = share_on_free(
+            level,
+            &rival_refined.pose,
+            hits_in_sensor,
+            config.free_probability,
+        ) > config.max_points_on_free;
+        if !joined && !contradicts && ratio >= config.max_rival_refined_score as f64 {
             return Err(MatchRejection::Ambiguous);
         }
     }
@@ -216,11 +237,37 @@ pub fn match_to_teammate(
         && moved <= config.max_refinement_m
         && wrap_angle(refined.pose.theta - coarse.theta).abs() <= 2.0 * config.unique_radius_rad
         && in_map >= config.min_points_in_map;
-    if ok {
+    let on_free = share_on_free(
+        level,
+        &refined.pose,
+        hits_in_sensor,
+        config.free_probability,
+    );
+    if ok && on_free <= config.max_points_on_free {
         Ok(refined.pose)
     } else {
         Err(MatchRejection::Unverified)
     }
+}
+
+/// The share of `hits_in_sensor`, placed at `pose`, whose cell and its eight neighbours on
+/// `level` are all below `free_probability` (seen free, clearly).
+fn share_on_free(
+    level: &super::LogOddsGrid,
+    pose: &Pose2,
+    hits_in_sensor: &[Vec2],
+    free_probability: Real,
+) -> Real {
+    let g = *level.geometry();
+    let mut on_free = 0usize;
+    for p in hits_in_sensor {
+        let c = ((pose.transform_point(*p) - g.origin_m) / g.cell_m).floor();
+        let (x, y) = (c.x as i64, c.y as i64);
+        let free = (-1..=1)
+            .all(|dy| (-1..=1).all(|dx| level.probability_at(x + dx, y + dy) < free_probability));
+        on_free += free as usize;
+    }
+    on_free as Real / hits_in_sensor.len().max(1) as Real
 }
 
 /// One verified match between two robots' frames.
@@ -444,7 +491,9 @@ impl FrameAlignment {
                 distinct.push(*h);
             }
         }
-        if distinct.len() < config.matches_needed.max(1) {
+        let both_ways =
+            distinct.iter().any(|h| h.source == low) && distinct.iter().any(|h| h.source == high);
+        if !both_ways || distinct.len() < config.matches_needed.max(1) {
             return None;
         }
         let low_from_high = mean_pose(&new.low_from_high, agreeing.iter().map(|h| h.low_from_high));
@@ -500,8 +549,9 @@ impl FrameAlignment {
         }
         // Pairs now inside one cluster need no more evidence.
         let members = &self.members;
-        self.hypotheses
-            .retain(|(a, b), _| members.get(a).map(|m| m.leader) != members.get(b).map(|m| m.leader));
+        self.hypotheses.retain(|(a, b), _| {
+            members.get(a).map(|m| m.leader) != members.get(b).map(|m| m.leader)
+        });
         self.accepted.push(*pair);
         self.version += 1;
     }
@@ -569,8 +619,9 @@ mod tests {
         }
     }
 
-    /// Robot 0 maps from `start0`, robot 1 scans along `path1` (true poses), starting at
-    /// `path1[0]`: each of robot 1's scans is matched against robot 0's map; returns the
+    /// Robot 0 maps from `start0` along `poses0`, robot 1 along `path1` (true poses, in its own
+    /// frame from `path1[0]`), in turns: at step `i` robot 1's scan `i` is matched against
+    /// robot 0's map, and robot 0's scan `i` (cycling) against robot 1's map so far. Returns the
     /// alignment and the true transform of robot 0's frame from robot 1's.
     fn run_pair(
         world0: &SegmentWorld,
@@ -582,7 +633,7 @@ mod tests {
         let config = hector();
         let map0 = map_of(world0, &start0, poses0, &config);
         let align_config = AlignmentConfig::default();
-        let mate = TeammateMap::new(&map0, &align_config);
+        let mate0 = TeammateMap::new(&map0, &align_config);
         let matcher = HectorMatcher::new(&config);
         let mut alignment = FrameAlignment::new(align_config.clone());
         alignment.add_robot(0);
@@ -591,9 +642,19 @@ mod tests {
         for (i, p) in path1.iter().enumerate() {
             let hits = hits_of(world1, p, config.range_max_m);
             let in_own = start1.inverse().compose(p);
-            match match_to_teammate(&align_config, &matcher, &hits, &mate, &map0) {
+            match match_to_teammate(&align_config, &matcher, &hits, &mate0, &map0) {
                 Ok(in_mate) => {
                     alignment.add_match(1, 0, in_own, in_mate, i as f64);
+                }
+                Err(why) => alignment.record_rejection(why),
+            }
+            let map1 = map_of(world1, &start1, &path1[..=i], &config);
+            let mate1 = TeammateMap::new(&map1, &align_config);
+            let q = poses0[i % poses0.len()];
+            let hits = hits_of(world0, &q, config.range_max_m);
+            match match_to_teammate(&align_config, &matcher, &hits, &mate1, &map1) {
+                Ok(in_mate) => {
+                    alignment.add_match(0, 1, start0.inverse().compose(&q), in_mate, i as f64);
                 }
                 Err(why) => alignment.record_rejection(why),
             }
@@ -621,8 +682,8 @@ mod tests {
         );
         let pair = alignment.accepted()[0];
         assert!(
-            pair.at_secs <= 2.0,
-            "two distinct agreeing matches suffice: {pair:?}"
+            pair.at_secs <= 3.0,
+            "two agreeing matches suffice: {pair:?}"
         );
         let (err_m, err_rad) = transform_error(&pair.low_from_high, &truth);
         assert!(
@@ -670,7 +731,7 @@ mod tests {
             })
             .collect();
         let (alignment, _) = run_pair(&world0, start0, &poses0, &world1, &path1);
-        assert_eq!(alignment.stats().searches, path1.len());
+        assert_eq!(alignment.stats().searches, 2 * path1.len());
         assert!(
             alignment.accepted().is_empty(),
             "falsely aligned: {:?} ({:?})",
@@ -687,22 +748,24 @@ mod tests {
             matches_needed: 1,
             ..AlignmentConfig::default()
         });
+        // One match each way accepts a pair here.
+        let mut both = |a: &mut FrameAlignment, s: u32, t: u32, in_s: Pose2, in_t: Pose2, now| {
+            a.add_match(t, s, in_t, in_s, now);
+            a.add_match(s, t, in_s, in_t, now)
+        };
         for r in 0..4 {
             a.add_robot(r);
         }
         // 2 and 3 align first (3's frame is 2's moved 1 m along x), then 1 with 3, then 0 with 1.
         let t23 = Pose2::new(1.0, 0.0, 0.0);
         let scan_in_3 = Pose2::new(0.5, 0.5, 0.2);
-        a.add_match(3, 2, scan_in_3, t23.compose(&scan_in_3), 1.0)
-            .expect("accepted");
+        both(&mut a, 3, 2, scan_in_3, t23.compose(&scan_in_3), 1.0).expect("accepted");
         assert_eq!(a.leader(3), 2);
         let t13 = Pose2::new(0.0, 2.0, 0.5);
-        a.add_match(1, 3, Pose2::IDENTITY, t13.inverse(), 2.0)
-            .expect("accepted");
+        both(&mut a, 1, 3, Pose2::IDENTITY, t13.inverse(), 2.0).expect("accepted");
         assert_eq!((a.leader(1), a.leader(2), a.leader(3)), (1, 1, 1));
         let t01 = Pose2::new(-1.0, 0.0, -0.3);
-        a.add_match(0, 1, Pose2::IDENTITY, t01.inverse(), 3.0)
-            .expect("accepted");
+        both(&mut a, 0, 1, Pose2::IDENTITY, t01.inverse(), 3.0).expect("accepted");
         for r in 0..4 {
             assert_eq!(a.leader(r), 0);
         }

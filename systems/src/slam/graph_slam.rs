@@ -42,6 +42,11 @@ impl GraphSlam {
         self.back.as_ref()
     }
 
+    /// See [`HectorSlam::set_prior_weights`].
+    pub fn set_prior_weights(&mut self, translation: f64, rotation: f64) {
+        self.front.set_prior_weights(translation, rotation);
+    }
+
     /// The front end's settings.
     pub fn config(&self) -> &HectorConfig {
         self.front.config()

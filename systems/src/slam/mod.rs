@@ -197,6 +197,14 @@ impl HectorSlam {
         self.pose
     }
 
+    /// Sets the weights of the odometry prior in scan matching (see
+    /// [`HectorConfig::prior_translation_weight`]) from the next scan on.
+    pub fn set_prior_weights(&mut self, translation: f64, rotation: f64) {
+        self.config.prior_translation_weight = translation;
+        self.config.prior_rotation_weight = rotation;
+        self.matcher = HectorMatcher::new(&self.config);
+    }
+
     /// The map pyramid, `None` before the first usable scan.
     pub fn map(&self) -> Option<&MapPyramid> {
         self.pyramid.as_ref()

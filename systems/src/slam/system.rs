@@ -38,7 +38,16 @@ pub struct SlamState {
     pub poor_matches: u32,
     /// The last scan with teammates' returns masked out (reused buffer).
     masked_scan: LaserScan,
+    /// The odometry prior's weights of the configuration, and whether the stronger
+    /// [`UNALIGNED_PRIOR`] is in force (see [`match_scans`]).
+    prior: ((f64, f64), bool),
 }
+
+/// The odometry prior's weights `(translation, rotation)` of a robot that cannot yet mask
+/// teammates out of its scans (unknown starts, early in the run, not aligned with every
+/// teammate): a teammate in its first scan that drives off drags the match along, and the
+/// prior holds it to the odometry (the short-range LiDAR's weights).
+pub const UNALIGNED_PRIOR: (f64, f64) = (1.0, 5.0);
 
 impl SlamState {
     /// SLAM for a robot with `lidar`, using `config` with the range limits set from the LiDAR and
@@ -80,8 +89,16 @@ impl SlamState {
         });
         let slam = GraphSlam::new(config, loop_closure)
             .expect("HectorConfig::default with LiDAR ranges from a validated scene is valid");
+        let prior = (
+            (
+                slam.config().prior_translation_weight,
+                slam.config().prior_rotation_weight,
+            ),
+            false,
+        );
         Self {
             slam,
+            prior,
             last_update: None,
             odom_at_scan: Pose2::IDENTITY,
             grid: None,
@@ -178,6 +195,12 @@ pub fn match_scans(
         .map(|(robot, _, _, body, _, estimate)| (robot.index, estimate.0, body.0.half_extents_m()))
         .collect();
     team.sort_by_key(|t| t.0);
+    // Without known starts, early in the run: the robots not yet aligned with every teammate.
+    let unaligned: Vec<u32> = frames
+        .as_ref()
+        .filter(|f| clock.time_secs() < f.alignment.config().early_secs)
+        .map(|f| f.alignment.pairs_to_search().iter().map(|p| p.0).collect())
+        .unwrap_or_default();
     let mut rows = crate::rows::gather(robots.iter_mut());
     rows.sort_by_key(|r| r.0.index);
     rows.par_iter_mut()
@@ -186,6 +209,17 @@ pub fn match_scans(
                 return;
             }
             let state = &mut **state;
+            let guarded = unaligned.contains(&robot.index);
+            if guarded != state.prior.1 {
+                let (base, _) = state.prior;
+                let (t, r) = if guarded {
+                    (base.0.max(UNALIGNED_PRIOR.0), base.1.max(UNALIGNED_PRIOR.1))
+                } else {
+                    base
+                };
+                state.slam.set_prior_weights(t, r);
+                state.prior.1 = guarded;
+            }
             // A robot alone matches its scan as it is (no copy on the hot path).
             let masked = team.len() > 1 && {
                 // Without known starts, only the teammates aligned with it, in its frame.
@@ -299,9 +333,10 @@ pub fn align_frames(
     // Only robots with a map and a scan matched into it take part.
     let ready = |state: &SlamState| {
         state.slam.map().is_some()
-            && state.last_update.as_ref().is_some_and(|u| {
-                matches!(u.status, MatchStatus::Matched | MatchStatus::FirstScan)
-            })
+            && state
+                .last_update
+                .as_ref()
+                .is_some_and(|u| matches!(u.status, MatchStatus::Matched | MatchStatus::FirstScan))
     };
     let row_of = |index: u32| rows.iter().find(|r| r.0.index == index).map(|r| r.1);
     let pairs: Vec<(u32, u32)> = pairs
