@@ -617,6 +617,10 @@ pub fn follow_paths(
 /// Measures coverage of every robot's map and of their union against the ground truth, and ends
 /// the run at the coverage target or when no robot has anything left to explore (the `Record`
 /// phase).
+#[expect(
+    clippy::type_complexity,
+    reason = "a system's query names the components it touches"
+)]
 pub fn measure_coverage(
     clock: Res<SimClock>,
     settings: Res<ExplorationSettings>,

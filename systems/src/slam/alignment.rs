@@ -559,7 +559,7 @@ impl FrameAlignment {
 
 /// The mean of `poses` (translations averaged, headings averaged as offsets from `reference`'s).
 fn mean_pose(reference: &Pose2, poses: impl Iterator<Item = Pose2>) -> Pose2 {
-    let (mut sum, mut theta, mut n) = (Vec2::ZERO, 0.0 as Real, 0usize);
+    let (mut sum, mut theta, mut n) = (Vec2::ZERO, 0.0, 0usize);
     for p in poses {
         sum += p.translation();
         theta += wrap_angle(p.theta - reference.theta);
@@ -749,7 +749,7 @@ mod tests {
             ..AlignmentConfig::default()
         });
         // One match each way accepts a pair here.
-        let mut both = |a: &mut FrameAlignment, s: u32, t: u32, in_s: Pose2, in_t: Pose2, now| {
+        let both = |a: &mut FrameAlignment, s: u32, t: u32, in_s: Pose2, in_t: Pose2, now| {
             a.add_match(t, s, in_t, in_s, now);
             a.add_match(s, t, in_s, in_t, now)
         };
