@@ -22,6 +22,7 @@
 //! over CARMEN logs.
 
 pub mod accuracy;
+pub mod alignment;
 pub mod backend;
 pub mod config;
 pub mod graph_slam;
@@ -194,6 +195,14 @@ impl HectorSlam {
     /// The current pose estimate (sensor in map frame).
     pub fn pose(&self) -> Pose2 {
         self.pose
+    }
+
+    /// Sets the weights of the odometry prior in scan matching (see
+    /// [`HectorConfig::prior_translation_weight`]) from the next scan on.
+    pub fn set_prior_weights(&mut self, translation: f64, rotation: f64) {
+        self.config.prior_translation_weight = translation;
+        self.config.prior_rotation_weight = rotation;
+        self.matcher = HectorMatcher::new(&self.config);
     }
 
     /// The map pyramid, `None` before the first usable scan.
