@@ -544,8 +544,15 @@ fn follow_change(before: FollowStatus, now: FollowStatus) -> (EventLevel, String
 #[derive(Default)]
 pub struct LoggedFollowStates(Vec<(u32, FollowStatus, bool)>);
 
-/// Puts the exploration streams into the recording frame: each robot's plan, SLAM map and the
-/// frontiers it may choose from, the merged map and the coverage, and the event log's lines
+/// Unknown cells kept around the known part of a robot's SLAM map in the recording (as the
+/// merged map's crop keeps 20).
+const ROBOT_MAP_MARGIN_CELLS: u32 = 20;
+/// A recorded robot map's corners are on multiples of this many cells (as the merged map's), so
+/// that its geometry changes only when exploration leaves it.
+const ROBOT_MAP_ALIGN_CELLS: u32 = 32;
+
+/// Puts the exploration streams into the recording frame: each robot's plan, SLAM map (its
+/// known part, [`MapSnapshot::from_grid_cropped`]) and the frontiers it may choose from, the merged map and the coverage, and the event log's lines
 /// for every change of a path follower's state and of a robot being wedged (the `Record`
 /// phase, gather set).
 pub fn gather_exploration_streams(
@@ -618,7 +625,11 @@ pub fn gather_exploration_streams(
             r.frontiers = frontier_points.clone();
         }
         if maps_due && let Some(grid) = &slam.grid {
-            r.map = Some(Arc::new(MapSnapshot::from_grid(grid)));
+            r.map = Some(Arc::new(MapSnapshot::from_grid_cropped(
+                grid,
+                ROBOT_MAP_MARGIN_CELLS,
+                ROBOT_MAP_ALIGN_CELLS,
+            )));
         }
     }
     if maps_due && let Some(grid) = shared.as_ref().and_then(|s| s.grid.as_ref()) {

@@ -51,6 +51,62 @@ impl MapSnapshot {
         }
     }
 
+    /// The known part of `grid` as [`MapSnapshot::from_grid`] gives it: the bounding box of the
+    /// known (free or occupied) cells, grown by `margin` cells on every side and rounded out to
+    /// multiples of `align` cells (so that the snapshot keeps its geometry while exploration
+    /// stays inside), clamped to the grid. A grid with no known cell is given whole.
+    ///
+    /// What it leaves out is unknown, which a map message says by not covering it: a SLAM grid
+    /// sized for the whole floor was three quarters unknown cells when recorded whole at 1 Hz
+    /// (96 of the office run's 164 MB of messages, before compression).
+    pub fn from_grid_cropped(grid: &OccupancyGrid, margin: u32, align: u32) -> Self {
+        let g = grid.geometry;
+        let (w, h) = (g.width as usize, g.height as usize);
+        // Unknown is 0 (checked above): a row or a column is known somewhere iff the OR of its
+        // cells is not 0, which the compiler vectorises (no early exit).
+        let mut columns = vec![0u8; w];
+        let (mut y0, mut y1) = (usize::MAX, 0);
+        for (y, row) in grid.cells.chunks_exact(w.max(1)).enumerate() {
+            let mut any = 0u8;
+            for (mask, c) in columns.iter_mut().zip(row) {
+                *mask |= *c as u8;
+                any |= *c as u8;
+            }
+            if any != 0 {
+                y0 = y0.min(y);
+                y1 = y;
+            }
+        }
+        let x0 = columns.iter().position(|m| *m != 0);
+        let x1 = columns.iter().rposition(|m| *m != 0);
+        let (Some(x0), Some(x1)) = (x0, x1) else {
+            return Self::from_grid(grid);
+        };
+        let (m, a) = (margin as usize, align.max(1) as usize);
+        let lo = |v: usize| v.saturating_sub(m) / a * a;
+        let hi = |v: usize, size: usize| ((v + m + 1).div_ceil(a) * a).min(size);
+        let (cx0, cy0, cx1, cy1) = (lo(x0), lo(y0), hi(x1, w), hi(y1, h));
+        let mut occupancy_percent = Vec::with_capacity((cx1 - cx0) * (cy1 - cy0));
+        for row in grid.cells[cy0 * w..cy1 * w].chunks_exact(w) {
+            occupancy_percent.extend(row[cx0..cx1].iter().map(|c| {
+                if *c == Occupancy::Occupied {
+                    100
+                } else {
+                    *c as i8 - 1
+                }
+            }));
+        }
+        Self {
+            geometry: GridGeometry::new(
+                g.origin_m + Vec2::new(cx0 as f32, cy0 as f32) * g.cell_m,
+                g.cell_m,
+                (cx1 - cx0) as u32,
+                (cy1 - cy0) as u32,
+            ),
+            occupancy_percent,
+        }
+    }
+
     /// A probabilistic grid from log-odds (0 = never observed, shown as unknown).
     pub fn from_log_odds(geometry: GridGeometry, log_odds: &[f32]) -> Self {
         let occupancy_percent = log_odds
@@ -193,6 +249,13 @@ pub struct RecordError {
 pub trait FrameSink: std::any::Any + Send + Sync {
     /// Records one tick.
     fn record(&mut self, frame: &RecordFrame) -> Result<(), RecordError>;
+
+    /// Records one tick given as a frame that the caller shares between its sinks; a sink that
+    /// keeps the frame for later (a [`ThreadedSink`](super::ThreadedSink)) keeps this handle
+    /// instead of a copy. By default, [`FrameSink::record`].
+    fn record_shared(&mut self, frame: &Arc<RecordFrame>) -> Result<(), RecordError> {
+        self.record(frame)
+    }
 }
 
 /// How often things are recorded.
@@ -378,9 +441,15 @@ pub fn gather_world_walls(
 
 /// Hands the frame to every sink (the `Record` phase, last). A sink that fails is dropped (the
 /// others still get the frame) and the first error kept for the runner to report once.
+///
+/// The sinks share one copy of the frame (the resource is reused by the next tick's gather).
 pub fn record_tick(frame: Res<RecordFrame>, mut recorders: ResMut<Recorders>) {
     let Recorders { sinks, error, .. } = &mut *recorders;
-    sinks.retain_mut(|sink| match sink.record(&frame) {
+    if sinks.is_empty() {
+        return;
+    }
+    let shared = Arc::new(frame.clone());
+    sinks.retain_mut(|sink| match sink.record_shared(&shared) {
         Ok(()) => true,
         Err(err) => {
             error.get_or_insert(err);
@@ -579,6 +648,53 @@ mod tests {
         let snapshot = MapSnapshot::from_grid(&grid);
         assert_eq!(snapshot.occupancy_percent, [-1, 0, 100]);
         assert_eq!(snapshot.geometry, geometry);
+    }
+
+    /// The value a snapshot holds at `point_in_world`, -1 (unknown) outside it.
+    fn snapshot_at(map: &MapSnapshot, point_in_world: Vec2) -> i8 {
+        let g = map.geometry;
+        let cell = (point_in_world - g.origin_m) / g.cell_m;
+        let (x, y) = (cell.x.floor(), cell.y.floor());
+        if x < 0.0 || y < 0.0 || x >= g.width as f32 || y >= g.height as f32 {
+            return -1;
+        }
+        map.occupancy_percent[y as usize * g.width as usize + x as usize]
+    }
+
+    #[test]
+    fn a_cropped_snapshot_holds_every_known_cell_at_its_world_point() {
+        let geometry = GridGeometry::new(Vec2::new(-5.0, -4.0), 0.1, 100, 80);
+        let mut grid = OccupancyGrid::filled(geometry, Occupancy::Unknown);
+        // A free patch and a wall cell off the middle, and one known cell on the grid's edge row.
+        for (x, y) in (40..47).flat_map(|x| (20..31).map(move |y| (x, y))) {
+            grid.cells[y * 100 + x] = Occupancy::Free;
+        }
+        grid.cells[25 * 100 + 47] = Occupancy::Occupied;
+        grid.cells[79 * 100 + 45] = Occupancy::Free;
+        let whole = MapSnapshot::from_grid(&grid);
+        let crop = MapSnapshot::from_grid_cropped(&grid, 2, 4);
+        let c = crop.geometry;
+        assert_eq!(
+            (c.width, c.height),
+            (16, 64),
+            "columns 40..=47 grown by 2 and rounded out to 36..52; rows 20..=79 to 16..80 (the edge): {c:?}"
+        );
+        for y in 0..80 {
+            for x in 0..100 {
+                let centre = geometry.origin_m + (Vec2::new(x as f32, y as f32) + 0.5) * 0.1;
+                assert_eq!(
+                    snapshot_at(&crop, centre),
+                    whole.occupancy_percent[y * 100 + x],
+                    "cell ({x}, {y}) at {centre}"
+                );
+            }
+        }
+        let empty = OccupancyGrid::filled(geometry, Occupancy::Unknown);
+        assert_eq!(
+            MapSnapshot::from_grid_cropped(&empty, 2, 4),
+            MapSnapshot::from_grid(&empty),
+            "a grid with no known cell is given whole"
+        );
     }
 
     /// Fails from tick `fail_from` on.

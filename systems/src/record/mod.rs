@@ -49,4 +49,4 @@ pub mod ros2;
 pub mod threaded;
 
 pub use frame::*;
-pub use threaded::ThreadedSink;
+pub use threaded::{SinkQueue, ThreadedSink};

@@ -2,10 +2,13 @@
 //! encoding, compressing and writing one tick overlaps the simulation of the next ones.
 //!
 //! The worker consumes the frames in the order they were sent, so a sink records exactly what
-//! it would record on the simulation thread. The channel holds at most `depth` frames: memory
-//! stays bounded and a slow disk slows the simulation down rather than filling the memory.
+//! it would record on the simulation thread. Frames travel in batches ([`SinkQueue`]): waking a
+//! parked thread costs both threads a few microseconds, which at 40 frames a second and two
+//! sinks was a tenth of what recording cost. The channel holds at most `batches` batches:
+//! memory stays bounded and a slow disk slows the simulation down rather than filling the memory.
 
 use super::frame::{FrameSink, RecordError, RecordFrame};
+use std::sync::Arc;
 use std::sync::mpsc::{self, SyncSender};
 use std::thread::JoinHandle;
 
@@ -13,35 +16,60 @@ use std::thread::JoinHandle;
 /// as `record_tick` drops a sink that fails).
 type WorkerResult = Result<Box<dyn FrameSink>, RecordError>;
 
+/// Frames sent to the worker at once.
+type Batch = Vec<Arc<RecordFrame>>;
+
+/// How frames travel to a [`ThreadedSink`]'s worker.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SinkQueue {
+    /// Frames sent together, in one wake-up of the worker (at least 1). The worker sees a frame
+    /// this many frames late at most (a live view lags by as much). Default 8 (0.2 s at 40 Hz).
+    pub batch_frames: usize,
+    /// Batches that may wait for the worker before `record` blocks (at least 1). Default 8.
+    pub batches: usize,
+}
+
+impl Default for SinkQueue {
+    fn default() -> Self {
+        Self {
+            batch_frames: 8,
+            batches: 8,
+        }
+    }
+}
+
 enum State {
-    /// The worker runs; `frames` feeds it.
+    /// The worker runs; `frames` feeds it, `pending` is the batch being filled.
     Running {
-        frames: SyncSender<RecordFrame>,
+        frames: SyncSender<Batch>,
         worker: JoinHandle<WorkerResult>,
+        pending: Batch,
     },
     /// The worker stopped with this error (returned by every later call).
     Failed(RecordError),
 }
 
-/// A [`FrameSink`] that hands each frame (a copy) to another sink running on its own thread.
+/// A [`FrameSink`] that hands each frame (shared, or a copy) to another sink running on its own
+/// thread.
 ///
-/// `record` returns at once unless `depth` frames are already waiting; it returns the first
-/// error the inner sink reported so far (an error shows at the next `record` after it
-/// happened, or at [`ThreadedSink::into_inner`]). A panic of the inner sink becomes an error
-/// too. Dropping the wrapper waits for the worker to record what it was sent.
+/// `record` returns at once unless `queue.batches` batches are already waiting; it returns the
+/// first error the inner sink reported so far (an error shows at a later `record` than the one
+/// of the frame that failed, or at [`ThreadedSink::into_inner`]). A panic of the inner sink
+/// becomes an error too. Dropping the wrapper waits for the worker to record what it was sent.
 pub struct ThreadedSink {
     /// Names the sink in errors (the file it writes) and its thread.
     label: String,
+    batch_frames: usize,
     state: Option<State>,
 }
 
 impl ThreadedSink {
-    /// Starts a thread running `sink`, fed through a channel of `depth` frames (at least 1).
+    /// Starts a thread running `sink`, fed through a channel as `queue` says.
     /// `label` (the file the sink writes) names the errors of this wrapper, and its file name
     /// the thread (`rec run.mcap`: Linux shows 15 bytes of a thread's name).
     pub fn spawn(
         label: impl Into<String>,
-        depth: usize,
+        queue: SinkQueue,
         mut sink: Box<dyn FrameSink>,
     ) -> Result<Self, RecordError> {
         let label = label.into();
@@ -49,12 +77,14 @@ impl ThreadedSink {
             .file_name()
             .map_or(label.as_str(), |n| n.to_str().unwrap_or("sink"));
         let thread_name = format!("rec {file_name}");
-        let (frames, inbox) = mpsc::sync_channel::<RecordFrame>(depth.max(1));
+        let (frames, inbox) = mpsc::sync_channel::<Batch>(queue.batches.max(1));
         let worker = std::thread::Builder::new()
             .name(thread_name)
             .spawn(move || {
-                for frame in inbox {
-                    sink.record(&frame)?;
+                for batch in inbox {
+                    for frame in batch {
+                        sink.record(&frame)?;
+                    }
                 }
                 Ok(sink)
             })
@@ -62,9 +92,15 @@ impl ThreadedSink {
                 path: label.clone(),
                 message: format!("cannot start the recording thread: {e}"),
             })?;
+        let batch_frames = queue.batch_frames.max(1);
         Ok(Self {
             label,
-            state: Some(State::Running { frames, worker }),
+            batch_frames,
+            state: Some(State::Running {
+                frames,
+                worker,
+                pending: Vec::with_capacity(batch_frames),
+            }),
         })
     }
 
@@ -72,7 +108,15 @@ impl ThreadedSink {
     /// (to finish its file), or the first error it reported.
     pub fn into_inner(mut self) -> Result<Box<dyn FrameSink>, RecordError> {
         match self.state.take() {
-            Some(State::Running { frames, worker }) => {
+            Some(State::Running {
+                frames,
+                worker,
+                pending,
+            }) => {
+                // The last batch; a worker that stopped reports why at the join.
+                if !pending.is_empty() {
+                    let _ = frames.send(pending);
+                }
                 // Closing the channel ends the worker's loop once it has drained it.
                 drop(frames);
                 self.join(worker)
@@ -114,18 +158,35 @@ impl ThreadedSink {
 
 impl FrameSink for ThreadedSink {
     fn record(&mut self, frame: &RecordFrame) -> Result<(), RecordError> {
+        self.record_shared(&Arc::new(frame.clone()))
+    }
+
+    fn record_shared(&mut self, frame: &Arc<RecordFrame>) -> Result<(), RecordError> {
         match self.state.take() {
-            Some(State::Running { frames, worker }) => {
+            Some(State::Running {
+                frames,
+                worker,
+                mut pending,
+            }) => {
                 // A worker that finished has failed (its channel is still open): report it
                 // now rather than after queueing frames it will never record.
                 if worker.is_finished() {
                     return Err(self.fail(worker));
                 }
-                // Blocks while `depth` frames wait; fails when the worker stopped meanwhile.
-                if frames.send(frame.clone()).is_err() {
-                    return Err(self.fail(worker));
+                pending.push(frame.clone());
+                if pending.len() >= self.batch_frames {
+                    let full =
+                        std::mem::replace(&mut pending, Vec::with_capacity(self.batch_frames));
+                    // Blocks while `batches` batches wait; fails when the worker stopped meanwhile.
+                    if frames.send(full).is_err() {
+                        return Err(self.fail(worker));
+                    }
                 }
-                self.state = Some(State::Running { frames, worker });
+                self.state = Some(State::Running {
+                    frames,
+                    worker,
+                    pending,
+                });
                 Ok(())
             }
             Some(State::Failed(err)) => {
@@ -139,7 +200,15 @@ impl FrameSink for ThreadedSink {
 
 impl Drop for ThreadedSink {
     fn drop(&mut self) {
-        if let Some(State::Running { frames, worker }) = self.state.take() {
+        if let Some(State::Running {
+            frames,
+            worker,
+            pending,
+        }) = self.state.take()
+        {
+            if !pending.is_empty() {
+                let _ = frames.send(pending);
+            }
             drop(frames);
             // Whatever it reports, the owner did not ask; the inner sink's own drop runs.
             let _ = worker.join();
@@ -193,6 +262,13 @@ mod tests {
         }
     }
 
+    fn queue(batch_frames: usize, batches: usize) -> SinkQueue {
+        SinkQueue {
+            batch_frames,
+            batches,
+        }
+    }
+
     fn frame(tick: u64) -> RecordFrame {
         RecordFrame {
             tick,
@@ -210,7 +286,9 @@ mod tests {
         let seen = Arc::new(Mutex::new(Vec::new()));
         let mut inner = Ticks::new(&seen);
         inner.delay = Duration::from_micros(200);
-        let mut sink = ThreadedSink::spawn("ticks.bin", 2, Box::new(inner)).expect("spawns");
+        // 200 frames in batches of 3: the last batch, of 2, is sent by into_inner.
+        let mut sink =
+            ThreadedSink::spawn("ticks.bin", queue(3, 2), Box::new(inner)).expect("spawns");
         for t in 0..200 {
             sink.record(&frame(t)).expect("records");
         }
@@ -233,7 +311,8 @@ mod tests {
         let seen = Arc::new(Mutex::new(Vec::new()));
         let mut inner = Ticks::new(&seen);
         inner.fail_at = Some(5);
-        let mut sink = ThreadedSink::spawn("ticks.bin", 2, Box::new(inner)).expect("spawns");
+        let mut sink =
+            ThreadedSink::spawn("ticks.bin", queue(4, 2), Box::new(inner)).expect("spawns");
         let (tick, err) = record_until_error(&mut sink, 10_000).expect("the error is reported");
         assert!(
             tick > 5,
@@ -258,7 +337,8 @@ mod tests {
         inner.fail_at = Some(2);
         let gate = inner.gate.clone();
         let closed = gate.lock().expect("test gate");
-        let mut sink = ThreadedSink::spawn("ticks.bin", 4, Box::new(inner)).expect("spawns");
+        let mut sink =
+            ThreadedSink::spawn("ticks.bin", queue(1, 4), Box::new(inner)).expect("spawns");
         for t in 0..3 {
             sink.record(&frame(t))
                 .expect("queued while the worker waits");
@@ -273,7 +353,8 @@ mod tests {
         let seen = Arc::new(Mutex::new(Vec::new()));
         let mut inner = Ticks::new(&seen);
         inner.panic_at = Some(3);
-        let mut sink = ThreadedSink::spawn("ticks.bin", 1, Box::new(inner)).expect("spawns");
+        let mut sink =
+            ThreadedSink::spawn("ticks.bin", queue(1, 1), Box::new(inner)).expect("spawns");
         let (_, err) = record_until_error(&mut sink, 10_000).expect("the panic is reported");
         assert_eq!(
             err.to_string(),
@@ -284,7 +365,8 @@ mod tests {
         // A panic while nothing more is sent shows at into_inner.
         let mut inner = Ticks::new(&seen);
         inner.panic_at = Some(0);
-        let mut sink = ThreadedSink::spawn("ticks.bin", 1, Box::new(inner)).expect("spawns");
+        let mut sink =
+            ThreadedSink::spawn("ticks.bin", queue(1, 1), Box::new(inner)).expect("spawns");
         let _ = sink.record(&frame(0));
         let err = sink
             .into_inner()
@@ -299,7 +381,9 @@ mod tests {
         let inner = Ticks::new(&seen);
         let gate = inner.gate.clone();
         let closed = gate.lock().expect("test gate");
-        let mut sink = ThreadedSink::spawn("ticks.bin", 4, Box::new(inner)).expect("spawns");
+        // Five frames in a batch of 8: dropping the wrapper sends the partial batch.
+        let mut sink =
+            ThreadedSink::spawn("ticks.bin", queue(8, 4), Box::new(inner)).expect("spawns");
         for t in 0..5 {
             sink.record(&frame(t))
                 .expect("queued while the worker waits");

@@ -13,7 +13,9 @@ use rove_engine::formats::nav2::write_atomically;
 use rove_engine::scene::LoadedScene;
 use rove_engine::scene::Strategy;
 use rove_systems::metrics::robot_metrics;
-use rove_systems::record::{FrameSink, RecordError, RecordPlugin, Recorders, ThreadedSink};
+use rove_systems::record::{
+    FrameSink, RecordError, RecordPlugin, Recorders, SinkQueue, ThreadedSink,
+};
 use rove_systems::run_metrics::{events_fired, run_metrics_json, shared_map};
 use rove_systems::setup::{RunOptions, SimRun, build_simulation};
 use rove_systems::trajectory::TrajectoryLog;
@@ -258,12 +260,16 @@ pub fn recording_id(scene_name: &str, robots: usize, seed: u64) -> String {
     format!("rove-{scene_name}-{robots}robots-seed{seed}")
 }
 
-/// Frames that may wait for each recorder's thread (1.6 s of simulated time at 40 Hz). A tick
-/// with maps or a full MCAP chunk takes a recorder several ticks to write, and the writer threads
-/// share the cores with Rerun's own; with 4 frames the simulation waited for them about 1 s in
-/// 10 (office, 1 robot), with 64 hardly at all. Memory stays bounded: a frame is about 5 KB per
-/// robot, and its maps (1 Hz) are shared by both queues, not copied.
-pub const RECORD_QUEUE_FRAMES: usize = 64;
+/// How frames travel to each recorder's thread: in batches of 8 (0.2 s of simulated time at
+/// 40 Hz, one wake-up of the thread per batch), with up to 8 batches waiting (64 frames, 1.6 s).
+/// A tick with maps or a full MCAP chunk takes a recorder several ticks to write, and the writer
+/// threads share the cores with Rerun's own; with 4 frames waiting the simulation waited for them
+/// about 1 s in 10 (office, 1 robot), with 64 hardly at all. Memory stays bounded: a frame is
+/// about 5 KB per robot, shared by both queues, as are its maps (1 Hz).
+pub const RECORD_QUEUE: SinkQueue = SinkQueue {
+    batch_frames: 8,
+    batches: 8,
+};
 
 /// The name and properties of a run's Rerun recording: `rove: <scene> (seed S, <strategy>)`
 /// (and the robot count when more than one), and scene, seed, strategy and robots.
@@ -320,7 +326,7 @@ pub fn start_recording(
     let mcap = McapRecorder::create(&mcap_path, McapConfig::default(), metadata)?;
     let rerun = RerunRecorder::create(&rrd_path, &id, &label, RerunConfig::default(), live)?;
     let threaded = |path: &Path, sink: Box<dyn FrameSink>| {
-        ThreadedSink::spawn(path.display().to_string(), RECORD_QUEUE_FRAMES, sink)
+        ThreadedSink::spawn(path.display().to_string(), RECORD_QUEUE, sink)
             .map(|s| Box::new(s) as Box<dyn FrameSink>)
     };
     let sinks = vec![
