@@ -470,9 +470,9 @@ impl Replayer {
             let i = self.robot_index(&p.robot);
             let (tick, now) = self.rec.time().unwrap_or((0, p.time_secs));
             self.rec
-                .set_time((p.time_secs / self.dt_secs).round() as u64, p.time_secs);
+                .set_time((p.time_secs / self.dt_secs).round() as u64, p.time_secs)?;
             let logged = self.rec.log_scan(i, p.time_secs, &p.scan, at);
-            self.rec.set_time(tick, now);
+            self.rec.set_time(tick, now)?;
             logged?;
         }
         Ok(())
@@ -766,7 +766,10 @@ pub fn replay(mcap_path: &Path, rrd_path: &Path) -> Result<ReplayStats, ReplayEr
             }
             let time_secs = m.log_time as f64 * 1e-9;
             let tick = (time_secs / replayer.dt_secs).round() as u64;
-            replayer.rec.set_time(tick, time_secs);
+            replayer
+                .rec
+                .set_time(tick, time_secs)
+                .map_err(|e| write_err(&e))?;
             match replayer.on_message(topic, &schema, &m.data, time_secs) {
                 Ok(()) => {
                     *replayer

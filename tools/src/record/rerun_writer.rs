@@ -68,6 +68,11 @@ pub struct RerunConfig {
     pub trail_period_secs: f64,
     /// Points per trajectory segment. Default 100.
     pub trail_segment_points: usize,
+    /// Simulated time between two flushes of the recording, s. Default 2. A flush sends what
+    /// was logged since the last one as chunks (one per entity) to the file and the live view,
+    /// which therefore lags by as much; the footprints, scans and scalars are kept by the
+    /// recorder until then and sent as columns (see [`RowBuffer`]).
+    pub flush_period_secs: f64,
 }
 
 impl Default for RerunConfig {
@@ -79,6 +84,7 @@ impl Default for RerunConfig {
             map_period_secs: 2.0,
             trail_period_secs: 1.0,
             trail_segment_points: 100,
+            flush_period_secs: 2.0,
         }
     }
 }
@@ -135,8 +141,89 @@ impl Trail {
     }
 }
 
+/// Rows of one entity kept until the next flush, then sent as one chunk with `send_columns`.
+/// A row logged with `log` costs far more than its data: the serialisation of each component,
+/// a message to Rerun's batcher thread (and its wake-up) and the batcher's concatenation; the
+/// footprints, scans and scalars at 5 to 10 Hz were most of the recorder's time that way.
+/// The chunks are the same ones the batcher would cut at a flush, in a fixed order.
+struct RowBuffer<T> {
+    ticks: Vec<i64>,
+    times_secs: Vec<f64>,
+    /// Instances per row.
+    lengths: Vec<usize>,
+    values: Vec<T>,
+}
+
+impl<T> Default for RowBuffer<T> {
+    fn default() -> Self {
+        Self {
+            ticks: Vec::new(),
+            times_secs: Vec::new(),
+            lengths: Vec::new(),
+            values: Vec::new(),
+        }
+    }
+}
+
+impl<T> RowBuffer<T> {
+    /// Adds a row of `values` at `time` (tick, seconds).
+    fn push(&mut self, time: (u64, f64), values: impl IntoIterator<Item = T>) {
+        let before = self.values.len();
+        self.values.extend(values);
+        self.ticks.push(time.0 as i64);
+        self.times_secs.push(time.1);
+        self.lengths.push(self.values.len() - before);
+    }
+
+    /// The `tick` and `sim_time` columns of the rows; empties them.
+    fn take_times(&mut self) -> [rerun::TimeColumn; 2] {
+        [
+            rerun::TimeColumn::new_sequence("tick", std::mem::take(&mut self.ticks)),
+            rerun::TimeColumn::new_duration_secs("sim_time", std::mem::take(&mut self.times_secs)),
+        ]
+    }
+}
+
+/// Sends the rows of `buffer` (if any) as one chunk of `entity`, with the columns `columns`
+/// makes of all the rows' values and their lengths.
+fn send_rows<T, C>(
+    rec: &RecordingStream,
+    entity: &str,
+    buffer: &mut RowBuffer<T>,
+    columns: impl FnOnce(Vec<T>, Vec<usize>) -> rerun::SerializationResult<C>,
+) -> rerun::RecordingStreamResult<()>
+where
+    C: IntoIterator<Item = rerun::SerializedComponentColumn>,
+{
+    if buffer.lengths.is_empty() {
+        return Ok(());
+    }
+    let times = buffer.take_times();
+    let (values, lengths) = (
+        std::mem::take(&mut buffer.values),
+        std::mem::take(&mut buffer.lengths),
+    );
+    rec.send_columns(entity, times, columns(values, lengths)?)
+}
+
+/// A robot's rows kept until the next flush.
+#[derive(Default)]
+struct RobotRows {
+    /// The body outline and nose at the estimated pose (two strips a row).
+    footprint: RowBuffer<Vec<[f32; 3]>>,
+    /// The same at the true pose.
+    footprint_gt: RowBuffer<Vec<[f32; 3]>>,
+    /// The position error, m (one a row).
+    estimate_error_m: RowBuffer<f64>,
+    /// The logged hits of a scan in the world frame.
+    scan: RowBuffer<[f32; 3]>,
+}
+
 struct RobotViz {
     name: String,
+    rows: RobotRows,
+    /// Whether the colours and radii of the buffered entities were logged (static, once).
+    styled: bool,
     half_extents_m: Vec2,
     last_pose_secs: Option<f64>,
     last_scan_secs: Option<f64>,
@@ -156,7 +243,10 @@ pub struct RerunRecorder {
     robots: Vec<RobotViz>,
     by_name: HashMap<String, usize>,
     last_coverage: Option<f64>,
-    hits: Vec<[f32; 3]>,
+    /// The coverage fractions since the last flush.
+    coverage: RowBuffer<f64>,
+    /// When the recording was last flushed (`flush_period_secs`).
+    last_flush_secs: Option<f64>,
     /// The tick and time of the last `set_time`, for `finish` to log at.
     time: Option<(u64, f64)>,
     recording_id: String,
@@ -229,6 +319,23 @@ impl LogSink for LiveHandle {
         }
         Ok(())
     }
+}
+
+/// The colour of a robot's footprint and trail at its estimated pose (blue).
+const FOOTPRINT_COLOR: [u8; 3] = [40, 120, 255];
+/// The colour of a robot's footprint and trail at its true pose (grey).
+const FOOTPRINT_GT_COLOR: [u8; 3] = [120, 120, 120];
+/// The colour of the scan hits (red).
+const SCAN_COLOR: [u8; 3] = [255, 60, 40];
+
+/// Scalar columns, one value a row.
+fn scalars(
+    values: Vec<f64>,
+    lengths: Vec<usize>,
+) -> rerun::SerializationResult<impl Iterator<Item = rerun::SerializedComponentColumn>> {
+    rerun::Scalars::update_fields()
+        .with_scalars(values)
+        .columns(lengths)
 }
 
 /// The colour of the coverage line (green; the errors use [`ERROR_COLORS`]).
@@ -324,7 +431,8 @@ impl RerunRecorder {
             robots: Vec::new(),
             by_name: HashMap::new(),
             last_coverage: None,
-            hits: Vec::new(),
+            coverage: RowBuffer::default(),
+            last_flush_secs: None,
             time: None,
             recording_id: recording_id.to_string(),
             blueprint_sent: false,
@@ -359,11 +467,97 @@ impl RerunRecorder {
         self.time
     }
 
-    /// Sets the time of everything logged next (on this thread, and by `finish`).
-    pub fn set_time(&mut self, tick: u64, time_secs: f64) {
+    /// Sets the time of everything logged next (on this thread, and by `finish`); first flushes
+    /// the recording when `flush_period_secs` passed since the last flush.
+    pub fn set_time(&mut self, tick: u64, time_secs: f64) -> Result<(), RecordError> {
+        if due(
+            self.last_flush_secs,
+            time_secs,
+            self.config.flush_period_secs,
+        ) {
+            if self.last_flush_secs.is_some() {
+                self.flush()?;
+            }
+            self.last_flush_secs = Some(time_secs);
+        }
         self.time = Some((tick, time_secs));
         self.rec.set_time_sequence("tick", tick as i64);
         self.rec.set_duration_secs("sim_time", time_secs);
+        Ok(())
+    }
+
+    /// The time of the next row: the time last set.
+    fn now(&self) -> (u64, f64) {
+        self.time.unwrap_or((0, 0.0))
+    }
+
+    /// Sends the buffered rows (robot by robot, in order, then the coverage) and flushes the
+    /// batcher, so that everything logged so far goes to the file and the live view as chunks.
+    /// The flush command travels in order with the rows, so it need not wait for the file.
+    fn flush(&mut self) -> Result<(), RecordError> {
+        let rec = &self.rec;
+        let result = (|| {
+            for r in &mut self.robots {
+                let base = format!("world/robots/{}", r.name);
+                if !r.styled && !r.rows.footprint.lengths.is_empty() {
+                    rec.log_static(
+                        format!("{base}/footprint"),
+                        &rerun::LineStrips3D::update_fields()
+                            .with_colors([FOOTPRINT_COLOR])
+                            .with_radii([ui_points(1.5)]),
+                    )?;
+                    rec.log_static(
+                        format!("{base}/footprint_gt"),
+                        &rerun::LineStrips3D::update_fields()
+                            .with_colors([FOOTPRINT_GT_COLOR])
+                            .with_radii([ui_points(1.0)]),
+                    )?;
+                    rec.log_static(
+                        format!("{base}/scan"),
+                        &rerun::Points3D::update_fields()
+                            .with_colors([SCAN_COLOR])
+                            .with_radii([ui_points(1.5)]),
+                    )?;
+                    r.styled = true;
+                }
+                let strips = |strips: Vec<Vec<[f32; 3]>>, lengths: Vec<usize>| {
+                    rerun::LineStrips3D::update_fields()
+                        .with_strips(strips)
+                        .columns(lengths)
+                };
+                send_rows(
+                    rec,
+                    &format!("{base}/footprint"),
+                    &mut r.rows.footprint,
+                    strips,
+                )?;
+                send_rows(
+                    rec,
+                    &format!("{base}/footprint_gt"),
+                    &mut r.rows.footprint_gt,
+                    strips,
+                )?;
+                send_rows(
+                    rec,
+                    &format!("{base}/scan"),
+                    &mut r.rows.scan,
+                    |hits, lengths| {
+                        rerun::Points3D::update_fields()
+                            .with_positions(hits)
+                            .columns(lengths)
+                    },
+                )?;
+                send_rows(
+                    rec,
+                    &format!("metrics/estimate_error_m/{}", r.name),
+                    &mut r.rows.estimate_error_m,
+                    scalars,
+                )?;
+            }
+            send_rows(rec, "metrics/coverage", &mut self.coverage, scalars)
+        })();
+        result.map_err(|e| self.error(e))?;
+        self.rec.flush_async().map_err(|e| self.error(e))
     }
 
     /// The index of robot `name`, registering it (with its half extents, 0.3 x 0.2 m if unknown).
@@ -377,6 +571,8 @@ impl RerunRecorder {
         let base = format!("world/robots/{name}");
         self.robots.push(RobotViz {
             name: name.to_string(),
+            rows: RobotRows::default(),
+            styled: false,
             half_extents_m: half_extents_m.unwrap_or(Vec2::new(0.3, 0.2)),
             last_pose_secs: None,
             last_scan_secs: None,
@@ -457,36 +653,30 @@ impl RerunRecorder {
             return Ok(());
         }
         r.last_pose_secs = Some(time_secs);
-        let base = format!("world/robots/{}", r.name);
+        let now = self.time.unwrap_or((0, time_secs));
+        r.rows
+            .footprint
+            .push(now, Self::footprint(&estimate, r.half_extents_m));
         let result = (|| {
-            self.rec.log(
-                format!("{base}/footprint"),
-                &rerun::LineStrips3D::new(Self::footprint(&estimate, r.half_extents_m))
-                    .with_colors([[40, 120, 255]])
-                    .with_radii([ui_points(1.5)]),
-            )?;
             Self::push_trail(
                 &self.rec,
                 &self.config,
                 &mut r.estimate,
                 p3(estimate.translation()),
                 time_secs,
-                [40, 120, 255],
+                FOOTPRINT_COLOR,
             )?;
             if let Some(t) = truth {
-                self.rec.log(
-                    format!("{base}/footprint_gt"),
-                    &rerun::LineStrips3D::new(Self::footprint(&t, r.half_extents_m))
-                        .with_colors([[120, 120, 120]])
-                        .with_radii([ui_points(1.0)]),
-                )?;
+                r.rows
+                    .footprint_gt
+                    .push(now, Self::footprint(&t, r.half_extents_m));
                 Self::push_trail(
                     &self.rec,
                     &self.config,
                     &mut r.ground_truth,
                     p3(t.translation()),
                     time_secs,
-                    [120, 120, 120],
+                    FOOTPRINT_GT_COLOR,
                 )?;
                 let error_m = (estimate.translation() - t.translation()).length() as f64;
                 if !r.error_series_named {
@@ -499,10 +689,7 @@ impl RerunRecorder {
                     )?;
                     r.error_series_named = true;
                 }
-                self.rec.log(
-                    format!("metrics/estimate_error_m/{}", r.name),
-                    &rerun::Scalars::single(error_m),
-                )?;
+                r.rows.estimate_error_m.push(now, [error_m]);
             }
             Ok::<(), rerun::RecordingStreamError>(())
         })();
@@ -523,21 +710,14 @@ impl RerunRecorder {
             return Ok(());
         }
         r.last_scan_secs = Some(time_secs);
-        self.hits.clear();
-        self.hits.extend(
+        let now = self.time.unwrap_or((0, time_secs));
+        r.rows.scan.push(
+            now,
             scan.hits_in_robot()
                 .step_by(self.config.scan_hit_stride.max(1))
                 .map(|p| p3(map_from_robot * p)),
         );
-        let entity = format!("world/robots/{}/scan", r.name);
-        self.rec
-            .log(
-                entity,
-                &rerun::Points3D::new(self.hits.iter().copied())
-                    .with_colors([[255, 60, 40]])
-                    .with_radii([ui_points(1.5)]),
-            )
-            .map_err(|e| self.error(e))
+        Ok(())
     }
 
     /// Logs a robot's planned path when it changed (`None` clears it).
@@ -658,11 +838,10 @@ impl RerunRecorder {
             } else {
                 0.6
             });
-        self.rec.log(entity, &grid).map_err(|e| self.error(e))?;
-        // A map is a large row: the batcher would cut it into chunks wherever its byte budget
-        // ran out, which depends on timing. Flushing here makes the cut points part of the data.
-        // The flush command travels in order with the rows, so it need not wait for the file.
-        self.rec.flush_async().map_err(|e| self.error(e))
+        // The batcher keeps a map's row until the next flush (`flush_period_secs`), or until
+        // the entity's rows reach its byte budget; both cut the chunks at the same rows in every
+        // run (the batcher has no wall-clock flush, see `create`).
+        self.rec.log(entity, &grid).map_err(|e| self.error(e))
     }
 
     /// Logs the world's walls (the whole set, each time it changed).
@@ -699,15 +878,15 @@ impl RerunRecorder {
             return Ok(());
         }
         self.last_coverage = Some(fraction);
-        self.rec
-            .log("metrics/coverage", &rerun::Scalars::single(fraction))
-            .map_err(|e| self.error(e))
+        let now = self.now();
+        self.coverage.push(now, [fraction]);
+        Ok(())
     }
 
     /// Logs the last trajectory points (at the time last set) and flushes the file.
     pub fn finish(&mut self) -> Result<(), RecordError> {
         if let Some((tick, time_secs)) = self.time {
-            self.set_time(tick, time_secs);
+            self.set_time(tick, time_secs)?;
         }
         self.send_blueprint(None)?;
         let held: Vec<(Option<String>, Arc<MapSnapshot>)> = self
@@ -721,12 +900,19 @@ impl RerunRecorder {
         let result = (|| {
             for r in &mut self.robots {
                 let now = r.last_pose_secs.unwrap_or(0.0);
-                Self::log_trail(&self.rec, &mut r.estimate, now, [40, 120, 255], true)?;
-                Self::log_trail(&self.rec, &mut r.ground_truth, now, [120, 120, 120], true)?;
+                Self::log_trail(&self.rec, &mut r.estimate, now, FOOTPRINT_COLOR, true)?;
+                Self::log_trail(
+                    &self.rec,
+                    &mut r.ground_truth,
+                    now,
+                    FOOTPRINT_GT_COLOR,
+                    true,
+                )?;
             }
             Ok::<(), rerun::RecordingStreamError>(())
         })();
         result.map_err(|e| self.error(e))?;
+        self.flush()?;
         // rerun 0.36's file sink never answers a flush once a write has failed (a full disk,
         // a file size limit): its writer thread is gone, and the flush would wait for it for
         // ever. So the flush waits a second at a time, and gives up once the file has not
@@ -797,7 +983,7 @@ fn no_space_left(path: &Path) -> Option<String> {
 
 impl FrameSink for RerunRecorder {
     fn record(&mut self, frame: &RecordFrame) -> Result<(), RecordError> {
-        self.set_time(frame.tick, frame.time_secs);
+        self.set_time(frame.tick, frame.time_secs)?;
         if !self.blueprint_sent {
             // The first frame carries the walls; a world without walls is fitted to its map.
             let wall_bounds = frame
