@@ -23,7 +23,7 @@
 //! the pose. Topics without a namespace belong to the robot `robot`, except `/map` (the merged
 //! map) and `/coverage`.
 
-use crate::record::rerun_writer::{MapTarget, RecordingLabel, RerunConfig, RerunRecorder};
+use crate::record::rerun_writer::{RecordingLabel, RerunConfig, RerunRecorder};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use rove_engine::grid::GridGeometry;
 use rove_engine::math::{Pose2, Vec2};
@@ -295,7 +295,8 @@ struct RobotFrames {
     truth: Option<Pose2>,
 }
 
-fn map_snapshot(m: &OccupancyGridMsg) -> Option<MapSnapshot> {
+/// The map of a message (its cells moved, not copied), or why its cells do not fit its size.
+fn map_snapshot(m: OccupancyGridMsg) -> Result<MapSnapshot, String> {
     let origin = m.origin.to_pose2();
     let geometry = GridGeometry::new(
         Vec2::new(origin.x, origin.y),
@@ -303,9 +304,17 @@ fn map_snapshot(m: &OccupancyGridMsg) -> Option<MapSnapshot> {
         m.width,
         m.height,
     );
-    (m.data.len() == geometry.len()).then(|| MapSnapshot {
+    if m.data.len() != geometry.len() {
+        return Err(format!(
+            "{} cells for {} x {}",
+            m.data.len(),
+            m.width,
+            m.height
+        ));
+    }
+    Ok(MapSnapshot {
         geometry,
-        occupancy_percent: m.data.clone(),
+        occupancy_percent: m.data,
     })
 }
 
@@ -546,20 +555,12 @@ impl Replayer {
             }
             s if s == OccupancyGridMsg::SCHEMA_NAME => {
                 let msg = OccupancyGridMsg::from_cdr(data)?;
-                let snapshot = map_snapshot(&msg).ok_or_else(|| {
-                    MessageError::Bad(Bad(format!(
-                        "{} cells for {} x {}",
-                        msg.data.len(),
-                        msg.width,
-                        msg.height
-                    )))
-                })?;
-                let target = if namespace_of(topic).is_none() {
-                    MapTarget::Merged
-                } else {
-                    MapTarget::Robot(&topic_robot)
-                };
-                self.rec.log_map(target, &snapshot)?;
+                let snapshot = map_snapshot(msg).map_err(|e| MessageError::Bad(Bad(e)))?;
+                let robot = namespace_of(topic).map(|_| topic_robot.as_str());
+                // Rate limited as in a live run (`map_period_secs`): a bag's maps at 1 Hz were
+                // most of a replay's time and of its recording's bytes.
+                self.rec
+                    .offer_map(robot, &std::sync::Arc::new(snapshot), time_secs)?;
             }
             s if s == PathMsg::SCHEMA_NAME && topic.ends_with("/slam/trajectory") => {
                 let msg = PathMsg::from_cdr(data)?;

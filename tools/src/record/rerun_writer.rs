@@ -5,7 +5,7 @@
 //! - `world/map`: the merged map (a `GridMap`, ROS cell values, rviz colours);
 //! - `world/robots/<name>/map`: the robot's own map;
 //! - `world/robots/<name>/footprint` and `footprint_gt`: the body at the estimated and the true pose;
-//! - `world/robots/<name>/scan`: the LiDAR hits in the world frame (at the estimated pose), 10 Hz;
+//! - `world/robots/<name>/scan`: the LiDAR hits in the world frame (at the estimated pose), 5 Hz;
 //! - `world/robots/<name>/path/estimate/<k>` and `path/ground_truth/<k>`: the trajectories, as
 //!   segments of at most 100 points so a long run stays linear in size;
 //! - `world/robots/<name>/plan` and `frontiers`;
@@ -958,11 +958,12 @@ pub fn grid_map_image(map: &MapSnapshot) -> Vec<u8> {
     if width == 0 {
         return Vec::new();
     }
-    map.occupancy_percent
-        .rchunks_exact(width)
-        .flatten()
-        .map(|v| *v as u8)
-        .collect()
+    // Row by row: a flattened iterator does not vectorise, a row's cast does.
+    let mut image = Vec::with_capacity(map.occupancy_percent.len());
+    for row in map.occupancy_percent.rchunks_exact(width) {
+        image.extend(row.iter().map(|v| *v as u8));
+    }
+    image
 }
 
 /// Why nothing more can be written next to `path`, if so: the disk is full (a probe file
