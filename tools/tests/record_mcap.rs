@@ -89,6 +89,10 @@ fn the_mcap_reads_back_with_its_counts_and_schemas() {
             "sensor_msgs/msg/LaserScan" => {
                 let scan = LaserScanMsg::from_cdr(&message.data).expect("scan decodes");
                 assert_eq!(scan.ranges.len(), 1081);
+                for r in scan.ranges.iter().filter(|r| r.is_finite()) {
+                    let steps = r * 1024.0;
+                    assert_eq!(steps, steps.round(), "{r} m is not on the 1/1024 m grid");
+                }
                 scans += 1;
             }
             "tf2_msgs/msg/TFMessage" if message.channel.topic == "/tf_static" => {

@@ -22,18 +22,24 @@ use std::sync::{Mutex, PoisonError};
 pub struct McapConfig {
     /// Uncompressed bytes after which a chunk is finished and flushed. Default 1 MiB.
     pub chunk_bytes: u64,
-    /// zstd level. Default 1: the scans, most of the bytes, are f32 noise that no level
-    /// compresses, and level 1 spends a fifth less of the writer thread's time on them than
-    /// level 3 (604 against 752 ms of CPU for 200 s of the office run) for a file 0.8% larger
-    /// (51.4 against 51.0 MB for the 5-minute run).
+    /// zstd level. Default 2: on the 5-minute office run's scans at the default resolution
+    /// it gives 24.1 MB against 28.0 MB at level 1 and 23.9 MB at level 3, which takes 2.8x
+    /// longer.
     pub zstd_level: u32,
+    /// The scans' ranges are recorded rounded to this many metres, 0 for the exact `f32`.
+    /// Default 1/1024 m (0.98 mm; a Hokuyo UTM-30LX reports whole millimetres): the exact
+    /// ranges carry range noise in every mantissa bit and do not compress (46.1 MB of the
+    /// 5-minute office run's 48 MB), rounded to a power of two their low bits are zero (24.1
+    /// MB). The SLAM of the run itself sees the exact ranges.
+    pub scan_resolution_m: f32,
 }
 
 impl Default for McapConfig {
     fn default() -> Self {
         Self {
             chunk_bytes: 1024 * 1024,
-            zstd_level: 1,
+            zstd_level: 2,
+            scan_resolution_m: 1.0 / 1024.0,
         }
     }
 }
@@ -288,6 +294,18 @@ pub struct McapRecorder {
     scan_msg: LaserScanMsg,
 }
 
+/// `ranges` rounded to multiples of `resolution_m` into `out` (copied when it is 0); infinite
+/// ranges (no return) stay infinite.
+fn quantise_ranges(ranges: &[f32], resolution_m: f32, out: &mut Vec<f32>) {
+    out.clear();
+    if resolution_m > 0.0 {
+        let per_m = 1.0 / resolution_m;
+        out.extend(ranges.iter().map(|r| (r * per_m).round() * resolution_m));
+    } else {
+        out.extend_from_slice(ranges);
+    }
+}
+
 /// An error of the MCAP writer on `path`, with the I/O error behind it (such as "No space
 /// left on device"), which the writer's own message leaves out.
 fn mcap_error(path: &Path, e: &mcap::McapError) -> RecordError {
@@ -413,7 +431,11 @@ impl McapRecorder {
                 m.scan_time = r.scan_period_secs as f32;
                 m.range_min = s.range_min_m;
                 m.range_max = s.range_max_m;
-                m.ranges.clone_from(&s.ranges_m);
+                quantise_ranges(
+                    &s.ranges_m,
+                    self.writer.config.scan_resolution_m,
+                    &mut m.ranges,
+                );
                 let msg = std::mem::take(&mut self.scan_msg);
                 let result = self.writer.publish(&t.scan, scan_stamp, &msg);
                 self.scan_msg = msg;
@@ -563,5 +585,27 @@ impl McapRecorder {
 impl FrameSink for McapRecorder {
     fn record(&mut self, frame: &RecordFrame) -> Result<(), RecordError> {
         self.record_frame(frame)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::quantise_ranges;
+
+    #[test]
+    fn ranges_are_rounded_to_the_resolution_and_infinity_stays() {
+        let ranges = [0.1234567, 4.000_244, 29.999_9, f32::INFINITY, 0.0];
+        let mut out = Vec::new();
+        quantise_ranges(&ranges, 1.0 / 1024.0, &mut out);
+        assert_eq!(out.len(), ranges.len());
+        for (r, q) in ranges.iter().zip(&out).take(3) {
+            assert!((r - q).abs() <= 0.5 / 1024.0 + 1e-7, "{r} -> {q}");
+            // A multiple of a power of two: the mantissa's low bits are zero (what compresses).
+            assert_eq!(q * 1024.0, (q * 1024.0).round());
+        }
+        assert_eq!(out[3], f32::INFINITY);
+        assert_eq!(out[4], 0.0);
+        quantise_ranges(&ranges, 0.0, &mut out);
+        assert_eq!(out, ranges, "resolution 0 records the exact ranges");
     }
 }
