@@ -1,7 +1,6 @@
 //! Team maps without known starts (`slam: (known_starts: false)`): the office team maps in four
 //! frames of its own and finds how they relate from inter-robot scan matches. Every pair must be
-//! aligned within a minute, within 0.10 m and 1 degree of the truth, and nobody may touch a wall
-//! (not met yet: see the ignored test).
+//! aligned within a minute, within 0.10 m and 1 degree of the truth, and nobody may touch a wall.
 
 use rove::engine::components::{EstimatedPose, GroundTruthPose, MotionStatus};
 use rove::engine::scene::LoadedScene;
@@ -59,9 +58,6 @@ fn the_office_team_aligns_every_pair_within_a_minute() {
 }
 
 #[test]
-#[ignore = "fails: at 8.2 s husky3 turns in place in the east door (y = -1.5) with its centre on the \
-            zero-thickness wall x = 4, whose end it hits; its LiDAR sees that wall edge-on, and the \
-            motion guard's map memory only covers the blind sector behind"]
 fn the_office_team_without_known_starts_touches_no_wall() {
     let mut run = run_unknown_starts(60.0);
     let contacts: u32 = run

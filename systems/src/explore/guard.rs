@@ -194,6 +194,62 @@ impl Obstacles {
         }
     }
 
+    /// Adds, by their centres, the occupied cells of `grid` (world frame) within `near_m` of
+    /// the robot at `pose` that lie in view of `scan` but that no beam near their bearing
+    /// sees: each of the three nearest beams passes more than `pass_m` beyond the cell. That
+    /// is a wall the LiDAR sees edge-on (its centre on the wall's line in a doorway: no beam
+    /// crosses a zero-thickness wall from there) whose end a turning corner can still hit,
+    /// or a cell the map has not yet cleared; a cell a beam sees or that something nearer
+    /// hides is the scan's to report.
+    pub fn add_unseen_near(
+        &mut self,
+        grid: &OccupancyGrid,
+        pose: &Pose2,
+        scan: &LaserScan,
+        near_m: Real,
+        pass_m: Real,
+    ) {
+        let beams = scan.ranges_m.len();
+        if beams == 0 || scan.angle_increment_rad <= 0.0 {
+            return;
+        }
+        let g = &grid.geometry;
+        let centre = pose.translation();
+        let inverse = pose.inverse();
+        let reach = Vec2::splat(near_m + g.cell_m);
+        let lo = g.world_to_grid(centre - reach).floor();
+        let hi = g.world_to_grid(centre + reach).ceil();
+        let (x0, y0) = (lo.x.max(0.0) as i64, lo.y.max(0.0) as i64);
+        let (x1, y1) = (
+            (hi.x as i64).min(g.width as i64 - 1),
+            (hi.y as i64).min(g.height as i64 - 1),
+        );
+        let h = self.half_extents_m;
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                if grid.cells[g.index(x as u32, y as u32)] != Occupancy::Occupied {
+                    continue;
+                }
+                let p = inverse.transform_point(g.cell_center(x as u32, y as u32));
+                let d = p.length();
+                if d > near_m || (p.x.abs() < h.x && p.y.abs() < h.y) {
+                    continue;
+                }
+                let beam = (p.y.atan2(p.x) - scan.angle_min_rad) / scan.angle_increment_rad;
+                let nearest = beam.round();
+                if nearest < 0.0 || nearest > (beams - 1) as Real {
+                    continue; // behind: the blind sector's memory has it
+                }
+                let i = nearest as usize;
+                let seen = (i.saturating_sub(1)..=(i + 1).min(beams - 1))
+                    .any(|k| scan.ranges_m[k] <= d + pass_m);
+                if !seen {
+                    self.points.push(p);
+                }
+            }
+        }
+    }
+
     /// The cells of `grid` within `within_m` of `centre` in x and y: the first and last
     /// column and row, clamped to the grid (empty when `x0 > x1` or `y0 > y1`).
     fn cell_window(&self, grid: &OccupancyGrid, centre: Vec2) -> (i64, i64, i64, i64) {
@@ -776,6 +832,62 @@ mod tests {
             nearest <= face_m - 0.1 + 1e-4 && nearest >= face_m - 0.1 - 0.036,
             "{nearest}"
         );
+    }
+
+    #[test]
+    fn a_mapped_wall_end_no_beam_sees_is_an_obstacle() {
+        use rove_engine::grid::GridGeometry;
+        let model = husky();
+        let mut grid = OccupancyGrid::filled(
+            GridGeometry::new(Vec2::new(-3.0, -3.0), 0.05, 120, 120),
+            Occupancy::Free,
+        );
+        // A thin wall ahead on the left (y 0.30..0.35 from x 0.3 on, 1.5 cm from the body's
+        // side), in the field of view and within a turning corner's reach, and a wall 1.5 m
+        // ahead, beyond that reach.
+        for x in 66..100 {
+            grid.set(x, 66, Occupancy::Occupied);
+        }
+        for y in 0..120 {
+            grid.set(90, y, Occupancy::Occupied);
+        }
+        let near_m = model.circumscribed_radius_m() + 0.13;
+        let turn = VelocityCommand {
+            v_mps: 0.0,
+            omega_rps: 1.0,
+        };
+        let mut scan = LaserScan {
+            angle_min_rad: -135f32.to_radians(),
+            angle_increment_rad: 0.25f32.to_radians(),
+            range_min_m: 0.05,
+            range_max_m: 30.0,
+            ranges_m: vec![1.5; 1081],
+            ..Default::default()
+        };
+        // No beam sees the thin wall (it is edge-on): its near cells are obstacles, and the
+        // turn that swings the front-left corner into them is refused.
+        let mut o = Obstacles::default();
+        o.begin(&model, &GuardConfig::default());
+        o.add_unseen_near(&grid, &Pose2::IDENTITY, &scan, near_m, 0.1);
+        assert!(o.points().iter().any(|p| p.x > 0.25 && p.y > 0.3));
+        assert!(o.points().iter().all(|p| p.length() <= near_m));
+        let (pose, closest) = closed_loop(o.points(), turn, 1.0);
+        assert!(
+            closest > 0.0 && pose.theta < 0.2,
+            "the turn stops short of the wall's end: turned {} rad, closest {closest} m",
+            pose.theta
+        );
+        // Beams that reach the wall see it: the scan reports it, the map adds nothing.
+        for (i, r) in scan.ranges_m.iter_mut().enumerate() {
+            let bearing = -135f32.to_radians() + 0.25f32.to_radians() * i as Real;
+            if bearing > 0.3 && bearing < 1.0 {
+                *r = 0.325 / bearing.sin();
+            }
+        }
+        let mut o = Obstacles::default();
+        o.begin(&model, &GuardConfig::default());
+        o.add_unseen_near(&grid, &Pose2::IDENTITY, &scan, near_m, 0.1);
+        assert!(o.is_empty(), "{:?}", o.points());
     }
 
     #[test]

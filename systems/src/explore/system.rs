@@ -562,6 +562,10 @@ pub fn follow_paths(
             // footprint's half-metre reach).
             let fov_half = 0.5 * (scan.angle_increment_rad * scan.ranges_m.len() as Real);
             obstacles.add_memory(grid, &own_estimate, fov_half - 0.1, 0.03);
+            // And what a turning corner reaches that no beam sees (a wall seen edge-on).
+            let guard = &explorer.follower.config.guard;
+            let near_m = body.0.circumscribed_radius_m() + guard.margin_m + 0.05;
+            obstacles.add_unseen_near(grid, &own_estimate, scan, near_m, 0.1);
         }
         for (index, mate_leader, mate) in &teammates {
             if *index != robot.index && *mate_leader == leader {
