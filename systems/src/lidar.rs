@@ -108,7 +108,7 @@ pub fn cast_lidar_rays(
     }
     let mut rows = crate::rows::gather(robots.iter_mut());
     rows.sort_by_key(|r| r.0.index);
-    let range_m = longest_range_m(rows.iter().map(|r| &*r.3));
+    let range_m = longest_range_m(rows.iter().map(|r| r.3));
     let footprints = robot_footprints(rows.iter().map(|r| (r.1, r.2)), range_m);
     let stamp = clock.time_secs();
     rows.par_iter_mut()
