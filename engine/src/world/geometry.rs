@@ -567,18 +567,13 @@ impl BoxSet {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::world::fixtures::square_room;
+    use crate::world::fixtures::cluttered_room;
 
     #[test]
     fn binned_collision_check_agrees_with_parry() {
         let mut rng = crate::rng::RngStream::from_seed(17);
+        let world = StaticWorld::new(cluttered_room(10.0, 200, 1.5, &mut rng));
         let mut u = |lo: f64, hi: f64| rng.uniform_range(lo, hi) as Real;
-        let mut segs = square_room(10.0).segments().to_vec();
-        for _ in 0..200 {
-            let a = Vec2::new(u(-10.0, 10.0), u(-10.0, 10.0));
-            segs.push(Segment::new(a, a + Vec2::new(u(-1.5, 1.5), u(-1.5, 1.5))));
-        }
-        let world = StaticWorld::new(segs);
         let polyline = world.polyline.as_ref().expect("walls");
         let mut hits = 0;
         for k in 0..5000 {

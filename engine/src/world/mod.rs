@@ -24,6 +24,7 @@ mod fixtures {
 
     use super::{Segment, StaticWorld};
     use crate::math::{Real, Vec2};
+    use crate::rng::RngStream;
 
     /// A square room of half side `half` around the origin: four walls.
     pub(super) fn square_room(half: Real) -> StaticWorld {
@@ -34,5 +35,23 @@ mod fixtures {
             Vec2::new(-half, half),
         ];
         StaticWorld::new((0..4).map(|i| Segment::new(c[i], c[(i + 1) % 4])).collect())
+    }
+
+    /// The walls of [`square_room`]`(half)` and `clutter` random segments inside it, each from
+    /// a uniform point to that point plus a uniform offset of up to `extent` per axis, drawn
+    /// from `rng` in that order.
+    pub(super) fn cluttered_room(
+        half: Real,
+        clutter: usize,
+        extent: Real,
+        rng: &mut RngStream,
+    ) -> Vec<Segment> {
+        let mut u = |limit: Real| rng.uniform_range(-limit as f64, limit as f64) as Real;
+        let mut segs = square_room(half).segments().to_vec();
+        for _ in 0..clutter {
+            let a = Vec2::new(u(half), u(half));
+            segs.push(Segment::new(a, a + Vec2::new(u(extent), u(extent))));
+        }
+        segs
     }
 }

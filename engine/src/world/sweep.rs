@@ -910,7 +910,7 @@ pub(super) fn exact_hit(ra: Vec2, e: Vec2, dir: Vec2, depth_m: &mut Real) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::world::fixtures::square_room;
+    use crate::world::fixtures::{cluttered_room, square_room};
     use crate::world::{BoxObstacle, cast_scan, cast_scan_hinted, rectangle_segments};
     use core::f32::consts::PI;
 
@@ -1155,13 +1155,7 @@ mod tests {
     fn sweep_equals_brute_force_bit_for_bit() {
         // Random clutter in one room (many hidden segments, so the culling is exercised).
         let mut rng = crate::rng::RngStream::from_seed(11);
-        let mut u = |lo: f64, hi: f64| rng.uniform_range(lo, hi) as Real;
-        let mut segs = square_room(12.0).segments().to_vec();
-        for _ in 0..300 {
-            let a = Vec2::new(u(-12.0, 12.0), u(-12.0, 12.0));
-            let b = a + Vec2::new(u(-2.0, 2.0), u(-2.0, 2.0));
-            segs.push(Segment::new(a, b));
-        }
+        let segs = cluttered_room(12.0, 300, 2.0, &mut rng);
         assert_sweep_is_exact(segs, &random_boxes(20, 10.0, 12), 11.0, 13);
     }
 
@@ -1173,14 +1167,8 @@ mod tests {
             return;
         }
         let mut rng = crate::rng::RngStream::from_seed(5);
+        let world = StaticWorld::new(cluttered_room(12.0, 300, 2.0, &mut rng));
         let mut u = |lo: f64, hi: f64| rng.uniform_range(lo, hi) as Real;
-        let mut segs = square_room(12.0).segments().to_vec();
-        for _ in 0..300 {
-            let a = Vec2::new(u(-12.0, 12.0), u(-12.0, 12.0));
-            let b = a + Vec2::new(u(-2.0, 2.0), u(-2.0, 2.0));
-            segs.push(Segment::new(a, b));
-        }
-        let world = StaticWorld::new(segs);
         let boxes = BoxSet::new(random_boxes(20, 10.0, 6));
         let patterns = [
             BeamPattern::new(-0.75 * PI, 0.75 * PI, 1081),
@@ -1225,13 +1213,7 @@ mod tests {
         // Stage's density (0.4 robots per square metre) in a cluttered room: short-range
         // scans take the boxes as items, and many are hidden behind nearer ones.
         let mut rng = crate::rng::RngStream::from_seed(21);
-        let mut u = |lo: f64, hi: f64| rng.uniform_range(lo, hi) as Real;
-        let mut segs = square_room(10.0).segments().to_vec();
-        for _ in 0..60 {
-            let a = Vec2::new(u(-10.0, 10.0), u(-10.0, 10.0));
-            let b = a + Vec2::new(u(-1.0, 1.0), u(-1.0, 1.0));
-            segs.push(Segment::new(a, b));
-        }
+        let segs = cluttered_room(10.0, 60, 1.0, &mut rng);
         let (stats, _) = assert_sweep_is_exact(segs, &random_boxes(160, 9.5, 22), 9.0, 23);
         // (Over every range and pattern, from inside a box too: 53% of the items are visible.)
         assert!(
