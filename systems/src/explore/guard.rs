@@ -71,6 +71,20 @@ pub struct Obstacles {
     within_m: Real,
 }
 
+/// The cells of `grid` within `radius_m` of `centre` in x and y: the first and last column and
+/// row, clamped to the grid (empty when `x0 > x1` or `y0 > y1`).
+fn cell_window(grid: &OccupancyGrid, centre: Vec2, radius_m: Real) -> (i64, i64, i64, i64) {
+    let g = &grid.geometry;
+    let lo = g.world_to_grid(centre - Vec2::splat(radius_m)).floor();
+    let hi = g.world_to_grid(centre + Vec2::splat(radius_m)).ceil();
+    (
+        lo.x.max(0.0) as i64,
+        lo.y.max(0.0) as i64,
+        (hi.x as i64).min(g.width as i64 - 1),
+        (hi.y as i64).min(g.height as i64 - 1),
+    )
+}
+
 impl Obstacles {
     /// Starts a new set for a robot of `model` that moves at most `model.max_speed_mps`: keeps
     /// the points within reach of one braked step (`guard`'s margin included).
@@ -168,7 +182,7 @@ impl Obstacles {
         let g = &grid.geometry;
         let centre = pose.translation();
         let inverse = pose.inverse();
-        let (x0, y0, x1, y1) = self.cell_window(grid, centre);
+        let (x0, y0, x1, y1) = cell_window(grid, centre, self.within_m);
         let half_cell = Vec2::splat(0.5 * g.cell_m);
         let h = self.half_extents_m;
         let within2 = self.within_m * self.within_m;
@@ -216,14 +230,7 @@ impl Obstacles {
         let g = &grid.geometry;
         let centre = pose.translation();
         let inverse = pose.inverse();
-        let reach = Vec2::splat(near_m + g.cell_m);
-        let lo = g.world_to_grid(centre - reach).floor();
-        let hi = g.world_to_grid(centre + reach).ceil();
-        let (x0, y0) = (lo.x.max(0.0) as i64, lo.y.max(0.0) as i64);
-        let (x1, y1) = (
-            (hi.x as i64).min(g.width as i64 - 1),
-            (hi.y as i64).min(g.height as i64 - 1),
-        );
+        let (x0, y0, x1, y1) = cell_window(grid, centre, near_m + g.cell_m);
         let h = self.half_extents_m;
         for y in y0..=y1 {
             for x in x0..=x1 {
@@ -250,27 +257,13 @@ impl Obstacles {
         }
     }
 
-    /// The cells of `grid` within `within_m` of `centre` in x and y: the first and last
-    /// column and row, clamped to the grid (empty when `x0 > x1` or `y0 > y1`).
-    fn cell_window(&self, grid: &OccupancyGrid, centre: Vec2) -> (i64, i64, i64, i64) {
-        let g = &grid.geometry;
-        let lo = g.world_to_grid(centre - Vec2::splat(self.within_m)).floor();
-        let hi = g.world_to_grid(centre + Vec2::splat(self.within_m)).ceil();
-        (
-            lo.x.max(0.0) as i64,
-            lo.y.max(0.0) as i64,
-            (hi.x as i64).min(g.width as i64 - 1),
-            (hi.y as i64).min(g.height as i64 - 1),
-        )
-    }
-
     /// Adds the centres of the occupied cells of `grid` (world frame) around `pose` (the
     /// robot's estimated pose in that frame).
     pub fn add_map(&mut self, grid: &OccupancyGrid, pose: &Pose2) {
         let g = &grid.geometry;
         let centre = pose.translation();
         let inverse = pose.inverse();
-        let (x0, y0, x1, y1) = self.cell_window(grid, centre);
+        let (x0, y0, x1, y1) = cell_window(grid, centre, self.within_m);
         for y in y0..=y1 {
             for x in x0..=x1 {
                 if grid.cells[g.index(x as u32, y as u32)] == Occupancy::Occupied {
