@@ -3,7 +3,6 @@
 
 use rove::engine::scene::LoadedScene;
 use rove::systems::setup::{RunOptions, build_simulation};
-use rove::systems::trajectory::TrajectoryLog;
 use std::path::Path;
 
 /// `f` on a rayon pool of `threads` threads, with the shipped scene `name` loaded.
@@ -29,11 +28,7 @@ fn trajectory_csv(threads: usize, robots: usize) -> String {
         };
         let mut run = build_simulation(loaded, &options).expect("builds");
         run.run_to_end(|_| {});
-        let names = run.robot_names();
-        run.sim
-            .world
-            .resource::<TrajectoryLog>()
-            .to_csv(loaded.scene.dt_secs, &names)
+        run.trajectory_csv()
     })
 }
 
@@ -68,13 +63,7 @@ fn loop_closure_run(threads: usize) -> (String, usize) {
             .filter_map(|s| s.slam.back_end())
             .map(|b| b.closures().len())
             .sum();
-        let names = run.robot_names();
-        let csv = run
-            .sim
-            .world
-            .resource::<TrajectoryLog>()
-            .to_csv(loaded.scene.dt_secs, &names);
-        (csv, closures)
+        (run.trajectory_csv(), closures)
     })
 }
 
@@ -108,13 +97,7 @@ fn unknown_starts_run(threads: usize) -> (String, String) {
             .world
             .resource::<rove::systems::slam::system::TeamFrames>();
         let accepted = format!("{:?}", frames.alignment.accepted());
-        let names = run.robot_names();
-        let csv = run
-            .sim
-            .world
-            .resource::<TrajectoryLog>()
-            .to_csv(loaded.scene.dt_secs, &names);
-        (csv, accepted)
+        (run.trajectory_csv(), accepted)
     })
 }
 

@@ -2,7 +2,6 @@
 //! and estimate, past 90% of the reachable free area (the paper: 90.36% within 5 minutes), on
 //! every seed 1..5, without touching a wall.
 
-use rove::engine::components::MotionStatus;
 use rove::engine::scene::LoadedScene;
 use rove::systems::explore::system::CoverageState;
 use rove::systems::setup::{RunOptions, build_simulation};
@@ -27,13 +26,7 @@ fn explore_office(seed: u64) -> Outcome {
     run.run_to_end(|_| {});
     let coverage = run.sim.world.resource::<CoverageState>();
     let (t90, latest) = (coverage.tracker.t90_secs(), coverage.tracker.latest());
-    let contacts = run
-        .sim
-        .world
-        .query::<&MotionStatus>()
-        .iter(&run.sim.world)
-        .map(|s| s.contacts)
-        .sum();
+    let contacts = run.contacts();
     (t90, latest, contacts)
 }
 

@@ -2,7 +2,7 @@
 //! frames of its own and finds how they relate from inter-robot scan matches. Every pair must be
 //! aligned within a minute, within 0.10 m and 1 degree of the truth, and nobody may touch a wall.
 
-use rove::engine::components::{EstimatedPose, GroundTruthPose, MotionStatus};
+use rove::engine::components::{EstimatedPose, GroundTruthPose};
 use rove::engine::scene::LoadedScene;
 use rove::systems::metrics::team_alignment;
 use rove::systems::robots::TrueMapFrame;
@@ -60,14 +60,7 @@ fn the_office_team_aligns_every_pair_within_a_minute() {
 #[test]
 fn the_office_team_without_known_starts_touches_no_wall() {
     let mut run = run_unknown_starts(60.0);
-    let contacts: u32 = run
-        .sim
-        .world
-        .query::<&MotionStatus>()
-        .iter(&run.sim.world)
-        .map(|s| s.contacts)
-        .sum();
-    assert_eq!(contacts, 0, "a robot touched a wall or a teammate");
+    assert_eq!(run.contacts(), 0, "a robot touched a wall or a teammate");
 }
 
 #[test]

@@ -14,11 +14,9 @@ use rove_engine::scan::LaserScan;
 use rove_engine::scene::{Behaviour, LoadedScene, SceneError, Strategy};
 use rove_systems::explore::system::{CoverageState, SharedMap};
 use rove_systems::external::{ExternalControlPlugin, command_goal, commanded_goal, set_override};
-use rove_systems::robots::RobotRoster;
 use rove_systems::run_metrics::run_metrics_json;
 use rove_systems::setup::{RunOptions, SimRun, build_simulation};
 use rove_systems::slam::system::SlamState;
-use rove_systems::trajectory::TrajectoryLog;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -532,11 +530,7 @@ impl Driver {
 
     /// The trajectory log as `rove run`'s `traj.csv` (ground truth included: for scoring).
     pub fn trajectory_csv(&self) -> String {
-        let world = &self.run.sim.world;
-        let names = world.resource::<RobotRoster>().names.clone();
-        world
-            .resource::<TrajectoryLog>()
-            .to_csv(self.run.sim.clock().dt_secs, &names)
+        self.run.trajectory_csv()
     }
 
     /// Writes `metrics.json` and `traj.csv` into `out` (created if missing), as `rove run`
@@ -702,12 +696,7 @@ mod tests {
         }
         let mut plain = build_simulation(&config.loaded, &config.options).expect("builds");
         plain.run_to_end(|_| {});
-        let names = plain.robot_names();
-        let csv = plain
-            .sim
-            .world
-            .resource::<TrajectoryLog>()
-            .to_csv(plain.sim.clock().dt_secs, &names);
+        let csv = plain.trajectory_csv();
         assert_eq!(stepped.trajectory_csv(), csv);
         stepped.reset(None).expect("resets");
         assert_eq!(stepped.clock().tick, 0);

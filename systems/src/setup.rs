@@ -74,6 +74,21 @@ impl SimRun {
     pub fn robot_names(&self) -> Vec<String> {
         self.sim.world.resource::<RobotRoster>().names.clone()
     }
+
+    /// The trajectory log as `rove run`'s `traj.csv` (ground truth included).
+    pub fn trajectory_csv(&self) -> String {
+        let names = self.robot_names();
+        self.sim
+            .world
+            .resource::<crate::trajectory::TrajectoryLog>()
+            .to_csv(self.sim.clock().dt_secs, &names)
+    }
+
+    /// The times any robot was stopped by a wall or another robot so far.
+    pub fn contacts(&mut self) -> u32 {
+        let mut q = self.sim.world.query::<&MotionStatus>();
+        q.iter(&self.sim.world).map(|s| s.contacts).sum()
+    }
 }
 
 /// The number of ticks of `dt_secs` a duration limit allows.
