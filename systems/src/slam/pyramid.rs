@@ -4,6 +4,7 @@
 
 use super::config::HectorConfig;
 use super::log_odds::{LogOddsGrid, UpdateParams, UpdateStamps};
+use rayon::prelude::*;
 use rove_engine::grid::GridGeometry;
 use rove_engine::math::{Pose2, Real, Vec2};
 
@@ -95,17 +96,7 @@ impl MapPyramid {
     }
 
     fn level_geometry(&self, level: usize) -> GridGeometry {
-        let coarse_cell = self.coarse_cell_m();
-        let factor = 1u32 << (self.levels_count() - 1 - level);
-        GridGeometry::new(
-            Vec2::new(
-                self.origin_coarse.0 as Real * coarse_cell,
-                self.origin_coarse.1 as Real * coarse_cell,
-            ),
-            self.cell_m * (1u32 << level) as Real,
-            self.size_coarse.0 * factor,
-            self.size_coarse.1 * factor,
-        )
+        self.clone_extent().level_geometry(level)
     }
 
     /// The world rectangle the map covers: `(lower_left, upper_right)`.
@@ -117,10 +108,31 @@ impl MapPyramid {
     /// Grows the map (keeping its content) so that the box `[lo, hi]` plus a margin fits, within
     /// the size limit. Returns `false` when the box does not fully fit even after growing.
     pub fn grow_to_include(&mut self, lo: Vec2, hi: Vec2) -> bool {
+        let from = self.origin_coarse;
+        let size = self.size_coarse;
+        let fits = self.plan_growth(lo, hi);
+        if (self.origin_coarse, self.size_coarse) != (from, size) {
+            for level in 0..self.levels.len() {
+                self.resize_level(level, from);
+            }
+        }
+        fits
+    }
+
+    /// The world rectangle of the planned extent (what [`MapPyramid::bounds_m`] is once the
+    /// levels are resized to it).
+    fn planned_bounds_m(&self) -> (Vec2, Vec2) {
+        let g = self.level_geometry(0);
+        (g.origin_m, g.origin_m + g.size_m())
+    }
+
+    /// Plans the growth [`MapPyramid::grow_to_include`] makes (the extent only; the levels are
+    /// resized by the caller). Returns whether the box fits the planned extent.
+    fn plan_growth(&mut self, lo: Vec2, hi: Vec2) -> bool {
         if !(lo.is_finite() && hi.is_finite()) {
             return false;
         }
-        let (map_lo, map_hi) = self.bounds_m();
+        let (map_lo, map_hi) = self.planned_bounds_m();
         if lo.x >= map_lo.x + 1.0
             && lo.y >= map_lo.y + 1.0
             && hi.x <= map_hi.x - 1.0
@@ -131,7 +143,7 @@ impl MapPyramid {
         let coarse_cell = self.coarse_cell_m();
         // Grow geometrically (by at least half the current size on a side that needs it) so that
         // a map growing with exploration is copied O(log n) times, not once per scan.
-        let size = self.bounds_m().1 - self.bounds_m().0;
+        let size = map_hi - map_lo;
         let margin_x = GROW_MARGIN_M.max(0.5 * size.x);
         let margin_y = GROW_MARGIN_M.max(0.5 * size.y);
         let to_cells = |v: Real| (v as f64 / coarse_cell as f64).clamp(-1e12, 1e12);
@@ -179,16 +191,22 @@ impl MapPyramid {
         if (nox, noy, nsx, nsy) != (ox, oy, sx, sy) {
             self.origin_coarse = (nox, noy);
             self.size_coarse = (nsx as u32, nsy as u32);
-            let levels_count = self.levels.len();
-            for level in 0..levels_count {
-                let factor = 1i64 << (levels_count - 1 - level);
-                let offset = (((ox - nox) * factor) as u32, ((oy - noy) * factor) as u32);
-                let geometry = self.level_geometry(level);
-                self.levels[level].resize(geometry, offset);
-            }
         }
-        let (map_lo, map_hi) = self.bounds_m();
+        let (map_lo, map_hi) = self.planned_bounds_m();
         lo.x >= map_lo.x && lo.y >= map_lo.y && hi.x <= map_hi.x && hi.y <= map_hi.y
+    }
+
+    /// Resizes level `level` from the extent `from` (origin and size in coarsest cells) to the
+    /// planned one, keeping its content.
+    fn resize_level(&mut self, level: usize, from: (i64, i64)) {
+        let factor = 1i64 << (self.levels_count() - 1 - level);
+        let (nox, noy) = self.origin_coarse;
+        let offset = (
+            ((from.0 - nox) * factor) as u32,
+            ((from.1 - noy) * factor) as u32,
+        );
+        let geometry = self.level_geometry(level);
+        self.levels[level].resize(geometry, offset);
     }
 
     fn next_stamps(&mut self) -> UpdateStamps {
@@ -245,6 +263,171 @@ impl MapPyramid {
         self.ends_in_world = ends;
         true
     }
+
+    /// Integrates many scans in order, exactly as one [`MapPyramid::integrate_scan`] call after
+    /// the other would (the same growth, stamps and cells), but with each level updated on its
+    /// own rayon task: the re-rendering of a map from its keyframes.
+    pub fn integrate_scans<'a>(&mut self, scans: impl IntoIterator<Item = ScanToIntegrate<'a>>) {
+        // The sequence of growths, stamp resets and traces, planned once for every level.
+        let mut steps = Vec::new();
+        for scan in scans {
+            if !scan.world_from_sensor.is_finite() {
+                continue;
+            }
+            let origin = scan.world_from_sensor.translation();
+            let (mut lo, mut hi) = (origin, origin);
+            let ends: Vec<Vec2> = scan
+                .hits_in_sensor
+                .iter()
+                .chain(scan.clears_in_sensor)
+                .map(|p| {
+                    let q = scan.world_from_sensor.transform_point(*p);
+                    if q.is_finite() {
+                        lo = lo.min(q);
+                        hi = hi.max(q);
+                    }
+                    q
+                })
+                .collect();
+            let from = self.origin_coarse;
+            let size = self.size_coarse;
+            self.plan_growth(lo, hi);
+            if (self.origin_coarse, self.size_coarse) != (from, size) {
+                steps.push(Step::Grow {
+                    from,
+                    origin: self.origin_coarse,
+                    size: self.size_coarse,
+                });
+            }
+            if self.update_counter > u32::MAX - 8 {
+                self.update_counter = 0;
+                steps.push(Step::ResetStamps);
+            }
+            let stamps = UpdateStamps {
+                mark_free: self.update_counter + 1,
+                mark_occupied: self.update_counter + 2,
+            };
+            self.update_counter += 3;
+            steps.push(Step::Trace {
+                origin,
+                ends,
+                num_hits: scan.hits_in_sensor.len(),
+                stamps,
+            });
+        }
+        let levels = std::mem::take(&mut self.levels);
+        let start = self.clone_extent();
+        let params = &self.params;
+        let levels: Vec<LogOddsGrid> = levels
+            .into_par_iter()
+            .enumerate()
+            .map(|(level, mut grid)| {
+                // Each level replays the plan with its own geometry.
+                let mut extent = start;
+                for step in &steps {
+                    match step {
+                        Step::Grow { from, origin, size } => {
+                            extent.origin_coarse = *origin;
+                            extent.size_coarse = *size;
+                            let factor = 1i64 << (extent.num_levels - 1 - level);
+                            let offset = (
+                                ((from.0 - origin.0) * factor) as u32,
+                                ((from.1 - origin.1) * factor) as u32,
+                            );
+                            grid.resize(extent.level_geometry(level), offset);
+                        }
+                        Step::ResetStamps => grid.reset_stamps(),
+                        Step::Trace {
+                            origin,
+                            ends,
+                            num_hits,
+                            stamps,
+                        } => {
+                            let g = *grid.geometry();
+                            let start = g.world_to_grid(*origin);
+                            for (i, end) in ends.iter().enumerate() {
+                                grid.trace_beam(
+                                    start,
+                                    g.world_to_grid(*end),
+                                    i < *num_hits,
+                                    params,
+                                    *stamps,
+                                );
+                            }
+                        }
+                    }
+                }
+                grid
+            })
+            .collect();
+        self.levels = levels;
+    }
+
+    /// A copy of the extent bookkeeping without the levels (for [`MapPyramid::level_geometry`]).
+    fn clone_extent(&self) -> Extent {
+        Extent {
+            num_levels: self.num_levels,
+            cell_m: self.cell_m,
+            origin_coarse: self.origin_coarse,
+            size_coarse: self.size_coarse,
+        }
+    }
+}
+
+/// Where a pyramid lies: its origin and size in coarsest cells.
+#[derive(Clone, Copy, Debug)]
+struct Extent {
+    num_levels: usize,
+    cell_m: Real,
+    origin_coarse: (i64, i64),
+    size_coarse: (u32, u32),
+}
+
+impl Extent {
+    fn level_geometry(&self, level: usize) -> GridGeometry {
+        let coarse_cell = self.cell_m * (1u32 << (self.num_levels - 1)) as Real;
+        let factor = 1u32 << (self.num_levels - 1 - level);
+        GridGeometry::new(
+            Vec2::new(
+                self.origin_coarse.0 as Real * coarse_cell,
+                self.origin_coarse.1 as Real * coarse_cell,
+            ),
+            self.cell_m * (1u32 << level) as Real,
+            self.size_coarse.0 * factor,
+            self.size_coarse.1 * factor,
+        )
+    }
+}
+
+/// One scan for [`MapPyramid::integrate_scans`], as the arguments of
+/// [`MapPyramid::integrate_scan`].
+#[derive(Clone, Copy, Debug)]
+pub struct ScanToIntegrate<'a> {
+    /// The sensor's pose in the map.
+    pub world_from_sensor: Pose2,
+    /// Beam end points with a return (sensor frame).
+    pub hits_in_sensor: &'a [Vec2],
+    /// End points of beams without a return (sensor frame).
+    pub clears_in_sensor: &'a [Vec2],
+}
+
+/// What [`MapPyramid::integrate_scans`] does to every level, in order.
+enum Step {
+    /// The extent grows from origin `from` to `origin` and `size` (coarsest cells).
+    Grow {
+        from: (i64, i64),
+        origin: (i64, i64),
+        size: (u32, u32),
+    },
+    /// The update counter wrapped.
+    ResetStamps,
+    /// A scan from `origin` to `ends` (world), the first `num_hits` of them hits.
+    Trace {
+        origin: Vec2,
+        ends: Vec<Vec2>,
+        num_hits: usize,
+        stamps: UpdateStamps,
+    },
 }
 
 #[cfg(test)]
@@ -305,5 +488,50 @@ mod tests {
         pyramid.integrate_scan(&Pose2::new(1e30, -1e30, 0.0), &[Vec2::X], &[]);
         let g0 = *pyramid.level(0).geometry();
         assert!(g0.width <= 256 && g0.height <= 256, "{g0:?}");
+    }
+
+    #[test]
+    fn a_batch_of_scans_gives_the_cells_one_scan_at_a_time_gives() {
+        let config = HectorConfig {
+            initial_map_size_m: 4.0,
+            ..HectorConfig::default()
+        };
+        // A walk away from the start (the map grows several times on the way), each scan a fan
+        // of hits and of clears (beams without a return) around the pose.
+        let scans: Vec<(Pose2, Vec<Vec2>, Vec<Vec2>)> = (0..60)
+            .map(|i| {
+                let t = i as Real;
+                let pose = Pose2::new(0.7 * t, -0.4 * t + (0.3 * t).sin(), 0.05 * t);
+                let fan = |r: Real, n: usize| -> Vec<Vec2> {
+                    (0..n)
+                        .map(|b| {
+                            let a = -2.3 + 4.6 * b as Real / n as Real;
+                            Vec2::new(a.cos(), a.sin()) * (r + (b % 7) as Real * 0.3)
+                        })
+                        .collect()
+                };
+                (pose, fan(3.0, 90), fan(8.0, 12))
+            })
+            .collect();
+        let mut one_by_one = MapPyramid::new(&config, Vec2::ZERO);
+        for (pose, hits, clears) in &scans {
+            one_by_one.integrate_scan(pose, hits, clears);
+        }
+        let mut batch = MapPyramid::new(&config, Vec2::ZERO);
+        batch.integrate_scans(scans.iter().map(|(pose, hits, clears)| ScanToIntegrate {
+            world_from_sensor: *pose,
+            hits_in_sensor: hits,
+            clears_in_sensor: clears,
+        }));
+        let (lo, hi) = one_by_one.bounds_m();
+        assert!(hi.x - lo.x > 40.0, "the walk grew the map: {lo:?} {hi:?}");
+        for level in 0..one_by_one.num_levels() {
+            let (a, b) = (one_by_one.level(level), batch.level(level));
+            assert_eq!(a.geometry(), b.geometry(), "level {level}");
+            assert_eq!(a.log_odds(), b.log_odds(), "level {level}");
+            assert_eq!(a.centred_probabilities(), b.centred_probabilities());
+        }
+        // Later scans continue from the same stamps.
+        assert_eq!(one_by_one.update_counter, batch.update_counter);
     }
 }

@@ -23,6 +23,15 @@ pub struct MatchGrid {
     levels: Vec<Vec<u8>>,
 }
 
+/// One rotation's points, as cells of the grid at the search's zero offset.
+#[derive(Clone, Debug, Default)]
+struct RotatedCells {
+    /// Row-major indices of the points that stay inside the grid at every offset searched.
+    inside: Vec<u32>,
+    /// The other points' cells `(x, y)`, checked at each offset.
+    near_edge: Vec<(i32, i32)>,
+}
+
 /// A match found by [`MatchGrid::search`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CorrelativeMatch {
@@ -127,11 +136,17 @@ impl MatchGrid {
         self.levels.len()
     }
 
-    fn score_at(&self, level: usize, cells: &[(i32, i32)], dx: i32, dy: i32) -> u32 {
+    /// The sum of level `level` over a rotation's points shifted by `(dx, dy)` cells.
+    fn score_at(&self, level: usize, cells: &RotatedCells, dx: i32, dy: i32) -> u32 {
         let grid = &self.levels[level];
-        let (w, h) = (self.width as i32, self.height as i32);
+        // Points inside the grid at every offset of the window: no bounds to check.
+        let offset = dy as isize * self.width as isize + dx as isize;
         let mut sum = 0u32;
-        for &(cx, cy) in cells {
+        for &i in &cells.inside {
+            sum += grid[(i as isize + offset) as usize] as u32;
+        }
+        let (w, h) = (self.width as i32, self.height as i32);
+        for &(cx, cy) in &cells.near_edge {
             let (x, y) = (cx + dx, cy + dy);
             // Cells left of or below the grid may still reach into it on coarse levels (the
             // pooled square starts at the cell), so only the far sides are hard limits.
@@ -140,6 +155,21 @@ impl MatchGrid {
             }
         }
         sum
+    }
+
+    /// A rotation's points as cells at the guess's translation, split by whether every offset
+    /// within `window` cells keeps them inside the grid.
+    fn rotated_cells(&self, cells: impl Iterator<Item = (i32, i32)>, window: i32) -> RotatedCells {
+        let (w, h) = (self.width as i32, self.height as i32);
+        let mut rotated = RotatedCells::default();
+        for (cx, cy) in cells {
+            if cx >= window && cy >= window && cx + window < w && cy + window < h {
+                rotated.inside.push((cy * w + cx) as u32);
+            } else {
+                rotated.near_edge.push((cx, cy));
+            }
+        }
+        rotated
     }
 
     /// The best pose of `points_in_sensor` within `window` around `(x, y, theta)` (grid frame)
@@ -195,22 +225,19 @@ impl MatchGrid {
         let n = points_in_sensor.len() as u32;
         let need = (min_score.clamp(0.0, 1.0) * 255.0 * n as Real).ceil() as u32;
         // Each rotation's points, as cells at the guess's translation.
-        let rotations: Vec<(Real, Vec<(i32, i32)>)> = (-n_angles..=n_angles)
+        let rotations: Vec<(Real, RotatedCells)> = (-n_angles..=n_angles)
             .map(|k| {
                 let theta = guess.2 + k as Real * step;
                 let (s, c) = theta.sin_cos();
-                let cells = points_in_sensor
-                    .iter()
-                    .map(|p| {
-                        let wxp = guess.0 + c * p.x - s * p.y;
-                        let wyp = guess.1 + s * p.x + c * p.y;
-                        (
-                            ((wxp - self.origin_m.x) / self.cell_m).floor() as i32,
-                            ((wyp - self.origin_m.y) / self.cell_m).floor() as i32,
-                        )
-                    })
-                    .collect();
-                (theta, cells)
+                let cells = points_in_sensor.iter().map(|p| {
+                    let wxp = guess.0 + c * p.x - s * p.y;
+                    let wyp = guess.1 + s * p.x + c * p.y;
+                    (
+                        ((wxp - self.origin_m.x) / self.cell_m).floor() as i32,
+                        ((wyp - self.origin_m.y) / self.cell_m).floor() as i32,
+                    )
+                });
+                (theta, self.rotated_cells(cells, wx))
             })
             .collect();
         let top = self.depth() - 1;
@@ -232,12 +259,21 @@ impl MatchGrid {
             }
         }
         let mut best: Option<(u32, usize, i32, i32)> = None;
-        let excluded = |r: usize, dx: i32, dy: i32| {
+        // Whether every offset of the square `[dx, dx + side) x [dy, dy + side)` at rotation `r`
+        // is excluded (the disc is convex: its corners are enough). A branch wholly inside is
+        // never expanded: near the best match every pose scores well, so the search for the best
+        // other pose would otherwise descend to each of them.
+        let excluded = |r: usize, dx: i32, dy: i32, side: i32| {
             exclude.is_some_and(|e| {
-                let x = guess.0 + dx as Real * self.cell_m - e.around.x;
-                let y = guess.1 + dy as Real * self.cell_m - e.around.y;
                 let t = rove_engine::math::wrap_angle(rotations[r].0 - e.around.theta);
-                x.hypot(y) <= e.radius_m && t.abs() <= e.radius_rad
+                t.abs() <= e.radius_rad
+                    && [(0, 0), (side - 1, 0), (0, side - 1), (side - 1, side - 1)]
+                        .iter()
+                        .all(|&(ox, oy)| {
+                            let x = guess.0 + (dx + ox) as Real * self.cell_m - e.around.x;
+                            let y = guess.1 + (dy + oy) as Real * self.cell_m - e.around.y;
+                            x.hypot(y) <= e.radius_m
+                        })
             })
         };
         self.branch(&rotations, top, candidates, wx, need, &excluded, &mut best);
@@ -258,12 +294,12 @@ impl MatchGrid {
     )]
     fn branch(
         &self,
-        rotations: &[(Real, Vec<(i32, i32)>)],
+        rotations: &[(Real, RotatedCells)],
         level: usize,
         mut candidates: Vec<(u32, usize, i32, i32)>,
         window: i32,
         need: u32,
-        excluded: &dyn Fn(usize, i32, i32) -> bool,
+        excluded: &dyn Fn(usize, i32, i32, i32) -> bool,
         best: &mut Option<(u32, usize, i32, i32)>,
     ) {
         candidates.sort_by(|a, b| {
@@ -279,7 +315,7 @@ impl MatchGrid {
                 return;
             }
             if level == 0 {
-                if !excluded(c.1, c.2, c.3) {
+                if !excluded(c.1, c.2, c.3, 1) {
                     *best = Some(c);
                 }
                 continue;
@@ -288,7 +324,7 @@ impl MatchGrid {
             let mut children = Vec::with_capacity(4);
             for (ox, oy) in [(0, 0), (half, 0), (0, half), (half, half)] {
                 let (dx, dy) = (c.2 + ox, c.3 + oy);
-                if dx > window || dy > window {
+                if dx > window || dy > window || excluded(c.1, dx, dy, half) {
                     continue;
                 }
                 let s = self.score_at(level - 1, &rotations[c.1].1, dx, dy);

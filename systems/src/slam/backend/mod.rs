@@ -21,9 +21,11 @@ pub mod correlative;
 pub mod graph;
 pub mod sparse;
 
+use super::pyramid::ScanToIntegrate;
 use super::{HectorConfig, HectorMatcher, MapPyramid};
 use correlative::{Exclusion, MatchGrid, SearchWindow};
 use graph::{Edge, EdgeKind, OptimizeSettings, Pose, PoseGraph};
+use rayon::prelude::*;
 use rove_engine::math::{Pose2, Real, Vec2};
 
 /// Settings of the back end ([`LoopClosure`]).
@@ -140,6 +142,20 @@ pub struct Submap {
     grid: Option<MatchGrid>,
     /// Mean position of its keyframes, anchor frame.
     centre: Vec2,
+}
+
+/// What matching a keyframe against one submap came to ([`LoopClosure::match_submap`]).
+enum Outcome {
+    /// The submap has no search grid.
+    Skipped,
+    /// Nothing scored well enough.
+    NoMatch,
+    /// The best pose lay on the window's edge, or another pose scored nearly as well.
+    Ambiguous,
+    /// The refined match failed verification.
+    Rejected,
+    /// A loop closure: the keyframe's pose in the submap's anchor frame, and the score.
+    Accepted { measured: Pose2, score: Real },
 }
 
 /// An accepted loop closure.
@@ -394,74 +410,109 @@ impl LoopClosure {
             linear_m: self.config.window_linear_m,
             angular_rad: self.config.window_angular_rad,
         };
+        // Each candidate is matched on its own rayon task (the searches are independent and
+        // read-only); the outcomes are applied in candidate order, so the graph never depends on
+        // the thread count.
+        let outcomes: Vec<(usize, Outcome)> = candidates
+            .par_iter()
+            .map(|&(_, s)| (s, self.match_submap(s, &here, &points, hits, window)))
+            .collect();
         let mut accepted = 0;
-        for (_, s) in candidates {
-            let submap = &self.submaps[s];
-            let Some(grid) = &submap.grid else {
-                continue;
-            };
-            let g = self.graph.nodes[submap.anchor].between(&here);
-            let guess = (g.x as Real, g.y as Real, g.theta as Real);
-            self.stats.searches += 1;
-            let Some(found) = grid.search(&points, guess, window, self.config.min_score) else {
-                continue;
-            };
-            if found.on_edge {
-                self.stats.ambiguous += 1;
-                continue;
+        for (s, outcome) in outcomes {
+            match outcome {
+                Outcome::Skipped => {}
+                Outcome::NoMatch => self.stats.searches += 1,
+                Outcome::Ambiguous => {
+                    self.stats.searches += 1;
+                    self.stats.ambiguous += 1;
+                }
+                Outcome::Rejected => {
+                    self.stats.searches += 1;
+                    self.stats.rejected += 1;
+                }
+                Outcome::Accepted { measured, score } => {
+                    self.stats.searches += 1;
+                    let anchor = self.submaps[s].anchor;
+                    self.graph.add_edge(Edge {
+                        from: anchor,
+                        to: k,
+                        measured: to_pose(&measured),
+                        sigma: self.config.loop_sigma,
+                        kind: EdgeKind::LoopClosure,
+                    });
+                    self.closures.push(LoopConstraint {
+                        from_keyframe: anchor,
+                        to_keyframe: k,
+                        submap: s,
+                        score,
+                        measured,
+                    });
+                    accepted += 1;
+                }
             }
-            // A match that slides (along a corridor, between alike places) closes no loop: the
-            // best pose farther than `unique_radius_m` must score clearly less.
-            let rival = grid.second_best(
-                &points,
-                guess,
-                window,
-                found.score * self.config.max_rival_score,
-                &Exclusion {
-                    around: found,
-                    radius_m: self.config.unique_radius_m,
-                    radius_rad: self.config.unique_radius_rad,
-                },
-            );
-            if rival.is_some() {
-                self.stats.ambiguous += 1;
-                continue;
-            }
-            let coarse = Pose2::new(found.x, found.y, found.theta);
-            let (refined, _) = self
-                .matcher
-                .match_scan_from(hits, &submap.map, &[coarse], None);
-            let h = &refined.hessian;
-            let (small, large, _) = super::matcher::eigen_sym2(h[0][0], h[0][1], h[1][1]);
-            let moved = (refined.pose.translation() - coarse.translation()).length();
-            let in_map = refined.points_in_map as Real / hits.len().max(1) as Real;
-            let ok = refined.pose.is_finite()
-                && large > 0.0
-                && small >= self.config.min_eigen_ratio * large
-                && moved <= self.config.max_refinement_m
-                && in_map >= self.config.min_points_in_map;
-            if !ok {
-                self.stats.rejected += 1;
-                continue;
-            }
-            let measured = refined.pose;
-            self.graph.add_edge(Edge {
-                from: submap.anchor,
-                to: k,
-                measured: to_pose(&measured),
-                sigma: self.config.loop_sigma,
-                kind: EdgeKind::LoopClosure,
-            });
-            self.closures.push(LoopConstraint {
-                from_keyframe: submap.anchor,
-                to_keyframe: k,
-                submap: s,
-                score: found.score,
-                measured,
-            });
-            accepted += 1;
         }
         accepted
+    }
+
+    /// Matches `points` (the search's subsample of `hits`) of the keyframe at `here` against
+    /// frozen submap `s`: the correlative search, its uniqueness check, the Gauss-Newton
+    /// refinement and its verification.
+    fn match_submap(
+        &self,
+        s: usize,
+        here: &Pose,
+        points: &[Vec2],
+        hits: &[Vec2],
+        window: SearchWindow,
+    ) -> Outcome {
+        let submap = &self.submaps[s];
+        let Some(grid) = &submap.grid else {
+            return Outcome::Skipped;
+        };
+        let g = self.graph.nodes[submap.anchor].between(here);
+        let guess = (g.x as Real, g.y as Real, g.theta as Real);
+        let Some(found) = grid.search(points, guess, window, self.config.min_score) else {
+            return Outcome::NoMatch;
+        };
+        if found.on_edge {
+            return Outcome::Ambiguous;
+        }
+        // A match that slides (along a corridor, between alike places) closes no loop: the
+        // best pose farther than `unique_radius_m` must score clearly less.
+        let rival = grid.second_best(
+            points,
+            guess,
+            window,
+            found.score * self.config.max_rival_score,
+            &Exclusion {
+                around: found,
+                radius_m: self.config.unique_radius_m,
+                radius_rad: self.config.unique_radius_rad,
+            },
+        );
+        if rival.is_some() {
+            return Outcome::Ambiguous;
+        }
+        let coarse = Pose2::new(found.x, found.y, found.theta);
+        let (refined, _) = self
+            .matcher
+            .match_scan_from(hits, &submap.map, &[coarse], None);
+        let h = &refined.hessian;
+        let (small, large, _) = super::matcher::eigen_sym2(h[0][0], h[0][1], h[1][1]);
+        let moved = (refined.pose.translation() - coarse.translation()).length();
+        let in_map = refined.points_in_map as Real / hits.len().max(1) as Real;
+        let ok = refined.pose.is_finite()
+            && large > 0.0
+            && small >= self.config.min_eigen_ratio * large
+            && moved <= self.config.max_refinement_m
+            && in_map >= self.config.min_points_in_map;
+        if !ok {
+            return Outcome::Rejected;
+        }
+        Outcome::Accepted {
+            measured: refined.pose,
+            score: found.score,
+        }
     }
 
     /// A map of every keyframe's scan at its optimised pose (what the front end continues
@@ -486,9 +537,13 @@ impl LoopClosure {
         if lo.is_finite() && hi.is_finite() {
             map.grow_to_include(lo, hi);
         }
-        for (k, keyframe) in self.keyframes.iter().enumerate() {
-            map.integrate_scan(&self.keyframe_pose(k), &keyframe.hits, &keyframe.clears);
-        }
+        map.integrate_scans(self.keyframes.iter().enumerate().map(|(k, keyframe)| {
+            ScanToIntegrate {
+                world_from_sensor: self.keyframe_pose(k),
+                hits_in_sensor: &keyframe.hits,
+                clears_in_sensor: &keyframe.clears,
+            }
+        }));
         self.rendered = self.graph.nodes.clone();
         self.stats.rerenders += 1;
         Some(map)
