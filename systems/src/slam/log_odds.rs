@@ -163,6 +163,11 @@ impl LogOddsGrid {
 
     /// Re-places the grid at a new geometry with the same cell size, keeping the values of cells
     /// that exist in both; `offset_cells` is the position of the old cell (0, 0) in the new grid.
+    ///
+    /// The update stamps start again at 0: call it between scans, never during one. Every stamp
+    /// of an earlier scan is below the next scan's, which is all a stamp is compared against,
+    /// so dropping them changes no update (and saves copying, and touching, a third of the
+    /// grid's memory).
     pub fn resize(&mut self, geometry: GridGeometry, offset_cells: (u32, u32)) {
         let mut grown = LogOddsGrid::new(geometry);
         let old = &self.geometry;
@@ -176,7 +181,6 @@ impl LogOddsGrid {
             let dst = geometry.index(offset_cells.0, ny);
             grown.log_odds[dst..dst + copy_w].copy_from_slice(&self.log_odds[src..src + copy_w]);
             grown.centred[dst..dst + copy_w].copy_from_slice(&self.centred[src..src + copy_w]);
-            grown.stamps[dst..dst + copy_w].copy_from_slice(&self.stamps[src..src + copy_w]);
         }
         *self = grown;
     }
