@@ -199,6 +199,28 @@ impl MatchGrid {
         self.search_excluding(points_in_sensor, guess, window, min_score, Some(exclude))
     }
 
+    /// Whether any pose outside `exclude` scores at least `min_score`: what
+    /// [`MatchGrid::second_best`] finds, or not, without looking for the best of them (the
+    /// search stops at the first).
+    pub fn has_rival(
+        &self,
+        points_in_sensor: &[Vec2],
+        guess: (Real, Real, Real),
+        window: SearchWindow,
+        min_score: Real,
+        exclude: &Exclusion,
+    ) -> bool {
+        self.search_with(
+            points_in_sensor,
+            guess,
+            window,
+            min_score,
+            Some(exclude),
+            true,
+        )
+        .is_some()
+    }
+
     fn search_excluding(
         &self,
         points_in_sensor: &[Vec2],
@@ -206,6 +228,20 @@ impl MatchGrid {
         window: SearchWindow,
         min_score: Real,
         exclude: Option<&Exclusion>,
+    ) -> Option<CorrelativeMatch> {
+        self.search_with(points_in_sensor, guess, window, min_score, exclude, false)
+    }
+
+    /// The search; with `first_only`, the first pose found at or above `min_score` in the
+    /// branch-and-bound order instead of the best.
+    fn search_with(
+        &self,
+        points_in_sensor: &[Vec2],
+        guess: (Real, Real, Real),
+        window: SearchWindow,
+        min_score: Real,
+        exclude: Option<&Exclusion>,
+        first_only: bool,
     ) -> Option<CorrelativeMatch> {
         if points_in_sensor.is_empty() {
             return None;
@@ -276,7 +312,14 @@ impl MatchGrid {
                         })
             })
         };
-        self.branch(&rotations, top, candidates, wx, need, &excluded, &mut best);
+        let search = Search {
+            rotations: &rotations,
+            window: wx,
+            need,
+            excluded: &excluded,
+            first_only,
+        };
+        self.branch(&search, top, candidates, &mut best);
         best.map(|(s, r, dx, dy)| CorrelativeMatch {
             x: guess.0 + dx as Real * self.cell_m,
             y: guess.1 + dy as Real * self.cell_m,
@@ -288,18 +331,11 @@ impl MatchGrid {
 
     /// Depth-first branch and bound below `level` (candidates best first; ties by rotation
     /// and offset, so the result never depends on anything but the input).
-    #[expect(
-        clippy::too_many_arguments,
-        reason = "the recursion carries the search's fixed inputs"
-    )]
     fn branch(
         &self,
-        rotations: &[(Real, RotatedCells)],
+        search: &Search<'_>,
         level: usize,
         mut candidates: Vec<(u32, usize, i32, i32)>,
-        window: i32,
-        need: u32,
-        excluded: &dyn Fn(usize, i32, i32, i32) -> bool,
         best: &mut Option<(u32, usize, i32, i32)>,
     ) {
         candidates.sort_by(|a, b| {
@@ -309,13 +345,16 @@ impl MatchGrid {
                 .then(a.3.cmp(&b.3))
         });
         for c in candidates {
-            let bar = best.map_or(need, |b| b.0 + 1);
+            if search.first_only && best.is_some() {
+                return;
+            }
+            let bar = best.map_or(search.need, |b| b.0 + 1);
             if c.0 < bar {
                 // Sorted: nothing further down can beat the best either.
                 return;
             }
             if level == 0 {
-                if !excluded(c.1, c.2, c.3, 1) {
+                if !(search.excluded)(c.1, c.2, c.3, 1) {
                     *best = Some(c);
                 }
                 continue;
@@ -324,17 +363,32 @@ impl MatchGrid {
             let mut children = Vec::with_capacity(4);
             for (ox, oy) in [(0, 0), (half, 0), (0, half), (half, half)] {
                 let (dx, dy) = (c.2 + ox, c.3 + oy);
-                if dx > window || dy > window || excluded(c.1, dx, dy, half) {
+                if dx > search.window || dy > search.window || (search.excluded)(c.1, dx, dy, half)
+                {
                     continue;
                 }
-                let s = self.score_at(level - 1, &rotations[c.1].1, dx, dy);
+                let s = self.score_at(level - 1, &search.rotations[c.1].1, dx, dy);
                 if s >= bar {
                     children.push((s, c.1, dx, dy));
                 }
             }
-            self.branch(rotations, level - 1, children, window, need, excluded, best);
+            self.branch(search, level - 1, children, best);
         }
     }
+}
+
+/// The fixed inputs of one branch-and-bound search.
+struct Search<'a> {
+    /// Each rotation's heading and points.
+    rotations: &'a [(Real, RotatedCells)],
+    /// Half width of the translation window, cells.
+    window: i32,
+    /// The smallest score accepted (points x 255 x the minimum mean).
+    need: u32,
+    /// Whether a square of offsets `(rotation, dx, dy, side)` is wholly excluded.
+    excluded: &'a dyn Fn(usize, i32, i32, i32) -> bool,
+    /// Stop at the first pose found.
+    first_only: bool,
 }
 
 #[cfg(test)]
@@ -413,6 +467,23 @@ mod tests {
             )
             .map_or(0.0, |m| m.score);
         assert!(second < 0.8 * fast.score, "{second} against {}", fast.score);
+        // The existence test agrees with the search for the best rival, either way.
+        let exclusion = Exclusion {
+            around: fast,
+            radius_m: 0.3,
+            radius_rad: 0.05,
+        };
+        for bar in [
+            0.5 * second,
+            0.99 * second,
+            second,
+            1.01 * second,
+            0.8 * fast.score,
+        ] {
+            let best_rival = corner_grid(6).second_best(&points, guess, window, bar, &exclusion);
+            let any = corner_grid(6).has_rival(&points, guess, window, bar, &exclusion);
+            assert_eq!(any, best_rival.is_some(), "at {bar}");
+        }
         // Out of the window (2 m off) nothing good enough is found.
         let far = (6.0, 7.0, 0.1);
         let none = corner_grid(6).search(

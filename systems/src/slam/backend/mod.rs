@@ -479,7 +479,7 @@ impl LoopClosure {
         }
         // A match that slides (along a corridor, between alike places) closes no loop: the
         // best pose farther than `unique_radius_m` must score clearly less.
-        let rival = grid.second_best(
+        let rival = grid.has_rival(
             points,
             guess,
             window,
@@ -490,7 +490,7 @@ impl LoopClosure {
                 radius_rad: self.config.unique_radius_rad,
             },
         );
-        if rival.is_some() {
+        if rival {
             return Outcome::Ambiguous;
         }
         let coarse = Pose2::new(found.x, found.y, found.theta);
