@@ -127,7 +127,9 @@ impl GraphSlam {
         } else {
             None
         };
-        self.front.reanchor(correction.pose, map);
+        if let Some(old) = self.front.reanchor(correction.pose, map) {
+            back.recycle(old);
+        }
         self.last_correction = Some(correction);
     }
 
@@ -155,7 +157,8 @@ impl GraphSlam {
         }
         if let Some(map) = back.render(self.front.config()) {
             let pose = self.front.pose();
-            self.front.reanchor(pose, Some(map));
+            // The run ends here: the old map is not drawn into again.
+            drop(self.front.reanchor(pose, Some(map)));
         }
     }
 

@@ -127,6 +127,20 @@ impl LogOddsGrid {
         }
     }
 
+    /// An unknown grid of `geometry` in this grid's memory (the buffers are kept, cleared
+    /// and resized).
+    pub fn reset(mut self, geometry: GridGeometry) -> Self {
+        let n = geometry.len();
+        self.geometry = geometry;
+        for v in [&mut self.log_odds, &mut self.centred] {
+            v.clear();
+            v.resize(n, 0.0);
+        }
+        self.stamps.clear();
+        self.stamps.resize(n, 0);
+        self
+    }
+
     /// Placement and size.
     #[inline]
     pub fn geometry(&self) -> &GridGeometry {

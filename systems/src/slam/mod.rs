@@ -236,16 +236,15 @@ impl HectorSlam {
 
     /// Moves the estimate to `pose` (a back end's correction of the scan just integrated) and,
     /// when given, replaces the map by `map` (re-rendered at the corrected poses). Later scans
-    /// are predicted from `pose`; the next map update is due from `pose` on.
-    pub fn reanchor(&mut self, pose: Pose2, map: Option<MapPyramid>) {
+    /// are predicted from `pose`; the next map update is due from `pose` on. Returns the map
+    /// no longer used (the one replaced, or `map` itself when `pose` is not valid).
+    pub fn reanchor(&mut self, pose: Pose2, map: Option<MapPyramid>) -> Option<MapPyramid> {
         if !Self::valid_pose(&pose) {
-            return;
+            return map;
         }
         self.pose = pose;
         self.last_map_update_pose = Some(pose);
-        if let Some(map) = map {
-            self.pyramid = Some(map);
-        }
+        map.and_then(|map| self.pyramid.replace(map))
     }
 
     fn valid_pose(pose: &Pose2) -> bool {

@@ -31,6 +31,67 @@ pub struct MapPyramid {
 impl MapPyramid {
     /// An unknown map of `config.initial_map_size_m` centred on `center_in_world`.
     pub fn new(config: &HectorConfig, center_in_world: Vec2) -> Self {
+        let mut pyramid = Self::unallocated(config, center_in_world);
+        for level in 0..pyramid.num_levels {
+            let geometry = pyramid.level_geometry(level);
+            pyramid.levels.push(LogOddsGrid::new(geometry));
+        }
+        pyramid
+    }
+
+    /// [`MapPyramid::new`]'s map without its levels allocated.
+    fn unallocated(config: &HectorConfig, center_in_world: Vec2) -> Self {
+        let levels = config.levels.max(1);
+        let max_side_coarse = (config.max_map_side_cells >> (levels - 1)).max(4);
+        let (origin_coarse, size_coarse) = Self::new_extent(config, center_in_world);
+        Self {
+            levels: Vec::with_capacity(levels),
+            num_levels: levels,
+            cell_m: config.cell_m,
+            origin_coarse,
+            size_coarse,
+            max_side_coarse,
+            params: {
+                let mut params = UpdateParams::new(
+                    config.log_odds_free(),
+                    config.log_odds_occupied(),
+                    config.log_odds_min,
+                    config.log_odds_max,
+                );
+                params.hit_free_gap_m = config.hit_free_gap_m;
+                params
+            },
+            update_counter: 0,
+            ends_in_world: Vec::new(),
+        }
+    }
+
+    /// The unknown map that [`MapPyramid::new`] followed by [`MapPyramid::grow_to_include`]
+    /// of `[lo, hi]` gives (the same extent, cell for cell), allocated once at that extent, in
+    /// the memory of `recycled` when given (a map no longer needed: re-rendering a large map
+    /// then reuses pages already mapped instead of faulting in fresh ones).
+    pub fn covering(
+        config: &HectorConfig,
+        center_in_world: Vec2,
+        lo: Vec2,
+        hi: Vec2,
+        recycled: Option<MapPyramid>,
+    ) -> Self {
+        let mut pyramid = Self::unallocated(config, center_in_world);
+        pyramid.plan_growth(lo, hi);
+        let mut old_levels = recycled.map(|r| r.levels).unwrap_or_default().into_iter();
+        for level in 0..pyramid.num_levels {
+            let geometry = pyramid.level_geometry(level);
+            pyramid.levels.push(match old_levels.next() {
+                Some(old) => old.reset(geometry),
+                None => LogOddsGrid::new(geometry),
+            });
+        }
+        pyramid
+    }
+
+    /// The origin and size (coarsest cells) of [`MapPyramid::new`]'s map.
+    fn new_extent(config: &HectorConfig, center_in_world: Vec2) -> ((i64, i64), (u32, u32)) {
         let levels = config.levels.max(1);
         let coarse_cell = config.cell_m * (1u32 << (levels - 1)) as Real;
         let max_side_coarse = (config.max_map_side_cells >> (levels - 1)).max(4);
@@ -45,31 +106,7 @@ impl MapPyramid {
             (center.x / coarse_cell).round() as i64 - side as i64 / 2,
             (center.y / coarse_cell).round() as i64 - side as i64 / 2,
         );
-        let mut pyramid = Self {
-            levels: Vec::with_capacity(levels),
-            num_levels: levels,
-            cell_m: config.cell_m,
-            origin_coarse,
-            size_coarse: (side, side),
-            max_side_coarse,
-            params: {
-                let mut params = UpdateParams::new(
-                    config.log_odds_free(),
-                    config.log_odds_occupied(),
-                    config.log_odds_min,
-                    config.log_odds_max,
-                );
-                params.hit_free_gap_m = config.hit_free_gap_m;
-                params
-            },
-            update_counter: 0,
-            ends_in_world: Vec::new(),
-        };
-        for level in 0..levels {
-            let geometry = pyramid.level_geometry(level);
-            pyramid.levels.push(LogOddsGrid::new(geometry));
-        }
-        pyramid
+        (origin_coarse, (side, side))
     }
 
     /// Number of levels.
@@ -533,5 +570,25 @@ mod tests {
         }
         // Later scans continue from the same stamps.
         assert_eq!(one_by_one.update_counter, batch.update_counter);
+    }
+
+    #[test]
+    fn a_covering_map_has_the_extent_new_and_growing_give_and_reuses_a_map() {
+        let config = HectorConfig::default();
+        let centre = Vec2::new(3.0, -2.0);
+        let (lo, hi) = (Vec2::new(-40.0, -7.0), Vec2::new(12.0, 55.0));
+        let mut grown = MapPyramid::new(&config, centre);
+        grown.grow_to_include(lo, hi);
+        let mut used = MapPyramid::new(&config, Vec2::ZERO);
+        used.integrate_scan(&Pose2::new(0.0, 0.0, 0.3), &[Vec2::new(4.0, 1.0)], &[]);
+        for recycled in [None, Some(used)] {
+            let covering = MapPyramid::covering(&config, centre, lo, hi, recycled);
+            for level in 0..grown.num_levels() {
+                let (a, b) = (grown.level(level), covering.level(level));
+                assert_eq!(a.geometry(), b.geometry(), "level {level}");
+                assert!(b.log_odds().iter().all(|&l| l == 0.0), "unknown everywhere");
+                assert_eq!(a.log_odds().len(), b.log_odds().len());
+            }
+        }
     }
 }

@@ -215,6 +215,9 @@ pub struct LoopClosure {
     pending_closures: usize,
     /// The keyframe of the last optimisation.
     last_optimized: usize,
+    /// A map no longer used (the front end's before the last re-rendering), whose memory the
+    /// next re-rendering reuses.
+    spare: Option<MapPyramid>,
 }
 
 fn to_pose(p: &Pose2) -> Pose {
@@ -246,6 +249,7 @@ impl LoopClosure {
             rendered: Vec::new(),
             pending_closures: 0,
             last_optimized: 0,
+            spare: None,
         }
     }
 
@@ -515,13 +519,17 @@ impl LoopClosure {
         }
     }
 
+    /// Hands back a map no longer used, for the next [`LoopClosure::render`] to draw into.
+    pub fn recycle(&mut self, map: MapPyramid) {
+        self.spare = Some(map);
+    }
+
     /// A map of every keyframe's scan at its optimised pose (what the front end continues
     /// in after a correction), with the front end's settings.
     pub fn render(&mut self, config: &HectorConfig) -> Option<MapPyramid> {
         if self.keyframes.is_empty() {
             return None;
         }
-        let mut map = MapPyramid::new(config, self.keyframe_pose(0).translation());
         // Sized once for every keyframe's points (growing scan by scan copies the map each
         // time): the corners of each scan's bounding box, at its pose.
         let (mut lo, mut hi) = (Vec2::splat(Real::INFINITY), Vec2::splat(Real::NEG_INFINITY));
@@ -534,9 +542,8 @@ impl LoopClosure {
                 hi = hi.max(q);
             }
         }
-        if lo.is_finite() && hi.is_finite() {
-            map.grow_to_include(lo, hi);
-        }
+        let centre = self.keyframe_pose(0).translation();
+        let mut map = MapPyramid::covering(config, centre, lo, hi, self.spare.take());
         map.integrate_scans(self.keyframes.iter().enumerate().map(|(k, keyframe)| {
             ScanToIntegrate {
                 world_from_sensor: self.keyframe_pose(k),
