@@ -312,9 +312,6 @@ impl LoopClosure {
             .last()
             .is_none_or(|s| s.keyframes >= self.config.keyframes_per_submap);
         if start_new {
-            if let Some(full) = self.submaps.last_mut() {
-                full.grid = Some(match_grid(&full.map, self.config.depth));
-            }
             self.submaps.push(Submap {
                 anchor: k,
                 keyframes: 0,
@@ -323,15 +320,41 @@ impl LoopClosure {
                 centre: Vec2::ZERO,
             });
         }
-        let s = self.submaps.len() - 1;
-        {
-            let submap = &mut self.submaps[s];
-            let in_submap = to_pose2(&self.graph.nodes[submap.anchor].between(&estimate));
+        let current = self.submaps.len() - 1;
+        let searching = k.is_multiple_of(self.config.search_every.max(1));
+        let last_searchable = current.saturating_sub(self.config.recent_submaps_skipped);
+        // The submap just filled is frozen (its search grid built). When the search cannot
+        // reach it (the newest are skipped), that and the scan's insertion into the active
+        // submap run on one rayon task while the search runs on another: they touch disjoint
+        // submaps, so the result is the same as one after the other.
+        let mut freeze = start_new.then(|| current.checked_sub(1)).flatten();
+        if let Some(f) = freeze.filter(|&f| f < last_searchable || !searching) {
+            self.submaps[f].grid = Some(match_grid(&self.submaps[f].map, self.config.depth));
+            freeze = None;
+        }
+        let depth = self.config.depth;
+        let graph = &self.graph;
+        let (older, newer) = self.submaps.split_at_mut(last_searchable);
+        let insert = || {
+            if let Some(f) = freeze {
+                let full = &mut newer[f - last_searchable];
+                full.grid = Some(match_grid(&full.map, depth));
+            }
+            let submap = &mut newer[current - last_searchable];
+            let in_submap = to_pose2(&graph.nodes[submap.anchor].between(&estimate));
             submap.map.integrate_scan(&in_submap, hits, clears);
             let n = submap.keyframes as Real;
             submap.centre = (submap.centre * n + in_submap.translation()) / (n + 1.0);
             submap.keyframes += 1;
-        }
+        };
+        let search = || {
+            if searching {
+                closure_outcomes(&self.config, &self.matcher, graph, older, k, hits)
+            } else {
+                Vec::new()
+            }
+        };
+        let ((), outcomes) = rayon::join(insert, search);
         let extent = hits
             .iter()
             .chain(clears)
@@ -343,12 +366,10 @@ impl LoopClosure {
             frontend_pose,
             hits: hits.to_vec(),
             clears: clears.to_vec(),
-            submap: s,
+            submap: current,
             extent,
         });
-        if k.is_multiple_of(self.config.search_every.max(1)) {
-            self.pending_closures += self.search_loop_closures(k, hits);
-        }
+        self.pending_closures += self.apply_outcomes(k, outcomes);
         let due = k >= self.last_optimized + self.config.optimize_every.max(1);
         if self.pending_closures == 0 || !due {
             return None;
@@ -380,47 +401,9 @@ impl LoopClosure {
         })
     }
 
-    /// Matches keyframe `k` against the frozen submaps near it; adds the accepted closures to
-    /// the graph and returns how many.
-    fn search_loop_closures(&mut self, k: usize, hits: &[Vec2]) -> usize {
-        let here = self.graph.nodes[k];
-        // Far points set the angular step (one cell at the farthest point): leave out those
-        // beyond the search range.
-        let near: Vec<Vec2> = hits
-            .iter()
-            .filter(|p| p.length() <= self.config.search_range_m)
-            .copied()
-            .collect();
-        let stride = near.len().div_ceil(self.config.search_points.max(1)).max(1);
-        let points: Vec<Vec2> = near.iter().step_by(stride).copied().collect();
-        if points.len() < 20 {
-            return 0;
-        }
-        let current = self.keyframes[k].submap;
-        let last_searchable = current.saturating_sub(self.config.recent_submaps_skipped);
-        // The nearest frozen submaps within reach, nearest first (ties to the older).
-        let mut candidates: Vec<(Real, usize)> = (0..last_searchable)
-            .filter(|&s| self.submaps[s].grid.is_some())
-            .filter_map(|s| {
-                let submap = &self.submaps[s];
-                let guess = self.graph.nodes[submap.anchor].between(&here);
-                let d = (Vec2::new(guess.x as Real, guess.y as Real) - submap.centre).length();
-                (d <= self.config.candidate_distance_m).then_some((d, s))
-            })
-            .collect();
-        candidates.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        candidates.truncate(self.config.max_candidates);
-        let window = SearchWindow {
-            linear_m: self.config.window_linear_m,
-            angular_rad: self.config.window_angular_rad,
-        };
-        // Each candidate is matched on its own rayon task (the searches are independent and
-        // read-only); the outcomes are applied in candidate order, so the graph never depends on
-        // the thread count.
-        let outcomes: Vec<(usize, Outcome)> = candidates
-            .par_iter()
-            .map(|&(_, s)| (s, self.match_submap(s, &here, &points, hits, window)))
-            .collect();
+    /// Applies the outcomes of keyframe `k`'s search (in candidate order): the counters, and
+    /// each accepted closure as a graph edge. Returns how many were accepted.
+    fn apply_outcomes(&mut self, k: usize, outcomes: Vec<(usize, Outcome)>) -> usize {
         let mut accepted = 0;
         for (s, outcome) in outcomes {
             match outcome {
@@ -458,67 +441,6 @@ impl LoopClosure {
         accepted
     }
 
-    /// Matches `points` (the search's subsample of `hits`) of the keyframe at `here` against
-    /// frozen submap `s`: the correlative search, its uniqueness check, the Gauss-Newton
-    /// refinement and its verification.
-    fn match_submap(
-        &self,
-        s: usize,
-        here: &Pose,
-        points: &[Vec2],
-        hits: &[Vec2],
-        window: SearchWindow,
-    ) -> Outcome {
-        let submap = &self.submaps[s];
-        let Some(grid) = &submap.grid else {
-            return Outcome::Skipped;
-        };
-        let g = self.graph.nodes[submap.anchor].between(here);
-        let guess = (g.x as Real, g.y as Real, g.theta as Real);
-        let Some(found) = grid.search(points, guess, window, self.config.min_score) else {
-            return Outcome::NoMatch;
-        };
-        if found.on_edge {
-            return Outcome::Ambiguous;
-        }
-        // A match that slides (along a corridor, between alike places) closes no loop: the
-        // best pose farther than `unique_radius_m` must score clearly less.
-        let rival = grid.has_rival(
-            points,
-            guess,
-            window,
-            found.score * self.config.max_rival_score,
-            &Exclusion {
-                around: found,
-                radius_m: self.config.unique_radius_m,
-                radius_rad: self.config.unique_radius_rad,
-            },
-        );
-        if rival {
-            return Outcome::Ambiguous;
-        }
-        let coarse = Pose2::new(found.x, found.y, found.theta);
-        let (refined, _) = self
-            .matcher
-            .match_scan_from(hits, &submap.map, &[coarse], None);
-        let h = &refined.hessian;
-        let (small, large, _) = super::matcher::eigen_sym2(h[0][0], h[0][1], h[1][1]);
-        let moved = (refined.pose.translation() - coarse.translation()).length();
-        let in_map = refined.points_in_map as Real / hits.len().max(1) as Real;
-        let ok = refined.pose.is_finite()
-            && large > 0.0
-            && small >= self.config.min_eigen_ratio * large
-            && moved <= self.config.max_refinement_m
-            && in_map >= self.config.min_points_in_map;
-        if !ok {
-            return Outcome::Rejected;
-        }
-        Outcome::Accepted {
-            measured: refined.pose,
-            score: found.score,
-        }
-    }
-
     /// Hands back a map no longer used, for the next [`LoopClosure::render`] to draw into.
     pub fn recycle(&mut self, map: MapPyramid) {
         self.spare = Some(map);
@@ -554,6 +476,130 @@ impl LoopClosure {
         self.rendered = self.graph.nodes.clone();
         self.stats.rerenders += 1;
         Some(map)
+    }
+}
+
+/// Matches keyframe `k` (its scan's `hits`) against the frozen submaps near it among
+/// `submaps` (those the search may reach): each candidate's [`Outcome`], nearest first.
+fn closure_outcomes(
+    config: &LoopClosureConfig,
+    matcher: &HectorMatcher,
+    graph: &PoseGraph,
+    submaps: &[Submap],
+    k: usize,
+    hits: &[Vec2],
+) -> Vec<(usize, Outcome)> {
+    let here = graph.nodes[k];
+    // Far points set the angular step (one cell at the farthest point): leave out those
+    // beyond the search range.
+    let near: Vec<Vec2> = hits
+        .iter()
+        .filter(|p| p.length() <= config.search_range_m)
+        .copied()
+        .collect();
+    let stride = near.len().div_ceil(config.search_points.max(1)).max(1);
+    let points: Vec<Vec2> = near.iter().step_by(stride).copied().collect();
+    if points.len() < 20 {
+        return Vec::new();
+    }
+    // The nearest frozen submaps within reach, nearest first (ties to the older).
+    let mut candidates: Vec<(Real, usize)> = (0..submaps.len())
+        .filter(|&s| submaps[s].grid.is_some())
+        .filter_map(|s| {
+            let submap = &submaps[s];
+            let guess = graph.nodes[submap.anchor].between(&here);
+            let d = (Vec2::new(guess.x as Real, guess.y as Real) - submap.centre).length();
+            (d <= config.candidate_distance_m).then_some((d, s))
+        })
+        .collect();
+    candidates.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    candidates.truncate(config.max_candidates);
+    let window = SearchWindow {
+        linear_m: config.window_linear_m,
+        angular_rad: config.window_angular_rad,
+    };
+    // Each candidate is matched on its own rayon task (the searches are independent and
+    // read-only); the outcomes are applied in candidate order, so the graph never depends on
+    // the thread count.
+    candidates
+        .par_iter()
+        .map(|&(_, s)| {
+            let outcome = match_submap(
+                config,
+                matcher,
+                graph,
+                &submaps[s],
+                &here,
+                &points,
+                hits,
+                window,
+            );
+            (s, outcome)
+        })
+        .collect()
+}
+
+/// Matches `points` (the search's subsample of `hits`) of the keyframe at `here` against
+/// the frozen `submap`: the correlative search, its uniqueness check, the Gauss-Newton
+/// refinement and its verification.
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the back end's parts a search reads, borrowed apart from the submap being filled"
+)]
+fn match_submap(
+    config: &LoopClosureConfig,
+    matcher: &HectorMatcher,
+    graph: &PoseGraph,
+    submap: &Submap,
+    here: &Pose,
+    points: &[Vec2],
+    hits: &[Vec2],
+    window: SearchWindow,
+) -> Outcome {
+    let Some(grid) = &submap.grid else {
+        return Outcome::Skipped;
+    };
+    let g = graph.nodes[submap.anchor].between(here);
+    let guess = (g.x as Real, g.y as Real, g.theta as Real);
+    let Some(found) = grid.search(points, guess, window, config.min_score) else {
+        return Outcome::NoMatch;
+    };
+    if found.on_edge {
+        return Outcome::Ambiguous;
+    }
+    // A match that slides (along a corridor, between alike places) closes no loop: the
+    // best pose farther than `unique_radius_m` must score clearly less.
+    let rival = grid.has_rival(
+        points,
+        guess,
+        window,
+        found.score * config.max_rival_score,
+        &Exclusion {
+            around: found,
+            radius_m: config.unique_radius_m,
+            radius_rad: config.unique_radius_rad,
+        },
+    );
+    if rival {
+        return Outcome::Ambiguous;
+    }
+    let coarse = Pose2::new(found.x, found.y, found.theta);
+    let (refined, _) = matcher.match_scan_from(hits, &submap.map, &[coarse], None);
+    let h = &refined.hessian;
+    let (small, large, _) = super::matcher::eigen_sym2(h[0][0], h[0][1], h[1][1]);
+    let moved = (refined.pose.translation() - coarse.translation()).length();
+    let in_map = refined.points_in_map as Real / hits.len().max(1) as Real;
+    let ok = refined.pose.is_finite()
+        && large > 0.0
+        && small >= config.min_eigen_ratio * large
+        && moved <= config.max_refinement_m
+        && in_map >= config.min_points_in_map;
+    if !ok {
+        return Outcome::Rejected;
+    }
+    Outcome::Accepted {
+        measured: refined.pose,
+        score: found.score,
     }
 }
 
