@@ -277,7 +277,9 @@ impl Explorer {
     /// Tracks whether the robot at `position` is getting anywhere at `now` (sim seconds, ticks
     /// of `dt_secs`): with a goal, moving less than [`WEDGED_RADIUS_M`] for longer than
     /// `after_secs` makes it stalled; stalled while its motion guard finds no safe motion at all
-    /// (`cannot_move`), wedged.
+    /// (`cannot_move`), wedged. Time without a goal does not count, but does not restart the
+    /// count either: a robot whose every recovery fails at once and whose every replan succeeds
+    /// has no path for a tick now and then, and is still going nowhere.
     pub fn track_progress(
         &mut self,
         now: f64,
@@ -288,9 +290,15 @@ impl Explorer {
     ) {
         let busy = self.target.is_some() || self.commanded_goal.is_some() || !self.path.is_empty();
         let (anchor, since) = *self.still_since.get_or_insert((position, now));
-        if !busy || (position - anchor).length() > WEDGED_RADIUS_M {
+        if (position - anchor).length() > WEDGED_RADIUS_M {
             self.still_since = Some((position, now));
             self.is_wedged = false;
+            return;
+        }
+        if !busy {
+            // Idle: the clock of this spot stops (and a wedged robot waiting for a plan is still
+            // wedged).
+            self.still_since = Some((anchor, since + dt_secs));
             return;
         }
         if now - since > after_secs {
@@ -326,5 +334,49 @@ impl Explorer {
         self.target = None;
         self.feedback = GoalFeedback::None;
         self.needs_plan = true;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_robot_that_replans_in_place_is_still_found_stalled_and_an_idle_one_is_not() {
+        let settings = ExplorationSettings::default();
+        let dt = 0.025;
+        let after = settings.wedged_after_secs;
+        let ticks = ((after + 30.0) / dt) as usize;
+        // Busy three ticks in four, idle (no path, replanning) the fourth, never moving.
+        let mut cycling = Explorer::new(&settings);
+        for i in 0..ticks {
+            let now = i as f64 * dt;
+            if i % 4 == 3 {
+                cycling.path.clear();
+            } else {
+                cycling.path = vec![Vec2::ZERO, Vec2::new(3.0, 0.0)];
+            }
+            cycling.track_progress(now, dt, Vec2::new(1.0, 1.0), after, true);
+        }
+        assert!(
+            cycling.is_wedged,
+            "stalled for 3/4 of 90 s, the guard finding nothing"
+        );
+        assert!(cycling.stalled_secs > 5.0, "{}", cycling.stalled_secs);
+        assert!(cycling.first_wedged.is_some());
+        // Idle all along (nothing to do), never moving: never stalled.
+        let mut idle = Explorer::new(&settings);
+        for i in 0..ticks {
+            idle.track_progress(i as f64 * dt, dt, Vec2::new(1.0, 1.0), after, true);
+        }
+        assert!(!idle.is_wedged && idle.stalled_secs == 0.0);
+        // Moving on: the count starts again.
+        let mut moving = Explorer::new(&settings);
+        moving.path = vec![Vec2::ZERO, Vec2::new(30.0, 0.0)];
+        for i in 0..ticks {
+            let x = i as Real * dt as Real * 0.5;
+            moving.track_progress(i as f64 * dt, dt, Vec2::new(x, 0.0), after, true);
+        }
+        assert!(!moving.is_wedged && moving.stalled_secs == 0.0);
     }
 }
