@@ -233,32 +233,36 @@ impl MapPyramid {
         lo.x >= map_lo.x && lo.y >= map_lo.y && hi.x <= map_hi.x && hi.y <= map_hi.y
     }
 
-    /// Resizes level `level` from the extent `from` (origin and size in coarsest cells) to the
+    /// Resizes level `level` from the extent with origin `from` (coarsest cells) to the
     /// planned one, keeping its content.
     fn resize_level(&mut self, level: usize, from: (i64, i64)) {
-        let factor = 1i64 << (self.levels_count() - 1 - level);
-        let (nox, noy) = self.origin_coarse;
-        let offset = (
-            ((from.0 - nox) * factor) as u32,
-            ((from.1 - noy) * factor) as u32,
-        );
-        let geometry = self.level_geometry(level);
-        self.levels[level].resize(geometry, offset);
+        self.clone_extent()
+            .resize_level(&mut self.levels[level], level, from);
     }
 
     fn next_stamps(&mut self) -> UpdateStamps {
-        if self.update_counter > u32::MAX - 8 {
-            self.update_counter = 0;
+        let (stamps, wrapped) = self.advance_stamps();
+        if wrapped {
             for level in &mut self.levels {
                 level.reset_stamps();
             }
+        }
+        stamps
+    }
+
+    /// The next scan's stamps, and whether the counter wrapped first (then every level's
+    /// stamps must be reset before the scan).
+    fn advance_stamps(&mut self) -> (UpdateStamps, bool) {
+        let wrapped = self.update_counter > u32::MAX - 8;
+        if wrapped {
+            self.update_counter = 0;
         }
         let stamps = UpdateStamps {
             mark_free: self.update_counter + 1,
             mark_occupied: self.update_counter + 2,
         };
         self.update_counter += 3;
-        stamps
+        (stamps, wrapped)
     }
 
     /// Integrates one scan taken at `world_from_sensor`: `hits_in_sensor` are beam end points
@@ -336,15 +340,10 @@ impl MapPyramid {
                     size: self.size_coarse,
                 });
             }
-            if self.update_counter > u32::MAX - 8 {
-                self.update_counter = 0;
+            let (stamps, wrapped) = self.advance_stamps();
+            if wrapped {
                 steps.push(Step::ResetStamps);
             }
-            let stamps = UpdateStamps {
-                mark_free: self.update_counter + 1,
-                mark_occupied: self.update_counter + 2,
-            };
-            self.update_counter += 3;
             steps.push(Step::Trace {
                 origin,
                 ends,
@@ -366,12 +365,7 @@ impl MapPyramid {
                         Step::Grow { from, origin, size } => {
                             extent.origin_coarse = *origin;
                             extent.size_coarse = *size;
-                            let factor = 1i64 << (extent.num_levels - 1 - level);
-                            let offset = (
-                                ((from.0 - origin.0) * factor) as u32,
-                                ((from.1 - origin.1) * factor) as u32,
-                            );
-                            grid.resize(extent.level_geometry(level), offset);
+                            extent.resize_level(&mut grid, level, *from);
                         }
                         Step::ResetStamps => grid.reset_stamps(),
                         Step::Trace {
@@ -421,6 +415,17 @@ struct Extent {
 }
 
 impl Extent {
+    /// Resizes `grid`, level `level` of a pyramid whose origin was `from` (coarsest cells), to
+    /// this extent, keeping its content in place in the world.
+    fn resize_level(&self, grid: &mut LogOddsGrid, level: usize, from: (i64, i64)) {
+        let factor = 1i64 << (self.num_levels - 1 - level);
+        let offset = (
+            ((from.0 - self.origin_coarse.0) * factor) as u32,
+            ((from.1 - self.origin_coarse.1) * factor) as u32,
+        );
+        grid.resize(self.level_geometry(level), offset);
+    }
+
     fn level_geometry(&self, level: usize) -> GridGeometry {
         let coarse_cell = self.cell_m * (1u32 << (self.num_levels - 1)) as Real;
         let factor = 1u32 << (self.num_levels - 1 - level);

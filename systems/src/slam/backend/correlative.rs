@@ -182,7 +182,7 @@ impl MatchGrid {
         window: SearchWindow,
         min_score: Real,
     ) -> Option<CorrelativeMatch> {
-        self.search_excluding(points_in_sensor, guess, window, min_score, None)
+        self.search_with(points_in_sensor, guess, window, min_score, None, false)
     }
 
     /// As [`MatchGrid::search`], but leaving out the poses near `exclude.around`: the best
@@ -196,7 +196,14 @@ impl MatchGrid {
         min_score: Real,
         exclude: &Exclusion,
     ) -> Option<CorrelativeMatch> {
-        self.search_excluding(points_in_sensor, guess, window, min_score, Some(exclude))
+        self.search_with(
+            points_in_sensor,
+            guess,
+            window,
+            min_score,
+            Some(exclude),
+            false,
+        )
     }
 
     /// Whether any pose outside `exclude` scores at least `min_score`: what
@@ -219,17 +226,6 @@ impl MatchGrid {
             true,
         )
         .is_some()
-    }
-
-    fn search_excluding(
-        &self,
-        points_in_sensor: &[Vec2],
-        guess: (Real, Real, Real),
-        window: SearchWindow,
-        min_score: Real,
-        exclude: Option<&Exclusion>,
-    ) -> Option<CorrelativeMatch> {
-        self.search_with(points_in_sensor, guess, window, min_score, exclude, false)
     }
 
     /// The search; with `first_only`, the first pose found at or above `min_score` in the
