@@ -8,6 +8,7 @@
 //! evaluated on level `h` bounds the score of every pose whose offset lies in that square: a
 //! branch whose bound is below the best score found so far is cut.
 
+use rayon::prelude::*;
 use rove_engine::math::{Real, Vec2};
 
 /// A probability grid with its max-pooled levels.
@@ -89,31 +90,31 @@ impl MatchGrid {
         for h in 1..depth.max(1) {
             let prev = &levels[h - 1];
             let half = 1usize << (h - 1);
-            // max over [x, x + 2^h) = max(prev[x], prev[x + 2^(h-1)]) in each direction.
+            // max over [x, x + 2^h) = max(prev[x], prev[x + 2^(h-1)]) in each direction (beyond
+            // the grid counts as 0); rows on rayon tasks.
             let mut rows = vec![0u8; width * height];
-            for y in 0..height {
-                for x in 0..width {
-                    let a = prev[y * width + x];
-                    let b = if x + half < width {
-                        prev[y * width + x + half]
-                    } else {
-                        0
-                    };
-                    rows[y * width + x] = a.max(b);
-                }
-            }
+            rows.par_chunks_mut(width)
+                .zip(prev.par_chunks(width))
+                .for_each(|(out, row)| {
+                    let split = width.saturating_sub(half);
+                    for ((o, a), b) in out[..split].iter_mut().zip(&row[..split]).zip(&row[half..])
+                    {
+                        *o = (*a).max(*b);
+                    }
+                    out[split..].copy_from_slice(&row[split..]);
+                });
             let mut next = vec![0u8; width * height];
-            for y in 0..height {
-                for x in 0..width {
-                    let a = rows[y * width + x];
-                    let b = if y + half < height {
-                        rows[(y + half) * width + x]
-                    } else {
-                        0
-                    };
-                    next[y * width + x] = a.max(b);
+            next.par_chunks_mut(width).enumerate().for_each(|(y, out)| {
+                let row = &rows[y * width..(y + 1) * width];
+                if y + half < height {
+                    let below = &rows[(y + half) * width..(y + half + 1) * width];
+                    for ((o, a), b) in out.iter_mut().zip(row).zip(below) {
+                        *o = (*a).max(*b);
+                    }
+                } else {
+                    out.copy_from_slice(row);
                 }
-            }
+            });
             levels.push(next);
         }
         Self {
@@ -422,6 +423,29 @@ mod tests {
                 Vec2::new(c * d.x + s * d.y, -s * d.x + c * d.y)
             })
             .collect()
+    }
+
+    #[test]
+    fn each_level_is_the_max_over_its_square() {
+        // A pseudo-random grid, odd sizes so that squares run over the far edges.
+        let (w, h) = (37usize, 29usize);
+        let p: Vec<Real> = (0..w * h)
+            .map(|i| ((i * 7919 + 13) % 101) as Real / 100.0)
+            .collect();
+        let grid = MatchGrid::new(Vec2::ZERO, 0.05, w, h, &p, 5);
+        for (level, values) in grid.levels.iter().enumerate() {
+            let side = 1usize << level;
+            for y in 0..h {
+                for x in 0..w {
+                    let want = (y..(y + side).min(h))
+                        .flat_map(|yy| (x..(x + side).min(w)).map(move |xx| (xx, yy)))
+                        .map(|(xx, yy)| grid.levels[0][yy * w + xx])
+                        .max()
+                        .unwrap_or(0);
+                    assert_eq!(values[y * w + x], want, "level {level} at ({x}, {y})");
+                }
+            }
+        }
     }
 
     #[test]
