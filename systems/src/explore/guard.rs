@@ -657,6 +657,12 @@ mod tests {
         RobotModel::default()
     }
 
+    /// A free 6 x 6 m map at 5 cm around the origin (cell 60 starts at x = 0).
+    fn free_grid() -> OccupancyGrid {
+        let geometry = rove_engine::grid::GridGeometry::new(Vec2::new(-3.0, -3.0), 0.05, 120, 120);
+        OccupancyGrid::filled(geometry, Occupancy::Free)
+    }
+
     /// Points along a wall parallel to the robot's heading, `distance_m` to its left side.
     fn wall_left(model: &RobotModel, gap_m: Real) -> Obstacles {
         let mut o = Obstacles::default();
@@ -794,12 +800,8 @@ mod tests {
 
     #[test]
     fn the_map_memory_covers_the_blind_sector_only_and_with_a_margin() {
-        use rove_engine::grid::GridGeometry;
         let model = husky();
-        let mut grid = OccupancyGrid::filled(
-            GridGeometry::new(Vec2::new(-3.0, -3.0), 0.05, 120, 120),
-            Occupancy::Free,
-        );
+        let mut grid = free_grid();
         // A wall 1 m ahead and one 0.8 m behind the robot at the origin facing +x.
         for y in 0..120 {
             grid.set(80, y, Occupancy::Occupied);
@@ -829,12 +831,8 @@ mod tests {
 
     #[test]
     fn a_mapped_wall_end_no_beam_sees_is_an_obstacle() {
-        use rove_engine::grid::GridGeometry;
         let model = husky();
-        let mut grid = OccupancyGrid::filled(
-            GridGeometry::new(Vec2::new(-3.0, -3.0), 0.05, 120, 120),
-            Occupancy::Free,
-        );
+        let mut grid = free_grid();
         // A thin wall ahead on the left (y 0.30..0.35 from x 0.3 on, 1.5 cm from the body's
         // side), in the field of view and within a turning corner's reach, and a wall 1.5 m
         // ahead, beyond that reach.

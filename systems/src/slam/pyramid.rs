@@ -279,27 +279,24 @@ impl MapPyramid {
             return false;
         }
         let mut ends = std::mem::take(&mut self.ends_in_world);
-        ends.clear();
-        let origin = world_from_sensor.translation();
-        let (mut lo, mut hi) = (origin, origin);
-        for p in hits_in_sensor.iter().chain(clears_in_sensor) {
-            let q = world_from_sensor.transform_point(*p);
-            if q.is_finite() {
-                lo = lo.min(q);
-                hi = hi.max(q);
-            }
-            ends.push(q);
-        }
+        let (lo, hi) = ends_in_world(
+            world_from_sensor,
+            hits_in_sensor,
+            clears_in_sensor,
+            &mut ends,
+        );
         self.grow_to_include(lo, hi);
         let stamps = self.next_stamps();
-        let params = &self.params;
-        let num_hits = hits_in_sensor.len();
+        let origin = world_from_sensor.translation();
         for grid in &mut self.levels {
-            let g = *grid.geometry();
-            let start = g.world_to_grid(origin);
-            for (i, end) in ends.iter().enumerate() {
-                grid.trace_beam(start, g.world_to_grid(*end), i < num_hits, params, stamps);
-            }
+            trace_scan(
+                grid,
+                origin,
+                &ends,
+                hits_in_sensor.len(),
+                &self.params,
+                stamps,
+            );
         }
         self.ends_in_world = ends;
         true
@@ -315,21 +312,13 @@ impl MapPyramid {
             if !scan.world_from_sensor.is_finite() {
                 continue;
             }
-            let origin = scan.world_from_sensor.translation();
-            let (mut lo, mut hi) = (origin, origin);
-            let ends: Vec<Vec2> = scan
-                .hits_in_sensor
-                .iter()
-                .chain(scan.clears_in_sensor)
-                .map(|p| {
-                    let q = scan.world_from_sensor.transform_point(*p);
-                    if q.is_finite() {
-                        lo = lo.min(q);
-                        hi = hi.max(q);
-                    }
-                    q
-                })
-                .collect();
+            let mut ends = Vec::new();
+            let (lo, hi) = ends_in_world(
+                &scan.world_from_sensor,
+                scan.hits_in_sensor,
+                scan.clears_in_sensor,
+                &mut ends,
+            );
             let from = self.origin_coarse;
             let size = self.size_coarse;
             self.plan_growth(lo, hi);
@@ -345,7 +334,7 @@ impl MapPyramid {
                 steps.push(Step::ResetStamps);
             }
             steps.push(Step::Trace {
-                origin,
+                origin: scan.world_from_sensor.translation(),
                 ends,
                 num_hits: scan.hits_in_sensor.len(),
                 stamps,
@@ -373,19 +362,7 @@ impl MapPyramid {
                             ends,
                             num_hits,
                             stamps,
-                        } => {
-                            let g = *grid.geometry();
-                            let start = g.world_to_grid(*origin);
-                            for (i, end) in ends.iter().enumerate() {
-                                grid.trace_beam(
-                                    start,
-                                    g.world_to_grid(*end),
-                                    i < *num_hits,
-                                    params,
-                                    *stamps,
-                                );
-                            }
-                        }
+                        } => trace_scan(&mut grid, *origin, ends, *num_hits, params, *stamps),
                     }
                 }
                 grid
@@ -402,6 +379,45 @@ impl MapPyramid {
             origin_coarse: self.origin_coarse,
             size_coarse: self.size_coarse,
         }
+    }
+}
+
+/// The end points of a scan at `world_from_sensor` (its hits, then its clears) into `ends`,
+/// world frame; returns the box of the sensor and the finite ones.
+fn ends_in_world(
+    world_from_sensor: &Pose2,
+    hits_in_sensor: &[Vec2],
+    clears_in_sensor: &[Vec2],
+    ends: &mut Vec<Vec2>,
+) -> (Vec2, Vec2) {
+    ends.clear();
+    let origin = world_from_sensor.translation();
+    let (mut lo, mut hi) = (origin, origin);
+    for p in hits_in_sensor.iter().chain(clears_in_sensor) {
+        let q = world_from_sensor.transform_point(*p);
+        if q.is_finite() {
+            lo = lo.min(q);
+            hi = hi.max(q);
+        }
+        ends.push(q);
+    }
+    (lo, hi)
+}
+
+/// Traces the beams from `origin` to each of `ends` (world frame; the first `num_hits` end in
+/// a hit) into one level.
+fn trace_scan(
+    grid: &mut LogOddsGrid,
+    origin: Vec2,
+    ends: &[Vec2],
+    num_hits: usize,
+    params: &UpdateParams,
+    stamps: UpdateStamps,
+) {
+    let g = *grid.geometry();
+    let start = g.world_to_grid(origin);
+    for (i, end) in ends.iter().enumerate() {
+        grid.trace_beam(start, g.world_to_grid(*end), i < num_hits, params, stamps);
     }
 }
 
