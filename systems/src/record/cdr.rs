@@ -217,17 +217,22 @@ impl<'a> CdrReader<'a> {
 
     /// A `string`.
     pub fn string(&mut self) -> Result<String, CdrError> {
+        self.str().map(str::to_string)
+    }
+
+    /// A `string`, borrowed from the message.
+    pub fn str(&mut self) -> Result<&'a str, CdrError> {
         let at = self.pos;
         let len = self.u32()? as usize;
         if len == 0 {
-            return Ok(String::new());
+            return Ok("");
         }
         let raw = self.take(len)?;
         let (last, text) = raw.split_last().ok_or(CdrError::BadString(at))?;
         if *last != 0 {
             return Err(CdrError::BadString(at));
         }
-        String::from_utf8(text.to_vec()).map_err(|_| CdrError::BadString(at))
+        std::str::from_utf8(text).map_err(|_| CdrError::BadString(at))
     }
 
     /// The element count of a sequence.
@@ -248,7 +253,16 @@ impl<'a> CdrReader<'a> {
     /// A `float32[]` sequence.
     pub fn f32_sequence(&mut self) -> Result<Vec<f32>, CdrError> {
         let n = self.sequence_len()?;
-        (0..n).map(|_| self.f32()).collect()
+        if n == 0 {
+            return Ok(Vec::new());
+        }
+        // (All at once: the elements follow each other, aligned as the first.)
+        self.align(4);
+        let raw = self.take(4 * n)?;
+        Ok(raw
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect())
     }
 
     /// An `int8[]` sequence.

@@ -339,6 +339,39 @@ impl TransformStamped {
     }
 }
 
+/// A [`TransformStamped`] with its frame names borrowed from the message bytes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TransformRef<'a> {
+    /// Stamp.
+    pub stamp: Time,
+    /// Parent frame.
+    pub parent: &'a str,
+    /// Child frame.
+    pub child: &'a str,
+    /// `parent_from_child`.
+    pub transform: Pose,
+}
+
+/// The transforms of a CDR `tf2_msgs/msg/TFMessage`, without copying their frame names (a
+/// replayed `/tf` of 100 robots has 300 a tick). Checks what [`TfMessage::from_cdr`] checks.
+pub fn transforms_of(bytes: &[u8]) -> Result<Vec<TransformRef<'_>>, CdrError> {
+    let r = &mut CdrReader::new(bytes)?;
+    let n = r.sequence_len()?;
+    let mut transforms = Vec::with_capacity(n);
+    for _ in 0..n {
+        let stamp = Time::decode(r)?;
+        let parent = r.str()?;
+        let child = r.str()?;
+        transforms.push(TransformRef {
+            stamp,
+            parent,
+            child,
+            transform: Pose::decode(r)?,
+        });
+    }
+    Ok(transforms)
+}
+
 /// `tf2_msgs/msg/TFMessage`.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct TfMessage {

@@ -30,6 +30,7 @@ use rove_engine::math::{Pose2, Vec2};
 use rove_engine::scan::LaserScan;
 use rove_systems::record::ros2::*;
 use rove_systems::record::{EventLevel, MapSnapshot, RecordEvent};
+use rustc_hash::FxHashMap;
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -187,7 +188,7 @@ fn interpolate((ta, a): (u64, Pose2), (tb, b): (u64, Pose2), t: u64) -> Pose2 {
 /// at its own stamp, interpolated between the transforms either side of it.
 #[derive(Debug, Default)]
 struct TfTree {
-    edges: HashMap<String, Edge>,
+    edges: FxHashMap<String, Edge>,
 }
 
 impl TfTree {
@@ -203,11 +204,18 @@ impl TfTree {
         if parent == child {
             return;
         }
-        let edge = self.edges.entry(child.to_string()).or_insert_with(|| Edge {
-            parent: parent.to_string(),
-            history: VecDeque::new(),
-            is_static: false,
-        });
+        // (A look-up first: the frames of a bag are few, its transforms many.)
+        if !self.edges.contains_key(child) {
+            self.edges.insert(
+                child.to_string(),
+                Edge {
+                    parent: parent.to_string(),
+                    history: VecDeque::new(),
+                    is_static: false,
+                },
+            );
+        }
+        let edge = self.edges.get_mut(child).expect("inserted above");
         if edge.parent != parent || edge.is_static != stamp_ns.is_none() {
             // Re-parented, or static after dynamic (or back): the history no longer applies.
             edge.parent = parent.to_string();
@@ -218,8 +226,12 @@ impl TfTree {
         if edge.is_static {
             edge.history.clear();
         }
-        // Stamps out of order are put in their place (bags from several publishers).
-        let at = edge.history.partition_point(|(t, _)| *t <= stamp);
+        // Stamps out of order are put in their place (bags from several publishers); most come
+        // in order, after the newest.
+        let at = match edge.history.back() {
+            Some((newest, _)) if *newest < stamp => edge.history.len(),
+            _ => edge.history.partition_point(|(t, _)| *t <= stamp),
+        };
         if at > 0 && edge.history[at - 1].0 == stamp {
             edge.history[at - 1].1 = parent_from_child;
         } else {
@@ -237,7 +249,14 @@ impl TfTree {
         let Some(t) = stamp.filter(|_| !edge.is_static) else {
             return Some((newest.1, true));
         };
-        let after = edge.history.partition_point(|(s, _)| *s < t);
+        // (The first transform at or after `t`, searched from the newest: a scan waits for
+        // the next transform or two, not for older ones.)
+        let after = edge
+            .history
+            .iter()
+            .rev()
+            .position(|(s, _)| *s < t)
+            .map_or(0, |from_back| edge.history.len() - from_back);
         Some(match after {
             0 => (edge.history[0].1, true),
             n if n == edge.history.len() => (newest.1, false),
@@ -293,6 +312,8 @@ struct RobotFrames {
     truth_frame: Option<String>,
     /// The latest truth from a `ground_truth` topic.
     truth: Option<Pose2>,
+    /// Its index in the recorder, once it has one.
+    index: Option<usize>,
 }
 
 /// The map of a message (its cells moved, not copied), or why its cells do not fit its size.
@@ -316,6 +337,146 @@ fn map_snapshot(m: OccupancyGridMsg) -> Result<MapSnapshot, String> {
         geometry,
         occupancy_percent: m.data,
     })
+}
+
+/// A channel of the file, as the replay sees it.
+struct ChannelInfo {
+    topic: String,
+    /// Its schema name as written.
+    raw_schema: String,
+    /// The same in `pkg/msg/Name` form.
+    schema: String,
+    /// Its message encoding.
+    encoding: String,
+    /// Whether it is CDR of a schema in [`SUPPORTED`].
+    supported: bool,
+    /// Its messages converted so far.
+    converted: u64,
+}
+
+impl ChannelInfo {
+    fn of(channel: &mcap::Channel<'_>) -> Self {
+        let raw_schema = channel
+            .schema
+            .as_ref()
+            .map_or(String::new(), |s| s.name.clone());
+        let schema = canonical_schema(&raw_schema);
+        Self {
+            topic: channel.topic.clone(),
+            supported: channel.message_encoding == "cdr" && SUPPORTED.contains(&schema.as_str()),
+            raw_schema,
+            schema,
+            encoding: channel.message_encoding.clone(),
+            converted: 0,
+        }
+    }
+}
+
+/// The messages of an MCAP file in file order, each with its channel and its bytes in one
+/// reused buffer (`mcap::io::MessageReader` allocates a `Vec` for every message: a third of a
+/// replay's allocations). The same checks: schemas and channels as
+/// `mcap`'s own `ChannelAccumulator` links them, a message of an unknown channel is an error,
+/// the summary after the data end is parsed but not linked again, and nothing is yielded
+/// after the first error.
+struct MessageStream<R> {
+    source: R,
+    reader: LinearReader,
+    linker: mcap::read::ChannelAccumulator<'static>,
+    channels: HashMap<u16, ChannelInfo>,
+    /// The current message's bytes.
+    data: Vec<u8>,
+    past_data_end: bool,
+    done: bool,
+}
+
+impl<R: Read> MessageStream<R> {
+    fn new(source: R, options: LinearReaderOptions) -> Self {
+        Self {
+            source,
+            reader: LinearReader::new_with_options(options.with_emit_chunks(false)),
+            linker: mcap::read::ChannelAccumulator::default(),
+            channels: HashMap::new(),
+            data: Vec::new(),
+            past_data_end: false,
+            done: false,
+        }
+    }
+
+    /// The next message: its channel, log time (ns) and bytes; `None` at the end, and after
+    /// an error.
+    #[allow(clippy::type_complexity)]
+    fn next(&mut self) -> Option<mcap::McapResult<(&mut ChannelInfo, u64, &[u8])>> {
+        use mcap::records::{Record, op};
+        if self.done {
+            return None;
+        }
+        // Every way out but a message ends the stream.
+        self.done = true;
+        loop {
+            let (opcode, data) = match self.reader.next_event()? {
+                Err(e) => return Some(Err(e)),
+                Ok(LinearReadEvent::ReadRequest(need)) => {
+                    // `Read` says retry on `Interrupted`; notifying zero bytes means the end.
+                    let read = loop {
+                        match self.source.read(self.reader.insert(need)) {
+                            Ok(n) => break n,
+                            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                            Err(e) => return Some(Err(e.into())),
+                        }
+                    };
+                    self.reader.notify_read(read);
+                    continue;
+                }
+                Ok(LinearReadEvent::Record { opcode, data }) => (opcode, data),
+            };
+            if opcode == op::DATA_END {
+                // The summary follows (a chunk cannot hold a data end: its CRC is checked).
+                self.past_data_end = true;
+                continue;
+            }
+            let record = match mcap::parse_record(opcode, data) {
+                Ok(record) => record,
+                Err(e) => return Some(Err(e)),
+            };
+            if self.past_data_end {
+                continue;
+            }
+            match record {
+                Record::Schema { header, data } => {
+                    if let Err(e) = self.linker.add_schema_from_slice(header, &data) {
+                        return Some(Err(e));
+                    }
+                }
+                Record::Channel(channel) => {
+                    let id = channel.id;
+                    if let Err(e) = self.linker.add_channel(channel) {
+                        return Some(Err(e));
+                    }
+                    if !self.channels.contains_key(&id)
+                        && let Some(linked) = self.linker.get(id)
+                    {
+                        self.channels.insert(id, ChannelInfo::of(&linked));
+                    }
+                }
+                Record::Message { header, data } => {
+                    if !self.channels.contains_key(&header.channel_id) {
+                        return Some(Err(mcap::McapError::UnknownChannel(
+                            header.sequence,
+                            header.channel_id,
+                        )));
+                    }
+                    // (Into the one buffer: the borrow checker cannot hand out the reader's
+                    // bytes from inside this loop.)
+                    self.data.clear();
+                    self.data.extend_from_slice(&data);
+                    let channel = self.channels.get_mut(&header.channel_id)?;
+                    self.done = false;
+                    return Some(Ok((channel, header.log_time, &self.data)));
+                }
+                _ => {}
+            }
+        }
+    }
 }
 
 /// What rove's own recordings say about themselves (the `rove` metadata record).
@@ -373,7 +534,9 @@ fn leading_metadata(path: &Path) -> RoveMetadata {
 struct Replayer {
     rec: RerunRecorder,
     tf: TfTree,
-    robots: BTreeMap<String, RobotFrames>,
+    robots: FxHashMap<String, RobotFrames>,
+    /// The robots' names in order (the recorder logs them in this order).
+    robot_names: Vec<String>,
     half_extents: HashMap<String, Vec2>,
     dt_secs: f64,
     stats: ReplayStats,
@@ -412,48 +575,72 @@ impl From<rove_systems::record::RecordError> for MessageError {
 
 impl Replayer {
     fn robot_index(&mut self, name: &str) -> usize {
-        self.robots.entry(name.to_string()).or_default();
-        self.rec.robot(name, self.half_extents.get(name).copied())
+        if let Some(i) = self.robots.get(name).and_then(|f| f.index) {
+            return i;
+        }
+        let i = self.rec.robot(name, self.half_extents.get(name).copied());
+        self.frames_mut(name).index = Some(i);
+        i
     }
 
-    /// The robot's estimate and truth from the TF tree (and its truth topic).
-    fn poses_of(&self, frames: &RobotFrames) -> (Option<Pose2>, Option<Pose2>) {
-        let estimate = frames.base.as_deref().and_then(|b| self.tf.in_root(b));
+    /// The frames of robot `name`, added when new.
+    fn frames_mut(&mut self, name: &str) -> &mut RobotFrames {
+        if !self.robots.contains_key(name) {
+            self.robots.insert(name.to_string(), RobotFrames::default());
+            let at = self.robot_names.partition_point(|n| n.as_str() < name);
+            self.robot_names.insert(at, name.to_string());
+        }
+        self.robots.get_mut(name).expect("inserted above")
+    }
+
+    /// The robot's estimate and truth from the TF tree `tf` (and its truth topic).
+    fn poses_of(tf: &TfTree, frames: &RobotFrames) -> (Option<Pose2>, Option<Pose2>) {
+        let estimate = frames.base.as_deref().and_then(|b| tf.in_root(b));
         let truth = frames
             .truth_frame
             .as_deref()
-            .and_then(|f| self.tf.in_root(f))
+            .and_then(|f| tf.in_root(f))
             .or(frames.truth);
         (estimate, truth)
     }
 
     fn on_tf(&mut self, data: &[u8], time_secs: f64, is_static: bool) -> Result<(), MessageError> {
-        let tf = TfMessage::from_cdr(data)?;
-        for t in &tf.transforms {
-            let child = t.child_frame_id.trim_start_matches('/');
-            let stamp = (!is_static).then(|| t.header.stamp.as_nanos());
-            self.tf
-                .set(&t.header.frame_id, child, stamp, t.transform.to_pose2());
-            let robot = namespace_of(child).unwrap_or(DEFAULT_ROBOT).to_string();
+        for t in transforms_of(data)? {
+            let child = t.child.trim_start_matches('/');
+            let stamp = (!is_static).then(|| t.stamp.as_nanos());
+            self.tf.set(t.parent, child, stamp, t.transform.to_pose2());
+            let robot = namespace_of(child).unwrap_or(DEFAULT_ROBOT);
             match leaf_of(child) {
                 "base_link" | "base_footprint" => {
-                    let frames = self.robots.entry(robot).or_default();
+                    let frames = self.frames_mut(robot);
                     // base_link wins over base_footprint when a bag has both.
-                    if frames.base.is_none() || leaf_of(child) == "base_link" {
+                    if frames.base.as_deref() != Some(child)
+                        && (frames.base.is_none() || leaf_of(child) == "base_link")
+                    {
                         frames.base = Some(child.to_string());
                     }
                 }
                 "base_link_gt" => {
-                    self.robots.entry(robot).or_default().truth_frame = Some(child.to_string());
+                    let frames = self.frames_mut(robot);
+                    if frames.truth_frame.as_deref() != Some(child) {
+                        frames.truth_frame = Some(child.to_string());
+                    }
                 }
                 _ => {}
             }
         }
-        let names: Vec<String> = self.robots.keys().cloned().collect();
-        for name in names {
-            let (estimate, truth) = self.poses_of(&self.robots[&name]);
+        for name in &self.robot_names {
+            let frames = self.robots.get_mut(name).expect("every name has frames");
+            let (estimate, truth) = Self::poses_of(&self.tf, frames);
             if let Some(estimate) = estimate {
-                let i = self.robot_index(&name);
+                let i = match frames.index {
+                    Some(i) => i,
+                    None => {
+                        let i = self.rec.robot(name, self.half_extents.get(name).copied());
+                        frames.index = Some(i);
+                        i
+                    }
+                };
                 self.rec.log_pose(i, time_secs, estimate, truth)?;
             }
         }
@@ -477,12 +664,9 @@ impl Replayer {
             };
             let p = self.pending_scans.pop_front().expect("front() was Some");
             let i = self.robot_index(&p.robot);
-            let (tick, now) = self.rec.time().unwrap_or((0, p.time_secs));
-            self.rec
-                .set_time((p.time_secs / self.dt_secs).round() as u64, p.time_secs)?;
-            let logged = self.rec.log_scan(i, p.time_secs, &p.scan, at);
-            self.rec.set_time(tick, now)?;
-            logged?;
+            // At the scan's own time (a buffered row, not a change of the stream's time).
+            let tick = (p.time_secs / self.dt_secs).round() as u64;
+            self.rec.log_scan(i, (tick, p.time_secs), &p.scan, at)?;
         }
         Ok(())
     }
@@ -494,7 +678,7 @@ impl Replayer {
         data: &[u8],
         time_secs: f64,
     ) -> Result<(), MessageError> {
-        let topic_robot = namespace_of(topic).unwrap_or(DEFAULT_ROBOT).to_string();
+        let topic_robot = namespace_of(topic).unwrap_or(DEFAULT_ROBOT);
         match schema {
             s if s == TfMessage::SCHEMA_NAME => {
                 self.on_tf(
@@ -506,9 +690,7 @@ impl Replayer {
             s if s == LaserScanMsg::SCHEMA_NAME => {
                 let msg = LaserScanMsg::from_cdr(data)?;
                 let frame = msg.header.frame_id.trim_start_matches('/').to_string();
-                let name = namespace_of(&frame)
-                    .map(str::to_string)
-                    .unwrap_or(topic_robot);
+                let name = namespace_of(&frame).unwrap_or(topic_robot).to_string();
                 let stamp_ns = msg.header.stamp.as_nanos();
                 let scan = LaserScan {
                     angle_min_rad: msg.angle_min,
@@ -532,17 +714,16 @@ impl Replayer {
             s if s == OdometryMsg::SCHEMA_NAME => {
                 // Odometry poses reach the recording through /tf; without a tf tree, use them.
                 let msg = OdometryMsg::from_cdr(data)?;
-                let name = namespace_of(&msg.child_frame_id)
-                    .map(str::to_string)
-                    .unwrap_or(topic_robot);
-                let frames = self.robots.entry(name.clone()).or_default();
+                let name = namespace_of(&msg.child_frame_id).unwrap_or(topic_robot);
+                self.frames_mut(name);
+                let frames = &self.robots[name];
                 let tracked = frames
                     .base
                     .as_deref()
                     .is_some_and(|b| self.tf.in_root(b).is_some());
                 if !tracked {
                     let truth = frames.truth;
-                    let i = self.robot_index(&name);
+                    let i = self.robot_index(name);
                     self.rec
                         .log_pose(i, time_secs, msg.pose.to_pose2(), truth)?;
                 }
@@ -550,13 +731,13 @@ impl Replayer {
             s if s == PoseStamped::SCHEMA_NAME => {
                 let msg = PoseStamped::from_cdr(data)?;
                 if topic.ends_with("/ground_truth") {
-                    self.robots.entry(topic_robot).or_default().truth = Some(msg.pose.to_pose2());
+                    self.frames_mut(topic_robot).truth = Some(msg.pose.to_pose2());
                 }
             }
             s if s == OccupancyGridMsg::SCHEMA_NAME => {
                 let msg = OccupancyGridMsg::from_cdr(data)?;
                 let snapshot = map_snapshot(msg).map_err(|e| MessageError::Bad(Bad(e)))?;
-                let robot = namespace_of(topic).map(|_| topic_robot.as_str());
+                let robot = namespace_of(topic).map(|_| topic_robot);
                 // Rate limited as in a live run (`map_period_secs`): a bag's maps at 1 Hz were
                 // most of a replay's time and of its recording's bytes.
                 self.rec
@@ -579,7 +760,7 @@ impl Replayer {
                     .map(|p| p.to_pose2().translation())
                     .collect();
                 let pairs: Vec<(Vec2, Vec2)> = ends.chunks_exact(2).map(|c| (c[0], c[1])).collect();
-                let i = self.robot_index(&topic_robot);
+                let i = self.robot_index(topic_robot);
                 let trajectory = std::mem::take(&mut self.slam_trajectory);
                 self.rec.log_slam_graph(i, &trajectory, &pairs)?;
             }
@@ -590,7 +771,7 @@ impl Replayer {
                     .iter()
                     .map(|p| p.pose.to_pose2().translation())
                     .collect();
-                let i = self.robot_index(&topic_robot);
+                let i = self.robot_index(topic_robot);
                 self.rec
                     .log_plan(i, (!points.is_empty()).then_some(&points[..]))?;
             }
@@ -601,7 +782,7 @@ impl Replayer {
                     .iter()
                     .map(|p| p.to_pose2().translation())
                     .collect();
-                let i = self.robot_index(&topic_robot);
+                let i = self.robot_index(topic_robot);
                 self.rec
                     .log_frontiers(i, (!points.is_empty()).then_some(&points[..]))?;
             }
@@ -710,7 +891,8 @@ pub fn replay(mcap_path: &Path, rrd_path: &Path) -> Result<ReplayStats, ReplayEr
         let mut replayer = Replayer {
             rec,
             tf: TfTree::default(),
-            robots: BTreeMap::new(),
+            robots: FxHashMap::default(),
+            robot_names: Vec::new(),
             half_extents,
             dt_secs,
             stats: ReplayStats::default(),
@@ -725,15 +907,15 @@ pub fn replay(mcap_path: &Path, rrd_path: &Path) -> Result<ReplayStats, ReplayEr
         let options = LinearReaderOptions::default()
             .with_prevalidate_chunk_crcs(true)
             .with_record_length_limit(MAX_RECORD_BYTES);
-        let messages = mcap::io::MessageReader::new_with_options(
-            std::io::BufReader::with_capacity(1 << 20, file),
-            options,
-        );
+        let mut messages =
+            MessageStream::new(std::io::BufReader::with_capacity(1 << 20, file), options);
+        let mut last_time_ns = None;
         // `index` counts the messages read before this one (the stream stops at an error).
-        for (index, m) in (0u64..).zip(messages) {
-            let m = match m {
-                Ok(m) => m,
-                Err(e) => {
+        for index in 0u64.. {
+            let (channel, log_time, data) = match messages.next() {
+                None => break,
+                Some(Ok(m)) => m,
+                Some(Err(e)) => {
                     if index == 0 {
                         return Err(ReplayError::Damaged {
                             path: path.clone(),
@@ -744,41 +926,32 @@ pub fn replay(mcap_path: &Path, rrd_path: &Path) -> Result<ReplayStats, ReplayEr
                     break;
                 }
             };
-            let raw_schema = m
-                .channel
-                .schema
-                .as_ref()
-                .map(|s| s.name.as_str())
-                .unwrap_or("");
-            let schema = canonical_schema(raw_schema);
-            let topic = m.channel.topic.as_str();
-            if m.channel.message_encoding != "cdr" || !SUPPORTED.contains(&schema.as_str()) {
+            if !channel.supported {
                 let entry = replayer
                     .stats
                     .skipped_topics
-                    .entry(topic.to_string())
+                    .entry(channel.topic.clone())
                     .or_insert_with(|| SkippedTopic {
-                        schema: raw_schema.to_string(),
-                        encoding: m.channel.message_encoding.clone(),
+                        schema: channel.raw_schema.clone(),
+                        encoding: channel.encoding.clone(),
                         messages: 0,
                     });
                 entry.messages += 1;
                 continue;
             }
-            let time_secs = m.log_time as f64 * 1e-9;
-            let tick = (time_secs / replayer.dt_secs).round() as u64;
-            replayer
-                .rec
-                .set_time(tick, time_secs)
-                .map_err(|e| write_err(&e))?;
-            match replayer.on_message(topic, &schema, &m.data, time_secs) {
-                Ok(()) => {
-                    *replayer
-                        .stats
-                        .messages_per_topic
-                        .entry(topic.to_string())
-                        .or_insert(0) += 1;
-                }
+            let time_secs = log_time as f64 * 1e-9;
+            // (A tick's messages share its time: the stream's time is set once for them.)
+            if last_time_ns != Some(log_time) {
+                last_time_ns = Some(log_time);
+                let tick = (time_secs / replayer.dt_secs).round() as u64;
+                replayer
+                    .rec
+                    .set_time(tick, time_secs)
+                    .map_err(|e| write_err(&e))?;
+            }
+            let (topic, schema) = (channel.topic.as_str(), channel.schema.as_str());
+            match replayer.on_message(topic, schema, data, time_secs) {
+                Ok(()) => channel.converted += 1,
                 Err(MessageError::Bad(Bad(why))) => {
                     replayer.stats.bad_messages += 1;
                     if replayer.stats.bad_examples.len() < BAD_EXAMPLES {
@@ -791,20 +964,26 @@ pub fn replay(mcap_path: &Path, rrd_path: &Path) -> Result<ReplayStats, ReplayEr
                 Err(MessageError::Write(e)) => return Err(write_err(&e)),
             }
         }
+        for channel in messages.channels.into_values().filter(|c| c.converted > 0) {
+            *replayer
+                .stats
+                .messages_per_topic
+                .entry(channel.topic)
+                .or_insert(0) += channel.converted;
+        }
         match replayer.place_scans(true) {
             Err(MessageError::Write(e)) => return Err(write_err(&e)),
             Err(MessageError::Bad(_)) | Ok(()) => {}
         }
         replayer.rec.finish().map_err(|e| write_err(&e))?;
         let mut stats = replayer.stats;
-        stats.robots = replayer
-            .robots
-            .iter()
-            .filter(|(_, f)| f.base.is_some() || f.truth.is_some())
-            .map(|(name, _)| name.clone())
+        let frames = &replayer.robots;
+        stats.robots = (replayer.robot_names.iter())
+            .filter(|name| frames[*name].base.is_some() || frames[*name].truth.is_some())
+            .cloned()
             .collect();
         if stats.robots.is_empty() {
-            stats.robots = replayer.robots.keys().cloned().collect();
+            stats.robots = replayer.robot_names.clone();
         }
         std::fs::rename(&tmp, rrd_path).map_err(|e| write_err(&e))?;
         Ok(stats)
@@ -819,6 +998,80 @@ pub fn replay(mcap_path: &Path, rrd_path: &Path) -> Result<ReplayStats, ReplayEr
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// An MCAP of two channels (one without a schema) in small zstd chunks.
+    fn small_mcap() -> Vec<u8> {
+        let mut out = std::io::Cursor::new(Vec::new());
+        let mut w = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(Some(2000))
+            .create(&mut out)
+            .unwrap();
+        let schema = w
+            .add_schema("std_msgs/msg/Float64", "ros2msg", b"float64 data")
+            .unwrap();
+        let a = w
+            .add_channel(schema, "/a", "cdr", &BTreeMap::new())
+            .unwrap();
+        let b = w.add_channel(0, "/b", "json", &BTreeMap::new()).unwrap();
+        for k in 0..300u32 {
+            let header = mcap::records::MessageHeader {
+                channel_id: if k % 3 == 0 { b } else { a },
+                sequence: k,
+                log_time: 1000 * u64::from(k / 2),
+                publish_time: 0,
+            };
+            let data: Vec<u8> = (0..(k % 50)).map(|i| (i * k) as u8).collect();
+            w.write_to_known_channel(&header, &data).unwrap();
+        }
+        w.finish().unwrap();
+        drop(w);
+        out.into_inner()
+    }
+
+    /// (topic, log time, bytes) of every message, and the error that ended the file, if any.
+    type Messages = (Vec<(String, u64, Vec<u8>)>, Option<String>);
+
+    fn read_ours(bytes: &[u8]) -> Messages {
+        let options = LinearReaderOptions::default().with_prevalidate_chunk_crcs(true);
+        let mut stream = MessageStream::new(bytes, options);
+        let mut found = Vec::new();
+        while let Some(m) = stream.next() {
+            match m {
+                Ok((channel, time, data)) => {
+                    found.push((channel.topic.clone(), time, data.to_vec()))
+                }
+                Err(e) => return (found, Some(e.to_string())),
+            }
+        }
+        (found, None)
+    }
+
+    fn read_mcaps(bytes: &[u8]) -> Messages {
+        let options = LinearReaderOptions::default().with_prevalidate_chunk_crcs(true);
+        let mut found = Vec::new();
+        for m in mcap::io::MessageReader::new_with_options(bytes, options) {
+            match m {
+                Ok(m) => found.push((m.channel.topic.clone(), m.log_time, m.data.into_owned())),
+                Err(e) => return (found, Some(e.to_string())),
+            }
+        }
+        (found, None)
+    }
+
+    #[test]
+    fn the_message_stream_reads_what_mcaps_own_reader_reads_whole_and_truncated() {
+        let bytes = small_mcap();
+        let (whole, end) = read_ours(&bytes);
+        assert_eq!(whole.len(), 300);
+        assert_eq!(end, None);
+        assert_eq!((whole, end), read_mcaps(&bytes));
+        // Cut anywhere: the same messages, up to the last complete chunk, and the same error.
+        for cut in (8..bytes.len()).step_by(97) {
+            let (ours, theirs) = (read_ours(&bytes[..cut]), read_mcaps(&bytes[..cut]));
+            assert_eq!(ours, theirs, "cut at {cut} of {}", bytes.len());
+        }
+    }
 
     #[test]
     fn namespaces_and_schema_names() {

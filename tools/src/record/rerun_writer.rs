@@ -68,6 +68,11 @@ pub struct RerunConfig {
     pub trail_period_secs: f64,
     /// Points per trajectory segment. Default 100.
     pub trail_segment_points: usize,
+    /// Shortest step between two points of a trajectory, m. Default 0.2: a pose closer than
+    /// that to the trail's last point adds none (the footprint shows where the robot is). A
+    /// trail point at every 10 Hz pose was 5 cm apart for a Pioneer, and the trails half of
+    /// a 100-robot recording's chunks.
+    pub trail_min_step_m: f32,
     /// Simulated time between two flushes of the recording, s. Default 2. A flush sends what
     /// was logged since the last one as chunks (one per entity) to the file and the live view,
     /// which therefore lags by as much; the footprints, scans and scalars are kept by the
@@ -91,6 +96,7 @@ impl Default for RerunConfig {
             map_period_secs: 2.0,
             trail_period_secs: 1.0,
             trail_segment_points: 100,
+            trail_min_step_m: 0.2,
             flush_period_secs: 2.0,
         }
     }
@@ -185,10 +191,18 @@ impl<T> RowBuffer<T> {
     /// The `tick` and `sim_time` columns of the rows; empties them.
     fn take_times(&mut self) -> [rerun::TimeColumn; 2] {
         [
-            rerun::TimeColumn::new_sequence("tick", std::mem::take(&mut self.ticks)),
-            rerun::TimeColumn::new_duration_secs("sim_time", std::mem::take(&mut self.times_secs)),
+            rerun::TimeColumn::new_sequence("tick", take_sized(&mut self.ticks)),
+            rerun::TimeColumn::new_duration_secs("sim_time", take_sized(&mut self.times_secs)),
         ]
     }
+}
+
+/// The contents of `v`, leaving it empty with room for as many: the next flush period's rows
+/// are about as many, and a buffer grown from nothing again copies itself as it doubles (a
+/// tenth of a 100-robot replay was spent so).
+fn take_sized<T>(v: &mut Vec<T>) -> Vec<T> {
+    let room = v.len();
+    std::mem::replace(v, Vec::with_capacity(room))
 }
 
 /// Sends the rows of `buffer` (if any) as one chunk of `entity`, with the columns `columns`
@@ -207,10 +221,28 @@ where
     }
     let times = buffer.take_times();
     let (values, lengths) = (
-        std::mem::take(&mut buffer.values),
-        std::mem::take(&mut buffer.lengths),
+        take_sized(&mut buffer.values),
+        take_sized(&mut buffer.lengths),
     );
     rec.send_columns(entity, times, columns(values, lengths)?)
+}
+
+/// `points` as the `Points3D:positions` batch, the floats moved into the arrow array as they
+/// are: `Points3D::with_positions` converts point by point, through optional values, and was
+/// a tenth of a replay's main thread. The same array (its data type is `Position3D`'s own).
+fn positions_batch(points: Vec<[f32; 3]>) -> rerun::SerializedComponentBatch {
+    use rerun::external::arrow::array::{FixedSizeListArray, Float32Array};
+    use rerun::external::arrow::datatypes::DataType;
+    let DataType::FixedSizeList(field, 3) =
+        <rerun::components::Position3D as rerun::Loggable>::arrow_datatype()
+    else {
+        unreachable!("a Position3D is a fixed-size list of three floats");
+    };
+    let values = Arc::new(Float32Array::from(points.into_flattened()));
+    rerun::SerializedComponentBatch::new(
+        Arc::new(FixedSizeListArray::new(field, 3, values, None)),
+        rerun::Points3D::descriptor_positions(),
+    )
 }
 
 /// A robot's rows kept until the next flush.
@@ -469,11 +501,6 @@ impl RerunRecorder {
         }
     }
 
-    /// The tick and time last set.
-    pub fn time(&self) -> Option<(u64, f64)> {
-        self.time
-    }
-
     /// Sets the time of everything logged next (on this thread, and by `finish`); first flushes
     /// the recording when `flush_period_secs` passed since the last flush.
     pub fn set_time(&mut self, tick: u64, time_secs: f64) -> Result<(), RecordError> {
@@ -550,9 +577,9 @@ impl RerunRecorder {
                     &format!("{base}/scan"),
                     &mut r.rows.scan,
                     |hits, lengths| {
-                        rerun::Points3D::update_fields()
-                            .with_positions(hits)
-                            .columns(lengths)
+                        let mut points = rerun::Points3D::update_fields();
+                        points.positions = Some(positions_batch(hits));
+                        points.columns(lengths)
                     },
                 )?;
                 send_rows(
@@ -635,8 +662,15 @@ impl RerunRecorder {
         now: f64,
         color: [u8; 3],
     ) -> rerun::RecordingStreamResult<()> {
-        trail.points.push(point);
-        trail.dirty = true;
+        let step_m = config.trail_min_step_m;
+        let far_enough = trail.points.last().is_none_or(|last| {
+            let (dx, dy) = (point[0] - last[0], point[1] - last[1]);
+            dx * dx + dy * dy >= step_m * step_m
+        });
+        if far_enough {
+            trail.points.push(point);
+            trail.dirty = true;
+        }
         if trail.points.len() >= config.trail_segment_points {
             Self::log_trail(rec, trail, now, color, true)?;
             trail.segment += 1;
@@ -705,25 +739,30 @@ impl RerunRecorder {
     }
 
     /// Logs a scan's hits (every `scan_hit_stride`-th) in the world frame, placed with
-    /// `map_from_robot`; at most every `scan_period_secs`.
+    /// `map_from_robot`, at `time` (tick, seconds; a replayed scan's own, which may be
+    /// earlier than the time last set); at most every `scan_period_secs`.
     pub fn log_scan(
         &mut self,
         robot: usize,
-        time_secs: f64,
+        time: (u64, f64),
         scan: &LaserScan,
         map_from_robot: Pose2,
     ) -> Result<(), RecordError> {
         let r = &mut self.robots[robot];
-        if !due(r.last_scan_secs, time_secs, self.config.scan_period_secs) {
+        if !due(r.last_scan_secs, time.1, self.config.scan_period_secs) {
             return Ok(());
         }
-        r.last_scan_secs = Some(time_secs);
-        let now = self.time.unwrap_or((0, time_secs));
+        r.last_scan_secs = Some(time.1);
+        // (The hits picked first, then placed: each placed hit costs a sine and a cosine.)
         r.rows.scan.push(
-            now,
-            scan.hits_in_robot()
+            time,
+            (0..scan.ranges_m.len())
+                .filter(|&i| scan.is_hit(i))
                 .step_by(self.config.scan_hit_stride.max(1))
-                .map(|p| p3(map_from_robot * p)),
+                .map(|i| {
+                    let (s, c) = scan.beam_angle_rad(i).sin_cos();
+                    p3(map_from_robot * (Vec2::new(c, s) * scan.ranges_m[i]))
+                }),
         );
         Ok(())
     }
@@ -1016,7 +1055,7 @@ impl FrameSink for RerunRecorder {
             let i = self.robot(&r.name, Some(r.half_extents_m));
             self.log_pose(i, frame.time_secs, r.estimate, Some(r.ground_truth))?;
             if r.scan_fresh {
-                self.log_scan(i, frame.time_secs, &r.scan, r.scan_estimate)?;
+                self.log_scan(i, (frame.tick, frame.time_secs), &r.scan, r.scan_estimate)?;
             }
             self.log_plan(i, r.plan.as_deref())?;
             self.log_frontiers(i, r.frontiers.as_deref())?;
@@ -1047,6 +1086,26 @@ impl FrameSink for RerunRecorder {
 mod tests {
     use super::*;
     use rove_engine::grid::Occupancy;
+
+    #[test]
+    fn positions_go_into_the_array_rerun_itself_makes() {
+        let points: Vec<[f32; 3]> = (0..7)
+            .map(|i| [i as f32 * 0.5, -(i as f32), 0.25 * i as f32])
+            .collect();
+        let ours = positions_batch(points.clone());
+        let theirs = rerun::Points3D::update_fields()
+            .with_positions(points)
+            .positions
+            .expect("positions serialise");
+        assert_eq!(ours, theirs);
+        assert_eq!(positions_batch(Vec::new()), {
+            let none: [[f32; 3]; 0] = [];
+            rerun::Points3D::update_fields()
+                .with_positions(none)
+                .positions
+                .unwrap()
+        });
+    }
 
     /// The cell value the viewer draws at `point_in_world` for a grid map logged as
     /// `log_map` logs it: lower-left corner at `origin_m`, image row 0 at the top,
