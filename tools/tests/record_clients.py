@@ -330,6 +330,75 @@ def check_describe(run_dir: Path, scene: str) -> None:
            f"{rrd}: blueprint view origins {origins}")
     print(f"{rrd}: named {name!r}; properties {sorted(c.split(':')[-1] for c in run)}; "
           f"{len(errors)} error series; views at {origins}")
+    check_transform_tree(rrd)
+
+
+def check_transform_tree(rrd: Path) -> None:
+    """Each robot's transform tree, map -> odom -> base_link (-> laser) and map -> base_link_gt,
+    composed at a tick, puts the body where its footprint is drawn at that tick (the nose line
+    runs from the body's centre along its heading)."""
+    from rerun.experimental import RrdReader
+
+    def pose(translation, quaternion):
+        x, y, z, w = quaternion
+        return translation[0], translation[1], 2.0 * math.atan2(z, w)
+
+    transforms = {}  # entity -> {tick: (x, y, yaw)}
+    noses = {}  # entity -> {tick: ((x, y), (x, y))}
+    mounts = set()
+    for chunk in RrdReader(rrd).stream():
+        path = str(chunk.entity_path)
+        if not path.startswith("/world/robots/"):
+            continue
+        batch = chunk.to_record_batch()
+        if path.endswith("/laser") and chunk.is_static:
+            mounts.add(path)
+        if chunk.is_static:
+            continue
+        ticks = rrd_column(batch, "tick").to_pylist()
+        translations = rrd_column(batch, "Transform3D:translation")
+        if translations is not None:
+            quats = rrd_column(batch, "Transform3D:quaternion").to_pylist()
+            for tick, t, q in zip(ticks, translations.to_pylist(), quats):
+                if t and q:
+                    transforms.setdefault(path, {})[tick] = pose(t[0], q[0])
+        strips = rrd_column(batch, "LineStrips3D:strips")
+        if strips is not None and path.endswith(("/footprint", "/footprint_gt")):
+            for tick, row in zip(ticks, strips.to_pylist()):
+                if row:
+                    nose = row[1]
+                    noses.setdefault(path, {})[tick] = (tuple(nose[0][:2]), tuple(nose[1][:2]))
+    robots = sorted(p[: -len("/odom")] for p in transforms if p.endswith("/odom"))
+    if not expect(robots, f"{rrd}: no robot transform tree (…/odom)"):
+        return
+    worst = 0.0
+    compared = 0
+    for robot in robots:
+        expect(f"{robot}/odom/base_link/laser" in mounts, f"{rrd}: no static laser mount under {robot}")
+        odom, base = transforms[f"{robot}/odom"], transforms.get(f"{robot}/odom/base_link", {})
+        truth = transforms.get(f"{robot}/base_link_gt", {})
+        chains = [
+            ({t: compose(odom[t], base[t]) for t in odom if t in base}, noses.get(f"{robot}/footprint", {})),
+            (truth, noses.get(f"{robot}/footprint_gt", {})),
+        ]
+        for tree, drawn in chains:
+            ticks = [t for t in tree if t in drawn]
+            expect(ticks, f"{rrd}: {robot}: no tick with both a transform and a footprint")
+            for t in ticks:
+                (x, y, th), ((cx, cy), (nx, ny)) = tree[t], drawn[t]
+                heading = math.atan2(ny - cy, nx - cx)
+                dth = abs((th - heading + math.pi) % (2 * math.pi) - math.pi)
+                worst = max(worst, math.hypot(x - cx, y - cy), dth)
+                compared += 1
+    expect(worst < 1e-3, f"{rrd}: the transform tree is {worst:.2g} (m or rad) off the drawn footprints")
+    print(f"{rrd}: transform trees of {len(robots)} robots match the footprints at {compared} ticks "
+          f"(worst {worst:.1e})")
+
+
+def compose(a, b):
+    """`a * b` for planar poses (x, y, yaw)."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], a[2] + b[2]
 
 
 def check_partial(path: Path) -> None:

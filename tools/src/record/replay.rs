@@ -285,6 +285,16 @@ impl TfTree {
         (depth > 0).then_some((root_from_frame, covered))
     }
 
+    /// `root_from_parent` and `parent_from_frame` of `frame` with the newest transforms (a
+    /// robot's `map_from_odom` and `odom_from_base_link`; the first is the identity when the
+    /// parent is the root).
+    fn split_at_parent(&self, frame: &str) -> Option<(Pose2, Pose2)> {
+        let edge = self.edges.get(frame.trim_start_matches('/'))?;
+        let (parent_from_frame, _) = Self::edge_at(edge, None)?;
+        let root_from_parent = self.in_root(&edge.parent).unwrap_or(Pose2::IDENTITY);
+        Some((root_from_parent, parent_from_frame))
+    }
+
     /// `root_from_frame` with the newest transforms.
     fn in_root(&self, frame: &str) -> Option<Pose2> {
         self.in_root_at(frame, None).map(|(pose, _)| pose)
@@ -642,6 +652,13 @@ impl Replayer {
                     }
                 };
                 self.rec.log_pose(i, time_secs, estimate, truth)?;
+                if let Some((map_from_odom, odom_from_base)) = frames
+                    .base
+                    .as_deref()
+                    .and_then(|b| self.tf.split_at_parent(b))
+                {
+                    self.rec.log_frames(i, map_from_odom, odom_from_base, truth);
+                }
             }
         }
         self.place_scans(false)

@@ -256,6 +256,27 @@ struct RobotRows {
     estimate_error_m: RowBuffer<f64>,
     /// The logged hits of a scan in the world frame.
     scan: RowBuffer<[f32; 3]>,
+    /// The transform tree, as ROS's tf: `map_from_odom` (`<robot>/odom`),
+    /// `odom_from_base_link` (`<robot>/odom/base_link`) and the truth `map_from_base_link_gt`
+    /// (`<robot>/base_link_gt`), one a row.
+    map_from_odom: RowBuffer<Pose2>,
+    odom_from_base: RowBuffer<Pose2>,
+    map_from_truth: RowBuffer<Pose2>,
+}
+
+/// The columns of a `Transform3D` per row, one pose a row (a rotation about z).
+fn transform_columns(
+    poses: Vec<Pose2>,
+    lengths: Vec<usize>,
+) -> rerun::SerializationResult<impl IntoIterator<Item = rerun::SerializedComponentColumn>> {
+    let rotations = poses.iter().map(|p| {
+        let (s, c) = (0.5 * p.theta).sin_cos();
+        rerun::components::RotationQuat(rerun::datatypes::Quaternion::from_xyzw([0.0, 0.0, s, c]))
+    });
+    rerun::Transform3D::update_fields()
+        .with_many_translation(poses.iter().map(|p| [p.x, p.y, 0.0]))
+        .with_many_quaternion(rotations)
+        .columns(lengths)
 }
 
 struct RobotViz {
@@ -266,6 +287,7 @@ struct RobotViz {
     half_extents_m: Vec2,
     last_pose_secs: Option<f64>,
     last_scan_secs: Option<f64>,
+    last_frames_secs: Option<f64>,
     estimate: Trail,
     ground_truth: Trail,
     last_plan: Option<Vec<Vec2>>,
@@ -364,6 +386,16 @@ impl LogSink for LiveHandle {
 const FOOTPRINT_COLOR: [u8; 3] = [40, 120, 255];
 /// The colour of a robot's footprint and trail at its true pose (grey).
 const FOOTPRINT_GT_COLOR: [u8; 3] = [120, 120, 120];
+/// The entities of a robot's transform tree (under `world/robots/<name>`, whose frame is the
+/// map's): `odom/base_link/laser`, and `base_link_gt`, as the MCAP's `/tf` names its frames.
+const ODOM: &str = "odom";
+const BASE_LINK: &str = "base_link";
+const LASER: &str = "laser";
+const BASE_LINK_GT: &str = "base_link_gt";
+
+/// Length of the axes drawn at a robot's body frame, m.
+const AXES_M: f32 = 0.4;
+
 /// The colour of the scan hits (red).
 const SCAN_COLOR: [u8; 3] = [255, 60, 40];
 
@@ -553,8 +585,35 @@ impl RerunRecorder {
                             .with_colors([SCAN_COLOR])
                             .with_radii([ui_points(1.5)]),
                     )?;
+                    // The body frame's axes (x ahead), and the LiDAR's mount at its centre.
+                    rec.log_static(
+                        format!("{base}/{ODOM}/{BASE_LINK}"),
+                        &rerun::TransformAxes3D::new(AXES_M),
+                    )?;
+                    rec.log_static(
+                        format!("{base}/{ODOM}/{BASE_LINK}/{LASER}"),
+                        &rerun::Transform3D::from_translation([0.0, 0.0, 0.0]),
+                    )?;
                     r.styled = true;
                 }
+                send_rows(
+                    rec,
+                    &format!("{base}/{ODOM}"),
+                    &mut r.rows.map_from_odom,
+                    transform_columns,
+                )?;
+                send_rows(
+                    rec,
+                    &format!("{base}/{ODOM}/{BASE_LINK}"),
+                    &mut r.rows.odom_from_base,
+                    transform_columns,
+                )?;
+                send_rows(
+                    rec,
+                    &format!("{base}/{BASE_LINK_GT}"),
+                    &mut r.rows.map_from_truth,
+                    transform_columns,
+                )?;
                 let strips = |strips: Vec<Vec<[f32; 3]>>, lengths: Vec<usize>| {
                     rerun::LineStrips3D::update_fields()
                         .with_strips(strips)
@@ -611,6 +670,7 @@ impl RerunRecorder {
             half_extents_m: half_extents_m.unwrap_or(Vec2::new(0.3, 0.2)),
             last_pose_secs: None,
             last_scan_secs: None,
+            last_frames_secs: None,
             estimate: Trail::new(format!("{base}/path/estimate")),
             ground_truth: Trail::new(format!("{base}/path/ground_truth")),
             last_plan: None,
@@ -736,6 +796,29 @@ impl RerunRecorder {
             Ok::<(), rerun::RecordingStreamError>(())
         })();
         result.map_err(|e| self.error(e))
+    }
+
+    /// Logs a robot's transform tree: `map_from_odom` and `odom_from_base` (the odometry),
+    /// and the true pose when known; at the pose rate (`visual_period_secs`), at the time
+    /// last set.
+    pub fn log_frames(
+        &mut self,
+        robot: usize,
+        map_from_odom: Pose2,
+        odom_from_base: Pose2,
+        truth: Option<Pose2>,
+    ) {
+        let now = self.now();
+        let r = &mut self.robots[robot];
+        if !due(r.last_frames_secs, now.1, self.config.visual_period_secs) {
+            return;
+        }
+        r.last_frames_secs = Some(now.1);
+        r.rows.map_from_odom.push(now, [map_from_odom]);
+        r.rows.odom_from_base.push(now, [odom_from_base]);
+        if let Some(t) = truth {
+            r.rows.map_from_truth.push(now, [t]);
+        }
     }
 
     /// Logs a scan's hits (every `scan_hit_stride`-th) in the world frame, placed with
@@ -1054,6 +1137,8 @@ impl FrameSink for RerunRecorder {
         for r in &frame.robots {
             let i = self.robot(&r.name, Some(r.half_extents_m));
             self.log_pose(i, frame.time_secs, r.estimate, Some(r.ground_truth))?;
+            let map_from_odom = r.estimate.compose(&r.odometry.inverse());
+            self.log_frames(i, map_from_odom, r.odometry, Some(r.ground_truth));
             if r.scan_fresh {
                 self.log_scan(i, (frame.tick, frame.time_secs), &r.scan, r.scan_estimate)?;
             }
