@@ -350,7 +350,9 @@ fn map_snapshot(m: OccupancyGridMsg) -> Result<MapSnapshot, String> {
 }
 
 /// A channel of the file, as the replay sees it.
+#[derive(Clone)]
 struct ChannelInfo {
+    id: u16,
     topic: String,
     /// Its schema name as written.
     raw_schema: String,
@@ -372,12 +374,68 @@ impl ChannelInfo {
             .map_or(String::new(), |s| s.name.clone());
         let schema = canonical_schema(&raw_schema);
         Self {
+            id: channel.id,
             topic: channel.topic.clone(),
             supported: channel.message_encoding == "cdr" && SUPPORTED.contains(&schema.as_str()),
             raw_schema,
             schema,
             encoding: channel.message_encoding.clone(),
             converted: 0,
+        }
+    }
+}
+
+/// Messages read ahead: the channels first seen among them, each message's channel, log time
+/// and the end of its bytes in `data`, and the error that ended the file after them, if one did.
+#[derive(Default)]
+struct Batch {
+    channels: Vec<ChannelInfo>,
+    messages: Vec<(u16, u64, usize)>,
+    data: Vec<u8>,
+    error: Option<mcap::McapError>,
+}
+
+/// Bytes of messages per [`Batch`].
+const BATCH_BYTES: usize = 1 << 20;
+
+/// Reads `stream` to its end into batches sent to `batches` (reusing those that come back on
+/// `recycled`); stops early when the replay stops taking them.
+fn read_ahead<R: Read>(
+    mut stream: MessageStream<R>,
+    batches: std::sync::mpsc::SyncSender<Batch>,
+    recycled: std::sync::mpsc::Receiver<Batch>,
+) {
+    let mut announced = std::collections::HashSet::new();
+    loop {
+        let mut batch = recycled.try_recv().unwrap_or_default();
+        batch.channels.clear();
+        batch.messages.clear();
+        batch.data.clear();
+        let mut ended = false;
+        while batch.data.len() < BATCH_BYTES && batch.messages.len() < 8192 {
+            match stream.next() {
+                None => {
+                    ended = true;
+                    break;
+                }
+                Some(Err(e)) => {
+                    batch.error = Some(e);
+                    ended = true;
+                    break;
+                }
+                Some(Ok((channel, log_time, data))) => {
+                    if announced.insert(channel.id) {
+                        batch.channels.push(channel.clone());
+                    }
+                    batch.data.extend_from_slice(data);
+                    batch
+                        .messages
+                        .push((channel.id, log_time, batch.data.len()));
+                }
+            }
+        }
+        if batches.send(batch).is_err() || ended {
+            return;
         }
     }
 }
@@ -924,15 +982,66 @@ pub fn replay(mcap_path: &Path, rrd_path: &Path) -> Result<ReplayStats, ReplayEr
         let options = LinearReaderOptions::default()
             .with_prevalidate_chunk_crcs(true)
             .with_record_length_limit(MAX_RECORD_BYTES);
-        let mut messages =
-            MessageStream::new(std::io::BufReader::with_capacity(1 << 20, file), options);
-        let mut last_time_ns = None;
-        // `index` counts the messages read before this one (the stream stops at an error).
-        for index in 0u64.. {
-            let (channel, log_time, data) = match messages.next() {
-                None => break,
-                Some(Ok(m)) => m,
-                Some(Err(e)) => {
+        // The file is read and decompressed on a thread of its own, a few batches ahead.
+        let source = std::io::BufReader::with_capacity(1 << 20, file);
+        let channels = std::thread::scope(|scope| {
+            let (batches, from_reader) = std::sync::mpsc::sync_channel::<Batch>(2);
+            let (recycle, recycled) = std::sync::mpsc::channel::<Batch>();
+            scope.spawn(move || read_ahead(MessageStream::new(source, options), batches, recycled));
+            let mut channels: HashMap<u16, ChannelInfo> = HashMap::new();
+            let mut last_time_ns = None;
+            // `index` counts the messages read before this one (the stream stops at an error).
+            let mut index = 0u64;
+            while let Ok(mut batch) = from_reader.recv() {
+                channels.extend(batch.channels.drain(..).map(|c| (c.id, c)));
+                let mut start = 0;
+                for &(id, log_time, end) in &batch.messages {
+                    let data = &batch.data[start..end];
+                    start = end;
+                    let channel = channels
+                        .get_mut(&id)
+                        .expect("a channel comes before its messages");
+                    let this = index;
+                    index += 1;
+                    if !channel.supported {
+                        let entry = replayer
+                            .stats
+                            .skipped_topics
+                            .entry(channel.topic.clone())
+                            .or_insert_with(|| SkippedTopic {
+                                schema: channel.raw_schema.clone(),
+                                encoding: channel.encoding.clone(),
+                                messages: 0,
+                            });
+                        entry.messages += 1;
+                        continue;
+                    }
+                    let time_secs = log_time as f64 * 1e-9;
+                    // (A tick's messages share its time: the stream's time is set once for them.)
+                    if last_time_ns != Some(log_time) {
+                        last_time_ns = Some(log_time);
+                        let tick = (time_secs / replayer.dt_secs).round() as u64;
+                        replayer
+                            .rec
+                            .set_time(tick, time_secs)
+                            .map_err(|e| write_err(&e))?;
+                    }
+                    let (topic, schema) = (channel.topic.as_str(), channel.schema.as_str());
+                    match replayer.on_message(topic, schema, data, time_secs) {
+                        Ok(()) => channel.converted += 1,
+                        Err(MessageError::Bad(Bad(why))) => {
+                            replayer.stats.bad_messages += 1;
+                            if replayer.stats.bad_examples.len() < BAD_EXAMPLES {
+                                replayer
+                                    .stats
+                                    .bad_examples
+                                    .push(format!("message {this} on {topic} ({schema}): {why}"));
+                            }
+                        }
+                        Err(MessageError::Write(e)) => return Err(write_err(&e)),
+                    }
+                }
+                if let Some(e) = batch.error.take() {
                     if index == 0 {
                         return Err(ReplayError::Damaged {
                             path: path.clone(),
@@ -942,46 +1051,12 @@ pub fn replay(mcap_path: &Path, rrd_path: &Path) -> Result<ReplayStats, ReplayEr
                     replayer.stats.truncated = Some(format!("{e} (after {index} messages)"));
                     break;
                 }
-            };
-            if !channel.supported {
-                let entry = replayer
-                    .stats
-                    .skipped_topics
-                    .entry(channel.topic.clone())
-                    .or_insert_with(|| SkippedTopic {
-                        schema: channel.raw_schema.clone(),
-                        encoding: channel.encoding.clone(),
-                        messages: 0,
-                    });
-                entry.messages += 1;
-                continue;
+                // (Its buffers go back to the reader; once the reader has ended, nowhere.)
+                recycle.send(batch).ok();
             }
-            let time_secs = log_time as f64 * 1e-9;
-            // (A tick's messages share its time: the stream's time is set once for them.)
-            if last_time_ns != Some(log_time) {
-                last_time_ns = Some(log_time);
-                let tick = (time_secs / replayer.dt_secs).round() as u64;
-                replayer
-                    .rec
-                    .set_time(tick, time_secs)
-                    .map_err(|e| write_err(&e))?;
-            }
-            let (topic, schema) = (channel.topic.as_str(), channel.schema.as_str());
-            match replayer.on_message(topic, schema, data, time_secs) {
-                Ok(()) => channel.converted += 1,
-                Err(MessageError::Bad(Bad(why))) => {
-                    replayer.stats.bad_messages += 1;
-                    if replayer.stats.bad_examples.len() < BAD_EXAMPLES {
-                        replayer
-                            .stats
-                            .bad_examples
-                            .push(format!("message {index} on {topic} ({schema}): {why}"));
-                    }
-                }
-                Err(MessageError::Write(e)) => return Err(write_err(&e)),
-            }
-        }
-        for channel in messages.channels.into_values().filter(|c| c.converted > 0) {
+            Ok(channels)
+        })?;
+        for channel in channels.into_values().filter(|c| c.converted > 0) {
             *replayer
                 .stats
                 .messages_per_topic
