@@ -76,14 +76,21 @@ impl LaserScan {
         r.is_finite() && r >= self.range_min_m && r < self.range_max_m
     }
 
+    /// The beams that returned a valid range, in beam order.
+    pub fn hit_indices(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..self.ranges_m.len()).filter(|&i| self.is_hit(i))
+    }
+
+    /// End point of beam `beam_index`, in the robot frame.
+    #[inline]
+    pub fn hit_in_robot(&self, beam_index: usize) -> Vec2 {
+        let (s, c) = self.beam_angle_rad(beam_index).sin_cos();
+        Vec2::new(c, s) * self.ranges_m[beam_index]
+    }
+
     /// End points of the valid returns, in the robot frame, in beam order.
     pub fn hits_in_robot(&self) -> impl Iterator<Item = Vec2> + '_ {
-        (0..self.ranges_m.len())
-            .filter(|&i| self.is_hit(i))
-            .map(move |i| {
-                let (s, c) = self.beam_angle_rad(i).sin_cos();
-                Vec2::new(c, s) * self.ranges_m[i]
-            })
+        self.hit_indices().map(|i| self.hit_in_robot(i))
     }
 }
 

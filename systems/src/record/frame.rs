@@ -187,6 +187,14 @@ pub struct RobotFrame {
     pub slam_graph: Option<Arc<SlamGraphSnapshot>>,
 }
 
+impl RobotFrame {
+    /// The map -> odometry transform (`estimate` = `map_from_odom` * `odometry`): the tf split
+    /// every recording writes.
+    pub fn map_from_odom(&self) -> Pose2 {
+        self.estimate.compose(&self.odometry.inverse())
+    }
+}
+
 /// The SLAM back end's graph as recorded: the optimised keyframe poses and the accepted loop
 /// closures, each as the optimised poses of its two keyframes.
 #[derive(Clone, Debug, Default, PartialEq)]

@@ -471,7 +471,7 @@ impl McapRecorder {
         let mut tf = TfMessage::default();
         for r in &frame.robots {
             let t = &self.topics[r.index as usize];
-            let map_from_odom = r.estimate.compose(&r.odometry.inverse());
+            let map_from_odom = r.map_from_odom();
             tf.transforms.push(TransformStamped {
                 header: Header::new(stamp, MAP_FRAME),
                 child_frame_id: t.odom_frame.clone(),

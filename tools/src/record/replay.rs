@@ -646,9 +646,21 @@ impl Replayer {
         if let Some(i) = self.robots.get(name).and_then(|f| f.index) {
             return i;
         }
-        let i = self.rec.robot(name, self.half_extents.get(name).copied());
-        self.frames_mut(name).index = Some(i);
-        i
+        self.frames_mut(name);
+        let frames = self.robots.get_mut(name).expect("added above");
+        Self::recorder_index(&mut self.rec, &self.half_extents, name, frames)
+    }
+
+    /// The recorder's index of robot `name` with frames `frames`, registering it when new.
+    fn recorder_index(
+        rec: &mut RerunRecorder,
+        half_extents: &HashMap<String, Vec2>,
+        name: &str,
+        frames: &mut RobotFrames,
+    ) -> usize {
+        *frames
+            .index
+            .get_or_insert_with(|| rec.robot(name, half_extents.get(name).copied()))
     }
 
     /// The frames of robot `name`, added when new.
@@ -701,14 +713,7 @@ impl Replayer {
             let frames = self.robots.get_mut(name).expect("every name has frames");
             let (estimate, truth) = Self::poses_of(&self.tf, frames);
             if let Some(estimate) = estimate {
-                let i = match frames.index {
-                    Some(i) => i,
-                    None => {
-                        let i = self.rec.robot(name, self.half_extents.get(name).copied());
-                        frames.index = Some(i);
-                        i
-                    }
-                };
+                let i = Self::recorder_index(&mut self.rec, &self.half_extents, name, frames);
                 self.rec.log_pose(i, time_secs, estimate, truth)?;
                 if let Some((map_from_odom, odom_from_base)) = frames
                     .base

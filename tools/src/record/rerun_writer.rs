@@ -839,13 +839,9 @@ impl RerunRecorder {
         // (The hits picked first, then placed: each placed hit costs a sine and a cosine.)
         r.rows.scan.push(
             time,
-            (0..scan.ranges_m.len())
-                .filter(|&i| scan.is_hit(i))
+            scan.hit_indices()
                 .step_by(self.config.scan_hit_stride.max(1))
-                .map(|i| {
-                    let (s, c) = scan.beam_angle_rad(i).sin_cos();
-                    p3(map_from_robot * (Vec2::new(c, s) * scan.ranges_m[i]))
-                }),
+                .map(|i| p3(map_from_robot * scan.hit_in_robot(i))),
         );
         Ok(())
     }
@@ -1137,8 +1133,7 @@ impl FrameSink for RerunRecorder {
         for r in &frame.robots {
             let i = self.robot(&r.name, Some(r.half_extents_m));
             self.log_pose(i, frame.time_secs, r.estimate, Some(r.ground_truth))?;
-            let map_from_odom = r.estimate.compose(&r.odometry.inverse());
-            self.log_frames(i, map_from_odom, r.odometry, Some(r.ground_truth));
+            self.log_frames(i, r.map_from_odom(), r.odometry, Some(r.ground_truth));
             if r.scan_fresh {
                 self.log_scan(i, (frame.tick, frame.time_secs), &r.scan, r.scan_estimate)?;
             }
