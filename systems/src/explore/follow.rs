@@ -60,8 +60,16 @@ pub struct FollowConfig {
     pub safety_slow_m: Real,
     /// Margin added to each side of the footprint for the safety corridor, metres. Default 0.1.
     pub safety_side_margin_m: Real,
-    /// Blocked this long starts a recovery, seconds. Default 2.0.
+    /// Blocked this long starts a recovery, seconds. Default 2.0. Blocked ticks between which
+    /// the robot makes no progress of [`Self::progress_min_m`] along the path count as one
+    /// spell (a robot nosing at a wall is blocked and let go every other tick), unless
+    /// this long passes without one.
     pub blocked_timeout_secs: f64,
+    /// Blocked that long within this distance of the path's end, the path is done: the guard
+    /// keeps the robot at its margin from what stands at or by the end (a viewpoint next to a
+    /// wall), and the LiDAR sees from there what it would see from the end. Metres; default
+    /// 0.6.
+    pub blocked_reached_m: Real,
     /// No progress of `progress_min_m` along the path for this long starts a recovery,
     /// seconds. Default 6.0.
     pub progress_timeout_secs: f64,
@@ -104,6 +112,7 @@ impl Default for FollowConfig {
             safety_slow_m: 1.0,
             safety_side_margin_m: 0.1,
             blocked_timeout_secs: 2.0,
+            blocked_reached_m: 0.6,
             progress_timeout_secs: 6.0,
             progress_min_m: 0.2,
             recovery_rotate_rad: 1.57,
@@ -182,7 +191,9 @@ pub struct PathFollower {
     turning_in_place: bool,
     best_progress_m: Real,
     last_progress_secs: Option<f64>,
-    blocked_since_secs: Option<f64>,
+    /// The spell of being blocked: when it began, the progress along the path then and when
+    /// the robot was last blocked.
+    blocked: Option<BlockedSpell>,
     recovery: Option<Recovery>,
     escalation: u32,
     progress_at_recovery_m: Real,
@@ -200,6 +211,14 @@ pub struct PathFollower {
     wedged: bool,
 }
 
+/// A spell of being blocked ([`PathFollower`]).
+#[derive(Clone, Copy, Debug)]
+struct BlockedSpell {
+    since_secs: f64,
+    progress_m: Real,
+    last_secs: f64,
+}
+
 impl PathFollower {
     /// A follower with no path.
     pub fn new(config: FollowConfig) -> Self {
@@ -212,7 +231,7 @@ impl PathFollower {
             turning_in_place: false,
             best_progress_m: 0.0,
             last_progress_secs: None,
-            blocked_since_secs: None,
+            blocked: None,
             recovery: None,
             escalation: 0,
             progress_at_recovery_m: 0.0,
@@ -258,7 +277,7 @@ impl PathFollower {
         self.turning_in_place = false;
         self.best_progress_m = 0.0;
         self.last_progress_secs = None;
-        self.blocked_since_secs = None;
+        self.blocked = None;
         self.recovery = None;
         self.progress_at_recovery_m = 0.0;
         self.turn_check = None;
@@ -612,7 +631,7 @@ impl PathFollower {
                 return self.output(command, FollowStatus::Recovering(rec.kind));
             }
             self.recovery = None;
-            self.blocked_since_secs = None;
+            self.blocked = None;
             self.last_progress_secs = Some(now_secs);
             self.best_progress_m = self.progress_m;
             self.turning_in_place = false;
@@ -744,15 +763,31 @@ impl PathFollower {
                 status = FollowStatus::Blocked;
             }
         }
+        let progress_m = self.progress_m;
+        if self.blocked.is_some_and(|b| {
+            progress_m > b.progress_m + cfg.progress_min_m
+                || now_secs - b.last_secs > cfg.blocked_timeout_secs
+        }) {
+            self.blocked = None;
+        }
         if status == FollowStatus::Blocked {
-            let since = *self.blocked_since_secs.get_or_insert(now_secs);
-            if now_secs - since > cfg.blocked_timeout_secs {
-                self.blocked_since_secs = None;
+            let spell = self.blocked.get_or_insert(BlockedSpell {
+                since_secs: now_secs,
+                progress_m,
+                last_secs: now_secs,
+            });
+            spell.last_secs = now_secs;
+            if now_secs - spell.since_secs > cfg.blocked_timeout_secs {
+                self.blocked = None;
+                if to_end_m <= cfg.blocked_reached_m
+                    && remaining_m <= cfg.lookahead_max_m + cfg.blocked_reached_m
+                {
+                    self.latched = Some(FollowStatus::Reached);
+                    return self.output(stop, FollowStatus::Reached);
+                }
                 let status = self.start_recovery(now_secs, pose, scan, false, guarded);
                 return self.output(stop, status);
             }
-        } else {
-            self.blocked_since_secs = None;
         }
         self.output(command, status)
     }
@@ -955,6 +990,70 @@ mod tests {
     }
 
     #[test]
+    fn blocked_next_to_the_end_the_path_is_done() {
+        // The path ends 0.5 m ahead, beside a wall the safety stop keeps the robot from: after
+        // the blocked timeout the path is done (the LiDAR sees from here what it would from the
+        // end), not a recovery.
+        let model = RobotModel::default();
+        let config = FollowConfig::default();
+        let mut follower = PathFollower::new(config);
+        follower.set_path(&[Vec2::ZERO, Vec2::new(0.5, 0.0)]);
+        let scan = scan_with_wall_ahead(0.6);
+        let pose = Pose2::IDENTITY;
+        let mut statuses = Vec::new();
+        for k in 0..((config.blocked_timeout_secs + 0.5) / 0.025) as usize {
+            let out = follower.step(
+                k as f64 * 0.025,
+                &pose,
+                BodyVelocity::default(),
+                Some(&scan),
+                &model,
+            );
+            statuses.push(out.status);
+        }
+        assert_eq!(statuses[0], FollowStatus::Blocked);
+        assert_eq!(
+            statuses.last(),
+            Some(&FollowStatus::Reached),
+            "{statuses:?}"
+        );
+        assert!(
+            !statuses
+                .iter()
+                .any(|s| matches!(s, FollowStatus::Recovering(_)))
+        );
+    }
+
+    #[test]
+    fn blocked_every_other_tick_is_one_spell() {
+        // Something ahead is seen, then not, then seen again, tick by tick, and the robot never
+        // gets anywhere: the blocked timeout still runs out (it used to restart at every
+        // unblocked tick, and a robot nosing at a wall stayed there until the slower progress
+        // timeout).
+        let model = RobotModel::default();
+        let config = FollowConfig::default();
+        let mut follower = PathFollower::new(config);
+        follower.set_path(&[Vec2::ZERO, Vec2::new(5.0, 0.0)]);
+        let (near, clear) = (scan_with_wall_ahead(0.6), scan_with_wall_ahead(30.0));
+        let pose = Pose2::IDENTITY;
+        let mut recovering_at = None;
+        for k in 0..(config.progress_timeout_secs / 0.025) as usize {
+            let scan = if k % 2 == 0 { &near } else { &clear };
+            let now = k as f64 * 0.025;
+            let out = follower.step(now, &pose, BodyVelocity::default(), Some(scan), &model);
+            if matches!(out.status, FollowStatus::Recovering(_)) {
+                recovering_at = Some(now);
+                break;
+            }
+        }
+        let at = recovering_at.expect("a recovery before the progress timeout");
+        assert!(
+            at <= config.blocked_timeout_secs + 0.1,
+            "recovery at {at} s"
+        );
+    }
+
+    #[test]
     fn stops_for_an_obstacle_then_recovers_then_asks_for_a_replan() {
         let model = RobotModel::default();
         let mut follower = PathFollower::new(FollowConfig::default());
@@ -1057,7 +1156,7 @@ mod tests {
         for k in 0..(secs / dt as f64) as usize {
             let scan = scan_of(world, &pose);
             obstacles.begin(&model, &follower.config.guard);
-            obstacles.add_scan(&scan);
+            obstacles.add_scan(&scan, 2.0 * follower.config.guard.range_noise_m);
             let now = k as f64 * dt as f64;
             let out =
                 follower.step_guarded(now, &pose, velocity, Some(&scan), Some(&obstacles), &model);

@@ -44,6 +44,12 @@ pub struct GuardConfig {
     pub escape_secs: Real,
     /// Forward or reverse speed of escape motions, m/s. Default 0.25.
     pub escape_speed_mps: Real,
+    /// The LiDAR's range noise (standard deviation), metres: each return is taken as twice
+    /// this nearer than it reads (set from the robot's LiDAR when the explorer is made).
+    /// Default 0.01, the default LiDAR's. Each tick's guard decides against that tick's scan,
+    /// and a scan that happens to read a wall far lets a robot inside the margin closer; tick
+    /// after tick that crept a turning corner into a wall 4 cm away.
+    pub range_noise_m: Real,
 }
 
 impl Default for GuardConfig {
@@ -56,6 +62,7 @@ impl Default for GuardConfig {
             slower: [0.5, 0.25],
             escape_secs: 1.0,
             escape_speed_mps: 0.25,
+            range_noise_m: 0.01,
         }
     }
 }
@@ -69,6 +76,12 @@ pub struct Obstacles {
     half_extents_m: Vec2,
     /// Points farther than this from the robot's centre are not kept, metres.
     within_m: Real,
+    /// True when the robot's map has never seen part of what is just behind it
+    /// ([`Obstacles::note_unseen_behind`]): it may not back up (nothing there is known).
+    unseen_behind: bool,
+    /// True when a teammate's estimated position is behind the robot within
+    /// [`Obstacles::TEAMMATE_BEHIND_M`] ([`Obstacles::add_teammate`]): it may not back up.
+    teammate_behind: bool,
 }
 
 /// The cells of `grid` within `radius_m` of `centre` in x and y: the first and last column and
@@ -86,10 +99,19 @@ fn cell_window(grid: &OccupancyGrid, centre: Vec2, radius_m: Real) -> (i64, i64,
 }
 
 impl Obstacles {
+    /// A teammate whose estimated centre is behind the robot's (in its rear half-plane) and
+    /// this near it, metres, keeps the robot from backing up. The blind sector cannot see it,
+    /// and where it is comes only from the two robots' SLAM estimates, which disagreed by
+    /// 1.3 m when a robot backed into a teammate that had driven up behind it unseen
+    /// (explore_bench_room_with_corner, 2 robots, seed 4).
+    pub const TEAMMATE_BEHIND_M: Real = 2.0;
+
     /// Starts a new set for a robot of `model` that moves at most `model.max_speed_mps`: keeps
     /// the points within reach of one braked step (`guard`'s margin included).
     pub fn begin(&mut self, model: &RobotModel, guard: &GuardConfig) {
         self.points.clear();
+        self.unseen_behind = false;
+        self.teammate_behind = false;
         self.half_extents_m = model.half_extents_m();
         let v = model.max_speed_mps.max(model.max_reverse_mps);
         let stop_m = v * v / (2.0 * model.max_accel_mps2.max(1e-3))
@@ -154,14 +176,21 @@ impl Obstacles {
         }
     }
 
-    /// Adds the returns of `scan` (in the robot's frame).
-    pub fn add_scan(&mut self, scan: &LaserScan) {
+    /// Adds the returns of `scan` (in the robot's frame), each `nearer_m` nearer than it reads
+    /// (its range noise: [`GuardConfig::range_noise_m`]), but not into the footprint.
+    pub fn add_scan(&mut self, scan: &LaserScan, nearer_m: Real) {
         for (i, r) in scan.ranges_m.iter().enumerate() {
             if !scan.is_hit(i) || *r > self.within_m {
                 continue;
             }
             let (s, c) = scan.beam_angle_rad(i).sin_cos();
-            self.push(Vec2::new(c * r, s * r));
+            let p = Vec2::new(c * r, s * r);
+            let h = self.half_extents_m;
+            if p.x.abs() < h.x && p.y.abs() < h.y {
+                continue;
+            }
+            let p = self.pulled_nearer(p, nearer_m);
+            self.push(p);
         }
     }
 
@@ -206,6 +235,59 @@ impl Obstacles {
                 }
             }
         }
+    }
+
+    /// Notes whether `grid` (world frame; the robot's estimated pose in it `pose`) has never
+    /// seen a cell of the strip a backing robot drives into, short of a wall: `depth_m` behind
+    /// its rear edge, as wide as the footprint and `side_m` more each side. The 270-degree LiDAR has a blind
+    /// sector there; a robot that has not yet turned or driven since its start, or that turned
+    /// where it had not looked, knows nothing of it, and backing into it is driving blind (a
+    /// recovery did so into a wall 1.8 s into a run: explore_bench_corner, 4 robots, seed 1,
+    /// `greedy`).
+    pub fn note_unseen_behind(
+        &mut self,
+        grid: &OccupancyGrid,
+        pose: &Pose2,
+        depth_m: Real,
+        side_m: Real,
+    ) {
+        // Lines straight back from the rear edge, half a cell apart, each walked half a cell at
+        // a time: an unknown cell before the first occupied one is unseen; what lies behind a
+        // wall the map has is the wall's (and is never seen).
+        let g = &grid.geometry;
+        let h = self.half_extents_m;
+        let step = 0.5 * g.cell_m;
+        let lines = ((2.0 * (h.y + side_m)) / step).ceil() as usize;
+        let steps = (depth_m / step).ceil() as usize;
+        for i in 0..=lines {
+            let y = -(h.y + side_m) + 2.0 * (h.y + side_m) * (i as Real / lines.max(1) as Real);
+            for k in 0..=steps {
+                let at = pose.transform_point(Vec2::new(-h.x - depth_m.min(k as Real * step), y));
+                let cell = g.world_to_grid(at).floor();
+                if cell.x < 0.0
+                    || cell.y < 0.0
+                    || cell.x >= g.width as Real
+                    || cell.y >= g.height as Real
+                {
+                    self.unseen_behind = true;
+                    return;
+                }
+                match grid.cells[g.index(cell.x as u32, cell.y as u32)] {
+                    Occupancy::Occupied => break,
+                    Occupancy::Unknown => {
+                        self.unseen_behind = true;
+                        return;
+                    }
+                    Occupancy::Free => {}
+                }
+            }
+        }
+    }
+
+    /// True when the robot may not back up: [`Obstacles::note_unseen_behind`] found the strip
+    /// behind it unseen, or a teammate is behind it ([`Obstacles::add_teammate`]).
+    pub fn backing_up_barred(&self) -> bool {
+        self.unseen_behind || self.teammate_behind
     }
 
     /// Adds, by their centres, the occupied cells of `grid` (world frame) within `near_m` of
@@ -277,6 +359,10 @@ impl Obstacles {
     /// seen from `pose`: the outline of its grown footprint at its heading and at every 0.1 rad
     /// through the angle it may still turn, a point every `spacing_m` along the edges.
     pub fn add_teammate(&mut self, pose: &Pose2, mate: &TeammateFootprint, spacing_m: Real) {
+        let centre = pose.inverse().transform_point(mate.pose.translation());
+        if centre.x < 0.0 && centre.length() <= Self::TEAMMATE_BEHIND_M {
+            self.teammate_behind = true;
+        }
         let steps = (mate.turn_rad.abs() / 0.1).ceil() as usize;
         for k in 0..=steps {
             let turned = if steps == 0 {
@@ -313,37 +399,81 @@ impl Obstacles {
     }
 }
 
-/// The scan returns a robot saw near its teammates in the last few seconds, kept in its
-/// odometry frame: where a teammate is once it has passed into the LiDAR's blind sector behind.
-/// Its estimated pose says so too, but two robots' estimates can disagree by far more than
-/// the guard's margins (a SLAM estimate that slid 0.25 m along a corridor put a teammate
-/// behind the robot 0.25 m from where it was), while the robot's own odometry over a few
-/// seconds is good to a centimetre or two. Only returns near a teammate's estimated position
-/// are kept (walls are in the SLAM map's memory), so a robot alone keeps none.
+/// What the robot's LiDAR saw that is now in its blind sector behind, kept in its odometry
+/// frame (over a few metres its odometry is good to a centimetre or two, far better than what
+/// two SLAM estimates agree on or than a map drawn when the estimate had drifted).
+///
+/// Two kinds of returns are kept:
+/// - near a teammate's estimated footprint, for a few seconds: where a teammate is once it
+///   has passed into the blind sector behind. Its estimated pose says so too, but two robots'
+///   estimates can disagree by far more than the guard's margins (a SLAM estimate that slid
+///   0.25 m along a corridor put a teammate behind the robot 0.25 m from where it was). They
+///   are forgotten after [`ScanMemory::KEEP_SECS`] because a teammate moves on.
+/// - everything else (walls, furniture), by where the robot is, not by time, as a local
+///   costmap keeps obstacles: a return stays while it is within reach and out of view, and
+///   is forgotten as soon as it comes into view again (the scan then has the say), falls out
+///   of reach, or the robot has driven [`ScanMemory::WALL_TRAVEL_M`] or turned
+///   [`ScanMemory::WALL_TURN_RAD`] since it was seen (odometry drifts). The SLAM map
+///   remembers walls too, but where the estimate has drifted between two visits, or a loop
+///   closure has just moved the map, the map's wall behind is not where the robot's own
+///   motion puts it: a robot turning in place in a corridor corner with an estimate 0.9 m and
+///   0.06 rad off swung its rear corner into a wall the map had elsewhere, eleven times
+///   (explore_bench_loop_with_corridor, 4 robots, seed 4, with loop closure).
 #[derive(Clone, Debug, Default)]
 pub struct ScanMemory {
     /// (when, odometry pose then, returns near teammates in the robot's frame then).
     scans: std::collections::VecDeque<(f64, Pose2, Vec<Vec2>)>,
+    /// The other returns, odometry frame, at most one per [`ScanMemory::WALL_CELL_M`] cell.
+    walls: Vec<RememberedReturn>,
+    /// The cells of `walls`.
+    wall_cells: rustc_hash::FxHashSet<(i32, i32)>,
+    /// Distance driven and angle turned since the first scan, by odometry.
+    travelled_m: Real,
+    turned_rad: Real,
+    /// The odometry pose at the last kept scan.
+    last_odom: Option<Pose2>,
+}
+
+/// A wall return of [`ScanMemory`]: where (odometry frame) and how far the robot had driven
+/// and turned when it was seen.
+#[derive(Clone, Copy, Debug)]
+struct RememberedReturn {
+    at: Vec2,
+    travelled_m: Real,
+    turned_rad: Real,
 }
 
 impl ScanMemory {
-    /// Returns are kept this long, seconds.
+    /// Returns near teammates are kept this long, seconds.
     pub const KEEP_SECS: f64 = 3.0;
     /// A scan is kept at most this often, seconds.
     pub const PERIOD_SECS: f64 = 0.25;
     /// A return counts as near a teammate within this distance of its estimated footprint's
     /// circumscribed circle, metres (it allows for the estimates' disagreement).
     pub const NEAR_TEAMMATE_M: Real = 0.6;
+    /// Wall returns are kept one per square cell of this size, metres.
+    pub const WALL_CELL_M: Real = 0.03;
+    /// A wall return is forgotten once the robot has driven this far since it was seen, metres.
+    pub const WALL_TRAVEL_M: Real = 4.0;
+    /// ... or turned this much, radians.
+    pub const WALL_TURN_RAD: Real = 4.0 * core::f32::consts::PI;
 
     /// Remembers the returns of `scan` (taken at `now_secs`, odometry pose `odom`, estimated
-    /// pose `estimate`) within `within_m` of the robot that lie near one of `teammates`
-    /// (their estimated footprints, world frame), and forgets what is too old.
+    /// pose `estimate`) within `within_m` of the robot: those that lie near one of
+    /// `teammates` (their estimated footprints, world frame) with the scan, the others as
+    /// walls. Forgets teammate returns that are too old and wall returns that are back in
+    /// view (bearings within `±fov_half_rad`), out of reach or seen too far back.
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "the robot's two poses, its scan and field of view, its teammates and reach"
+    )]
     pub fn remember(
         &mut self,
         now_secs: f64,
         odom: &Pose2,
         estimate: &Pose2,
         scan: &LaserScan,
+        fov_half_rad: Real,
         teammates: &[TeammateFootprint],
         within_m: Real,
     ) {
@@ -361,6 +491,13 @@ impl ScanMemory {
         {
             return;
         }
+        if let Some(last) = self.last_odom {
+            let moved = last.inverse().compose(odom);
+            self.travelled_m += moved.translation().length();
+            self.turned_rad += moved.theta.abs();
+        }
+        self.last_odom = Some(*odom);
+        self.forget_walls(odom, fov_half_rad, within_m);
         let near: Vec<(Vec2, Real)> = teammates
             .iter()
             .map(|t| {
@@ -372,16 +509,56 @@ impl ScanMemory {
             })
             .filter(|(c, reach)| c.length() <= within_m + reach)
             .collect();
-        if near.is_empty() {
-            self.scans.push_back((now_secs, *odom, Vec::new()));
-            return;
+        let mut near_teammates = Vec::new();
+        for p in scan.hits_in_robot().filter(|p| p.length() <= within_m) {
+            if near.iter().any(|(c, reach)| (p - *c).length() <= *reach) {
+                near_teammates.push(p);
+                continue;
+            }
+            let at = odom.transform_point(p);
+            let cell = (
+                (at.x / Self::WALL_CELL_M).floor() as i32,
+                (at.y / Self::WALL_CELL_M).floor() as i32,
+            );
+            if self.wall_cells.insert(cell) {
+                self.walls.push(RememberedReturn {
+                    at,
+                    travelled_m: self.travelled_m,
+                    turned_rad: self.turned_rad,
+                });
+            }
         }
-        let points = scan
-            .hits_in_robot()
-            .filter(|p| p.length() <= within_m)
-            .filter(|p| near.iter().any(|(c, reach)| (*p - *c).length() <= *reach))
-            .collect();
-        self.scans.push_back((now_secs, *odom, points));
+        self.scans.push_back((now_secs, *odom, near_teammates));
+    }
+
+    /// Forgets the wall returns that the robot at odometry pose `odom` has in view, has out of
+    /// reach (`within_m`, and some), or saw too far back.
+    fn forget_walls(&mut self, odom: &Pose2, fov_half_rad: Real, within_m: Real) {
+        let now_from_odom = odom.inverse();
+        let reach2 = (within_m + 0.3) * (within_m + 0.3);
+        let (travelled, turned) = (self.travelled_m, self.turned_rad);
+        let before = self.walls.len();
+        self.walls.retain(|w| {
+            let q = now_from_odom.transform_point(w.at);
+            q.length_squared() <= reach2
+                && q.y.atan2(q.x).abs() > fov_half_rad
+                && travelled - w.travelled_m <= Self::WALL_TRAVEL_M
+                && turned - w.turned_rad <= Self::WALL_TURN_RAD
+        });
+        if self.walls.len() != before {
+            self.wall_cells.clear();
+            for w in &self.walls {
+                self.wall_cells.insert((
+                    (w.at.x / Self::WALL_CELL_M).floor() as i32,
+                    (w.at.y / Self::WALL_CELL_M).floor() as i32,
+                ));
+            }
+        }
+    }
+
+    /// Number of wall returns remembered.
+    pub fn wall_count(&self) -> usize {
+        self.walls.len()
     }
 
     /// Adds the remembered returns that now lie in the blind sector (bearings beyond
@@ -395,27 +572,33 @@ impl ScanMemory {
         extra_margin_m: Real,
     ) {
         let now_from_odom = odom.inverse();
-        for (_, then, points) in &self.scans {
+        let teammate_points = self.scans.iter().flat_map(|(_, then, points)| {
             let now_from_then = now_from_odom.compose(then);
-            for p in points {
-                let q = now_from_then.transform_point(*p);
-                if q.y.atan2(q.x).abs() <= fov_half_rad {
-                    continue;
-                }
-                let h = obstacles.half_extents_m;
-                if q.x.abs() < h.x && q.y.abs() < h.y {
-                    // Where the robot itself is now: what was there has moved.
-                    continue;
-                }
-                let q = obstacles.pulled_nearer(q, extra_margin_m);
-                obstacles.push(q);
+            points
+                .iter()
+                .map(move |p| now_from_then.transform_point(*p))
+        });
+        let wall_points = self
+            .walls
+            .iter()
+            .map(|w| now_from_odom.transform_point(w.at));
+        for q in teammate_points.chain(wall_points) {
+            if q.y.atan2(q.x).abs() <= fov_half_rad {
+                continue;
             }
+            let h = obstacles.half_extents_m;
+            if q.x.abs() < h.x && q.y.abs() < h.y {
+                // Where the robot itself is now: what was there has moved.
+                continue;
+            }
+            let q = obstacles.pulled_nearer(q, extra_margin_m);
+            obstacles.push(q);
         }
     }
 
     /// Forgets everything.
     pub fn clear(&mut self) {
-        self.scans.clear();
+        *self = Self::default();
     }
 }
 
@@ -573,7 +756,8 @@ impl MotionGuard {
         rollout.min_clearance_m >= floor && rollout.min_clearance_m > 0.0
     }
 
-    /// True when giving `command` now (then braking) keeps the footprint clear.
+    /// True when giving `command` now (then braking) keeps the footprint clear (and, backing
+    /// up, goes only where the robot has seen).
     pub fn is_safe(
         &self,
         obstacles: &Obstacles,
@@ -581,6 +765,9 @@ impl MotionGuard {
         velocity: BodyVelocity,
         command: VelocityCommand,
     ) -> bool {
+        if command.v_mps < 0.0 && obstacles.backing_up_barred() {
+            return false;
+        }
         let now = clearance_at(&Pose2::IDENTITY, model.half_extents_m(), obstacles.points());
         let r = self.rollout(obstacles, model, velocity, command, 0.0);
         self.keeps_clear(now, &r)
@@ -613,7 +800,8 @@ impl MotionGuard {
 
     /// The short motion (forward, reverse or in place, straight or curved) that is safe, moves
     /// the robot and ends with the most clearance (at least what it has now), or `None` when no
-    /// motion is: the robot is wedged. Forward motions win ties.
+    /// motion is: the robot is wedged. Forward motions win ties; reverse ones are not tried
+    /// while the strip behind is unseen.
     pub fn escape(
         &self,
         obstacles: &Obstacles,
@@ -634,6 +822,9 @@ impl MotionGuard {
             (0.0, w),
             (0.0, -w),
         ] {
+            if v_mps < 0.0 && obstacles.backing_up_barred() {
+                continue;
+            }
             let command = VelocityCommand { v_mps, omega_rps };
             let r = self.rollout(obstacles, model, velocity, command, self.config.escape_secs);
             let moved = r.end.translation().length() > 0.05 || r.end.theta.abs() > 0.1;
@@ -1075,6 +1266,7 @@ mod tests {
             .iter()
             .map(|p| facing_it.inverse().transform_point(*p))
             .collect();
+        let fov_half = 135f32.to_radians();
         let mut memory = ScanMemory::default();
         let within_m = {
             let mut o = Obstacles::default();
@@ -1086,6 +1278,7 @@ mod tests {
             &facing_it,
             &facing_it,
             &scan_of(&seen),
+            fov_half - 0.1,
             &[mate],
             within_m,
         );
@@ -1095,14 +1288,21 @@ mod tests {
             omega_rps: 0.0,
         };
         let mut closest = Real::INFINITY;
-        let fov_half = 135f32.to_radians();
         for k in 0..(2.0 / dt) as u32 {
             let now = 1.0 + k as f64 * dt as f64;
             let mut o = Obstacles::default();
             o.begin(&model, &guard.config);
             o.add_teammate(&pose, &mate, 0.05);
             // Nothing behind is in the scan: the blind sector.
-            memory.remember(now, &pose, &pose, &scan_of(&[]), &[mate], within_m);
+            memory.remember(
+                now,
+                &pose,
+                &pose,
+                &scan_of(&[]),
+                fov_half - 0.1,
+                &[mate],
+                within_m,
+            );
             memory.add_to(&mut o, &pose, fov_half - 0.1, 0.02);
             let (command, _) = guard.filter(&o, &model, velocity, back);
             velocity = limit_velocity(&model, velocity, command, dt);
@@ -1113,6 +1313,327 @@ mod tests {
             closest >= guard.config.hard_floor_m - 0.02 - 1e-3,
             "came within {closest} m of the teammate, ended at {pose:?}"
         );
+    }
+
+    /// The wall `y = 0.45` (world frame) for `x` in -3..3, seen from `pose`: the points of it a
+    /// 270-degree LiDAR there returns.
+    fn side_wall_scan(pose: &Pose2) -> LaserScan {
+        let inverse = pose.inverse();
+        let wall: Vec<Vec2> = (0..=600)
+            .map(|k| inverse.transform_point(Vec2::new(-3.0 + 0.01 * k as Real, 0.45)))
+            .collect();
+        scan_of(&wall)
+    }
+
+    /// Turns the robot at the origin clockwise in place for three seconds, beside the wall of
+    /// [`side_wall_scan`], with the guard checking against the current scan and, when `memory`
+    /// is given, what it remembers; returns the smallest gap between footprint and wall.
+    fn turn_beside_the_wall(memory: Option<&mut ScanMemory>) -> Real {
+        let model = husky();
+        let guard = MotionGuard::default();
+        let dt = guard.config.control_period_secs;
+        let fov_half = 135f32.to_radians() - 0.1;
+        let mut memory = memory;
+        let (mut pose, mut velocity) = (Pose2::IDENTITY, BodyVelocity::default());
+        let turn = VelocityCommand {
+            v_mps: 0.0,
+            omega_rps: -0.5,
+        };
+        let wall_points: Vec<Vec2> = (0..=6000)
+            .map(|k| Vec2::new(-3.0 + 0.001 * k as Real, 0.45))
+            .collect();
+        let mut closest = Real::INFINITY;
+        for k in 0..(3.0 / dt) as u32 {
+            let now = 1.0 + k as f64 * dt as f64;
+            let scan = side_wall_scan(&pose);
+            let mut o = Obstacles::default();
+            o.begin(&model, &guard.config);
+            o.add_scan(&scan, 2.0 * guard.config.range_noise_m);
+            if let Some(memory) = memory.as_deref_mut() {
+                memory.remember(now, &pose, &pose, &scan, fov_half, &[], o.within_m());
+                memory.add_to(&mut o, &pose, fov_half, 0.02);
+            }
+            let (command, _) = guard.filter(&o, &model, velocity, turn);
+            velocity = limit_velocity(&model, velocity, command, dt);
+            pose = integrate_pose(&pose, velocity.v_mps, velocity.omega_rps, dt);
+            closest = closest.min(clearance_at(&pose, model.half_extents_m(), &wall_points));
+        }
+        closest
+    }
+
+    /// Turns the robot clockwise in place for 20 s, 4 cm from a wall on its right, each tick
+    /// with a fresh scan of it with 1 cm Gaussian range noise (the default LiDAR's, `seed`),
+    /// the guard taking each return `nearer_m` nearer; returns the smallest true gap.
+    fn turn_by_a_noisy_wall(seed: u64, nearer_m: Real) -> Real {
+        let model = husky();
+        let guard = MotionGuard::default();
+        let dt = guard.config.control_period_secs;
+        let wall_y = -(model.half_extents_m().y + 0.04);
+        let wall_points: Vec<Vec2> = (0..=4000)
+            .map(|k| Vec2::new(-2.0 + 0.001 * k as Real, wall_y))
+            .collect();
+        let mut rng = rove_engine::rng::RngStream::from_seed(seed);
+        let (mut pose, mut velocity) = (Pose2::IDENTITY, BodyVelocity::default());
+        let turn = VelocityCommand {
+            v_mps: 0.0,
+            omega_rps: -0.3,
+        };
+        let mut closest = Real::INFINITY;
+        for _ in 0..(20.0 / dt) as u32 {
+            let inverse = pose.inverse();
+            let seen: Vec<Vec2> = wall_points
+                .iter()
+                .step_by(10)
+                .map(|p| inverse.transform_point(*p))
+                .collect();
+            let mut scan = scan_of(&seen);
+            for r in &mut scan.ranges_m {
+                if r.is_finite() {
+                    *r += 0.01 * rng.normal() as Real;
+                }
+            }
+            let mut o = Obstacles::default();
+            o.begin(&model, &guard.config);
+            o.add_scan(&scan, nearer_m);
+            let (command, _) = guard.filter(&o, &model, velocity, turn);
+            velocity = limit_velocity(&model, velocity, command, dt);
+            pose = integrate_pose(&pose, velocity.v_mps, velocity.omega_rps, dt);
+            closest = closest.min(clearance_at(&pose, model.half_extents_m(), &wall_points));
+        }
+        closest
+    }
+
+    #[test]
+    fn range_noise_does_not_ratchet_a_turning_robot_into_a_wall() {
+        // The turn swings the robot's front right corner into the wall. Each tick's guard
+        // decides against that tick's noisy scan, so one that happened to read the wall far
+        // let the corner in a little, and tick by tick it crept into the wall
+        // (explore_bench_room_with_corner, 4 robots, seed 4: a robot turned into a teammate
+        // beside it this way, 25 contacts). Taking each return twice its noise nearer stops it.
+        let nearer_m = 2.0 * GuardConfig::default().range_noise_m;
+        for seed in 1..=5 {
+            let closest = turn_by_a_noisy_wall(seed, nearer_m);
+            assert!(
+                closest > 0.01,
+                "seed {seed}: came within {closest} m of the wall"
+            );
+        }
+        let taken_as_read = (1..=5).map(|seed| turn_by_a_noisy_wall(seed, 0.0));
+        assert!(taken_as_read.fold(Real::INFINITY, Real::min) <= 0.0);
+    }
+
+    #[test]
+    fn a_robot_alone_turning_by_a_wall_it_saw_before_its_turn_keeps_off_it() {
+        // The robot stands 0.165 m from a wall on its left. A clockwise turn swings its rear
+        // left corner through 0.565 m from its centre, into the wall, at a bearing of about
+        // 137 degrees: in the blind sector. A second ago it faced the other way and saw that
+        // part of the wall; its SLAM map (not used here) may have it elsewhere.
+        let model = husky();
+        let fov_half = 135f32.to_radians() - 0.1;
+        let within_m = {
+            let mut o = Obstacles::default();
+            o.begin(&model, &GuardConfig::default());
+            o.within_m()
+        };
+        let facing_back = Pose2::new(0.0, 0.0, core::f32::consts::PI);
+        let mut memory = ScanMemory::default();
+        memory.remember(
+            0.0,
+            &facing_back,
+            &facing_back,
+            &side_wall_scan(&facing_back),
+            fov_half,
+            &[],
+            within_m,
+        );
+        assert!(memory.wall_count() > 50, "{}", memory.wall_count());
+        let floor = GuardConfig::default().hard_floor_m;
+        let with_memory = turn_beside_the_wall(Some(&mut memory));
+        assert!(
+            with_memory >= floor - 0.02 - 1e-3,
+            "came within {with_memory} m of the wall"
+        );
+        // Without it the turn goes into the wall: the memory is what keeps it off.
+        let without = turn_beside_the_wall(None);
+        assert!(without <= 0.0, "{without}");
+    }
+
+    #[test]
+    fn remembered_walls_are_forgotten_in_view_out_of_reach_and_after_driving_on() {
+        let model = husky();
+        let fov_half = 135f32.to_radians() - 0.1;
+        let within_m = {
+            let mut o = Obstacles::default();
+            o.begin(&model, &GuardConfig::default());
+            o.within_m()
+        };
+        let mut memory = ScanMemory::default();
+        let facing_back = Pose2::new(0.0, 0.0, core::f32::consts::PI);
+        memory.remember(
+            0.0,
+            &facing_back,
+            &facing_back,
+            &side_wall_scan(&facing_back),
+            fov_half,
+            &[],
+            within_m,
+        );
+        let seen = memory.wall_count();
+        // Facing the wall's other half: what is behind now stays, what is in view goes (the
+        // scan there reports it), and nothing beyond reach was kept.
+        let ahead = Pose2::IDENTITY;
+        memory.remember(1.0, &ahead, &ahead, &scan_of(&[]), fov_half, &[], within_m);
+        let behind = memory.wall_count();
+        assert!(behind > 0 && behind < seen, "{behind} of {seen}");
+        let mut o = Obstacles::default();
+        o.begin(&model, &GuardConfig::default());
+        memory.add_to(&mut o, &ahead, fov_half, 0.02);
+        assert!(!o.is_empty());
+        assert!(
+            o.points()
+                .iter()
+                .all(|p| p.x < 0.0 && p.y.atan2(p.x).abs() > fov_half)
+        );
+        // Driven on 3 m: out of reach.
+        let on = Pose2::new(3.0, 0.0, 0.0);
+        memory.remember(2.0, &on, &on, &scan_of(&[]), fov_half, &[], within_m);
+        assert_eq!(memory.wall_count(), 0);
+        // Driving far enough forgets even what is still within reach behind.
+        let mut memory = ScanMemory::default();
+        memory.remember(
+            0.0,
+            &facing_back,
+            &facing_back,
+            &side_wall_scan(&facing_back),
+            fov_half,
+            &[],
+            within_m,
+        );
+        for k in 1..=20 {
+            // Turned round, then back and forth over 0.25 m, 5 m in all, the wall behind.
+            let x = if k % 2 == 1 { 0.25 } else { 0.0 };
+            let at = Pose2::new(x, 0.0, 0.0);
+            if k == 1 {
+                memory.remember(0.5, &ahead, &ahead, &scan_of(&[]), fov_half, &[], within_m);
+                assert!(memory.wall_count() > 0);
+            }
+            memory.remember(k as f64, &at, &at, &scan_of(&[]), fov_half, &[], within_m);
+        }
+        assert_eq!(memory.wall_count(), 0);
+    }
+
+    #[test]
+    fn a_robot_does_not_back_into_what_its_map_has_not_seen() {
+        let model = husky();
+        let guard = MotionGuard::default();
+        let back = VelocityCommand {
+            v_mps: -0.25,
+            omega_rps: 0.0,
+        };
+        let mut seen = free_grid();
+        let mut o = Obstacles::default();
+        o.begin(&model, &guard.config);
+        o.note_unseen_behind(&seen, &Pose2::IDENTITY, 0.5, 0.08);
+        assert!(!o.backing_up_barred());
+        assert_eq!(
+            guard.filter(&o, &model, BodyVelocity::default(), back),
+            (back, false)
+        );
+        // One unknown cell 0.3 m behind the rear edge (x = -0.79): backing is refused, and
+        // so is every reverse escape; turning and going forward are not.
+        let g = seen.geometry;
+        let cell = g.world_to_grid(Vec2::new(-0.79, 0.0)).floor();
+        let index = g.index(cell.x as u32, cell.y as u32);
+        seen.cells[index] = Occupancy::Unknown;
+        o.begin(&model, &guard.config);
+        o.note_unseen_behind(&seen, &Pose2::IDENTITY, 0.5, 0.08);
+        assert!(o.backing_up_barred());
+        let (command, changed) = guard.filter(&o, &model, BodyVelocity::default(), back);
+        assert!(
+            changed && command == VelocityCommand::default(),
+            "{command:?}"
+        );
+        let turn = VelocityCommand {
+            v_mps: 0.0,
+            omega_rps: 0.5,
+        };
+        assert_eq!(
+            guard.filter(&o, &model, BodyVelocity::default(), turn),
+            (turn, false)
+        );
+        // Facing the other way the cell is ahead: backing is fine.
+        o.begin(&model, &guard.config);
+        o.note_unseen_behind(
+            &seen,
+            &Pose2::new(0.0, 0.0, core::f32::consts::PI),
+            0.5,
+            0.08,
+        );
+        assert!(!o.backing_up_barred());
+        // Unknown behind a wall the map has does not count: it is never seen.
+        let mut walled = free_grid();
+        for yy in -20..=20 {
+            let wall = g.world_to_grid(Vec2::new(-0.7, yy as Real * 0.05)).floor();
+            walled.cells[g.index(wall.x as u32, wall.y as u32)] = Occupancy::Occupied;
+            let beyond = g.world_to_grid(Vec2::new(-0.8, yy as Real * 0.05)).floor();
+            walled.cells[g.index(beyond.x as u32, beyond.y as u32)] = Occupancy::Unknown;
+        }
+        o.begin(&model, &guard.config);
+        o.note_unseen_behind(&walled, &Pose2::IDENTITY, 0.5, 0.08);
+        assert!(!o.backing_up_barred());
+        // Near the map's edge, behind is off the map: unseen.
+        o.begin(&model, &guard.config);
+        o.note_unseen_behind(&free_grid(), &Pose2::new(-2.6, 0.0, 0.0), 0.5, 0.08);
+        assert!(o.backing_up_barred());
+    }
+
+    #[test]
+    fn a_teammate_estimated_behind_bars_backing_up() {
+        let model = husky();
+        let mut o = Obstacles::default();
+        o.begin(&model, &GuardConfig::default());
+        let ahead =
+            TeammateFootprint::new(Pose2::new(1.5, 0.0, 0.0), &model, BodyVelocity::default());
+        o.add_teammate(&Pose2::IDENTITY, &ahead, 0.05);
+        assert!(!o.backing_up_barred());
+        let behind =
+            TeammateFootprint::new(Pose2::new(-1.8, 0.5, 0.0), &model, BodyVelocity::default());
+        o.add_teammate(&Pose2::IDENTITY, &behind, 0.05);
+        assert!(o.backing_up_barred());
+        let back = VelocityCommand {
+            v_mps: -0.25,
+            omega_rps: 0.0,
+        };
+        assert!(!MotionGuard::default().is_safe(&o, &model, BodyVelocity::default(), back));
+    }
+
+    #[test]
+    fn a_wedged_robot_with_nothing_seen_behind_escapes_forwards_or_not_at_all() {
+        // Walls 5 cm off both sides and ahead (a turn swings a corner into them), nothing
+        // known behind: backing out was the only escape, and it is not allowed blind.
+        let model = husky();
+        let guard = MotionGuard::default();
+        let h = model.half_extents_m();
+        let mut o = Obstacles::default();
+        o.begin(&model, &guard.config);
+        for k in -40..=40 {
+            let x = k as Real * 0.0125;
+            o.push(Vec2::new(x, h.y + 0.05));
+            o.push(Vec2::new(x, -h.y - 0.05));
+            o.push(Vec2::new(h.x + 0.05, x * 0.6));
+        }
+        assert!(
+            guard
+                .escape(&o, &model, BodyVelocity::default())
+                .is_some_and(|c| c.v_mps < 0.0)
+        );
+        let mut unseen = free_grid();
+        let g = unseen.geometry;
+        let cell = g.world_to_grid(Vec2::new(-0.6, 0.0)).floor();
+        let index = g.index(cell.x as u32, cell.y as u32);
+        unseen.cells[index] = Occupancy::Unknown;
+        o.note_unseen_behind(&unseen, &Pose2::IDENTITY, 0.5, 0.08);
+        assert_eq!(guard.escape(&o, &model, BodyVelocity::default()), None);
     }
 
     #[test]

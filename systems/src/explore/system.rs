@@ -24,8 +24,8 @@ use crate::robots::TrueMapFrame;
 use crate::slam::system::{SlamState, SlamSystems, TeamFrames};
 use bevy_ecs::prelude::*;
 use rove_engine::components::{
-    Body, BodyVelocity, EstimatedPose, GroundTruthMap, Odometry, Robot, RunOutcome, SimClock,
-    VelocityCommand,
+    Body, BodyVelocity, EstimatedPose, GroundTruthMap, Lidar, Odometry, Robot, RunOutcome,
+    SimClock, VelocityCommand,
 };
 use rove_engine::grid::OccupancyGrid;
 use rove_engine::math::{Pose2, Real, Vec2};
@@ -555,7 +555,7 @@ pub fn follow_paths(
         );
         let obstacles = &mut explorer.obstacles;
         obstacles.begin(&body.0, &explorer.follower.config.guard);
-        obstacles.add_scan(scan);
+        obstacles.add_scan(scan, 2.0 * explorer.follower.config.guard.range_noise_m);
         if let Some(grid) = slam.and_then(|s| s.grid.as_ref()) {
             // The blind sector behind, from the robot's own map: its cells as squares, 3 cm
             // nearer still for the estimate's error (1 cm and a degree or two, over the
@@ -566,6 +566,17 @@ pub fn follow_paths(
             let guard = &explorer.follower.config.guard;
             let near_m = body.0.circumscribed_radius_m() + guard.margin_m + 0.05;
             obstacles.add_unseen_near(grid, &own_estimate, scan, near_m, 0.1);
+            // Backing up only where the map has seen: as deep as a back-off or an escape goes.
+            let follow = &explorer.follower.config;
+            let depth_m = follow
+                .backoff_m
+                .max(guard.escape_speed_mps * guard.escape_secs);
+            obstacles.note_unseen_behind(
+                grid,
+                &own_estimate,
+                depth_m + guard.margin_m,
+                guard.margin_m,
+            );
         }
         for (index, mate_leader, mate) in &teammates {
             if *index != robot.index && *mate_leader == leader {
@@ -573,18 +584,19 @@ pub fn follow_paths(
             }
         }
         if let Some(odometry) = odometry {
-            // Teammates seen before they passed behind, placed by this robot's own odometry
-            // (2 cm nearer for its drift over a few seconds).
+            // Walls and teammates seen before they passed behind, placed by this robot's own
+            // odometry (2 cm nearer for its drift over a few metres).
             let others: Vec<TeammateFootprint> = teammates
                 .iter()
                 .filter(|(index, mate_leader, _)| *index != robot.index && *mate_leader == leader)
                 .map(|(_, _, mate)| *mate)
                 .collect();
             let within_m = obstacles.within_m();
+            let fov_half = 0.5 * (scan.angle_increment_rad * scan.ranges_m.len() as Real) - 0.1;
+            let pose = &odometry.pose;
             let memory = &mut explorer.scan_memory;
-            memory.remember(now, &odometry.pose, &estimate.0, scan, &others, within_m);
-            let fov_half = 0.5 * (scan.angle_increment_rad * scan.ranges_m.len() as Real);
-            memory.add_to(obstacles, &odometry.pose, fov_half - 0.1, 0.02);
+            memory.remember(now, pose, &estimate.0, scan, fov_half, &others, within_m);
+            memory.add_to(obstacles, pose, fov_half, 0.02);
         }
         let out = explorer.follower.step_guarded(
             now,
@@ -735,10 +747,15 @@ fn attach_explorer(
     add: On<Add<Robot>>,
     settings: Res<ExplorationSettings>,
     clock: Res<SimClock>,
+    lidars: Query<&Lidar>,
     mut commands: Commands,
 ) {
     let mut explorer = Explorer::new(&settings);
-    explorer.follower.config.guard.control_period_secs = clock.dt_secs as Real;
+    let guard = &mut explorer.follower.config.guard;
+    guard.control_period_secs = clock.dt_secs as Real;
+    if let Ok(lidar) = lidars.get(add.event().entity) {
+        guard.range_noise_m = lidar.spec.noise_std_m;
+    }
     commands.entity(add.event().entity).insert(explorer);
 }
 
