@@ -44,11 +44,9 @@ pub struct GuardConfig {
     pub escape_secs: Real,
     /// Forward or reverse speed of escape motions, m/s. Default 0.25.
     pub escape_speed_mps: Real,
-    /// The LiDAR's range noise (standard deviation), metres: each return is taken as twice
-    /// this nearer than it reads (set from the robot's LiDAR when the explorer is made).
-    /// Default 0.01, the default LiDAR's. Each tick's guard decides against that tick's scan,
-    /// and a scan that happens to read a wall far lets a robot inside the margin closer; tick
-    /// after tick that crept a turning corner into a wall 4 cm away.
+    /// The LiDAR's range noise (standard deviation), metres (set from the robot's LiDAR when
+    /// the explorer is made; default 0.01, the default LiDAR's): a return within twice this
+    /// of the footprint is taken as touching it ([`Obstacles::add_scan`]).
     pub range_noise_m: Real,
 }
 
@@ -176,20 +174,28 @@ impl Obstacles {
         }
     }
 
-    /// Adds the returns of `scan` (in the robot's frame), each `nearer_m` nearer than it reads
-    /// (its range noise: [`GuardConfig::range_noise_m`]), but not into the footprint.
-    pub fn add_scan(&mut self, scan: &LaserScan, nearer_m: Real) {
+    /// Adds the returns of `scan` (in the robot's frame). A return that reads within
+    /// `touching_m` of the footprint is taken as touching it (moved onto its edge, 1 mm out,
+    /// along its ray): that close, range noise can read a wall nearer or farther from tick to
+    /// tick, and a guard that took each reading as it came let a robot inside the margin
+    /// closer whenever the wall read far, tick after tick, until a turning corner was in the
+    /// wall. On the edge the wall stays where no motion may close on it, whatever the noise.
+    pub fn add_scan(&mut self, scan: &LaserScan, touching_m: Real) {
+        let h = self.half_extents_m;
         for (i, r) in scan.ranges_m.iter().enumerate() {
             if !scan.is_hit(i) || *r > self.within_m {
                 continue;
             }
             let (s, c) = scan.beam_angle_rad(i).sin_cos();
             let p = Vec2::new(c * r, s * r);
-            let h = self.half_extents_m;
-            if p.x.abs() < h.x && p.y.abs() < h.y {
-                continue;
+            let gap = Vec2::new((p.x.abs() - h.x).max(0.0), (p.y.abs() - h.y).max(0.0));
+            if p.x.abs() >= h.x || p.y.abs() >= h.y {
+                if gap.length() < touching_m {
+                    let edge = h + Vec2::splat(1e-3);
+                    self.push(p / (p.x.abs() / edge.x).max(p.y.abs() / edge.y));
+                    continue;
+                }
             }
-            let p = self.pulled_nearer(p, nearer_m);
             self.push(p);
         }
     }
@@ -1363,8 +1369,9 @@ mod tests {
 
     /// Turns the robot clockwise in place for 20 s, 4 cm from a wall on its right, each tick
     /// with a fresh scan of it with 1 cm Gaussian range noise (the default LiDAR's, `seed`),
-    /// the guard taking each return `nearer_m` nearer; returns the smallest true gap.
-    fn turn_by_a_noisy_wall(seed: u64, nearer_m: Real) -> Real {
+    /// the guard taking returns within `touching_m` of the footprint as touching it; returns
+    /// the smallest true gap.
+    fn turn_by_a_noisy_wall(seed: u64, touching_m: Real) -> Real {
         let model = husky();
         let guard = MotionGuard::default();
         let dt = guard.config.control_period_secs;
@@ -1394,7 +1401,7 @@ mod tests {
             }
             let mut o = Obstacles::default();
             o.begin(&model, &guard.config);
-            o.add_scan(&scan, nearer_m);
+            o.add_scan(&scan, touching_m);
             let (command, _) = guard.filter(&o, &model, velocity, turn);
             velocity = limit_velocity(&model, velocity, command, dt);
             pose = integrate_pose(&pose, velocity.v_mps, velocity.omega_rps, dt);
@@ -1409,10 +1416,11 @@ mod tests {
         // decides against that tick's noisy scan, so one that happened to read the wall far
         // let the corner in a little, and tick by tick it crept into the wall
         // (explore_bench_room_with_corner, 4 robots, seed 4: a robot turned into a teammate
-        // beside it this way, 25 contacts). Taking each return twice its noise nearer stops it.
-        let nearer_m = 2.0 * GuardConfig::default().range_noise_m;
+        // beside it this way, 25 contacts). Returns within twice the noise taken as touching
+        // stop it.
+        let touching_m = 2.0 * GuardConfig::default().range_noise_m;
         for seed in 1..=5 {
-            let closest = turn_by_a_noisy_wall(seed, nearer_m);
+            let closest = turn_by_a_noisy_wall(seed, touching_m);
             assert!(
                 closest > 0.01,
                 "seed {seed}: came within {closest} m of the wall"
