@@ -74,9 +74,6 @@ pub struct Obstacles {
     half_extents_m: Vec2,
     /// Points farther than this from the robot's centre are not kept, metres.
     within_m: Real,
-    /// True when the robot's map has never seen part of what is just behind it
-    /// ([`Obstacles::note_unseen_behind`]): it may not back up (nothing there is known).
-    unseen_behind: bool,
     /// True when a teammate's estimated position is behind the robot within
     /// [`Obstacles::TEAMMATE_BEHIND_M`] ([`Obstacles::add_teammate`]): it may not back up.
     teammate_behind: bool,
@@ -97,18 +94,18 @@ fn cell_window(grid: &OccupancyGrid, centre: Vec2, radius_m: Real) -> (i64, i64,
 }
 
 impl Obstacles {
-    /// A teammate whose estimated centre is behind the robot's (in its rear half-plane) and
-    /// this near it, metres, keeps the robot from backing up. The blind sector cannot see it,
-    /// and where it is comes only from the two robots' SLAM estimates, which disagreed by
-    /// 1.3 m when a robot backed into a teammate that had driven up behind it unseen
-    /// (explore_bench_room_with_corner, 2 robots, seed 4).
-    pub const TEAMMATE_BEHIND_M: Real = 2.0;
+    /// A teammate whose estimated centre is behind the robot's rear edge, at most this far
+    /// back and this far to either side of the footprint, metres, keeps the robot from backing
+    /// up. The blind sector cannot see it, and where it is comes only from the two robots' SLAM
+    /// estimates, which disagreed by 1.3 m when a robot backed into a teammate that had driven
+    /// up behind it unseen (explore_bench_room_with_corner, 2 robots, seed 4). A teammate
+    /// beside the robot does not count (a team starts side by side).
+    pub const TEAMMATE_BEHIND_M: Real = 1.5;
 
     /// Starts a new set for a robot of `model` that moves at most `model.max_speed_mps`: keeps
     /// the points within reach of one braked step (`guard`'s margin included).
     pub fn begin(&mut self, model: &RobotModel, guard: &GuardConfig) {
         self.points.clear();
-        self.unseen_behind = false;
         self.teammate_behind = false;
         self.half_extents_m = model.half_extents_m();
         let v = model.max_speed_mps.max(model.max_reverse_mps);
@@ -243,57 +240,10 @@ impl Obstacles {
         }
     }
 
-    /// Notes whether `grid` (world frame; the robot's estimated pose in it `pose`) has never
-    /// seen a cell of the strip a backing robot drives into, short of a wall: `depth_m` behind
-    /// its rear edge, as wide as the footprint and `side_m` more each side. The 270-degree LiDAR has a blind
-    /// sector there; a robot that has not yet turned or driven since its start, or that turned
-    /// where it had not looked, knows nothing of it, and backing into it is driving blind (a
-    /// recovery did so into a wall 1.8 s into a run: explore_bench_corner, 4 robots, seed 1,
-    /// `greedy`).
-    pub fn note_unseen_behind(
-        &mut self,
-        grid: &OccupancyGrid,
-        pose: &Pose2,
-        depth_m: Real,
-        side_m: Real,
-    ) {
-        // Lines straight back from the rear edge, half a cell apart, each walked half a cell at
-        // a time: an unknown cell before the first occupied one is unseen; what lies behind a
-        // wall the map has is the wall's (and is never seen).
-        let g = &grid.geometry;
-        let h = self.half_extents_m;
-        let step = 0.5 * g.cell_m;
-        let lines = ((2.0 * (h.y + side_m)) / step).ceil() as usize;
-        let steps = (depth_m / step).ceil() as usize;
-        for i in 0..=lines {
-            let y = -(h.y + side_m) + 2.0 * (h.y + side_m) * (i as Real / lines.max(1) as Real);
-            for k in 0..=steps {
-                let at = pose.transform_point(Vec2::new(-h.x - depth_m.min(k as Real * step), y));
-                let cell = g.world_to_grid(at).floor();
-                if cell.x < 0.0
-                    || cell.y < 0.0
-                    || cell.x >= g.width as Real
-                    || cell.y >= g.height as Real
-                {
-                    self.unseen_behind = true;
-                    return;
-                }
-                match grid.cells[g.index(cell.x as u32, cell.y as u32)] {
-                    Occupancy::Occupied => break,
-                    Occupancy::Unknown => {
-                        self.unseen_behind = true;
-                        return;
-                    }
-                    Occupancy::Free => {}
-                }
-            }
-        }
-    }
-
-    /// True when the robot may not back up: [`Obstacles::note_unseen_behind`] found the strip
-    /// behind it unseen, or a teammate is behind it ([`Obstacles::add_teammate`]).
+    /// True when the robot may not back up: a teammate is behind it
+    /// ([`Obstacles::add_teammate`]).
     pub fn backing_up_barred(&self) -> bool {
-        self.unseen_behind || self.teammate_behind
+        self.teammate_behind
     }
 
     /// Adds, by their centres, the occupied cells of `grid` (world frame) within `near_m` of
@@ -366,7 +316,11 @@ impl Obstacles {
     /// through the angle it may still turn, a point every `spacing_m` along the edges.
     pub fn add_teammate(&mut self, pose: &Pose2, mate: &TeammateFootprint, spacing_m: Real) {
         let centre = pose.inverse().transform_point(mate.pose.translation());
-        if centre.x < 0.0 && centre.length() <= Self::TEAMMATE_BEHIND_M {
+        let h = self.half_extents_m;
+        if centre.x < -h.x
+            && centre.x >= -h.x - Self::TEAMMATE_BEHIND_M
+            && centre.y.abs() <= h.y + Self::TEAMMATE_BEHIND_M
+        {
             self.teammate_behind = true;
         }
         let steps = (mate.turn_rad.abs() / 0.1).ceil() as usize;
@@ -762,8 +716,8 @@ impl MotionGuard {
         rollout.min_clearance_m >= floor && rollout.min_clearance_m > 0.0
     }
 
-    /// True when giving `command` now (then braking) keeps the footprint clear (and, backing
-    /// up, goes only where the robot has seen).
+    /// True when giving `command` now (then braking) keeps the footprint clear (and does not
+    /// back up while that is barred: [`Obstacles::backing_up_barred`]).
     pub fn is_safe(
         &self,
         obstacles: &Obstacles,
@@ -807,7 +761,7 @@ impl MotionGuard {
     /// The short motion (forward, reverse or in place, straight or curved) that is safe, moves
     /// the robot and ends with the most clearance (at least what it has now), or `None` when no
     /// motion is: the robot is wedged. Forward motions win ties; reverse ones are not tried
-    /// while the strip behind is unseen.
+    /// while a teammate is behind ([`Obstacles::backing_up_barred`]).
     pub fn escape(
         &self,
         obstacles: &Obstacles,
@@ -1430,6 +1384,30 @@ mod tests {
         assert!(taken_as_read.fold(Real::INFINITY, Real::min) <= 0.0);
     }
 
+    /// How far from a Husky's centre the guard keeps points, metres.
+    fn husky_reach_m() -> Real {
+        let mut o = Obstacles::default();
+        o.begin(&husky(), &GuardConfig::default());
+        o.within_m()
+    }
+
+    /// What a Husky at the origin facing -x remembers of the wall of [`side_wall_scan`].
+    fn memory_facing_back(fov_half: Real, within_m: Real) -> ScanMemory {
+        let facing_back = Pose2::new(0.0, 0.0, core::f32::consts::PI);
+        let mut memory = ScanMemory::default();
+        let scan = side_wall_scan(&facing_back);
+        memory.remember(
+            0.0,
+            &facing_back,
+            &facing_back,
+            &scan,
+            fov_half,
+            &[],
+            within_m,
+        );
+        memory
+    }
+
     #[test]
     fn a_robot_alone_turning_by_a_wall_it_saw_before_its_turn_keeps_off_it() {
         // The robot stands 0.165 m from a wall on its left. A clockwise turn swings its rear
@@ -1438,22 +1416,8 @@ mod tests {
         // part of the wall; its SLAM map (not used here) may have it elsewhere.
         let model = husky();
         let fov_half = 135f32.to_radians() - 0.1;
-        let within_m = {
-            let mut o = Obstacles::default();
-            o.begin(&model, &GuardConfig::default());
-            o.within_m()
-        };
-        let facing_back = Pose2::new(0.0, 0.0, core::f32::consts::PI);
-        let mut memory = ScanMemory::default();
-        memory.remember(
-            0.0,
-            &facing_back,
-            &facing_back,
-            &side_wall_scan(&facing_back),
-            fov_half,
-            &[],
-            within_m,
-        );
+        let within_m = husky_reach_m();
+        let mut memory = memory_facing_back(fov_half, within_m);
         assert!(memory.wall_count() > 50, "{}", memory.wall_count());
         let floor = GuardConfig::default().hard_floor_m;
         let with_memory = turn_beside_the_wall(Some(&mut memory));
@@ -1470,22 +1434,8 @@ mod tests {
     fn remembered_walls_are_forgotten_in_view_out_of_reach_and_after_driving_on() {
         let model = husky();
         let fov_half = 135f32.to_radians() - 0.1;
-        let within_m = {
-            let mut o = Obstacles::default();
-            o.begin(&model, &GuardConfig::default());
-            o.within_m()
-        };
-        let mut memory = ScanMemory::default();
-        let facing_back = Pose2::new(0.0, 0.0, core::f32::consts::PI);
-        memory.remember(
-            0.0,
-            &facing_back,
-            &facing_back,
-            &side_wall_scan(&facing_back),
-            fov_half,
-            &[],
-            within_m,
-        );
+        let within_m = husky_reach_m();
+        let mut memory = memory_facing_back(fov_half, within_m);
         let seen = memory.wall_count();
         // Facing the wall's other half: what is behind now stays, what is in view goes (the
         // scan there reports it), and nothing beyond reach was kept.
@@ -1507,16 +1457,7 @@ mod tests {
         memory.remember(2.0, &on, &on, &scan_of(&[]), fov_half, &[], within_m);
         assert_eq!(memory.wall_count(), 0);
         // Driving far enough forgets even what is still within reach behind.
-        let mut memory = ScanMemory::default();
-        memory.remember(
-            0.0,
-            &facing_back,
-            &facing_back,
-            &side_wall_scan(&facing_back),
-            fov_half,
-            &[],
-            within_m,
-        );
+        let mut memory = memory_facing_back(fov_half, within_m);
         for k in 1..=20 {
             // Turned round, then back and forth over 0.25 m, 5 m in all, the wall behind.
             let x = if k % 2 == 1 { 0.25 } else { 0.0 };
@@ -1531,71 +1472,6 @@ mod tests {
     }
 
     #[test]
-    fn a_robot_does_not_back_into_what_its_map_has_not_seen() {
-        let model = husky();
-        let guard = MotionGuard::default();
-        let back = VelocityCommand {
-            v_mps: -0.25,
-            omega_rps: 0.0,
-        };
-        let mut seen = free_grid();
-        let mut o = Obstacles::default();
-        o.begin(&model, &guard.config);
-        o.note_unseen_behind(&seen, &Pose2::IDENTITY, 0.5, 0.08);
-        assert!(!o.backing_up_barred());
-        assert_eq!(
-            guard.filter(&o, &model, BodyVelocity::default(), back),
-            (back, false)
-        );
-        // One unknown cell 0.3 m behind the rear edge (x = -0.79): backing is refused, and
-        // so is every reverse escape; turning and going forward are not.
-        let g = seen.geometry;
-        let cell = g.world_to_grid(Vec2::new(-0.79, 0.0)).floor();
-        let index = g.index(cell.x as u32, cell.y as u32);
-        seen.cells[index] = Occupancy::Unknown;
-        o.begin(&model, &guard.config);
-        o.note_unseen_behind(&seen, &Pose2::IDENTITY, 0.5, 0.08);
-        assert!(o.backing_up_barred());
-        let (command, changed) = guard.filter(&o, &model, BodyVelocity::default(), back);
-        assert!(
-            changed && command == VelocityCommand::default(),
-            "{command:?}"
-        );
-        let turn = VelocityCommand {
-            v_mps: 0.0,
-            omega_rps: 0.5,
-        };
-        assert_eq!(
-            guard.filter(&o, &model, BodyVelocity::default(), turn),
-            (turn, false)
-        );
-        // Facing the other way the cell is ahead: backing is fine.
-        o.begin(&model, &guard.config);
-        o.note_unseen_behind(
-            &seen,
-            &Pose2::new(0.0, 0.0, core::f32::consts::PI),
-            0.5,
-            0.08,
-        );
-        assert!(!o.backing_up_barred());
-        // Unknown behind a wall the map has does not count: it is never seen.
-        let mut walled = free_grid();
-        for yy in -20..=20 {
-            let wall = g.world_to_grid(Vec2::new(-0.7, yy as Real * 0.05)).floor();
-            walled.cells[g.index(wall.x as u32, wall.y as u32)] = Occupancy::Occupied;
-            let beyond = g.world_to_grid(Vec2::new(-0.8, yy as Real * 0.05)).floor();
-            walled.cells[g.index(beyond.x as u32, beyond.y as u32)] = Occupancy::Unknown;
-        }
-        o.begin(&model, &guard.config);
-        o.note_unseen_behind(&walled, &Pose2::IDENTITY, 0.5, 0.08);
-        assert!(!o.backing_up_barred());
-        // Near the map's edge, behind is off the map: unseen.
-        o.begin(&model, &guard.config);
-        o.note_unseen_behind(&free_grid(), &Pose2::new(-2.6, 0.0, 0.0), 0.5, 0.08);
-        assert!(o.backing_up_barred());
-    }
-
-    #[test]
     fn a_teammate_estimated_behind_bars_backing_up() {
         let model = husky();
         let mut o = Obstacles::default();
@@ -1604,8 +1480,12 @@ mod tests {
             TeammateFootprint::new(Pose2::new(1.5, 0.0, 0.0), &model, BodyVelocity::default());
         o.add_teammate(&Pose2::IDENTITY, &ahead, 0.05);
         assert!(!o.backing_up_barred());
+        let beside =
+            TeammateFootprint::new(Pose2::new(-0.3, 1.1, 0.0), &model, BodyVelocity::default());
+        o.add_teammate(&Pose2::IDENTITY, &beside, 0.05);
+        assert!(!o.backing_up_barred());
         let behind =
-            TeammateFootprint::new(Pose2::new(-1.8, 0.5, 0.0), &model, BodyVelocity::default());
+            TeammateFootprint::new(Pose2::new(-1.6, 0.5, 0.0), &model, BodyVelocity::default());
         o.add_teammate(&Pose2::IDENTITY, &behind, 0.05);
         assert!(o.backing_up_barred());
         let back = VelocityCommand {
@@ -1613,35 +1493,6 @@ mod tests {
             omega_rps: 0.0,
         };
         assert!(!MotionGuard::default().is_safe(&o, &model, BodyVelocity::default(), back));
-    }
-
-    #[test]
-    fn a_wedged_robot_with_nothing_seen_behind_escapes_forwards_or_not_at_all() {
-        // Walls 5 cm off both sides and ahead (a turn swings a corner into them), nothing
-        // known behind: backing out was the only escape, and it is not allowed blind.
-        let model = husky();
-        let guard = MotionGuard::default();
-        let h = model.half_extents_m();
-        let mut o = Obstacles::default();
-        o.begin(&model, &guard.config);
-        for k in -40..=40 {
-            let x = k as Real * 0.0125;
-            o.push(Vec2::new(x, h.y + 0.05));
-            o.push(Vec2::new(x, -h.y - 0.05));
-            o.push(Vec2::new(h.x + 0.05, x * 0.6));
-        }
-        assert!(
-            guard
-                .escape(&o, &model, BodyVelocity::default())
-                .is_some_and(|c| c.v_mps < 0.0)
-        );
-        let mut unseen = free_grid();
-        let g = unseen.geometry;
-        let cell = g.world_to_grid(Vec2::new(-0.6, 0.0)).floor();
-        let index = g.index(cell.x as u32, cell.y as u32);
-        unseen.cells[index] = Occupancy::Unknown;
-        o.note_unseen_behind(&unseen, &Pose2::IDENTITY, 0.5, 0.08);
-        assert_eq!(guard.escape(&o, &model, BodyVelocity::default()), None);
     }
 
     #[test]

@@ -566,17 +566,6 @@ pub fn follow_paths(
             let guard = &explorer.follower.config.guard;
             let near_m = body.0.circumscribed_radius_m() + guard.margin_m + 0.05;
             obstacles.add_unseen_near(grid, &own_estimate, scan, near_m, 0.1);
-            // Backing up only where the map has seen: as deep as a back-off or an escape goes.
-            let follow = &explorer.follower.config;
-            let depth_m = follow
-                .backoff_m
-                .max(guard.escape_speed_mps * guard.escape_secs);
-            obstacles.note_unseen_behind(
-                grid,
-                &own_estimate,
-                depth_m + guard.margin_m,
-                guard.margin_m,
-            );
         }
         for (index, mate_leader, mate) in &teammates {
             if *index != robot.index && *mate_leader == leader {
