@@ -186,12 +186,10 @@ impl Obstacles {
             let (s, c) = scan.beam_angle_rad(i).sin_cos();
             let p = Vec2::new(c * r, s * r);
             let gap = Vec2::new((p.x.abs() - h.x).max(0.0), (p.y.abs() - h.y).max(0.0));
-            if p.x.abs() >= h.x || p.y.abs() >= h.y {
-                if gap.length() < touching_m {
-                    let edge = h + Vec2::splat(1e-3);
-                    self.push(p / (p.x.abs() / edge.x).max(p.y.abs() / edge.y));
-                    continue;
-                }
+            if (p.x.abs() >= h.x || p.y.abs() >= h.y) && gap.length() < touching_m {
+                let edge = h + Vec2::splat(1e-3);
+                self.push(p / (p.x.abs() / edge.x).max(p.y.abs() / edge.y));
+                continue;
             }
             self.push(p);
         }
@@ -1414,7 +1412,6 @@ mod tests {
         // left corner through 0.565 m from its centre, into the wall, at a bearing of about
         // 137 degrees: in the blind sector. A second ago it faced the other way and saw that
         // part of the wall; its SLAM map (not used here) may have it elsewhere.
-        let model = husky();
         let fov_half = 135f32.to_radians() - 0.1;
         let within_m = husky_reach_m();
         let mut memory = memory_facing_back(fov_half, within_m);
