@@ -3,7 +3,8 @@
 //!
 //! [`Obstacles`] are points in the robot's own frame: the returns of its latest scan, the
 //! occupied cells of its own SLAM map around it (the memory of what the 270-degree LiDAR saw
-//! behind it before it turned) and the footprints of its teammates at their estimated poses.
+//! behind it before it turned), what the LiDAR saw that is now in its blind sector, placed by
+//! odometry ([`ScanMemory`]), and the footprints of its teammates at their estimated poses.
 //! [`MotionGuard::check`] rolls the robot's own motion model ([`limit_velocity`] and
 //! [`integrate_pose`], the same as the simulation's) forward: the command for one tick, then
 //! braking to a stop, and measures the smallest distance from the footprint rectangle to any
