@@ -1156,7 +1156,7 @@ mod tests {
         for k in 0..(secs / dt as f64) as usize {
             let scan = scan_of(world, &pose);
             obstacles.begin(&model, &follower.config.guard);
-            obstacles.add_scan(&scan, 2.0 * follower.config.guard.range_noise_m);
+            obstacles.add_scan(&scan, follower.config.guard.touching_m());
             let now = k as f64 * dt as f64;
             let out =
                 follower.step_guarded(now, &pose, velocity, Some(&scan), Some(&obstacles), &model);

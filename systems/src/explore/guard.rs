@@ -47,8 +47,16 @@ pub struct GuardConfig {
     pub escape_speed_mps: Real,
     /// The LiDAR's range noise (standard deviation), metres (set from the robot's LiDAR when
     /// the explorer is made; default 0.01, the default LiDAR's): a return within twice this
-    /// of the footprint is taken as touching it ([`Obstacles::add_scan`]).
+    /// of the footprint is taken as touching it ([`GuardConfig::touching_m`]).
     pub range_noise_m: Real,
+}
+
+impl GuardConfig {
+    /// A scan return within this of the footprint is taken as touching it: twice the range
+    /// noise, metres ([`Obstacles::add_scan`]).
+    pub fn touching_m(&self) -> Real {
+        2.0 * self.range_noise_m
+    }
 }
 
 impl Default for GuardConfig {
@@ -166,10 +174,15 @@ impl Obstacles {
         if outside >= 1.0 {
             moved
         } else {
-            // The point where the ray from the centre through `p` leaves the footprint.
-            let at_edge = (p.x.abs() / h.x).max(p.y.abs() / h.y);
-            p / at_edge
+            self.on_edge(p)
         }
+    }
+
+    /// The point where the ray from the robot's centre through `p` leaves the footprint grown
+    /// by 1 mm.
+    fn on_edge(&self, p: Vec2) -> Vec2 {
+        let h = self.half_extents_m + Vec2::splat(1e-3);
+        p / (p.x.abs() / h.x).max(p.y.abs() / h.y)
     }
 
     /// Adds the returns of `scan` (in the robot's frame). A return that reads within
@@ -186,13 +199,12 @@ impl Obstacles {
             }
             let (s, c) = scan.beam_angle_rad(i).sin_cos();
             let p = Vec2::new(c * r, s * r);
-            let gap = Vec2::new((p.x.abs() - h.x).max(0.0), (p.y.abs() - h.y).max(0.0));
-            if (p.x.abs() >= h.x || p.y.abs() >= h.y) && gap.length() < touching_m {
-                let edge = h + Vec2::splat(1e-3);
-                self.push(p / (p.x.abs() / edge.x).max(p.y.abs() / edge.y));
-                continue;
+            let outside = p.x.abs() >= h.x || p.y.abs() >= h.y;
+            if outside && distance_from_centred_rectangle(h, p) < touching_m {
+                self.push(self.on_edge(p));
+            } else {
+                self.push(p);
             }
-            self.push(p);
         }
     }
 
@@ -475,11 +487,7 @@ impl ScanMemory {
                 continue;
             }
             let at = odom.transform_point(p);
-            let cell = (
-                (at.x / Self::WALL_CELL_M).floor() as i32,
-                (at.y / Self::WALL_CELL_M).floor() as i32,
-            );
-            if self.wall_cells.insert(cell) {
+            if self.wall_cells.insert(Self::wall_cell(at)) {
                 self.walls.push(RememberedReturn {
                     at,
                     travelled_m: self.travelled_m,
@@ -505,14 +513,16 @@ impl ScanMemory {
                 && turned - w.turned_rad <= Self::WALL_TURN_RAD
         });
         if self.walls.len() != before {
-            self.wall_cells.clear();
-            for w in &self.walls {
-                self.wall_cells.insert((
-                    (w.at.x / Self::WALL_CELL_M).floor() as i32,
-                    (w.at.y / Self::WALL_CELL_M).floor() as i32,
-                ));
-            }
+            self.wall_cells = self.walls.iter().map(|w| Self::wall_cell(w.at)).collect();
         }
+    }
+
+    /// The [`ScanMemory::WALL_CELL_M`] cell of `at` (odometry frame).
+    fn wall_cell(at: Vec2) -> (i32, i32) {
+        (
+            (at.x / Self::WALL_CELL_M).floor() as i32,
+            (at.y / Self::WALL_CELL_M).floor() as i32,
+        )
     }
 
     /// Number of wall returns remembered.
@@ -594,6 +604,12 @@ fn rectangle_distance(pose: &Pose2, half_m: Vec2, p: Vec2) -> Real {
     let (s, c) = pose.theta.sin_cos();
     let d = p - pose.translation();
     let local = Vec2::new(c * d.x + s * d.y, -s * d.x + c * d.y);
+    distance_from_centred_rectangle(half_m, local)
+}
+
+/// Distance from the rectangle of `half_m` centred at the origin, axis-aligned, to `local`;
+/// 0 inside.
+fn distance_from_centred_rectangle(half_m: Vec2, local: Vec2) -> Real {
     (local.abs() - half_m).max(Vec2::ZERO).length()
 }
 
@@ -1227,11 +1243,7 @@ mod tests {
             .collect();
         let fov_half = 135f32.to_radians();
         let mut memory = ScanMemory::default();
-        let within_m = {
-            let mut o = Obstacles::default();
-            o.begin(&model, &guard.config);
-            o.within_m()
-        };
+        let within_m = husky_reach_m();
         memory.remember(
             0.0,
             &facing_it,
@@ -1307,7 +1319,7 @@ mod tests {
             let scan = side_wall_scan(&pose);
             let mut o = Obstacles::default();
             o.begin(&model, &guard.config);
-            o.add_scan(&scan, 2.0 * guard.config.range_noise_m);
+            o.add_scan(&scan, guard.config.touching_m());
             if let Some(memory) = memory.as_deref_mut() {
                 memory.remember(now, &pose, &pose, &scan, fov_half, &[], o.within_m());
                 memory.add_to(&mut o, &pose, fov_half, 0.02);
@@ -1371,7 +1383,7 @@ mod tests {
         // (explore_bench_room_with_corner, 4 robots, seed 4: a robot turned into a teammate
         // beside it this way, 25 contacts). Returns within twice the noise taken as touching
         // stop it.
-        let touching_m = 2.0 * GuardConfig::default().range_noise_m;
+        let touching_m = GuardConfig::default().touching_m();
         for seed in 1..=5 {
             let closest = turn_by_a_noisy_wall(seed, touching_m);
             assert!(

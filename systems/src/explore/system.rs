@@ -555,7 +555,7 @@ pub fn follow_paths(
         );
         let obstacles = &mut explorer.obstacles;
         obstacles.begin(&body.0, &explorer.follower.config.guard);
-        obstacles.add_scan(scan, 2.0 * explorer.follower.config.guard.range_noise_m);
+        obstacles.add_scan(scan, explorer.follower.config.guard.touching_m());
         if let Some(grid) = slam.and_then(|s| s.grid.as_ref()) {
             // The blind sector behind, from the robot's own map: its cells as squares, 3 cm
             // nearer still for the estimate's error (1 cm and a degree or two, over the
