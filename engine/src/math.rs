@@ -21,6 +21,30 @@ pub fn wrap_angle(angle_rad: Real) -> Real {
     wrapped
 }
 
+/// `x.floor() as i32` without the library call that `floor` is on x86-64 CPUs before SSE4.1
+/// (rove's baseline target): the same value for every input (NaN gives 0, values beyond the
+/// range saturate). Hot cell look-ups use it.
+#[inline(always)]
+pub fn floor_i32(x: Real) -> i32 {
+    let truncated = x as i32;
+    // Truncation rounds negative non-integers up; a saturated value is never above `x`.
+    truncated.saturating_sub(((truncated as Real) > x) as i32)
+}
+
+/// `x.floor() as i64`, as [`floor_i32`].
+#[inline(always)]
+pub fn floor_i64(x: Real) -> i64 {
+    let truncated = x as i64;
+    truncated.saturating_sub(((truncated as Real) > x) as i64)
+}
+
+/// `x.ceil() as i32`, as [`floor_i32`].
+#[inline(always)]
+pub fn ceil_i32(x: Real) -> i32 {
+    let truncated = x as i32;
+    truncated.saturating_add(((truncated as Real) < x) as i32)
+}
+
 /// A rigid 2D transform: a position `(x, y)` in metres and a heading `theta` in radians.
 ///
 /// Read names right to left: `world_from_robot * point_in_robot == point_in_world`.
@@ -142,6 +166,36 @@ impl core::ops::Mul<Vec2> for Pose2 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn integer_floor_and_ceil_match_the_library_for_every_kind_of_input() {
+        let mut values = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            -1.0,
+            -1.000_000_1,
+            2.999_999_8,
+            -3e9,
+            3e9,
+            -1e19,
+            1e19,
+            Real::NAN,
+            Real::INFINITY,
+            Real::NEG_INFINITY,
+            Real::MIN_POSITIVE,
+            -Real::MIN_POSITIVE,
+            i32::MIN as Real,
+            i32::MAX as Real,
+        ];
+        values.extend((-4000..4000).map(|i| i as Real * 0.0137));
+        for x in values {
+            assert_eq!(floor_i32(x), x.floor() as i32, "floor_i32({x})");
+            assert_eq!(floor_i64(x), x.floor() as i64, "floor_i64({x})");
+            assert_eq!(ceil_i32(x), x.ceil() as i32, "ceil_i32({x})");
+        }
+    }
     use core::f32::consts::PI;
 
     #[test]

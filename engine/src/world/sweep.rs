@@ -5,7 +5,7 @@
 use super::atan::{fast_atan2, fast_atan2_pair};
 use super::geometry::{BIN_M, BoxSet, DISC_PAD_M, Segment, StaticWorld, square_distance2};
 use super::raycast::{BeamPattern, ScanHint, ScanScratch, ScanStats};
-use crate::math::{Pose2, Real, Vec2};
+use crate::math::{Pose2, Real, Vec2, ceil_i32, floor_i32};
 
 /// Beams per block of the coarse depth bound used to cull hidden segments.
 const BLOCK_BEAMS: usize = 32;
@@ -82,20 +82,6 @@ pub(super) struct Candidate {
     cross_ab: Real,
     /// The wall segment's index, or the box's tagged with `BOX_KIND`.
     id: u32,
-}
-
-/// `floor` for values well inside the `i32` range (no libm call on baseline x86-64).
-#[inline]
-fn floor_i32(x: Real) -> i32 {
-    let i = x as i32;
-    if (i as Real) > x { i - 1 } else { i }
-}
-
-/// `ceil` for values well inside the `i32` range.
-#[inline]
-fn ceil_i32(x: Real) -> i32 {
-    let i = x as i32;
-    if (i as Real) < x { i + 1 } else { i }
 }
 
 /// How far past half a turn a pattern may span and still have segments behind it culled.

@@ -7,7 +7,7 @@
 //! ([`transform_trinary`]).
 
 use rove_engine::grid::{GridGeometry, Occupancy, OccupancyGrid};
-use rove_engine::math::{Pose2, Real, Vec2};
+use rove_engine::math::{Pose2, Real, Vec2, floor_i64};
 
 /// Why maps could not be merged.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -116,7 +116,7 @@ pub fn transform_trinary(
         let row_start = first + step_y * y as Real;
         for x in 0..w as usize {
             let p = (row_start + step_x * x as Real - g.origin_m) / cell;
-            let (sx, sy) = (p.x.floor() as i64, p.y.floor() as i64);
+            let (sx, sy) = (floor_i64(p.x), floor_i64(p.y));
             if sx >= 0 && sy >= 0 && sx < sw && sy < sh {
                 out.cells[y * w as usize + x] = grid.cells[(sy * sw + sx) as usize];
             }

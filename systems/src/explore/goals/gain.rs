@@ -4,7 +4,7 @@
 
 use crate::explore::frontier::Frontier;
 use rove_engine::grid::{Occupancy, OccupancyGrid};
-use rove_engine::math::{Real, Vec2};
+use rove_engine::math::{Real, Vec2, floor_i64};
 
 /// How the information gain of a frontier is estimated.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -101,7 +101,7 @@ pub fn visible_unknown_area(grid: &OccupancyGrid, from_m: Vec2, range_m: Real, r
         for i in 1..=steps {
             let r = (i as Real - 0.5) * dr;
             let p = g.world_to_grid(from_m + dir * r);
-            let (x, y) = (p.x.floor() as i64, p.y.floor() as i64);
+            let (x, y) = (floor_i64(p.x), floor_i64(p.y));
             let cell = if g.contains(x, y) {
                 grid.cells[g.index(x as u32, y as u32)]
             } else {

@@ -9,7 +9,7 @@
 //! branch whose bound is below the best score found so far is cut.
 
 use rayon::prelude::*;
-use rove_engine::math::{Real, Vec2};
+use rove_engine::math::{Real, Vec2, floor_i32};
 
 /// A probability grid with its max-pooled levels.
 #[derive(Clone, Debug)]
@@ -158,13 +158,61 @@ impl MatchGrid {
         sum
     }
 
-    /// A rotation's points as cells at the guess's translation, split by whether every offset
-    /// within `window` cells keeps them inside the grid.
-    fn rotated_cells(&self, cells: impl Iterator<Item = (i32, i32)>, window: i32) -> RotatedCells {
+    /// The sums of [`MatchGrid::score_at`] at the four offsets `(dx, dy) + (0 | step, 0 | step)`
+    /// (a branch's children), in one pass over the points: the same integers, with one read of
+    /// each point's index for four gathers from nearby memory.
+    fn score_at_quad(
+        &self,
+        level: usize,
+        cells: &RotatedCells,
+        dx: i32,
+        dy: i32,
+        step: i32,
+    ) -> [u32; 4] {
+        let grid = &self.levels[level];
+        let w = self.width as isize;
+        let offset = dy as isize * w + dx as isize;
+        let (right, up) = (step as isize, step as isize * w);
+        // `inside` points stay inside at every offset of the window and a child's beyond it.
+        let mut sums = [0u32; 4];
+        let (right, up) = (right as usize, up as usize);
+        for &i in &cells.inside {
+            // One range check for the four reads.
+            let base = (i as isize + offset) as usize;
+            let square = &grid[base..=base + up + right];
+            sums[0] += square[0] as u32;
+            sums[1] += square[right] as u32;
+            sums[2] += square[up] as u32;
+            sums[3] += square[up + right] as u32;
+        }
         let (w, h) = (self.width as i32, self.height as i32);
+        for &(cx, cy) in &cells.near_edge {
+            for (k, (ox, oy)) in [(0, 0), (step, 0), (0, step), (step, step)]
+                .into_iter()
+                .enumerate()
+            {
+                let (x, y) = (cx + dx + ox, cy + dy + oy);
+                if x >= 0 && y >= 0 && x < w && y < h {
+                    sums[k] += grid[(y * w + x) as usize] as u32;
+                }
+            }
+        }
+        sums
+    }
+
+    /// A rotation's points as cells at the guess's translation, split by whether every offset
+    /// from `-window` to `window + reach` cells (each way) keeps them inside the grid.
+    fn rotated_cells(
+        &self,
+        cells: impl Iterator<Item = (i32, i32)>,
+        window: i32,
+        reach: i32,
+    ) -> RotatedCells {
+        let (w, h) = (self.width as i32, self.height as i32);
+        let far = window + reach;
         let mut rotated = RotatedCells::default();
         for (cx, cy) in cells {
-            if cx >= window && cy >= window && cx + window < w && cy + window < h {
+            if cx >= window && cy >= window && cx + far < w && cy + far < h {
                 rotated.inside.push((cy * w + cx) as u32);
             } else {
                 rotated.near_edge.push((cx, cy));
@@ -257,6 +305,9 @@ impl MatchGrid {
         let wx = (window.linear_m / self.cell_m).ceil() as i32;
         let n = points_in_sensor.len() as u32;
         let need = (min_score.clamp(0.0, 1.0) * 255.0 * n as Real).ceil() as u32;
+        // A branch's children are scored together (`score_at_quad`), also those beyond the
+        // window (dropped after): up to half the top level's square beyond it.
+        let reach = (1i32 << (self.depth() - 1)) / 2;
         // Each rotation's points, as cells at the guess's translation.
         let rotations: Vec<(Real, RotatedCells)> = (-n_angles..=n_angles)
             .map(|k| {
@@ -266,11 +317,11 @@ impl MatchGrid {
                     let wxp = guess.0 + c * p.x - s * p.y;
                     let wyp = guess.1 + s * p.x + c * p.y;
                     (
-                        ((wxp - self.origin_m.x) / self.cell_m).floor() as i32,
-                        ((wyp - self.origin_m.y) / self.cell_m).floor() as i32,
+                        floor_i32((wxp - self.origin_m.x) / self.cell_m),
+                        floor_i32((wyp - self.origin_m.y) / self.cell_m),
                     )
                 });
-                (theta, self.rotated_cells(cells, wx))
+                (theta, self.rotated_cells(cells, wx, reach))
             })
             .collect();
         let top = self.depth() - 1;
@@ -358,13 +409,16 @@ impl MatchGrid {
             }
             let half = 1i32 << (level - 1);
             let mut children = Vec::with_capacity(4);
-            for (ox, oy) in [(0, 0), (half, 0), (0, half), (half, half)] {
+            let sums = self.score_at_quad(level - 1, &search.rotations[c.1].1, c.2, c.3, half);
+            for (s, (ox, oy)) in sums
+                .into_iter()
+                .zip([(0, 0), (half, 0), (0, half), (half, half)])
+            {
                 let (dx, dy) = (c.2 + ox, c.3 + oy);
                 if dx > search.window || dy > search.window || (search.excluded)(c.1, dx, dy, half)
                 {
                     continue;
                 }
-                let s = self.score_at(level - 1, &search.rotations[c.1].1, dx, dy);
                 if s >= bar {
                     children.push((s, c.1, dx, dy));
                 }
