@@ -10,7 +10,7 @@
 //! towards the more open side, (2) back off a short distance, (3) report
 //! [`FollowStatus::NeedsReplan`] (the goal choice then counts a failure or blacklists).
 
-use super::guard::{GuardConfig, MotionGuard, Obstacles};
+use super::guard::{GuardConfig, Manoeuvre, MotionGuard, Obstacles};
 use rove_engine::components::{BodyVelocity, VelocityCommand};
 use rove_engine::grid::{Occupancy, OccupancyGrid};
 use rove_engine::math::{Pose2, Real, Vec2, wrap_angle};
@@ -135,7 +135,9 @@ pub enum RecoveryKind {
     /// Creeping forward a short distance (when wedged with the rear against something).
     CreepForward,
     /// The short motion that gains the most clearance ([`MotionGuard::escape`]), when the
-    /// guard refuses what the path asks for.
+    /// guard refuses what the path asks for; back at it in the same place after a whole cycle
+    /// of recovery steps, a few motions in a row to where the robot can turn in place
+    /// ([`MotionGuard::manoeuvre`]).
     Escape,
 }
 
@@ -175,8 +177,8 @@ struct Recovery {
     start_pose: Pose2,
     started_secs: f64,
     direction: Real,
-    /// The escape motion chosen when an [`RecoveryKind::Escape`] step started.
-    escape: Option<VelocityCommand>,
+    /// The escape motions chosen when an [`RecoveryKind::Escape`] step started.
+    escape: Option<Manoeuvre>,
 }
 
 /// A pure pursuit path follower for one robot. Buffers are reused between paths.
@@ -481,8 +483,19 @@ impl PathFollower {
         };
         let escape = match (kind, guarded) {
             (RecoveryKind::Escape, Some((obstacles, model, velocity))) => {
-                match MotionGuard::new(self.config.guard).escape(obstacles, model, velocity) {
-                    Some(command) => Some(command),
+                let guard = MotionGuard::new(self.config.guard);
+                // The first escape in a place is the one motion that gains the most clearance;
+                // a robot back at it after a whole cycle (a pocket, where each step gains a
+                // little and none leads out) plans a manoeuvre to where it can turn.
+                let planned = (self.escalation > 2)
+                    .then(|| guard.manoeuvre(obstacles, model, velocity))
+                    .flatten();
+                match planned.or_else(|| {
+                    guard
+                        .escape(obstacles, model, velocity)
+                        .map(|c| Manoeuvre::single(c, self.config.guard.escape_secs))
+                }) {
+                    Some(manoeuvre) => Some(manoeuvre),
                     None => {
                         // Nothing is safe from here: wedged (the caller reports it when it
                         // lasts); try the next step at once.
@@ -591,7 +604,12 @@ impl PathFollower {
             let done = match rec.kind {
                 RecoveryKind::RotateInPlace => turned_rad >= cfg.recovery_rotate_rad,
                 RecoveryKind::BackOff | RecoveryKind::CreepForward => moved_m >= cfg.backoff_m,
-                RecoveryKind::Escape => elapsed >= cfg.guard.escape_secs as f64,
+                RecoveryKind::Escape => {
+                    let duration = rec
+                        .escape
+                        .map_or(cfg.guard.escape_secs, |m| m.duration_secs());
+                    elapsed >= duration as f64
+                }
             };
             // A step that has not moved the robot at all after a while is blocked too: go on
             // to the next one at once.
@@ -619,7 +637,10 @@ impl PathFollower {
                         },
                         omega_rps: 0.0,
                     },
-                    RecoveryKind::Escape => rec.escape.unwrap_or_default(),
+                    RecoveryKind::Escape => rec
+                        .escape
+                        .map(|m| m.command_at(elapsed as Real))
+                        .unwrap_or_default(),
                 };
                 let (command, refused) = check(command);
                 if refused {
@@ -1186,6 +1207,51 @@ mod tests {
         assert!(
             closest >= floor - 1e-3,
             "came within {closest} m of a wall, ended at {pose:?}"
+        );
+    }
+
+    #[test]
+    fn a_robot_turned_into_a_pocket_gets_out_along_its_path_without_touching() {
+        // The office's north-west corner (guard::pocket_points): facing the wall, no room to
+        // turn, the way out to the right. Replanned whenever the follower asks, as the
+        // explorer does; before the manoeuvre the robot cycled through its recovery steps
+        // there for 100 s (office, loop closure, seed 1), and here (the manoeuvre switched
+        // off) it was still in the pocket after 90 s and 35 replans.
+        use super::super::guard::{clearance_at, pocket_points};
+        let world = pocket_points();
+        let model = RobotModel::default();
+        let mut follower = PathFollower::new(FollowConfig::default());
+        let path = |from: Vec2| [from, Vec2::new(0.2, -1.5), Vec2::new(0.2, -4.0)];
+        follower.set_path(&path(Vec2::ZERO));
+        let dt = follower.config.guard.control_period_secs;
+        let (mut pose, mut velocity) = (Pose2::IDENTITY, BodyVelocity::default());
+        let mut closest = Real::INFINITY;
+        let mut obstacles = Obstacles::default();
+        let mut replans = 0;
+        for k in 0..(90.0 / dt as f64) as usize {
+            let scan = scan_of(&world, &pose);
+            obstacles.begin(&model, &follower.config.guard);
+            obstacles.add_scan(&scan, follower.config.guard.touching_m());
+            let now = k as f64 * dt as f64;
+            let out =
+                follower.step_guarded(now, &pose, velocity, Some(&scan), Some(&obstacles), &model);
+            match out.status {
+                FollowStatus::NeedsReplan => {
+                    replans += 1;
+                    follower.set_path(&path(pose.translation()));
+                }
+                FollowStatus::Reached => break,
+                _ => {}
+            }
+            velocity = limit_velocity(&model, velocity, out.command, dt);
+            pose = integrate_pose(&pose, velocity.v_mps, velocity.omega_rps, dt);
+            closest = closest.min(clearance_at(&pose, model.half_extents_m(), &world));
+        }
+        let floor = GuardConfig::default().hard_floor_m;
+        assert!(closest >= floor - 1e-3, "came within {closest} m");
+        assert!(
+            pose.y < -1.0,
+            "still in the pocket at {pose:?} after {replans} replans"
         );
     }
 

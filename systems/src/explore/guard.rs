@@ -657,10 +657,21 @@ impl MotionGuard {
         command: VelocityCommand,
         hold_secs: Real,
     ) -> Rollout {
+        self.rollout_among(obstacles.points(), model, velocity, command, hold_secs)
+    }
+
+    /// [`MotionGuard::rollout`] among the points `all` (the robot's frame).
+    fn rollout_among(
+        &self,
+        all: &[Vec2],
+        model: &RobotModel,
+        velocity: BodyVelocity,
+        command: VelocityCommand,
+        hold_secs: Real,
+    ) -> Rollout {
         let half = model.half_extents_m();
         let reach = half.length();
         let dt = self.config.control_period_secs.max(1e-3);
-        let all = obstacles.points();
         let now = clearance_at(&Pose2::IDENTITY, half, all);
         let mut out = Rollout {
             min_clearance_m: now,
@@ -784,26 +795,10 @@ impl MotionGuard {
         velocity: BodyVelocity,
     ) -> Option<VelocityCommand> {
         let now = clearance_at(&Pose2::IDENTITY, model.half_extents_m(), obstacles.points());
-        let v = self.config.escape_speed_mps;
-        let w = model.max_turn_rate_rps * 0.5;
         let mut best: Option<(VelocityCommand, Real)> = None;
-        for (v_mps, omega_rps) in [
-            (v, 0.0),
-            (v, w),
-            (v, -w),
-            (-v.min(model.max_reverse_mps), 0.0),
-            (-v.min(model.max_reverse_mps), w),
-            (-v.min(model.max_reverse_mps), -w),
-            (0.0, w),
-            (0.0, -w),
-        ] {
-            if v_mps < 0.0 && obstacles.backing_up_barred() {
-                continue;
-            }
-            let command = VelocityCommand { v_mps, omega_rps };
+        for command in self.escape_motions(model, obstacles.backing_up_barred()) {
             let r = self.rollout(obstacles, model, velocity, command, self.config.escape_secs);
-            let moved = r.end.translation().length() > 0.05 || r.end.theta.abs() > 0.1;
-            if !self.keeps_clear(now, &r) || r.final_clearance_m < now - 1e-5 || !moved {
+            if !self.keeps_clear(now, &r) || r.final_clearance_m < now - 1e-5 || !moves(&r) {
                 continue;
             }
             let score = r.final_clearance_m.min(3.0 * self.config.margin_m);
@@ -812,6 +807,199 @@ impl MotionGuard {
             }
         }
         best.map(|b| b.0)
+    }
+
+    /// The escape motions, in order of preference: forward (straight, left, right), reverse
+    /// (unless `no_reverse`), turning in place.
+    fn escape_motions(&self, model: &RobotModel, no_reverse: bool) -> Vec<VelocityCommand> {
+        let v = self.config.escape_speed_mps;
+        let back = -v.min(model.max_reverse_mps);
+        let w = model.max_turn_rate_rps * 0.5;
+        [
+            (v, 0.0),
+            (v, w),
+            (v, -w),
+            (back, 0.0),
+            (back, w),
+            (back, -w),
+            (0.0, w),
+            (0.0, -w),
+        ]
+        .into_iter()
+        .filter(|&(v_mps, _)| !(no_reverse && v_mps < 0.0))
+        .map(|(v_mps, omega_rps)| VelocityCommand { v_mps, omega_rps })
+        .collect()
+    }
+
+    /// A few escape motions in a row (each held for `escape_secs`, then braked to a stop) that
+    /// take the robot to where it can turn in place (nothing within its circumscribed circle
+    /// and the margin), each keeping the footprint as clear as [`MotionGuard::is_safe`] asks
+    /// from where it starts: a multi-point turn out of a pocket, where no single motion gains
+    /// clearance towards the way out. Breadth first (the fewest motions), among the obstacles
+    /// as they are now; `None` when the robot can turn already or no such sequence of at most
+    /// [`Manoeuvre::MAX_STEPS`] exists.
+    pub fn manoeuvre(
+        &self,
+        obstacles: &Obstacles,
+        model: &RobotModel,
+        velocity: BodyVelocity,
+    ) -> Option<Manoeuvre> {
+        let half = model.half_extents_m();
+        let all = obstacles.points();
+        let turn_free_m = model.circumscribed_radius_m() + self.config.margin_m;
+        let can_turn = |pose: &Pose2| {
+            let centre = pose.translation();
+            all.iter()
+                .all(|p| (*p - centre).length_squared() >= turn_free_m * turn_free_m)
+        };
+        if all.is_empty() || can_turn(&Pose2::IDENTITY) {
+            return None;
+        }
+        // Finer motions than one escape: half as long, and curves at half the turn rate too,
+        // so that a turn can be taken in small bites between two walls.
+        let hold_secs = 0.5 * self.config.escape_secs;
+        let no_reverse = obstacles.backing_up_barred();
+        let mut motions = self.escape_motions(model, no_reverse);
+        let (v, w) = (self.config.escape_speed_mps, 0.25 * model.max_turn_rate_rps);
+        for v_mps in [v, -v.min(model.max_reverse_mps)] {
+            if !(no_reverse && v_mps < 0.0) {
+                motions.extend([w, -w].map(|omega_rps| VelocityCommand { v_mps, omega_rps }));
+            }
+        }
+        // Poses within 5 cm and 7.5 degrees of one reached with no more motions are not
+        // expanded again; each level keeps its most open poses.
+        let key = |p: &Pose2| {
+            (
+                (p.x / 0.1).round() as i32,
+                (p.y / 0.1).round() as i32,
+                (p.theta / (core::f32::consts::PI / 12.0)).round() as i32,
+            )
+        };
+        const KEPT_PER_LEVEL: usize = 48;
+        let mut seen = std::collections::HashSet::new();
+        seen.insert(key(&Pose2::IDENTITY));
+        let start_clearance = clearance_at(&Pose2::IDENTITY, half, all);
+        let empty = Manoeuvre {
+            hold_secs,
+            ..Manoeuvre::default()
+        };
+        let mut level = vec![(Pose2::IDENTITY, start_clearance, empty)];
+        let mut local = Vec::with_capacity(all.len());
+        for depth in 0..Manoeuvre::MAX_STEPS {
+            let mut next = Vec::new();
+            for (pose, clearance, plan) in &level {
+                let inverse = pose.inverse();
+                local.clear();
+                local.extend(all.iter().map(|p| inverse.transform_point(*p)));
+                // Every motion after the first starts from a stop.
+                let v0 = if depth == 0 {
+                    velocity
+                } else {
+                    BodyVelocity::default()
+                };
+                for &command in &motions {
+                    let r = self.rollout_among(&local, model, v0, command, hold_secs);
+                    if !moves(&r) || !self.keeps_clear(*clearance, &r) {
+                        continue;
+                    }
+                    let end = *pose * r.end;
+                    if !seen.insert(key(&end)) {
+                        continue;
+                    }
+                    let mut plan = *plan;
+                    plan.push(command);
+                    if can_turn(&end) {
+                        return Some(plan);
+                    }
+                    next.push((end, r.final_clearance_m, plan));
+                }
+            }
+            // Most open first; a stable sort keeps the order of discovery among equals.
+            next.sort_by(|a, b| b.1.total_cmp(&a.1));
+            next.truncate(KEPT_PER_LEVEL);
+            level = next;
+        }
+        None
+    }
+}
+
+/// The office's north-west corner, where a robot that had turned in place to face north
+/// sat for 100 s (office, loop closure, seed 1): a wall 0.95 m ahead, one 0.53 m to the
+/// left, a box behind to the right, 0.09 m beside the footprint's right side. Points every
+/// 2.5 cm, the robot's frame.
+#[cfg(test)]
+pub(crate) fn pocket_points() -> Vec<Vec2> {
+    let mut world = Vec::new();
+    let along =
+        |a: Real, b: Real| (0..=((b - a) / 0.025) as i32).map(move |k| a + k as Real * 0.025);
+    world.extend(along(-3.0, 1.0).map(|y| Vec2::new(0.95, y)));
+    world.extend(along(-3.0, 0.95).map(|x| Vec2::new(x, 0.53)));
+    for x in along(-2.1, -0.55) {
+        world.extend([Vec2::new(x, -0.37), Vec2::new(x, -0.98)]);
+    }
+    for y in along(-0.98, -0.37) {
+        world.extend([Vec2::new(-0.55, y), Vec2::new(-2.1, y)]);
+    }
+    world
+}
+
+/// True when a rolled-out motion moves the robot (5 cm or 0.1 rad).
+fn moves(r: &Rollout) -> bool {
+    r.end.translation().length() > 0.05 || r.end.theta.abs() > 0.1
+}
+
+/// A sequence of escape motions ([`MotionGuard::manoeuvre`]), each held for `hold_secs`
+/// and then braked to a stop.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Manoeuvre {
+    steps: [VelocityCommand; Manoeuvre::MAX_STEPS],
+    len: usize,
+    hold_secs: Real,
+}
+
+impl Manoeuvre {
+    /// The most motions in one manoeuvre.
+    pub const MAX_STEPS: usize = 6;
+
+    /// One motion held for `hold_secs`.
+    pub fn single(command: VelocityCommand, hold_secs: Real) -> Self {
+        let mut m = Self {
+            hold_secs,
+            ..Self::default()
+        };
+        m.push(command);
+        m
+    }
+
+    /// The motions, in order.
+    pub fn steps(&self) -> &[VelocityCommand] {
+        &self.steps[..self.len]
+    }
+
+    /// Between two motions the robot is given this long to brake to a stop, seconds (the
+    /// search rolls each out from a stop).
+    pub const SETTLE_SECS: Real = 0.4;
+
+    fn push(&mut self, command: VelocityCommand) {
+        self.steps[self.len] = command;
+        self.len += 1;
+    }
+
+    /// How long the manoeuvre takes, seconds.
+    pub fn duration_secs(&self) -> Real {
+        let n = self.len as Real;
+        n * self.hold_secs + (n - 1.0).max(0.0) * Self::SETTLE_SECS
+    }
+
+    /// The command `elapsed_secs` into the manoeuvre: a motion, a stop while settling between
+    /// two, or a stop once it is over.
+    pub fn command_at(&self, elapsed_secs: Real) -> VelocityCommand {
+        let slot = self.hold_secs + Self::SETTLE_SECS;
+        let index = (elapsed_secs.max(0.0) / slot) as usize;
+        match self.steps().get(index) {
+            Some(&command) if elapsed_secs - index as Real * slot < self.hold_secs => command,
+            _ => VelocityCommand::default(),
+        }
     }
 }
 
@@ -843,6 +1031,101 @@ mod tests {
     /// Runs `command` in closed loop through the guard for `secs` against fixed world points
     /// (the robot starting at the origin); returns the final pose and the smallest clearance
     /// seen.
+    #[test]
+    fn a_robot_in_a_pocket_plans_a_multi_point_turn_to_where_it_can_turn() {
+        let model = husky();
+        let guard = MotionGuard::default();
+        let world = pocket_points();
+        let turn_free_m = model.circumscribed_radius_m() + guard.config.margin_m;
+        let can_turn = |pose: &Pose2| {
+            world
+                .iter()
+                .all(|p| (*p - pose.translation()).length() >= turn_free_m)
+        };
+        assert!(
+            !can_turn(&Pose2::IDENTITY),
+            "the pocket is too tight to turn in"
+        );
+        let mut obstacles = Obstacles::default();
+        obstacles.begin(&model, &guard.config);
+        for p in &world {
+            obstacles.push(*p);
+        }
+        let rest = BodyVelocity::default();
+        // No single motion gets it out.
+        for command in guard.escape_motions(&model, false) {
+            let r = guard.rollout(&obstacles, &model, rest, command, guard.config.escape_secs);
+            assert!(!can_turn(&r.end), "{command:?} alone gets out");
+        }
+        let plan = guard
+            .manoeuvre(&obstacles, &model, rest)
+            .expect("a manoeuvre out of the pocket");
+        assert!(
+            (2..=Manoeuvre::MAX_STEPS).contains(&plan.steps().len()),
+            "{plan:?}"
+        );
+        // Driven through the guard in closed loop, it keeps clear and ends where it can turn.
+        let dt = guard.config.control_period_secs;
+        let (mut pose, mut vel) = (Pose2::IDENTITY, rest);
+        let mut closest = Real::INFINITY;
+        let ticks = ((plan.duration_secs() + 1.0) / dt) as u32;
+        for k in 0..ticks {
+            let mut local = Obstacles::default();
+            local.begin(&model, &guard.config);
+            let inverse = pose.inverse();
+            for p in &world {
+                local.push(inverse.transform_point(*p));
+            }
+            let command = plan.command_at(k as Real * dt);
+            let (cmd, _) = guard.filter(&local, &model, vel, command);
+            vel = limit_velocity(&model, vel, cmd, dt);
+            pose = integrate_pose(&pose, vel.v_mps, vel.omega_rps, dt);
+            closest = closest.min(clearance_at(&pose, model.half_extents_m(), &world));
+        }
+        assert!(
+            closest >= guard.config.hard_floor_m,
+            "came within {closest} m"
+        );
+        let nearest = world
+            .iter()
+            .map(|p| (*p - pose.translation()).length())
+            .fold(Real::INFINITY, Real::min);
+        assert!(
+            nearest >= model.circumscribed_radius_m(),
+            "ends at {pose:?}, {nearest} m from the nearest point: cannot turn"
+        );
+    }
+
+    #[test]
+    fn a_manoeuvre_holds_each_motion_then_settles() {
+        let (a, b) = (
+            VelocityCommand {
+                v_mps: 0.25,
+                omega_rps: 0.0,
+            },
+            VelocityCommand {
+                v_mps: -0.25,
+                omega_rps: 0.5,
+            },
+        );
+        let mut plan = Manoeuvre::single(a, 1.0);
+        assert_eq!(plan.duration_secs(), 1.0);
+        plan.push(b);
+        assert_eq!(plan.steps(), &[a, b]);
+        let settle = Manoeuvre::SETTLE_SECS;
+        assert_eq!(plan.duration_secs(), 2.0 + settle);
+        assert_eq!(plan.command_at(0.5), a);
+        assert_eq!(
+            plan.command_at(1.0 + 0.5 * settle),
+            VelocityCommand::default()
+        );
+        assert_eq!(plan.command_at(1.0 + settle + 0.1), b);
+        assert_eq!(
+            plan.command_at(2.0 + settle + 0.1),
+            VelocityCommand::default()
+        );
+    }
+
     fn closed_loop(world: &[Vec2], command: VelocityCommand, secs: Real) -> (Pose2, Real) {
         let model = husky();
         let guard = MotionGuard::default();
