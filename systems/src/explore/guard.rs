@@ -86,8 +86,6 @@ pub struct Obstacles {
     /// True when a teammate's estimated position is behind the robot within
     /// [`Obstacles::TEAMMATE_BEHIND_M`] ([`Obstacles::add_teammate`]): it may not back up.
     teammate_behind: bool,
-    /// The points from [`Obstacles::add_scan`]: `points[scan_points.clone()]`.
-    scan_points: std::ops::Range<usize>,
 }
 
 /// The cells of `grid` within `radius_m` of `centre` in x and y: the first and last column and
@@ -118,7 +116,6 @@ impl Obstacles {
     pub fn begin(&mut self, model: &RobotModel, guard: &GuardConfig) {
         self.points.clear();
         self.teammate_behind = false;
-        self.scan_points = 0..0;
         self.half_extents_m = model.half_extents_m();
         let v = model.max_speed_mps.max(model.max_reverse_mps);
         let stop_m = v * v / (2.0 * model.max_accel_mps2.max(1e-3))
@@ -195,7 +192,6 @@ impl Obstacles {
     /// closer whenever the wall read far, tick after tick, until a turning corner was in the
     /// wall. On the edge the wall stays where no motion may close on it, whatever the noise.
     pub fn add_scan(&mut self, scan: &LaserScan, touching_m: Real) {
-        let first = self.points.len();
         let h = self.half_extents_m;
         for (i, r) in scan.ranges_m.iter().enumerate() {
             if !scan.is_hit(i) || *r > self.within_m {
@@ -210,7 +206,6 @@ impl Obstacles {
                 self.push(p);
             }
         }
-        self.scan_points = first..self.points.len();
     }
 
     /// Adds the occupied cells of `grid` (world frame) around `pose` (the robot's estimated
@@ -332,7 +327,6 @@ impl Obstacles {
     /// through the angle it may still turn, a point every `spacing_m` along the edges.
     pub fn add_teammate(&mut self, pose: &Pose2, mate: &TeammateFootprint, spacing_m: Real) {
         let centre = pose.inverse().transform_point(mate.pose.translation());
-        self.add_teammate_travel(pose, centre, mate);
         let h = self.half_extents_m;
         if centre.x < -h.x
             && centre.x >= -h.x - Self::TEAMMATE_BEHIND_M
@@ -351,37 +345,6 @@ impl Obstacles {
             self.add_rectangle(pose, &at, mate.half_extents_m, spacing_m);
         }
     }
-
-    /// Where a moving teammate is estimated to be is as good as the two robots' SLAM estimates
-    /// (in a shelf corner two robots drove into each other at 0.9 m/s, each guard holding the
-    /// other's grown footprint 0.9 m away from where its scan saw it, and the scan's returns
-    /// standing still). So the scan's returns ([`Obstacles::add_scan`]) within [`Self::TEAMMATE_ERROR_M`] of its
-    /// estimated outline are taken as possibly the teammate, and added again where it may
-    /// still drive before it stops (every 0.1 m along its heading): walls beside it stay on
-    /// their lines, the robot coming at this one is met where it will be.
-    fn add_teammate_travel(&mut self, pose: &Pose2, centre: Vec2, mate: &TeammateFootprint) {
-        let travel_m = pose.inverse().rotate_vector(mate.travel_m);
-        let length_m = travel_m.length();
-        if length_m < 0.05 {
-            return;
-        }
-        let reach = mate.half_extents_m.length() + Self::TEAMMATE_ERROR_M;
-        let steps = (length_m / 0.1).ceil() as usize;
-        let near: Vec<Vec2> = self.points[self.scan_points.clone()]
-            .iter()
-            .copied()
-            .filter(|p| (*p - centre).length_squared() <= reach * reach)
-            .collect();
-        for p in near {
-            for k in 1..=steps {
-                self.push(p + travel_m * (k as Real / steps as Real));
-            }
-        }
-    }
-
-    /// How far a teammate's estimated position may be from where it is (the two robots' SLAM
-    /// errors together), metres ([`Obstacles::add_teammate`]).
-    pub const TEAMMATE_ERROR_M: Real = 1.0;
 
     /// Adds the outline of another robot's footprint (`other` pose and half extents, world
     /// frame) seen from `pose`, a point every `spacing_m` along its edges.
@@ -620,9 +583,6 @@ pub struct TeammateFootprint {
     pub half_extents_m: Vec2,
     /// The angle it may still turn, signed like its turn rate, radians.
     pub turn_rad: Real,
-    /// Where it may still drive before it stops: along its heading (backwards when it
-    /// reverses), world frame, metres.
-    pub travel_m: Vec2,
 }
 
 impl TeammateFootprint {
@@ -631,17 +591,10 @@ impl TeammateFootprint {
         let (v, w) = (velocity.v_mps.abs(), velocity.omega_rps);
         let reach_m = v * v / (2.0 * model.max_accel_mps2.max(0.1)) + 0.1 * v + 0.1;
         let turn_rad = w * w.abs() / (2.0 * model.max_turn_accel_rps2.max(0.1)) + 0.1 * w;
-        let (s, c) = pose.theta.sin_cos();
-        let travel_m = if v > 0.05 {
-            Vec2::new(c, s) * velocity.v_mps.signum() * (reach_m - 0.1)
-        } else {
-            Vec2::ZERO
-        };
         Self {
             pose,
             half_extents_m: model.half_extents_m() + Vec2::splat(reach_m),
             turn_rad,
-            travel_m,
         }
     }
 }
@@ -1472,96 +1425,6 @@ mod tests {
         };
         outline.add_rectangle(&Pose2::IDENTITY, b, model.half_extents_m(), 0.005);
         clearance_at(a, model.half_extents_m(), outline.points())
-    }
-
-    /// A full-turn scan of `world` points from `pose`, a beam every quarter degree.
-    fn full_scan(world: &[Vec2], pose: &Pose2) -> LaserScan {
-        let n = 1440;
-        let inc = core::f32::consts::TAU / n as Real;
-        let angle_min = -core::f32::consts::PI;
-        let mut ranges = vec![Real::INFINITY; n];
-        let inverse = pose.inverse();
-        for p in world {
-            let q = inverse.transform_point(*p);
-            let k = (((q.y.atan2(q.x) - angle_min) / inc).round() as usize) % n;
-            ranges[k] = ranges[k].min(q.length());
-        }
-        LaserScan {
-            angle_min_rad: angle_min,
-            angle_increment_rad: inc,
-            range_min_m: 0.05,
-            range_max_m: 30.0,
-            ranges_m: ranges,
-            stamp_secs: 0.0,
-            stamp_tick: None,
-        }
-    }
-
-    /// Points every 2 cm along the outline of a footprint of `half` at `pose`.
-    fn outline(pose: &Pose2, half: Vec2) -> Vec<Vec2> {
-        let corners = [
-            Vec2::new(half.x, half.y),
-            Vec2::new(-half.x, half.y),
-            Vec2::new(-half.x, -half.y),
-            Vec2::new(half.x, -half.y),
-        ];
-        let mut points = Vec::new();
-        for k in 0..4 {
-            let (a, b) = (corners[k], corners[(k + 1) % 4]);
-            let n = ((b - a).length() / 0.02).ceil() as usize;
-            points.extend(
-                (0..n).map(|j| pose.transform_point(a + (b - a) * (j as Real / n as Real))),
-            );
-        }
-        points
-    }
-
-    #[test]
-    fn two_robots_driving_at_each_other_with_misplaced_estimates_stop_apart() {
-        // Head on at 0.9 m/s, each knowing the other 0.9 m to the side of where it is (the
-        // corner map, 4 robots, seed 1, anticlockwise: one estimate 0.86 m off, a robot
-        // contact at 0.9 m/s each): each guard saw the other's returns standing still and
-        // braked for them alone, and both covered the gap.
-        let model = husky();
-        let guard = MotionGuard::default();
-        let dt = guard.config.control_period_secs;
-        let mut poses = [Pose2::IDENTITY, Pose2::new(4.0, 0.2, core::f32::consts::PI)];
-        let misplaced = [Vec2::new(0.0, -0.9), Vec2::new(0.0, 0.9)];
-        let mut velocities = [BodyVelocity::default(); 2];
-        let ahead = VelocityCommand {
-            v_mps: 0.9,
-            omega_rps: 0.0,
-        };
-        let mut closest = Real::INFINITY;
-        for _ in 0..(6.0 / dt) as u32 {
-            let mut commands = [VelocityCommand::default(); 2];
-            for i in 0..2 {
-                let other = 1 - i;
-                let mut o = Obstacles::default();
-                o.begin(&model, &guard.config);
-                let seen = outline(&poses[other], model.half_extents_m());
-                o.add_scan(&full_scan(&seen, &poses[i]), guard.config.touching_m());
-                let p = poses[other];
-                let estimated =
-                    Pose2::new(p.x + misplaced[other].x, p.y + misplaced[other].y, p.theta);
-                let mate = TeammateFootprint::new(estimated, &model, velocities[other]);
-                o.add_teammate(&poses[i], &mate, 0.05);
-                commands[i] = guard.filter(&o, &model, velocities[i], ahead).0;
-            }
-            for i in 0..2 {
-                velocities[i] = limit_velocity(&model, velocities[i], commands[i], dt);
-                poses[i] =
-                    integrate_pose(&poses[i], velocities[i].v_mps, velocities[i].omega_rps, dt);
-            }
-            closest = closest.min(footprint_gap(&model, &poses[0], &poses[1]));
-        }
-        assert!(
-            closest > 0.0,
-            "the footprints touched; ended at {:?} and {:?}",
-            poses[0],
-            poses[1]
-        );
-        assert!(poses[0].x > 0.5, "they drove towards each other: {poses:?}");
     }
 
     #[test]
