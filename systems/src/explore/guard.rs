@@ -86,6 +86,9 @@ pub struct Obstacles {
     /// True when a teammate's estimated position is behind the robot within
     /// [`Obstacles::TEAMMATE_BEHIND_M`] ([`Obstacles::add_teammate`]): it may not back up.
     teammate_behind: bool,
+    /// True when a teammate's estimated centre is within [`Obstacles::TEAMMATE_NEAR_M`]: the
+    /// robot is not in a pocket (a teammate moves), so it plans no manoeuvre.
+    teammate_near: bool,
 }
 
 /// The cells of `grid` within `radius_m` of `centre` in x and y: the first and last column and
@@ -111,11 +114,18 @@ impl Obstacles {
     /// beside the robot does not count (a team starts side by side).
     pub const TEAMMATE_BEHIND_M: Real = 1.5;
 
+    /// A teammate estimated this near (centres), metres, keeps the robot from planning a
+    /// manoeuvre ([`MotionGuard::manoeuvre`]): two robots side by side each planned one around
+    /// the other, and both ended boxed in, one with no goal left (two rooms, 2 robots,
+    /// `nearest`: 56% instead of 99.9%).
+    pub const TEAMMATE_NEAR_M: Real = 2.5;
+
     /// Starts a new set for a robot of `model` that moves at most `model.max_speed_mps`: keeps
     /// the points within reach of one braked step (`guard`'s margin included).
     pub fn begin(&mut self, model: &RobotModel, guard: &GuardConfig) {
         self.points.clear();
         self.teammate_behind = false;
+        self.teammate_near = false;
         self.half_extents_m = model.half_extents_m();
         let v = model.max_speed_mps.max(model.max_reverse_mps);
         let stop_m = v * v / (2.0 * model.max_accel_mps2.max(1e-3))
@@ -327,6 +337,7 @@ impl Obstacles {
     /// through the angle it may still turn, a point every `spacing_m` along the edges.
     pub fn add_teammate(&mut self, pose: &Pose2, mate: &TeammateFootprint, spacing_m: Real) {
         let centre = pose.inverse().transform_point(mate.pose.translation());
+        self.teammate_near |= centre.length() <= Self::TEAMMATE_NEAR_M;
         let h = self.half_extents_m;
         if centre.x < -h.x
             && centre.x >= -h.x - Self::TEAMMATE_BEHIND_M
@@ -831,13 +842,14 @@ impl MotionGuard {
         .collect()
     }
 
-    /// A few escape motions in a row (each held for `escape_secs`, then braked to a stop) that
-    /// take the robot to where it can turn in place (nothing within its circumscribed circle
-    /// and the margin), each keeping the footprint as clear as [`MotionGuard::is_safe`] asks
-    /// from where it starts: a multi-point turn out of a pocket, where no single motion gains
-    /// clearance towards the way out. Breadth first (the fewest motions), among the obstacles
-    /// as they are now; `None` when the robot can turn already or no such sequence of at most
-    /// [`Manoeuvre::MAX_STEPS`] exists.
+    /// A few short escape motions in a row (each held for half of `escape_secs`, then braked
+    /// to a stop) that take the robot to where it can turn in place (nothing within its
+    /// circumscribed circle and the margin), each keeping the footprint as clear as
+    /// [`MotionGuard::is_safe`] asks from where it starts: a multi-point turn out of a pocket,
+    /// where no single motion gains clearance towards the way out. Breadth first (the fewest
+    /// motions), among the obstacles as they are now; `None` when the robot can turn already,
+    /// a teammate is near ([`Obstacles::TEAMMATE_NEAR_M`]: teammates move, a pocket of them is
+    /// none) or no such sequence of at most [`Manoeuvre::MAX_STEPS`] exists.
     pub fn manoeuvre(
         &self,
         obstacles: &Obstacles,
@@ -852,7 +864,7 @@ impl MotionGuard {
             all.iter()
                 .all(|p| (*p - centre).length_squared() >= turn_free_m * turn_free_m)
         };
-        if all.is_empty() || can_turn(&Pose2::IDENTITY) {
+        if all.is_empty() || obstacles.teammate_near || can_turn(&Pose2::IDENTITY) {
             return None;
         }
         // Finer motions than one escape: half as long, and curves at half the turn rate too,
