@@ -91,6 +91,38 @@ pub struct Obstacles {
     teammate_near: bool,
 }
 
+/// Points every 2 cm (robot frame) along the line between the returns at the two edges of
+/// `scan`'s field of view (the last hit within 5 degrees of each edge), when both are within
+/// `within_m`, behind the robot and not `excluded` (near a teammate): what closes the blind
+/// sector behind a robot that has not seen it ([`ScanMemory::remember`]'s first scan).
+fn blind_chord(scan: &LaserScan, within_m: Real, excluded: impl Fn(Vec2) -> bool) -> Vec<Vec2> {
+    let n = scan.ranges_m.len();
+    if n < 2 || scan.angle_increment_rad <= 0.0 {
+        return Vec::new();
+    }
+    let edge_beams = ((5.0 as Real).to_radians() / scan.angle_increment_rad).ceil() as usize;
+    let point = |i: usize| {
+        let (s, c) = scan.beam_angle_rad(i).sin_cos();
+        Vec2::new(c, s) * scan.ranges_m[i]
+    };
+    let usable =
+        |i: &usize| scan.is_hit(*i) && scan.ranges_m[*i] <= within_m && !excluded(point(*i));
+    let (Some(first), Some(last)) = (
+        (0..edge_beams.min(n)).find(usable),
+        (n.saturating_sub(edge_beams)..n).rev().find(usable),
+    ) else {
+        return Vec::new();
+    };
+    let (a, b) = (point(first), point(last));
+    if a.x >= 0.0 || b.x >= 0.0 {
+        return Vec::new();
+    }
+    let steps = ((b - a).length() / 0.02).ceil().max(1.0) as usize;
+    (0..=steps)
+        .map(|k| a + (b - a) * (k as Real / steps as Real))
+        .collect()
+}
+
 /// The cells of `grid` within `radius_m` of `centre` in x and y: the first and last column and
 /// row, clamped to the grid (empty when `x0 > x1` or `y0 > y1`).
 fn cell_window(grid: &OccupancyGrid, centre: Vec2, radius_m: Real) -> (i64, i64, i64, i64) {
@@ -473,6 +505,7 @@ impl ScanMemory {
         {
             return;
         }
+        let first_scan = self.last_odom.is_none();
         if let Some(last) = self.last_odom {
             let moved = last.inverse().compose(odom);
             self.travelled_m += moved.translation().length();
@@ -504,6 +537,24 @@ impl ScanMemory {
                     travelled_m: self.travelled_m,
                     turned_rad: self.turned_rad,
                 });
+            }
+        }
+        if first_scan {
+            // A robot that has never seen behind it: the blind sector closed by the line between
+            // the returns at the edges of the field of view, remembered as walls until they are
+            // in view, out of reach or driven away from (corner, 4 robots, seed 1, greedy: a
+            // robot that starts with its back 0.38 m from a wall that shows only at the field's
+            // edges turned, then backed into it 1.8 s into the run).
+            let near_mate = |p: Vec2| near.iter().any(|(c, reach)| (p - *c).length() <= *reach);
+            for p in blind_chord(scan, within_m, near_mate) {
+                let at = odom.transform_point(p);
+                if self.wall_cells.insert(Self::wall_cell(at)) {
+                    self.walls.push(RememberedReturn {
+                        at,
+                        travelled_m: self.travelled_m,
+                        turned_rad: self.turned_rad,
+                    });
+                }
             }
         }
         self.scans.push_back((now_secs, *odom, near_teammates));
@@ -1733,6 +1784,66 @@ mod tests {
         // Without it the turn goes into the wall: the memory is what keeps it off.
         let without = turn_beside_the_wall(None);
         assert!(without <= 0.0, "{without}");
+    }
+
+    #[test]
+    fn a_robot_that_starts_with_its_back_to_a_wall_turns_then_backs_up_short_of_it() {
+        // corner, 4 robots, seed 1, greedy: robot2 starts with its rear edge 0.38 m from a wall
+        // that its 270-degree LiDAR sees only at the edges of its field of view; it turned
+        // 0.54 rad clockwise, then backed up, into the wall. Its first scan's edge returns,
+        // joined across the blind sector and remembered by odometry, keep it off (the memory
+        // without the join still let it reach the wall: checked).
+        let model = husky();
+        let guard = MotionGuard::default();
+        let dt = guard.config.control_period_secs;
+        let fov_half = 135f32.to_radians() - 0.1;
+        let within_m = husky_reach_m();
+        let wall_x = -model.half_extents_m().x - 0.38;
+        let world: Vec<Vec2> = (-150..=150)
+            .map(|k| Vec2::new(wall_x, k as Real * 0.02))
+            .collect();
+        for remember in [false, true] {
+            let mut memory = ScanMemory::default();
+            let (mut pose, mut velocity) = (Pose2::IDENTITY, BodyVelocity::default());
+            let mut closest = Real::INFINITY;
+            for k in 0..(4.0 / dt) as u32 {
+                let t = k as Real * dt;
+                let wanted = if t < 0.6 {
+                    VelocityCommand {
+                        v_mps: 0.0,
+                        omega_rps: -0.9,
+                    }
+                } else {
+                    VelocityCommand {
+                        v_mps: -0.3,
+                        omega_rps: 0.0,
+                    }
+                };
+                let inverse = pose.inverse();
+                let local: Vec<Vec2> = world.iter().map(|p| inverse.transform_point(*p)).collect();
+                let scan = scan_of(&local);
+                let mut o = Obstacles::default();
+                o.begin(&model, &guard.config);
+                o.add_scan(&scan, guard.config.touching_m());
+                if remember {
+                    memory.remember(t as f64, &pose, &pose, &scan, fov_half, &[], within_m);
+                    memory.add_to(&mut o, &pose, fov_half, 0.02);
+                }
+                let command = guard.filter(&o, &model, velocity, wanted).0;
+                velocity = limit_velocity(&model, velocity, command, dt);
+                pose = integrate_pose(&pose, velocity.v_mps, velocity.omega_rps, dt);
+                closest = closest.min(clearance_at(&pose, model.half_extents_m(), &world));
+            }
+            if remember {
+                assert!(
+                    closest >= guard.config.hard_floor_m,
+                    "came within {closest} m of the wall behind, ended at {pose:?}"
+                );
+                assert!(pose.theta < -0.3, "turned: {pose:?}");
+            } else {
+                assert!(closest <= 0.0, "the scan alone keeps it off: {closest} m");
+            }
+        }
     }
 
     #[test]
