@@ -100,7 +100,7 @@ fn blind_chord(scan: &LaserScan, within_m: Real, excluded: impl Fn(Vec2) -> bool
     if n < 2 || scan.angle_increment_rad <= 0.0 {
         return Vec::new();
     }
-    let edge_beams = ((5.0 as Real).to_radians() / scan.angle_increment_rad).ceil() as usize;
+    let edge_beams = (Real::to_radians(5.0) / scan.angle_increment_rad).ceil() as usize;
     let point = |i: usize| {
         let (s, c) = scan.beam_angle_rad(i).sin_cos();
         Vec2::new(c, s) * scan.ranges_m[i]
