@@ -918,8 +918,8 @@ impl MotionGuard {
         if all.is_empty() || obstacles.teammate_near || can_turn(&Pose2::IDENTITY) {
             return None;
         }
-        // Finer motions than one escape: half as long, and curves at half the turn rate too,
-        // so that a turn can be taken in small bites between two walls.
+        // Finer motions than one escape: half as long, and curves at half the escape's turn
+        // rate too, so that a turn can be taken in small bites between two walls.
         let hold_secs = 0.5 * self.config.escape_secs;
         let no_reverse = obstacles.backing_up_barred();
         let mut motions = self.escape_motions(model, no_reverse);
@@ -929,7 +929,7 @@ impl MotionGuard {
                 motions.extend([w, -w].map(|omega_rps| VelocityCommand { v_mps, omega_rps }));
             }
         }
-        // Poses within 5 cm and 7.5 degrees of one reached with no more motions are not
+        // A pose in the cell (10 cm, 15 degrees) of one reached with no more motions is not
         // expanded again; each level keeps its most open poses.
         let key = |p: &Pose2| {
             (
