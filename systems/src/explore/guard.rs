@@ -524,19 +524,13 @@ impl ScanMemory {
             })
             .filter(|(c, reach)| c.length() <= within_m + reach)
             .collect();
+        let near_mate = |p: Vec2| near.iter().any(|(c, reach)| (p - *c).length() <= *reach);
         let mut near_teammates = Vec::new();
         for p in scan.hits_in_robot().filter(|p| p.length() <= within_m) {
-            if near.iter().any(|(c, reach)| (p - *c).length() <= *reach) {
+            if near_mate(p) {
                 near_teammates.push(p);
-                continue;
-            }
-            let at = odom.transform_point(p);
-            if self.wall_cells.insert(Self::wall_cell(at)) {
-                self.walls.push(RememberedReturn {
-                    at,
-                    travelled_m: self.travelled_m,
-                    turned_rad: self.turned_rad,
-                });
+            } else {
+                self.remember_wall(odom.transform_point(p));
             }
         }
         if first_scan {
@@ -545,19 +539,22 @@ impl ScanMemory {
             // in view, out of reach or driven away from (corner, 4 robots, seed 1, greedy: a
             // robot that starts with its back 0.38 m from a wall that shows only at the field's
             // edges turned, then backed into it 1.8 s into the run).
-            let near_mate = |p: Vec2| near.iter().any(|(c, reach)| (p - *c).length() <= *reach);
             for p in blind_chord(scan, within_m, near_mate) {
-                let at = odom.transform_point(p);
-                if self.wall_cells.insert(Self::wall_cell(at)) {
-                    self.walls.push(RememberedReturn {
-                        at,
-                        travelled_m: self.travelled_m,
-                        turned_rad: self.turned_rad,
-                    });
-                }
+                self.remember_wall(odom.transform_point(p));
             }
         }
         self.scans.push_back((now_secs, *odom, near_teammates));
+    }
+
+    /// Remembers a wall return at `at` (odometry frame), unless its cell already holds one.
+    fn remember_wall(&mut self, at: Vec2) {
+        if self.wall_cells.insert(Self::wall_cell(at)) {
+            self.walls.push(RememberedReturn {
+                at,
+                travelled_m: self.travelled_m,
+                turned_rad: self.turned_rad,
+            });
+        }
     }
 
     /// Forgets the wall returns that the robot at odometry pose `odom` has in view, has out of
